@@ -1,0 +1,210 @@
+"""Building one split's shards: parallel, resumable, deterministic.
+
+:func:`render_split` runs the per-object path over a split's manifest entries
+with joblib (workers stay alive across objects and keep their renderer),
+writes shard ``k`` as soon as its objects are done, and writes
+``manifest.json`` last. A rerun keeps every finished shard written with the
+same settings, code and inputs (its metadata says so) and redoes the rest, so
+an interrupted build resumes where it stopped, losing at most the objects of
+the shards in flight. Results are gathered in input order, so the bytes
+written do not depend on the number of jobs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import Entry, safe_join
+from .depth import png_bytes
+from .errors import DatasetError, MeshError
+from .rig import Rig
+from .shards import (FORMATS, SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, write_json,
+                     write_shard)
+
+# The modules whose code shapes the shards: their hash is part of the config,
+# and dvc.yaml's render stage lists the same files as deps.
+RENDER_CODE = ("build.py", "dataset.py", "depth.py", "entropy.py", "meshio.py", "normalize.py", "process.py",
+               "render.py", "rig.py", "shards.py", "voxelize.py")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """Every knob that shapes the data of a split."""
+
+    grid: int = 50
+    pad: int = 3
+    fill: bool = False
+    rig: Rig = field(default_factory=Rig)
+    renderer: str = "open3d"
+    shard_size: int = 64
+    format: str = "parquet"
+
+    def __post_init__(self):
+        if self.format not in FORMATS:
+            raise ValueError(f"unknown shard format {self.format!r}; choose from {', '.join(FORMATS)}")
+        from .render import RENDERERS
+
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"unknown renderer {self.renderer!r}; choose one of {', '.join(RENDERERS)}")
+        if self.shard_size < 1:
+            raise ValueError("shard_size must be at least 1")
+        if self.grid < 1 or self.pad < 0:
+            raise ValueError("grid must be positive and pad non-negative")
+
+    def params(self) -> dict:
+        """The flat params record stored in manifests and shard metadata."""
+        d = {k: v for k, v in asdict(self).items() if k != "rig"}
+        d.update(asdict(self.rig))
+        return d
+
+
+def code_fingerprint() -> str:
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in RENDER_CODE:
+        h.update(name.encode() + b"\0" + (here / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def config_hash(settings: RenderSettings, classes: list[str]) -> str:
+    blob = json.dumps({"schema": SCHEMA_VERSION, "params": settings.params(), "classes": classes,
+                       "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------- worker side
+_RENDERERS: dict = {}
+
+
+def _renderer(settings: RenderSettings, threads: int):
+    from .render import make_renderer
+
+    key = (settings.renderer, settings.rig, threads)
+    if key not in _RENDERERS:
+        kw = {"threads": threads} if settings.renderer == "open3d" else {}
+        _RENDERERS[key] = make_renderer(settings.renderer, settings.rig, **kw)
+    return _RENDERERS[key]
+
+
+def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int = 1) -> dict:
+    """Worker task: one manifest entry -> an object row (with PNGs) or a reject."""
+    from .meshio import load_mesh, sha256_file
+    from .process import process_mesh
+
+    ident = {"object_id": entry["object_id"], "source": entry["path"]}
+    if entry.get("error"):
+        return {**ident, "reject": entry["error"]}
+    try:
+        path = safe_join(root, entry["path"])
+        if sha256_file(path) != entry["sha256"]:
+            return {**ident, "reject": "file changed since the manifest was made (sha256 differs)"}
+        v, f = load_mesh(path)
+        obj = process_mesh(v, f, _renderer(settings, threads), grid=settings.grid, pad=settings.pad,
+                           fill=settings.fill)
+    except MeshError as e:
+        return {**ident, "reject": e.reason}
+    except (OSError, DatasetError) as e:
+        return {**ident, "reject": f"cannot read file: {e}"}
+    except Exception as e:  # a bug or a backend failure on this mesh: keep going, say what happened
+        return {**ident, "reject": f"unexpected {type(e).__name__}: {e}"}
+    return {
+        **ident,
+        "class_name": entry["class_name"], "label": int(entry["label"]), "split": entry["split"],
+        "source_sha256": entry["sha256"],
+        "voxels": np.packbits(obj.voxels.ravel()).tobytes(),
+        "entropy": obj.entropy.astype(np.float32),
+        "png": [png_bytes(img) for img in obj.depth],
+    }
+
+
+# ---------------------------------------------------------------- driver side
+def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
+                 settings: RenderSettings, jobs: int = 0, progress: bool = True) -> dict:
+    """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
+
+    ``jobs``: worker processes (0 = all cores, 1 = in this process).
+    """
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    entries = [e.to_dict() if isinstance(e, Entry) else dict(e) for e in entries]
+    if not entries:
+        raise DatasetError(f"split {split!r} has no input files")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = jobs or os.cpu_count() or 1
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+    cfg = config_hash(settings, classes)
+    size = settings.shard_size
+    count = (len(entries) + size - 1) // size
+    chunks = [entries[k * size:(k + 1) * size] for k in range(count)]
+    grid_n = settings.grid + 2 * settings.pad
+    base_meta = {"config": cfg, "split": split, "n_azimuths": settings.rig.n_azimuths,
+                 "image_size": settings.rig.image_size, "voxel_bytes": (grid_n ** 3 + 7) // 8}
+
+    def chunk_meta(k):
+        return {**base_meta, "inputs": [[e["object_id"], e["sha256"]] for e in chunks[k]]}
+
+    # Keep finished shards of this very config; remove everything else we own.
+    done: dict[int, dict] = {}
+    keep = set()
+    for k in range(count):
+        names = shard_names(k, count, settings.format)
+        metas = [read_shard_meta(out / n) if (out / n).is_file() else None for n in names]
+        want = chunk_meta(k)
+        if all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas):
+            done[k] = metas[1]
+            keep.update(names)
+    for p in out.iterdir():
+        if p.is_file() and p.name not in keep and (p.name.startswith((".", "objects-", "views-"))
+                                                   or p.name == "manifest.json"):
+            p.unlink()
+
+    todo = [k for k in range(count) if k not in done]
+    n_todo = sum(len(chunks[k]) for k in todo)
+    tasks = (delayed(process_entry)(str(root), e, settings, threads) for k in todo for e in chunks[k])
+    results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if n_todo else iter(())
+    bar = tqdm(total=len(entries), initial=len(entries) - n_todo, desc=f"render {split}", unit="obj",
+               disable=not progress or None, dynamic_ncols=True)
+    try:
+        for k in todo:
+            rows, rejects = [], []
+            for _ in chunks[k]:
+                r = next(results)
+                (rejects if "reject" in r else rows).append(r)
+                bar.update(1)
+            meta = {**chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
+                                                 for r in rejects], "rows": len(rows)}
+            write_shard(out, k, count, settings.format, rows, meta, settings.rig.n_views)
+            done[k] = meta
+    finally:
+        bar.close()
+        if hasattr(results, "close"):
+            results.close()
+
+    shards, rejects, n_obj = [], [], 0
+    for k in range(count):
+        shards.append({**shard_record(out, k, count, settings.format), "rows": done[k]["rows"]})
+        rejects += [{"object_id": r["object_id"], "source": r["source"], "reason": r["reject"]}
+                    for r in done[k]["rejects"]]
+        n_obj += done[k]["rows"]
+    manifest = {
+        "schema_version": SCHEMA_VERSION,
+        "format": settings.format,
+        "split": split,
+        "config": cfg,
+        "params": settings.params(),
+        "classes": list(classes),
+        "counts": {"inputs": len(entries), "objects": n_obj, "views": n_obj * settings.rig.n_views,
+                   "rejected": len(rejects)},
+        "shards": shards,
+        "rejects": rejects,
+    }
+    write_json(out / "manifest.json", manifest)
+    return manifest

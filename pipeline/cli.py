@@ -1,0 +1,217 @@
+"""The ``more-data`` command line."""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .errors import DatasetError, MeshError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Build MORE multi-view depth datasets: voxel grids, 60 depth views and entropy maps "
+                       "from ModelNet-style meshes, as sharded Parquet/NPZ.")
+
+
+class Split(str, Enum):
+    train = "train"
+    test = "test"
+
+
+class Renderer(str, Enum):
+    open3d = "open3d"
+    pyrender = "pyrender"
+
+
+class Format(str, Enum):
+    parquet = "parquet"
+    npz = "npz"
+
+
+PARAMS_OPT = typer.Option(Path("params.yaml"), "--params", help="params.yaml to read defaults from "
+                                                                "(missing file: built-in defaults).")
+
+
+def _fail(msg: str, code: int = 1):
+    typer.secho(f"error: {msg}", err=True, fg=typer.colors.RED)
+    raise typer.Exit(code)
+
+
+def _resolve_root(root: Optional[Path], params: dict, params_path: Path) -> Path:
+    if root is not None:
+        return root
+    r = (params.get("dataset") or {}).get("root")
+    if not r:
+        _fail("no dataset root: pass --root DIR or set dataset.root in params.yaml")
+    r = Path(r)
+    return r if r.is_absolute() else params_path.resolve().parent / r
+
+
+@app.command()
+def synth(out: Path = typer.Argument(Path("data/synthetic"), help="Folder to write ROOT/<class>/<split>/*.off into."),
+          seed: int = typer.Option(0, help="Random seed; the same seed gives byte-identical files."),
+          train: int = typer.Option(8, help="Objects per class in the train split."),
+          test: int = typer.Option(4, help="Objects per class in the test split.")):
+    """Generate the embedded synthetic ModelNet-style dataset (10 furniture classes)."""
+    from .synthetic import write_dataset
+
+    paths = write_dataset(out, seed=seed, per_split={"train": train, "test": test})
+    typer.echo(f"wrote {len(paths)} meshes under {out}")
+
+
+@app.command()
+def render(split: Split = typer.Option(..., help="Which split to build."),
+           root: Optional[Path] = typer.Option(None, help="Dataset root ROOT/<class>/<split>/<mesh>; "
+                                                          "default: dataset.root in params.yaml."),
+           out: Path = typer.Option(Path("data/shards"), help="Output folder; the split goes to OUT/<split>/."),
+           manifest: Optional[Path] = typer.Option(None, help="Use this prepared split manifest (from `prepare`) "
+                                                              "instead of scanning the root."),
+           limit: Optional[int] = typer.Option(None, min=1, help="Only the first N objects of the split."),
+           jobs: Optional[int] = typer.Option(None, min=0, help="Worker processes (0: all cores; "
+                                                                "default: render.jobs in params, else all cores)."),
+           renderer: Optional[Renderer] = typer.Option(None, help="Depth backend (default: render.renderer)."),
+           fmt: Optional[Format] = typer.Option(None, "--format", help="Shard format (default: render.format)."),
+           projection: Optional[str] = typer.Option(None, help="perspective or orthographic "
+                                                               "(default: views.projection)."),
+           strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
+           params_path: Path = PARAMS_OPT,
+           quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
+    """Run one split end to end: load, normalize, voxelize, render 60 views, entropy, shards.
+
+    Rejected inputs (unreadable or degenerate meshes) are listed in the split's
+    manifest.json with their reasons; the run goes on. Rerunning resumes: shards
+    already written with the same settings are kept.
+    """
+    from .build import render_split
+    from .dataset import scan
+    from .params import load_params, render_settings
+
+    try:
+        params = load_params(params_path)
+        settings = render_settings(params, renderer=renderer.value if renderer else None,
+                                   format=fmt.value if fmt else None, projection=projection)
+        if manifest is not None:
+            prepared = json.loads(manifest.read_text())
+            root_dir = Path(prepared["root"]) if root is None else root
+            if not root_dir.is_absolute():
+                root_dir = manifest.resolve().parent / root_dir
+            classes, entries = prepared["classes"], prepared["entries"]
+        else:
+            root_dir = _resolve_root(root, params, params_path)
+            classes, entries = scan(root_dir, split.value, jobs=1)
+        entries = entries[:limit] if limit else entries
+        jobs = jobs if jobs is not None else int((params.get("render") or {}).get("jobs", 0) or 0)
+        m = render_split(root_dir, entries, classes, out / split.value, split.value, settings, jobs=jobs,
+                         progress=not quiet)
+    except (DatasetError, MeshError, ValueError, OSError) as e:
+        _fail(str(e))
+    c = m["counts"]
+    typer.echo(f"{split.value}: {c['objects']} objects, {c['views']} views in {len(m['shards'])} shard(s) "
+               f"under {out / split.value}")
+    if c["rejected"]:
+        typer.secho(f"warning: {c['rejected']} input(s) rejected (reasons in {out / split.value / 'manifest.json'})",
+                    err=True, fg=typer.colors.YELLOW)
+        for r in m["rejects"][:10]:
+            typer.echo(f"  {r['source']}: {r['reason']}", err=True)
+        if strict:
+            raise typer.Exit(2)
+
+
+@app.command()
+def prepare(root: Optional[Path] = typer.Option(None, help="Dataset root (default: dataset.root in params.yaml)."),
+            out: Path = typer.Option(Path("data/manifest"), help="Folder for <split>.json manifests."),
+            jobs: int = typer.Option(0, min=0, help="Worker processes for hashing and checking (0: all cores)."),
+            params_path: Path = PARAMS_OPT):
+    """List every mesh of each split with class, label, sha256 and counts (or why it is unusable)."""
+    from .dataset import SPLITS, scan
+    from .params import load_params
+    from .shards import write_json
+
+    params = load_params(params_path)
+    root_dir = _resolve_root(root, params, params_path)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        for split in SPLITS:
+            mpath = out / f"{split}.json"
+            previous = json.loads(mpath.read_text())["entries"] if mpath.is_file() else None
+            classes, entries = scan(root_dir, split, jobs=jobs or -1, previous=previous, progress=True)
+            bad = sum(1 for e in entries if e.error)
+            rel_root = Path(_relpath(root_dir.resolve(), out.resolve()))
+            write_json(mpath, {"root": rel_root.as_posix(), "split": split, "classes": classes,
+                               "entries": [e.to_dict() for e in entries]})
+            typer.echo(f"{split}: {len(entries)} files, {bad} unusable, {len(classes)} classes -> {mpath}")
+    except DatasetError as e:
+        _fail(str(e))
+
+
+def _relpath(target: Path, start: Path) -> str:
+    import os
+
+    return os.path.relpath(target, start)
+
+
+@app.command()
+def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) or a folder of splits (OUT)."),
+           quick: bool = typer.Option(False, help="Only manifest, checksums and shard metadata; "
+                                                  "skip decoding every image.")):
+    """Check a dataset: schema, counts, checksums, PNGs, 60 views per object, voxel padding, entropies."""
+    from .verify import verify_split
+
+    splits = [path] if (path / "manifest.json").exists() else sorted(
+        p for p in path.iterdir() if p.is_dir() and (p / "manifest.json").exists()) if path.is_dir() else []
+    if not splits:
+        _fail(f"{path}: no manifest.json here or in its subfolders (not a more-data dataset)")
+    bad = 0
+    for s in splits:
+        problems = verify_split(s, deep=not quick)
+        if problems:
+            bad += 1
+            typer.secho(f"{s}: {len(problems)} problem(s)", err=True, fg=typer.colors.RED)
+            for p in problems[:50]:
+                typer.echo(f"  {p}", err=True)
+        else:
+            m = json.loads((s / "manifest.json").read_text())
+            typer.echo(f"{s}: ok ({m['counts']['objects']} objects, {m['counts']['views']} views, "
+                       f"{len(m['shards'])} shard(s))")
+    if bad:
+        raise typer.Exit(1)
+
+
+@app.command()
+def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's stem, e.g. chair_0001)."),
+         data: Path = typer.Option(Path("data/shards"), help="Dataset folder OUT (with <split>/ folders)."),
+         split: Optional[Split] = typer.Option(None, help="Only look in this split."),
+         output: Optional[Path] = typer.Option(None, "--output", "-o", help="PNG to write (default: OBJECT_ID.png).")):
+    """Write a PNG of an object's 60 views as a 5x12 contact sheet beside its entropy map, best views marked."""
+    import numpy as np
+
+    from .shards import SplitReader
+    from .show import contact_sheet
+
+    splits = [data / split.value] if split else sorted(p for p in data.iterdir() if (p / "manifest.json").exists())
+    for s in splits:
+        try:
+            reader = SplitReader(s)
+        except DatasetError as e:
+            _fail(str(e))
+        views = [v for v in reader.views() if v["object_id"] == object_id]
+        if views:
+            views.sort(key=lambda v: v["view"])
+            obj = next(o for o in reader.objects(columns=["object_id", "class_name"]) if o["object_id"] == object_id)
+            depth = np.stack([v["depth"] for v in views])
+            ent = np.array([v["entropy"] for v in views])
+            p = reader.manifest["params"]
+            path = output or Path(f"{object_id}.png")
+            contact_sheet(depth, ent, path, title=f"{object_id} ({obj['class_name']}, {s.name})",
+                          n_rings=p["n_rings"], n_azimuths=p["n_azimuths"])
+            typer.echo(f"wrote {path}")
+            return
+    _fail(f"object {object_id!r} not found under {data}")
+
+
+def main():  # pragma: no cover
+    sys.exit(app())

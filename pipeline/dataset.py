@@ -1,0 +1,113 @@
+"""Finding the objects of a ModelNet-style folder: ``ROOT/<class>/<split>/<name>.<ext>``.
+
+A manifest entry per object records its id (the file stem), class name, class
+index (position in the sorted class names), split, path relative to ROOT,
+sha256 and vertex/face counts, or the reason the mesh cannot be used.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from .errors import DatasetError, MeshError
+from .meshio import load_mesh, sha256_file
+
+MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
+SPLITS = ("train", "test")
+
+
+@dataclass
+class Entry:
+    object_id: str
+    class_name: str
+    label: int
+    split: str
+    path: str  # relative to the dataset root, with forward slashes
+    sha256: str
+    n_vertices: int | None = None
+    n_faces: int | None = None
+    error: str | None = None  # why the mesh cannot be used, if it cannot
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def find_classes(root: str | Path) -> list[str]:
+    """Sorted class folder names of a dataset root (folders holding a split folder)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: dataset root is not a folder")
+    classes = sorted(d.name for d in root.iterdir()
+                     if d.is_dir() and any((d / s).is_dir() for s in SPLITS))
+    if not classes:
+        raise DatasetError(f"{root}: no <class>/<train|test>/ folders found (ModelNet layout expected)")
+    return classes
+
+
+def list_split(root: str | Path, split: str, classes: list[str] | None = None) -> list[Path]:
+    """Mesh files of one split, sorted by class then file name."""
+    root = Path(root)
+    if split not in SPLITS:
+        raise DatasetError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+    classes = classes if classes is not None else find_classes(root)
+    files = []
+    for c in classes:
+        d = root / c / split
+        if d.is_dir():
+            files += sorted((p for p in d.iterdir() if p.suffix.lower() in MESH_EXTENSIONS),
+                            key=lambda p: p.name)
+    return files
+
+
+def describe(root: Path, path: Path, classes: list[str], split: str, previous: dict | None = None) -> Entry:
+    """Manifest entry of one file; a previous entry with the same sha256 is reused."""
+    rel = path.relative_to(root).as_posix()
+    cls = path.parent.parent.name
+    base = dict(object_id=path.stem, class_name=cls, label=classes.index(cls), split=split, path=rel)
+    try:
+        digest = sha256_file(path)
+    except OSError as e:
+        return Entry(**base, sha256="", error=f"cannot read file: {e.strerror or e}")
+    if previous and previous.get("sha256") == digest and previous.get("path") == rel:
+        keep = {k: previous.get(k) for k in ("n_vertices", "n_faces", "error")}
+        return Entry(**base, sha256=digest, **keep)
+    try:
+        v, f = load_mesh(path)
+        return Entry(**base, sha256=digest, n_vertices=len(v), n_faces=len(f))
+    except MeshError as e:
+        return Entry(**base, sha256=digest, error=e.reason)
+
+
+def scan(root: str | Path, split: str, jobs: int = 1, previous: list[dict] | None = None,
+         progress: bool = False) -> tuple[list[str], list[Entry]]:
+    """``(classes, entries)`` of one split; unusable meshes carry ``error``.
+
+    Duplicate object ids within a split are an error of the dataset (ids must
+    be unique), reported on the later entry.
+    """
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    root = Path(root)
+    classes = find_classes(root)
+    files = list_split(root, split, classes)
+    prev = {e["path"]: e for e in (previous or [])}
+    it = Parallel(n_jobs=jobs, return_as="generator")(
+        delayed(describe)(root, p, classes, split, prev.get(p.relative_to(root).as_posix())) for p in files)
+    entries = list(tqdm(it, total=len(files), desc=f"scan {split}", unit="file", disable=not progress or None))
+    seen: dict[str, str] = {}
+    for e in entries:
+        if e.object_id in seen:
+            e.error = e.error or f"duplicate object id {e.object_id!r} (also {seen[e.object_id]})"
+        else:
+            seen[e.object_id] = e.path
+    return classes, entries
+
+
+def safe_join(root: str | Path, rel: str) -> Path:
+    """``root / rel`` for a manifest path, refusing absolute paths and ``..`` escapes."""
+    if os.path.isabs(rel) or any(part == ".." for part in Path(rel).parts):
+        raise DatasetError(f"manifest path {rel!r} is not relative to the dataset root")
+    return Path(root) / rel

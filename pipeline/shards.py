@@ -158,7 +158,9 @@ def _write_npz(path: Path, arrays: dict, meta: dict) -> None:
         with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED) as z:
             for name in sorted(arrays):
                 buf = io.BytesIO()
-                np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+                a = np.asarray(arrays[name])
+                np.lib.format.write_array(buf, a if a.flags.c_contiguous else np.ascontiguousarray(a),
+                                          allow_pickle=False)
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
@@ -176,7 +178,7 @@ def read_shard_meta(path: Path) -> dict | None:
             md = pq.read_schema(path).metadata or {}
             return json.loads(md[META_KEY.encode()])
         with np.load(path, allow_pickle=False) as z:
-            return json.loads(str(z["__meta__"]))
+            return json.loads(str(z["__meta__"].reshape(-1)[0]))
     except Exception:
         return None
 

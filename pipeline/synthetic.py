@@ -55,8 +55,9 @@ def _table(p):
     lx, ly, h, top, t = p.u(0.8, 1.2), p.u(0.5, 0.8), p.u(0.6, 0.8), p.u(0.03, 0.06), p.u(0.04, 0.08)
     p.legs(lx, ly, h, t)
     p.box((lx, ly, top), (0, 0, h + top / 2))
-    p.box((0.02, ly * p.u(0.4, 0.6), p.u(0.08, 0.14)), (lx / 2 - t, 0, h - 0.06))  # front apron with drawer
-    p.box((lx * 0.8, t / 2, t / 2), (0, -ly / 2 + t, h * p.u(0.2, 0.35)))  # stretcher at the back
+    dh = p.u(0.08, 0.14)
+    p.box((lx * 0.45, ly * p.u(0.4, 0.6), dh), (lx / 4, 0, h - dh / 2))  # drawer box under the front half
+    p.box((lx - 2 * t, ly / 2 - t, 0.03), (0, ly / 4 - t / 2, h * p.u(0.2, 0.35)))  # low shelf at the +y end
 
 
 def _chair(p):
@@ -105,6 +106,9 @@ def _bathtub(p):
     for s in (-1, 1):
         p.box((t, ly, h), (s * (lx / 2 - t / 2), 0, h / 2))
         p.box((lx, t, h), (0, s * (ly / 2 - t / 2), h / 2))
+    deck = p.u(0.2, 0.3)
+    p.box((lx, deck, 0.06), (0, ly / 2 - deck / 2, h - 0.03))  # deck at the tap end
+    p.box((lx - 2 * t, 0.05, h * 0.8), (0, -ly / 2 + 0.15, h * 0.45))  # sloped-back stand-in at the far end
     p.cyl(0.025, 0.25, (-lx / 2 + 0.1, ly / 2 - 0.15, h + 0.12))  # tap at one corner
     p.cyl(0.02, 0.15, (-lx / 2 + 0.1 + 0.07, ly / 2 - 0.15, h + 0.22), axis="x")
 
@@ -130,6 +134,8 @@ def _dresser(p):
         p.box((0.03, ly * 0.9, h / n * 0.8), (lx / 2 + 0.015, 0, z))  # drawer fronts on +x
         p.box((0.04, 0.1, 0.03), (lx / 2 + 0.05, 0, z))  # handles
     p.legs(lx, ly, 0.08, 0.06)
+    bh = p.u(0.15, 0.3)
+    p.box((0.04, ly, bh), (-lx / 2 + 0.02, 0, 0.08 + h + bh / 2))  # back board on top
 
 
 def _night_stand(p):

@@ -1,0 +1,66 @@
+import json
+import subprocess
+import sys
+
+from PIL import Image
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+
+runner = CliRunner()
+
+
+def test_help_explains_every_command():
+    r = runner.invoke(app, ["--help"])
+    assert r.exit_code == 0
+    for cmd in ("synth", "prepare", "render", "verify", "show"):
+        assert cmd in r.output
+        h = runner.invoke(app, [cmd, "--help"])
+        assert h.exit_code == 0 and len(h.output) > 200
+
+
+def test_console_script_is_installed():
+    import shutil
+    from pathlib import Path
+
+    exe = shutil.which("more-data") or str(Path(sys.executable).parent / "more-data")
+    out = subprocess.run([exe, "render", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "--split" in out.stdout
+    out = subprocess.run([sys.executable, "-m", "pipeline", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "render" in out.stdout
+
+
+def test_render_verify_show_on_real_modelnet(modelnet10, tmp_path):
+    out = tmp_path / "shards"
+    r = runner.invoke(app, ["render", "--split", "test", "--root", str(modelnet10), "--out", str(out),
+                            "--limit", "4", "--jobs", "1", "-q", "--params", str(tmp_path / "none.yaml")])
+    assert r.exit_code == 0, r.output
+    m = json.loads((out / "test" / "manifest.json").read_text())
+    assert m["counts"]["objects"] == 4 and m["classes"][0] == "bathtub" and len(m["classes"]) == 10
+    v = runner.invoke(app, ["verify", str(out)])
+    assert v.exit_code == 0 and "ok (4 objects, 240 views" in v.output
+    png = tmp_path / "sheet.png"
+    s = runner.invoke(app, ["show", "bathtub_0107", "--data", str(out), "-o", str(png)])
+    assert s.exit_code == 0, s.output
+    with Image.open(png) as im:
+        assert im.size[0] > 1000 and im.size[1] > 200
+
+
+def test_rejects_warn_and_strict_fails(tmp_path):
+    root = tmp_path / "root"
+    runner.invoke(app, ["synth", str(root), "--train", "0", "--test", "1"])
+    (root / "chair" / "test" / "chair_0099.off").write_bytes(b"\x00\x01garbage")
+    args = ["render", "--split", "test", "--root", str(root), "--out", str(tmp_path / "o"), "--jobs", "1", "-q",
+            "--params", str(tmp_path / "none.yaml")]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0 and "1 input(s) rejected" in r.output and "binary data" in r.output
+    assert runner.invoke(app, args + ["--strict"]).exit_code == 2
+    assert (tmp_path / "o" / "test" / "manifest.json").exists()
+
+
+def test_clear_errors(tmp_path):
+    r = runner.invoke(app, ["render", "--split", "test", "--root", str(tmp_path / "nowhere"), "--out",
+                            str(tmp_path / "o"), "--params", str(tmp_path / "none.yaml")])
+    assert r.exit_code == 1 and "dataset root is not a folder" in r.output
+    v = runner.invoke(app, ["verify", str(tmp_path)])
+    assert v.exit_code == 1 and "not a more-data dataset" in v.output

@@ -1,0 +1,102 @@
+"""The DAG for real: dvc repro on a copy of this project, param changes, dvc import by a consumer."""
+
+import json
+import os
+import shutil
+import subprocess
+
+import pytest
+import yaml
+
+from pipeline.build import RENDER_CODE
+from pipeline.shards import SplitReader
+
+from .conftest import ROOT
+
+ENV = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
+       "GIT_COMMITTER_EMAIL": "t@t", "DVC_NO_ANALYTICS": "1"}
+
+
+def sh(*cmd, cwd):
+    r = subprocess.run(cmd, cwd=cwd, env=ENV, capture_output=True, text=True)
+    assert r.returncode == 0, f"{' '.join(cmd)} failed:\n{r.stdout}\n{r.stderr}"
+    return r.stdout
+
+
+def set_params(repo, **changes):
+    p = yaml.safe_load((repo / "params.yaml").read_text())
+    for key, value in changes.items():
+        section, name = key.split("__")
+        p[section][name] = value
+    (repo / "params.yaml").write_text(yaml.safe_dump(p))
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    repo = tmp_path_factory.mktemp("project")
+    for name in ("dvc.yaml", "params.yaml"):
+        shutil.copy(ROOT / name, repo / name)
+    for d in ("pipeline", "stages"):
+        shutil.copytree(ROOT / d, repo / d, ignore=shutil.ignore_patterns("__pycache__"))
+    (repo / ".gitignore").write_text("__pycache__/\n")
+    sh("git", "init", "-q", cwd=repo)
+    sh("dvc", "init", "-q", cwd=repo)
+    set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
+               render__shard_size=4)
+    sh("dvc", "repro", cwd=repo)
+    return repo
+
+
+def changed_stages(repo):
+    out = sh("dvc", "status", "--json", cwd=repo)
+    return set(json.loads(out or "{}"))
+
+
+def test_repro_builds_everything(project):
+    for split, n in (("train", 10), ("test", 10)):
+        r = SplitReader(project / "data" / "shards" / split)
+        assert len(r) == n and r.manifest["params"]["image_size"] == 64
+    metrics = json.loads((project / "data" / "metrics" / "dataset.json").read_text())
+    assert metrics["test"]["problems"] == 0 and metrics["train"]["objects"] == 10
+    assert changed_stages(project) == set()
+
+
+def test_a_param_reruns_only_what_it_touches(project):
+    set_params(project, render__jobs=1)  # how many workers never changes the data
+    assert changed_stages(project) == set()
+    set_params(project, views__yfov_deg=62.0)
+    assert changed_stages(project) == {"render@train", "render@test"}
+    set_params(project, views__yfov_deg=60.0)
+    assert changed_stages(project) == set()
+    set_params(project, synthetic__seed=1)
+    assert "synthesize" in changed_stages(project) and "render@test" not in changed_stages(project)
+    set_params(project, synthetic__seed=0)
+
+
+def test_render_stage_deps_list_the_code_that_shapes_the_shards():
+    stage = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["render"]["do"]
+    code = {d for d in stage["deps"] if d.startswith("pipeline/")}
+    assert code == {f"pipeline/{m}" for m in RENDER_CODE}
+
+
+def test_another_repository_imports_the_shards(project, tmp_path):
+    remote = tmp_path / "remote"
+    sh("dvc", "remote", "add", "-d", "local", str(remote), cwd=project)
+    sh("git", "add", "-A", cwd=project)
+    sh("git", "commit", "-qm", "dataset", cwd=project)
+    sh("dvc", "push", "-q", cwd=project)
+    consumer = tmp_path / "consumer"
+    consumer.mkdir()
+    sh("git", "init", "-q", cwd=consumer)
+    sh("dvc", "init", "-q", cwd=consumer)
+    (consumer / "shards").mkdir()
+    sh("dvc", "import", str(project), "data/shards/test", "-o", "shards/test", cwd=consumer)
+    assert (consumer / "shards" / "test.dvc").is_file()
+    mine, theirs = SplitReader(project / "data/shards/test"), SplitReader(consumer / "shards/test")
+    assert [o["object_id"] for o in theirs.objects()] == [o["object_id"] for o in mine.objects()]
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(consumer / "shards/test" / theirs.manifest["shards"][0]["views"])
+    assert t.num_rows == 4 * 60

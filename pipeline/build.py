@@ -87,9 +87,26 @@ def _renderer(settings: RenderSettings, threads: int):
 
     key = (settings.renderer, settings.rig, threads)
     if key not in _RENDERERS:
+        _keep_worker_alive()
         kw = {"threads": threads} if settings.renderer == "open3d" else {}
         _RENDERERS[key] = make_renderer(settings.renderer, settings.rig, **kw)
     return _RENDERERS[key]
+
+
+def _keep_worker_alive() -> None:
+    """Stop joblib's loky from recycling this worker as a "memory leak".
+
+    loky restarts a worker whose memory grew 300 MB past its size after its
+    first task; a worker holding a renderer (precomputed rays, a GL context)
+    and compiled kernels grows that much by design, and restarting it would
+    redo all that set-up every few objects.
+    """
+    try:
+        from joblib.externals.loky import process_executor
+
+        process_executor._MAX_MEMORY_LEAK_SIZE = max(process_executor._MAX_MEMORY_LEAK_SIZE, 8 << 30)
+    except (ImportError, AttributeError):  # another joblib: nothing to adjust
+        pass
 
 
 def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int = 1) -> dict:

@@ -213,5 +213,28 @@ def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's s
     _fail(f"object {object_id!r} not found under {data}")
 
 
+@app.command()
+def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10"),
+                                      help="A ModelNet-style folder of meshes."),
+          split: Split = typer.Option(Split.test, help="Which split's meshes to time."),
+          jobs: int = typer.Option(2, min=1, help="Worker processes for the end-to-end run."),
+          renderer: Renderer = typer.Option(Renderer.open3d, help="Depth backend to time (pyrender uses the GPU "
+                                                                  "through EGL where one is present)."),
+          limit: Optional[int] = typer.Option(None, min=1, help="Only the first N meshes."),
+          baseline: bool = typer.Option(True, help="Also time the straightforward per-view baseline.")):
+    """Print ms per object for each step (fast path beside a per-view baseline) and end-to-end objects/s."""
+    from .bench import report
+    from .dataset import list_split
+
+    try:
+        files = list_split(root, split.value)
+    except DatasetError as e:
+        _fail(str(e))
+    files = files[:limit] if limit else files
+    if not files:
+        _fail(f"no meshes in {root} for split {split.value}")
+    report(files, root, split.value, jobs, renderer.value, baseline=baseline, limit=limit, echo=typer.echo)
+
+
 def main():  # pragma: no cover
     sys.exit(app())

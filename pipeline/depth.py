@@ -10,6 +10,8 @@ per-view min-max normalization of the MORE authors.
 from __future__ import annotations
 
 import io
+import struct
+import zlib
 
 import numpy as np
 
@@ -33,13 +35,80 @@ def encode_depth(depth: np.ndarray) -> np.ndarray:
     return out.reshape(d.shape)
 
 
-def png_bytes(image: np.ndarray) -> bytes:
-    """Encode a (H, W) uint8 image as 8-bit grayscale PNG bytes (deterministic)."""
-    from PIL import Image
+def encode_depth_counts(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`encode_depth` of (N, H, W) views and each view's 256-bin histogram, in one
+    compiled pass: ``(uint8 (N, H, W), int64 (N, 256))``. Identical to the numpy path."""
+    d = np.ascontiguousarray(depth, dtype=np.float32)
+    if d.ndim != 3:
+        raise ValueError(f"expected (N, H, W) depth views, got shape {d.shape}")
+    out = np.empty(d.shape, np.uint8)
+    hist = np.zeros((d.shape[0], 256), np.int64)
+    _encode_kernel()(d, out, hist)
+    return out, hist
 
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8), mode="L").save(buf, format="PNG", compress_level=6)
-    return buf.getvalue()
+
+_KERNEL = None
+
+
+def _encode_kernel():
+    global _KERNEL
+    if _KERNEL is None:
+        from numba import njit
+
+        _KERNEL = njit(cache=True, nogil=True)(_encode_loop)
+    return _KERNEL
+
+
+def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
+    n, h, w = d.shape
+    for i in range(n):
+        near = np.float32(np.inf)
+        far = np.float32(-np.inf)
+        for r in range(h):
+            for c in range(w):
+                x = d[i, r, c]
+                if x > 0:
+                    near = min(near, x)
+                    far = max(far, x)
+        flat = not far > near
+        span = np.float32(1.0) if flat else far - near
+        for r in range(h):
+            for c in range(w):
+                x = d[i, r, c]
+                if not x > 0:
+                    v = 0
+                elif flat:
+                    v = 255
+                else:
+                    v = int(np.float32(1.0) + np.rint(np.float32(254.0) * (far - x) / span))
+                out[i, r, c] = v
+                hist[i, v] += 1
+
+
+def png_bytes(image: np.ndarray, level: int = 3) -> bytes:
+    """Encode a (H, W) uint8 image as 8-bit grayscale PNG bytes.
+
+    Deterministic: every row uses PNG's "Up" filter, then zlib at ``level``.
+    Any PNG reader decodes it (tested against Pillow).
+    """
+    im = np.ascontiguousarray(image, dtype=np.uint8)
+    if im.ndim != 2:
+        raise ValueError(f"expected a (H, W) image, got shape {im.shape}")
+    h, w = im.shape
+    raw = np.empty((h, w + 1), np.uint8)
+    raw[:, 0] = 2  # filter type Up: each byte minus the byte above (mod 256)
+    raw[0, 1:] = im[0]
+    np.subtract(im[1:], im[:-1], out=raw[1:, 1:])
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)  # 8-bit grayscale, no interlace
+    return _PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(raw.tobytes(), level)) + \
+        _chunk(b"IEND", b"")
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
 
 def png_decode(data: bytes) -> np.ndarray:

@@ -26,10 +26,16 @@ def view_entropies(images: np.ndarray) -> np.ndarray:
     # one bincount over all views: offset each view's values by 256 * view
     hist = np.bincount((flat + (np.arange(n, dtype=np.int64) * 256)[:, None]).ravel(),
                        minlength=256 * n).reshape(n, 256)
-    p = hist / flat.shape[1]
+    return entropy_from_counts(hist)
+
+
+def entropy_from_counts(hist: np.ndarray) -> np.ndarray:
+    """(N, 256) histograms -> (N,) Shannon entropy in bits (same arithmetic as view_entropies)."""
+    hist = np.asarray(hist)
+    p = hist / hist.sum(axis=1, keepdims=True)
     with np.errstate(divide="ignore", invalid="ignore"):
         terms = np.where(p > 0, -p * np.log2(p), 0.0)
-    return terms.sum(axis=1) + 0.0  # + 0.0 turns -0.0 into 0.0
+    return terms.sum(axis=1) + 0.0
 
 
 def entropy_map(entropies: np.ndarray, n_rings: int = N_RINGS, n_azimuths: int = N_AZIMUTHS) -> np.ndarray:

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .depth import encode_depth
-from .entropy import view_entropies
+from .depth import encode_depth_counts
+from .entropy import entropy_from_counts
 from .normalize import normalize
 from .render import DepthRenderer
 from .voxelize import GRID, PAD, voxelize
@@ -34,6 +34,6 @@ def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRendere
     """Run the whole per-object path on a validated mesh (see :func:`pipeline.meshio.load_mesh`)."""
     v, transform = normalize(vertices, faces)
     vox = voxelize(v, faces, grid=grid, pad=pad, fill=fill)
-    depth8 = encode_depth(renderer(v, faces))
-    ent = view_entropies(depth8).astype(np.float32)
+    depth8, hist = encode_depth_counts(renderer(v, faces))
+    ent = entropy_from_counts(hist).astype(np.float32)
     return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform)

@@ -11,6 +11,7 @@ each image at the top, 0.0 where the ray hits nothing (see :mod:`pipeline.rig`).
 
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -107,35 +108,92 @@ def _offscreen(size: int):
 
 
 class Open3DRenderer(DepthRenderer):
-    """Ray-cast depth via Open3D's RaycastingScene, all views in one batched cast."""
+    """Ray-cast depth via Open3D's RaycastingScene, all views in one batched cast.
+
+    With ``crop`` (the default) only the rays of the pixels inside each view's
+    projection of the mesh's bounding box (plus one pixel) are cast; every other
+    pixel cannot hit, so the images are identical to casting every ray
+    (``crop=False``, the straightforward baseline), at a fraction of the rays.
+    """
 
     name = "open3d"
 
-    def __init__(self, rig: Rig, threads: int = 0):
+    def __init__(self, rig: Rig, threads: int = 0, crop: bool = True):
         super().__init__(rig)
         import open3d as o3d
 
         self._o3d = o3d
         self.threads = threads
+        self.crop = crop
         origins, dirs = rig.camera_rays()  # camera frame, (H, W, 3)
-        poses = rig.poses()
+        self._poses = poses = rig.poses()
         rot = poses[:, :3, :3]
-        o = np.einsum("vij,hwj->vhwi", rot, origins) + poses[:, None, None, :3, 3]
-        d = np.einsum("vij,hwj->vhwi", rot, dirs)
-        self._rays = o3d.core.Tensor(np.concatenate([o, d], axis=-1).astype(np.float32))
+        n = rig.image_size
+        # world = rot @ cam for every view: one (H*W, 3) x (3, views*3) product
+        flat = rot.transpose(2, 0, 1).reshape(3, -1)  # [j, v*3 + i] = rot[v, i, j]
+        rays = np.empty((len(rot), n, n, 6), np.float32)
+        d = (dirs.reshape(-1, 3) @ flat).reshape(n, n, len(rot), 3)
+        rays[..., 3:] = d.transpose(2, 0, 1, 3)
+        o = (origins.reshape(-1, 3) @ flat).reshape(n, n, len(rot), 3)
+        rays[..., :3] = o.transpose(2, 0, 1, 3) + poses[:, None, None, :3, 3]
+        self._rays = rays
+
+    def pixel_bounds(self, points: np.ndarray) -> np.ndarray:
+        """(n_views, 4) ``row0, row1, col0, col1`` (half-open) of the pixels that anything
+        inside the convex hull of ``points`` (P, 3) can cover in each view, with one
+        pixel of margin."""
+        rig, n = self.rig, self.rig.image_size
+        rot, centre = self._poses[:, :3, :3], self._poses[:, :3, 3]
+        cam = np.matmul(points[None] - centre[:, None], rot)  # (views, P, 3) camera-frame coordinates
+        if rig.projection == "perspective":
+            depth = np.maximum(-cam[..., 2], 1e-9)
+            x, y = rig.focal_px() * cam[..., 0] / depth, rig.focal_px() * cam[..., 1] / depth
+        else:
+            s = rig.ortho_half_extent / (n / 2)
+            x, y = cam[..., 0] / s, cam[..., 1] / s
+        col, row = n / 2 + x - 0.5, n / 2 - y - 0.5  # pixel-centre coordinates
+        b = np.stack([np.floor(row.min(1)) - 1, np.ceil(row.max(1)) + 2,
+                      np.floor(col.min(1)) - 1, np.ceil(col.max(1)) + 2], axis=1)
+        return np.clip(b, 0, n).astype(np.int64)
 
     def __call__(self, vertices, faces):
         o3d = self._o3d
+        v = np.asarray(vertices, np.float32)
         scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads) if _has_nthreads_arg(o3d) else \
             o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
-                            o3d.core.Tensor(np.asarray(faces, np.uint32)))
-        t = scene.cast_rays(self._rays, nthreads=self.threads)["t_hit"].numpy()
+        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(np.asarray(faces, np.uint32)))
+        n = self.rig.image_size
+        if not self.crop:
+            t = scene.cast_rays(o3d.core.Tensor(self._rays), nthreads=self.threads)["t_hit"].numpy()
+        else:
+            bounds = self.pixel_bounds(_hull_points(v[np.unique(faces)].astype(np.float64)))
+            parts = [self._rays[i, r0:r1, c0:c1].reshape(-1, 6) for i, (r0, r1, c0, c1) in enumerate(bounds)]
+            hits = scene.cast_rays(o3d.core.Tensor(np.concatenate(parts)), nthreads=self.threads)["t_hit"].numpy()
+            t = np.full((len(bounds), n, n), np.inf, np.float32)
+            start = 0
+            for i, (r0, r1, c0, c1) in enumerate(bounds):
+                k = (r1 - r0) * (c1 - c0)
+                t[i, r0:r1, c0:c1] = hits[start:start + k].reshape(r1 - r0, c1 - c0)
+                start += k
         # dirs have camera-z component -1, so the ray parameter is z-depth already
         t[~np.isfinite(t)] = 0.0
         return t.astype(np.float32, copy=False)
 
 
+def _hull_points(points: np.ndarray) -> np.ndarray:
+    """The vertices of the convex hull of ``points`` (all of them if the hull is flat)."""
+    if len(points) <= 64:
+        return points
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return points[ConvexHull(points).vertices]
+    except (QhullError, ValueError):
+        lo, hi = points.min(0), points.max(0)
+        return np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
+
+
+@functools.lru_cache(maxsize=None)
 def _has_nthreads_arg(o3d) -> bool:
     try:
         o3d.t.geometry.RaycastingScene(nthreads=1)

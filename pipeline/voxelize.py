@@ -24,22 +24,30 @@ _CHUNK = 1 << 20  # (triangle, voxel) candidate pairs tested per batch
 
 
 def voxelize(vertices: np.ndarray, faces: np.ndarray, grid: int = GRID, pad: int = PAD,
-             fill: bool = False) -> np.ndarray:
+             fill: bool = False, method: str = "numba") -> np.ndarray:
     """Voxelize a mesh normalized to [-0.5, 0.5]^3.
 
     Returns a bool array of shape ``(grid + 2*pad,)*3`` (56^3 by default):
     surface occupancy, or the solid (holes filled) with ``fill=True``, with
     ``pad`` empty voxels on every side. Geometry outside the cube is clipped.
+    ``method``: ``"numba"`` (compiled loop, the default) or ``"numpy"`` (the
+    vectorized reference); both give identical grids.
     """
-    occ = surface_voxels(vertices, faces, grid)
+    occ = surface_voxels(vertices, faces, grid, method=method)
     if fill:
         occ = ndimage.binary_fill_holes(occ)
     return np.pad(occ, pad)
 
 
-def surface_voxels(vertices: np.ndarray, faces: np.ndarray, grid: int = GRID) -> np.ndarray:
+def surface_voxels(vertices: np.ndarray, faces: np.ndarray, grid: int = GRID, method: str = "numba") -> np.ndarray:
     """(grid, grid, grid) bool surface occupancy over the unit cube."""
     tri = (np.asarray(vertices, dtype=np.float64)[faces] + 0.5) * grid  # voxel units, (F, 3, 3)
+    if method == "numba":
+        occ = np.zeros((grid, grid, grid), dtype=np.bool_)
+        _numba_kernel()(np.ascontiguousarray(tri), grid, _EPS, occ)
+        return occ
+    if method != "numpy":
+        raise ValueError(f"unknown voxelization method {method!r}; choose 'numba' or 'numpy'")
     lo = np.floor(tri.min(axis=1) - _EPS).astype(np.int64)
     hi = np.floor(tri.max(axis=1) + _EPS).astype(np.int64)
     np.clip(lo, 0, grid - 1, out=lo)
@@ -89,8 +97,8 @@ def triangle_box_overlap(tri: np.ndarray, half: float) -> np.ndarray:
     edges = (v1 - v0, v2 - v1, v0 - v2)
     # triangle normal
     n = np.cross(edges[0], edges[1])
-    d = np.einsum("ij,ij->i", n, v0)
-    ok &= np.abs(d) <= half * np.abs(n).sum(axis=1) + 1e-12
+    d = n[:, 0] * v0[:, 0] + n[:, 1] * v0[:, 1] + n[:, 2] * v0[:, 2]
+    ok &= np.abs(d) <= half * (np.abs(n[:, 0]) + np.abs(n[:, 1]) + np.abs(n[:, 2])) + 1e-12
     # 9 axes: box edge (unit axis a) x triangle edge e
     for e in edges:
         for a in range(3):
@@ -103,3 +111,79 @@ def triangle_box_overlap(tri: np.ndarray, half: float) -> np.ndarray:
             r = half * (np.abs(ab) + np.abs(ac))
             ok &= (np.minimum(np.minimum(p0, p1), p2) <= r + 1e-12) & (np.maximum(np.maximum(p0, p1), p2) >= -r - 1e-12)
     return ok
+
+
+_KERNEL = None
+
+
+def _numba_kernel():
+    """The compiled per-triangle loop; the same arithmetic, in the same order, as the numpy path."""
+    global _KERNEL, _sat
+    if _KERNEL is None:
+        from numba import njit
+
+        _sat = njit(cache=True, nogil=True)(_sat_py)
+        _KERNEL = njit(cache=True, nogil=True)(_surface_loop)
+    return _KERNEL
+
+
+def _surface_loop(tri, grid, eps, occ):  # pragma: no cover - runs compiled
+    half = 0.5 + eps
+    for t in range(tri.shape[0]):
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        skip = False
+        for a in range(3):
+            mn = min(tri[t, 0, a], tri[t, 1, a], tri[t, 2, a])
+            mx = max(tri[t, 0, a], tri[t, 1, a], tri[t, 2, a])
+            if mx < -eps or mn > grid + eps:
+                skip = True
+            lo[a] = min(max(np.int64(np.floor(mn - eps)), 0), grid - 1)
+            hi[a] = min(max(np.int64(np.floor(mx + eps)), 0), grid - 1)
+        if skip:
+            continue
+        for ix in range(lo[0], hi[0] + 1):
+            for iy in range(lo[1], hi[1] + 1):
+                for iz in range(lo[2], hi[2] + 1):
+                    if occ[ix, iy, iz]:
+                        continue
+                    c0, c1, c2 = ix + 0.5, iy + 0.5, iz + 0.5
+                    v = np.empty((3, 3))
+                    for k in range(3):
+                        v[k, 0] = tri[t, k, 0] - c0
+                        v[k, 1] = tri[t, k, 1] - c1
+                        v[k, 2] = tri[t, k, 2] - c2
+                    if _sat(v, half):
+                        occ[ix, iy, iz] = True
+
+
+def _sat_py(v, half):  # pragma: no cover - runs compiled
+    for a in range(3):
+        if min(v[0, a], v[1, a], v[2, a]) > half or max(v[0, a], v[1, a], v[2, a]) < -half:
+            return False
+    e = np.empty((3, 3))
+    for k in range(3):
+        e[0, k] = v[1, k] - v[0, k]
+        e[1, k] = v[2, k] - v[1, k]
+        e[2, k] = v[0, k] - v[2, k]
+    n0 = e[0, 1] * e[1, 2] - e[0, 2] * e[1, 1]
+    n1 = e[0, 2] * e[1, 0] - e[0, 0] * e[1, 2]
+    n2 = e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]
+    d = n0 * v[0, 0] + n1 * v[0, 1] + n2 * v[0, 2]
+    if not abs(d) <= half * (abs(n0) + abs(n1) + abs(n2)) + 1e-12:
+        return False
+    for j in range(3):
+        for a in range(3):
+            b, c = (a + 1) % 3, (a + 2) % 3
+            ab, ac = -e[j, c], e[j, b]
+            p0 = ab * v[0, b] + ac * v[0, c]
+            p1 = ab * v[1, b] + ac * v[1, c]
+            p2 = ab * v[2, b] + ac * v[2, c]
+            r = half * (abs(ab) + abs(ac))
+            if not (min(min(p0, p1), p2) <= r + 1e-12 and max(max(p0, p1), p2) >= -r - 1e-12):
+                return False
+    return True
+
+
+def _sat(v, half):  # replaced by its compiled version on first use
+    return _sat_py(v, half)

@@ -67,9 +67,17 @@ def describe(root: Path, path: Path, classes: list[str], split: str, previous: d
     cls = path.parent.parent.name
     base = dict(object_id=path.stem, class_name=cls, label=classes.index(cls), split=split, path=rel)
     try:
+        rel.encode("utf-8")
+    except UnicodeEncodeError:
+        safe = rel.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+        base.update(object_id=Path(safe).stem, path=safe)
+        return Entry(**base, sha256="", error="file name is not valid UTF-8")
+    try:
         digest = sha256_file(path)
     except OSError as e:
         return Entry(**base, sha256="", error=f"cannot read file: {e.strerror or e}")
+    except Exception as e:  # never let one file stop a scan of thousands
+        return Entry(**base, sha256="", error=f"cannot read file: {type(e).__name__}: {e}")
     if previous and previous.get("sha256") == digest and previous.get("path") == rel:
         keep = {k: previous.get(k) for k in ("n_vertices", "n_faces", "error")}
         return Entry(**base, sha256=digest, **keep)

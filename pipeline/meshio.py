@@ -73,7 +73,7 @@ def parse_off(data: bytes, path: str | Path | None = None) -> tuple[np.ndarray, 
         counts_tok, body = body[0].split(), body[1:]
     try:
         nv, nf = int(counts_tok[0]), int(counts_tok[1])
-    except (ValueError, IndexError):
+    except (ValueError, IndexError, OverflowError):
         raise MeshError(path, f"bad counts line {' '.join(counts_tok)[:60]!r}") from None
     if nv < 0 or nf < 0:
         raise MeshError(path, f"negative counts ({nv} vertices, {nf} faces)")
@@ -90,7 +90,7 @@ def parse_off(data: bytes, path: str | Path | None = None) -> tuple[np.ndarray, 
             vertices = np.array([ln.split()[:3] for ln in body[:nv]], dtype=np.float64)
             if vertices.shape != (nv, 3):
                 raise ValueError
-    except ValueError:
+    except (ValueError, OverflowError):
         raise MeshError(path, "vertex lines must hold three numbers each") from None
     faces = _parse_faces(body[nv:nv + nf], path)
     return vertices, faces
@@ -112,8 +112,8 @@ def _parse_faces(lines: list[str], path) -> np.ndarray:
             idx = [int(t) for t in tok[1:n + 1]]
             tris.extend((idx[0], idx[i], idx[i + 1]) for i in range(1, n - 1))
         return np.array(tris, dtype=np.int64).reshape(-1, 3)
-    except ValueError:
-        raise MeshError(path, "face lines must hold integer vertex indices") from None
+    except (ValueError, OverflowError):
+        raise MeshError(path, "face lines must hold integer vertex indices (in range)") from None
 
 
 def validate(vertices: np.ndarray, faces: np.ndarray, path=None) -> tuple[np.ndarray, np.ndarray]:

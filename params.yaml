@@ -8,8 +8,8 @@ dataset:
 
 synthetic:          # the embedded default dataset (stage: synthesize)
   seed: 0
-  train_per_class: 8
-  test_per_class: 4
+  train_per_class: 30
+  test_per_class: 10
 
 voxels:             # stage: render
   grid: 50          # voxels per side over the unit cube (voxel size 1/grid)
@@ -30,3 +30,38 @@ render:             # stage: render
   shard_size: 64    # objects per shard
   format: parquet   # parquet or npz
   jobs: 0           # worker processes, 0 = all cores (does not change the output)
+
+# Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
+# (pipeline/train.py); the values here are the embedded default's, chosen to train on
+# 2 CPU cores in minutes. README "Training" gives the paper settings as one override.
+train_entropy:
+  epochs: 8
+  batch: 16
+  lr: 0.0005        # paper: 0.00005 (needs far more epochs)
+  lr_factor: 0.3
+  lr_min: 3.0e-07
+  patience: 3
+  filters: 8
+  hidden: 512
+  conv_dropout: 0.25
+  fc_dropout: 0.5
+  pool: 4           # average-pooling size (the paper does not give it)
+  val_fraction: 0.1
+  seed: 0
+  workers: 0        # DataLoader worker processes (the objects are small)
+
+train_classifier:
+  backbone: mobilenet_v2   # or vgg16
+  weights: null     # path to a torchvision ImageNet state dict; null = from scratch
+  image_size: 64    # paper: 224 (views are stored at 224 and resized on the fly)
+  epochs: 3
+  batch: 32
+  lr: 0.001         # paper: 0.0001
+  lr_factor: 0.5
+  lr_min: 1.0e-08
+  patience: 2
+  train_fraction: 1.0      # 1, 1/3, 1/10, 1/20 of the training objects (Table 3)
+  val_fraction: 0.1
+  shuffle_buffer: 2048
+  seed: 0
+  workers: 2

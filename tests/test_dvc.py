@@ -44,7 +44,8 @@ def project(tmp_path_factory):
     sh("git", "init", "-q", cwd=repo)
     sh("dvc", "init", "-q", cwd=repo)
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
-               render__shard_size=4)
+               render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
+               train_classifier__epochs=1, train_classifier__image_size=32, train_classifier__workers=0)
     sh("dvc", "repro", cwd=repo)
     return repo
 
@@ -60,6 +61,8 @@ def test_repro_builds_everything(project):
         assert len(r) == n and r.manifest["params"]["image_size"] == 64
     metrics = json.loads((project / "data" / "metrics" / "dataset.json").read_text())
     assert metrics["test"]["problems"] == 0 and metrics["train"]["objects"] == 10
+    shown = sh("dvc", "metrics", "show", "--json", cwd=project)
+    assert "test_mae" in shown and "test_class_acc" in shown
     assert changed_stages(project) == set()
 
 
@@ -70,6 +73,12 @@ def test_a_param_reruns_only_what_it_touches(project):
     assert changed_stages(project) == {"render@train", "render@test"}
     set_params(project, views__yfov_deg=60.0)
     assert changed_stages(project) == set()
+    set_params(project, train_entropy__lr=0.001)  # one model's knob: only that model
+    assert changed_stages(project) == {"train_entropy"}
+    set_params(project, train_entropy__lr=0.0005)
+    set_params(project, train_classifier__train_fraction=0.5)
+    assert changed_stages(project) == {"train_classifier"}
+    set_params(project, train_classifier__train_fraction=1.0)
     set_params(project, synthetic__seed=1)
     assert "synthesize" in changed_stages(project) and "render@test" not in changed_stages(project)
     set_params(project, synthetic__seed=0)

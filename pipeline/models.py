@@ -1,0 +1,104 @@
+"""The two MORE networks (PyTorch; install the ``train`` extra).
+
+* :class:`EntropyNet` — voxel grid (N, 1, 56, 56, 56) -> 60 entropies (N, 60).
+  Two branches, Conv3d with ``filters`` kernels of 3³ and of 5³, each followed by
+  average pooling, batch norm and dropout, flattened and concatenated; a fully
+  connected hidden layer (ReLU, dropout) and a linear output (paper, sec. 3.1/4.2).
+* :class:`ViewClassifier` — one depth view (N, 3, S, S), the gray image replicated
+  to 3 channels and normalized with the ImageNet mean/std, -> class logits and
+  viewpoint logits (60): a torchvision MobileNetV2 or VGG16 whose last layer is
+  split into two heads (late branching, paper sec. 3.2/4.3).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from .errors import DatasetError
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+class EntropyNet(nn.Module):
+    def __init__(self, grid: int = 56, n_views: int = 60, filters: int = 8, hidden: int = 512,
+                 conv_dropout: float = 0.25, fc_dropout: float = 0.5, pool: int = 4):
+        super().__init__()
+
+        def branch(k):
+            return nn.Sequential(nn.Conv3d(1, filters, k), nn.ReLU(), nn.AvgPool3d(pool), nn.BatchNorm3d(filters),
+                                 nn.Dropout(conv_dropout), nn.Flatten())
+
+        self.b3, self.b5 = branch(3), branch(5)
+        n = filters * ((grid - 2) // pool) ** 3 + filters * ((grid - 4) // pool) ** 3
+        self.head = nn.Sequential(nn.Linear(n, hidden), nn.ReLU(), nn.Dropout(fc_dropout), nn.Linear(hidden, n_views))
+
+    def start_at(self, mean_entropy) -> None:
+        """Start training from the predict-the-mean baseline: output bias = the training
+        mean, output weights small (an initialization; the architecture is the paper's)."""
+        out = self.head[-1]
+        with torch.no_grad():
+            out.bias.copy_(torch.as_tensor(mean_entropy, dtype=out.bias.dtype))
+            out.weight.mul_(0.01)
+
+    def forward(self, x):
+        return self.head(torch.cat([self.b3(x), self.b5(x)], dim=1))
+
+
+class ViewClassifier(nn.Module):
+    def __init__(self, n_classes: int, n_views: int = 60, backbone: str = "mobilenet_v2", dropout: float = 0.2):
+        super().__init__()
+        import torchvision
+
+        self.backbone_name = backbone
+        if backbone == "mobilenet_v2":
+            net = torchvision.models.mobilenet_v2(weights=None)
+            self.features = nn.Sequential(net.features, nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(dropout))
+            width = net.last_channel
+        elif backbone == "vgg16":
+            net = torchvision.models.vgg16(weights=None)
+            self.features = nn.Sequential(net.features, net.avgpool, nn.Flatten(), *list(net.classifier)[:-1])
+            width = net.classifier[-1].in_features
+        else:
+            raise ValueError(f"unknown backbone {backbone!r}; choose mobilenet_v2 or vgg16")
+        # the whole torchvision model, unregistered: its key names for loading ImageNet weights
+        object.__setattr__(self, "_net", net)
+        self.class_head = nn.Linear(width, n_classes)
+        self.view_head = nn.Linear(width, n_views)
+
+    def forward(self, x):
+        z = self.features(x)
+        return self.class_head(z), self.view_head(z)
+
+    def load_backbone_weights(self, path: str | Path) -> int:
+        """Load a torchvision state dict (e.g. ImageNet weights saved with
+        ``torch.save(model.state_dict(), path)``) into the backbone; its own
+        classifier layer is skipped. Returns the number of tensors loaded."""
+        path = Path(path)
+        if not path.is_file():
+            raise DatasetError(f"{path}: pretrained weights file not found (set train_classifier.weights to an "
+                               f"existing file, or to null to train from scratch)")
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as e:
+            raise DatasetError(f"{path}: not a loadable state dict: {e}") from None
+        own = self._net.state_dict()
+        skip = "classifier.1." if self.backbone_name == "mobilenet_v2" else "classifier.6."
+        take = {k: v for k, v in state.items() if k in own and not k.startswith(skip) and v.shape == own[k].shape}
+        if not take:
+            raise DatasetError(f"{path}: no tensor matches a {self.backbone_name} backbone")
+        self._net.load_state_dict(take, strict=False)
+        return len(take)
+
+
+def preprocess_views(depth_u8: torch.Tensor, size: int) -> torch.Tensor:
+    """(N, H, W) uint8 depth views -> (N, 3, size, size) float, replicated and ImageNet-normalized."""
+    x = depth_u8.float().div_(255.0).unsqueeze(1)
+    if x.shape[-1] != size:
+        x = nn.functional.interpolate(x, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
+    mean = torch.tensor(IMAGENET_MEAN, device=x.device).view(1, 3, 1, 1)
+    std = torch.tensor(IMAGENET_STD, device=x.device).view(1, 3, 1, 1)
+    return (x.expand(-1, 3, -1, -1) - mean) / std

@@ -1,0 +1,164 @@
+"""Training: one step per model, weights, resume, training fraction, bad input."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="the train extra (torch, torchvision) is not installed")
+
+from pipeline import DatasetError, Rig  # noqa: E402
+from pipeline.build import RenderSettings, render_split  # noqa: E402
+from pipeline.dataset import scan  # noqa: E402
+from pipeline.models import EntropyNet, ViewClassifier, preprocess_views  # noqa: E402
+from pipeline.synthetic import write_dataset  # noqa: E402
+from pipeline.train import (ClassifierConfig, EntropyConfig, ShardStream, choose_objects, load_model,  # noqa: E402
+                            train_classifier, train_entropy)
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    root = tmp_path_factory.mktemp("root")
+    write_dataset(root, per_split={"train": 3, "test": 1}, classes=["chair", "monitor", "table"])
+    out = tmp_path_factory.mktemp("shards")
+    s = RenderSettings(rig=Rig(image_size=64), shard_size=4)
+    for split in ("train", "test"):
+        classes, entries = scan(root, split)
+        render_split(root, entries, classes, out / split, split, s, jobs=1, progress=False)
+    return out
+
+
+def test_entropy_net_one_step_lowers_the_loss_on_a_tiny_batch():
+    torch.manual_seed(0)
+    net = EntropyNet(pool=4)
+    x = (torch.rand(4, 1, 56, 56, 56) > 0.9).float()
+    y = torch.rand(4, 60) * 2
+    opt = torch.optim.Adam(net.parameters(), lr=1e-4)
+    losses = []
+    for _ in range(30):
+        loss = torch.nn.functional.l1_loss(net(x), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert net(x).shape == (4, 60)
+    assert np.mean(losses[-3:]) < 0.85 * np.mean(losses[:3])
+
+
+def test_classifier_one_step_lowers_the_loss_on_a_tiny_batch():
+    torch.manual_seed(0)
+    net = ViewClassifier(n_classes=3)
+    x = preprocess_views(torch.randint(0, 256, (6, 64, 64), dtype=torch.uint8), 32)
+    assert x.shape == (6, 3, 32, 32)
+    c, v = torch.tensor([0, 1, 2, 0, 1, 2]), torch.tensor([0, 5, 10, 15, 20, 59])
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(8):
+        lc, lv = net(x)
+        loss = torch.nn.functional.cross_entropy(lc, c) + torch.nn.functional.cross_entropy(lv, v)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert lc.shape == (6, 3) and lv.shape == (6, 60)
+    assert losses[-1] < 0.5 * losses[0]
+
+
+def test_vgg16_backbone_has_two_heads():
+    net = ViewClassifier(n_classes=4, backbone="vgg16").eval()
+    lc, lv = net(torch.zeros(1, 3, 32, 32))
+    assert lc.shape == (1, 4) and lv.shape == (1, 60)
+
+
+def test_backbone_weights_load_from_a_local_file(tmp_path):
+    import torchvision
+
+    ref = torchvision.models.mobilenet_v2(weights=None)
+    torch.nn.init.constant_(ref.features[0][0].weight, 0.123)
+    torch.save(ref.state_dict(), tmp_path / "mobilenet_v2_imagenet.pth")
+    net = ViewClassifier(n_classes=3)
+    n = net.load_backbone_weights(tmp_path / "mobilenet_v2_imagenet.pth")
+    assert n > 100
+    assert torch.allclose(net.features[0][0][0].weight, torch.full_like(net.features[0][0][0].weight, 0.123))
+    with pytest.raises(DatasetError, match="not found"):
+        net.load_backbone_weights(tmp_path / "missing.pth")
+    (tmp_path / "junk.pth").write_bytes(b"junk")
+    with pytest.raises(DatasetError, match="not a loadable"):
+        net.load_backbone_weights(tmp_path / "junk.pth")
+
+
+def test_missing_weights_file_fails_at_once(shards, tmp_path):
+    cfg = ClassifierConfig(weights=str(tmp_path / "nope.pth"), epochs=1, image_size=32, workers=0)
+    with pytest.raises(DatasetError, match="not found"):
+        train_classifier(shards / "train", shards / "test", tmp_path / "m", cfg, log=lambda *_: None)
+
+
+def test_training_fraction_is_chosen_by_object():
+    ids = [f"obj_{i:03d}" for i in range(100)]
+    seen = {}
+    for frac in (1, 1 / 3, 1 / 10, 1 / 20):
+        train, val = choose_objects(ids, frac, 0.1, seed=0)
+        assert len(val) == 10 and not (train & val)
+        assert len(train) == int(np.ceil(frac * 90))
+        assert choose_objects(ids, frac, 0.1, seed=0) == (train, val)
+        seen[frac] = train
+    assert seen[1 / 20] <= seen[1 / 10] <= seen[1 / 3] <= seen[1]
+
+
+def test_streamed_views_hold_whole_objects(shards):
+    ds = ShardStream(shards / "train", "views", keep={"chair_0001", "table_0002"}, shuffle=50, seed=1,
+                     columns=["object_id", "label", "view", "depth"])
+    rows = list(ds)
+    assert len(rows) == 120
+    views = sorted(int(v) for _, _, v in rows)
+    assert views == sorted(list(range(60)) * 2)
+    img, label, _ = rows[0]
+    assert img.shape == (64, 64) and img.dtype == torch.uint8
+
+
+def test_train_both_models_end_to_end_and_resume(shards, tmp_path):
+    cfg = EntropyConfig(epochs=2, batch=4, lr=1e-3, workers=0)
+    logs = []
+    m = train_entropy(shards / "train", shards / "test", tmp_path / "ent", cfg, log=logs.append)
+    assert m["epochs"] == 2 and m["test_objects"] == 3 and np.isfinite(m["test_mae"])
+    card = json.loads((tmp_path / "ent" / "card.json").read_text())
+    assert card["classes"] == ["chair", "monitor", "table"] and card["metrics"]["test_mae"] == m["test_mae"]
+    model, card2 = load_model(tmp_path / "ent" / "model.pt")
+    assert card2["model"] == "EntropyNet"
+    # more epochs continue from the checkpoint instead of starting over
+    logs.clear()
+    m3 = train_entropy(shards / "train", shards / "test", tmp_path / "ent", EntropyConfig(**{**cfg.__dict__,
+                                                                                            "epochs": 3}),
+                       log=logs.append)
+    assert logs[0] == "entropy: resuming after epoch 2" and m3["epochs"] == 3
+
+    ccfg = ClassifierConfig(epochs=2, image_size=32, batch=16, workers=0, lr=1e-3)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_first(msg):
+        if msg.startswith("classifier epoch 1/"):
+            raise Stop
+
+    with pytest.raises(Stop):  # a training stopped after its first epoch...
+        train_classifier(shards / "train", shards / "test", tmp_path / "cls", ccfg, log=stop_after_first)
+    logs.clear()
+    mc = train_classifier(shards / "train", shards / "test", tmp_path / "cls", ccfg, log=logs.append)
+    assert logs[0] == "classifier: resuming after epoch 1"  # ...resumes
+    assert mc["epochs"] == 2 and 0 <= mc["test_class_acc"] <= 1 and mc["test_views"] == 180
+    lines = (tmp_path / "cls" / "confusion.csv").read_text().splitlines()
+    assert lines[0] == "actual,predicted" and len(lines) == 181
+    with pytest.raises(DatasetError, match="trained on classes"):
+        load_model(tmp_path / "cls" / "model.pt", expect_classes=["chair", "sofa", "table"])
+
+
+def test_class_lists_must_match(shards, tmp_path):
+    bad = tmp_path / "test"
+    shutil.copytree(shards / "test", bad)
+    man = json.loads((bad / "manifest.json").read_text())
+    man["classes"] = ["chair", "monitor", "sofa"]
+    (bad / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(DatasetError, match="different class lists"):
+        train_entropy(shards / "train", bad, tmp_path / "m", EntropyConfig(epochs=1), log=lambda *_: None)

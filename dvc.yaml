@@ -72,8 +72,20 @@ stages:
       - pipeline/train.py
       - data/shards/train
       - data/shards/test
-    params:
-      - train_entropy
+    params:   # all but workers, which never changes the model
+      - train_entropy.epochs
+      - train_entropy.batch
+      - train_entropy.lr
+      - train_entropy.lr_factor
+      - train_entropy.lr_min
+      - train_entropy.patience
+      - train_entropy.filters
+      - train_entropy.hidden
+      - train_entropy.conv_dropout
+      - train_entropy.fc_dropout
+      - train_entropy.pool
+      - train_entropy.val_fraction
+      - train_entropy.seed
     outs:
       - data/models/entropy/model.pt
       - data/models/entropy/card.json:
@@ -93,8 +105,20 @@ stages:
       - pipeline/train.py
       - data/shards/train
       - data/shards/test
-    params:
-      - train_classifier
+    params:   # all but workers
+      - train_classifier.backbone
+      - train_classifier.weights
+      - train_classifier.image_size
+      - train_classifier.epochs
+      - train_classifier.batch
+      - train_classifier.lr
+      - train_classifier.lr_factor
+      - train_classifier.lr_min
+      - train_classifier.patience
+      - train_classifier.val_fraction
+      - train_classifier.shuffle_buffer
+      - train_classifier.seed
+      - train_classifier.train_fraction
     outs:
       - data/models/classifier/model.pt
       - data/models/classifier/card.json:
@@ -106,6 +130,76 @@ stages:
       - data/models/classifier/history.csv:
           cache: false
       - data/models/classifier/confusion.csv:
+          cache: false
+
+  train_fraction:
+    foreach: ${fractions}
+    do:
+      cmd: python stages/train_classifier.py --fraction ${item} --out data/models/classifier-f${key}
+      deps:
+        - stages/train_classifier.py
+        - pipeline/models.py
+        - pipeline/train.py
+        - data/shards/train
+        - data/shards/test
+      params:   # train_classifier's, but train_fraction (replaced by ${item}) and workers
+        - train_classifier.backbone
+        - train_classifier.weights
+        - train_classifier.image_size
+        - train_classifier.epochs
+        - train_classifier.batch
+        - train_classifier.lr
+        - train_classifier.lr_factor
+        - train_classifier.lr_min
+        - train_classifier.patience
+        - train_classifier.val_fraction
+        - train_classifier.shuffle_buffer
+        - train_classifier.seed
+        - fractions.${key}
+      outs:
+        - data/models/classifier-f${key}/model.pt
+        - data/models/classifier-f${key}/card.json:
+            cache: false
+        - data/models/classifier-f${key}/history.csv:
+            cache: false
+        - data/models/classifier-f${key}/confusion.csv:
+            cache: false
+      metrics:
+        - data/models/classifier-f${key}/metrics.json:
+            cache: false
+
+  evaluate:
+    cmd: python stages/evaluate.py
+    deps:
+      - stages/evaluate.py
+      - pipeline/evaluate.py
+      - pipeline/infer.py
+      - ${dataset.root}
+      - data/manifest/test.json
+      - data/shards/test
+      - data/models/entropy/model.pt
+      - data/models/classifier/model.pt
+      - data/models/classifier/metrics.json
+      - data/models/classifier-fthird/metrics.json
+      - data/models/classifier-ftenth/metrics.json
+      - data/models/classifier-ftwentieth/metrics.json
+    params:
+      - evaluate
+    metrics:
+      - data/eval/metrics.json:
+          cache: false
+    plots:
+      - data/eval/confusion.csv:
+          cache: false
+      - data/eval/noise.csv:
+          cache: false
+      - data/eval/train_fraction.csv:
+          cache: false
+      - data/eval/rotation.csv:
+          cache: false
+      - data/eval/views_per_class.png:
+          cache: false
+      - data/eval/confusion.png:
           cache: false
 
 plots:
@@ -122,6 +216,26 @@ plots:
       x: predicted
       y:
         data/models/classifier/confusion.csv: actual
+
+  - multi-view confusion matrix:
+      template: confusion
+      x: predicted
+      y:
+        data/eval/confusion.csv: actual
+  - robustness to vertex noise:
+      x: sigma
+      y:
+        data/eval/noise.csv: class_acc
+  - accuracy against training fraction:
+      x: fraction
+      y:
+        data/eval/train_fraction.csv: [class_acc, view_acc]
+  - pose accuracy per rotation:
+      x: rotation_deg
+      y:
+        data/eval/rotation.csv: pose_acc
+  - data/eval/views_per_class.png
+  - data/eval/confusion.png
 
 artifacts:
   shards-train:

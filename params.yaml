@@ -30,6 +30,9 @@ render:             # stage: render
   shard_size: 64    # objects per shard
   format: parquet   # parquet or npz
   jobs: 0           # worker processes, 0 = all cores (does not change the output)
+  backend: local    # local, or dask (the per-object work on a Dask cluster; same bytes)
+  scheduler: null   # tcp://HOST:PORT of the Dask scheduler, for backend: dask
+  ship_meshes: true # dask: send mesh bytes with each task (false: workers read dataset.root)
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/train.py); the values here are the embedded default's, chosen to train on
@@ -65,3 +68,14 @@ train_classifier:
   shuffle_buffer: 2048
   seed: 0
   workers: 2
+
+fractions:          # extra classifiers trained on a fraction of the training objects (Table 3)
+  third: 0.3333
+  tenth: 0.1
+  twentieth: 0.05
+
+evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
+  rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z
+  noise: [0.02, 0.04, 0.06, 0.08, 0.10]              # sigma of vertex noise, normalized units
+  max_objects: null # evaluate only the first N test objects (null: all)
+  seed: 0

@@ -109,9 +109,16 @@ def _keep_worker_alive() -> None:
         pass
 
 
-def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int = 1) -> dict:
-    """Worker task: one manifest entry -> an object row (with PNGs) or a reject."""
-    from .meshio import load_mesh, sha256_file
+def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int = 1,
+                  data: bytes | None = None) -> dict:
+    """Worker task: one manifest entry -> an object row (with PNGs) or a reject.
+
+    ``data``: the mesh file's bytes, shipped with the task (remote workers that
+    cannot read the dataset root); otherwise the worker reads ``root/path``.
+    """
+    import hashlib
+
+    from .meshio import _read_bytes, load_mesh
     from .process import process_mesh
 
     ident = {"object_id": entry["object_id"], "source": entry["path"]}
@@ -119,9 +126,11 @@ def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int
         return {**ident, "reject": entry["error"]}
     try:
         path = safe_join(root, entry["path"])
-        if sha256_file(path) != entry["sha256"]:
+        if data is None:
+            data = _read_bytes(path)
+        if hashlib.sha256(data).hexdigest() != entry["sha256"]:
             return {**ident, "reject": "file changed since the manifest was made (sha256 differs)"}
-        v, f = load_mesh(path)
+        v, f = load_mesh(path, data=data)
         obj = process_mesh(v, f, _renderer(settings, threads), grid=settings.grid, pad=settings.pad,
                            fill=settings.fill)
     except MeshError as e:
@@ -142,12 +151,20 @@ def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int
 
 # ---------------------------------------------------------------- driver side
 def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
-                 settings: RenderSettings, jobs: int = 0, progress: bool = True) -> dict:
+                 settings: RenderSettings, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
+                 ship_meshes: bool = True) -> dict:
     """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
 
-    ``jobs``: worker processes (0 = all cores, 1 = in this process).
+    ``jobs``: worker processes (0 = all cores, 1 = in this process). ``scheduler``:
+    the address of a Dask distributed scheduler (``tcp://host:port``): the
+    per-object work then runs on that cluster through joblib's dask backend, with
+    the mesh bytes shipped in each task (``ship_meshes``) or read by the workers
+    from ``root`` (a path they share). Shards are written here either way, in the
+    same order, so the output is byte-identical to a local build.
     """
-    from joblib import Parallel, delayed
+    import contextlib
+
+    from joblib import Parallel, delayed, parallel_config
     from tqdm.auto import tqdm
 
     entries = [e.to_dict() if isinstance(e, Entry) else dict(e) for e in entries]
@@ -185,8 +202,43 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
 
     todo = [k for k in range(count) if k not in done]
     n_todo = sum(len(chunks[k]) for k in todo)
-    tasks = (delayed(process_entry)(str(root), e, settings, threads) for k in todo for e in chunks[k])
-    results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if n_todo else iter(())
+    ctx = contextlib.ExitStack()
+    if scheduler:
+        client = _dask_client(scheduler)
+        ctx.callback(client.close)
+        ctx.enter_context(parallel_config(backend="dask", wait_for_workers_timeout=60))
+        jobs, threads = -1, 1
+
+    def read(e):
+        if not (scheduler and ship_meshes) or e.get("error"):
+            return None
+        from .meshio import _read_bytes
+
+        try:
+            return _read_bytes(safe_join(root, e["path"]))
+        except (MeshError, DatasetError):
+            return None  # the worker tries the path and reports why it cannot
+
+    tasks = (delayed(process_entry)(str(root), e, settings, threads, read(e)) for k in todo for e in chunks[k])
+    with ctx:
+        results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if n_todo else iter(())
+        return _collect(results, todo, chunks, chunk_meta, done, out, count, settings, entries, split, cfg, classes,
+                        n_todo, progress, tqdm)
+
+
+def _dask_client(address: str):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DatasetError("the dask backend needs dask.distributed: pip install 'more-data[dask]'") from None
+    try:
+        return Client(address, timeout="10s")
+    except OSError as e:
+        raise DatasetError(f"cannot reach the Dask scheduler at {address}: {e}") from None
+
+
+def _collect(results, todo, chunks, chunk_meta, done, out, count, settings, entries, split, cfg, classes, n_todo,
+             progress, tqdm):
     bar = tqdm(total=len(entries), initial=len(entries) - n_todo, desc=f"render {split}", unit="obj",
                disable=not progress or None, dynamic_ncols=True)
     try:

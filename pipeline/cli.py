@@ -78,6 +78,14 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
            projection: Optional[str] = typer.Option(None, help="perspective or orthographic "
                                                                "(default: views.projection)."),
            strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
+           backend: Optional[str] = typer.Option(None, help="local (joblib processes here) or dask "
+                                                            "(default: render.backend)."),
+           scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address tcp://HOST:PORT for "
+                                                              "--backend dask (default: render.scheduler)."),
+           ship_meshes: Optional[bool] = typer.Option(None, "--ship-meshes/--shared-root",
+                                                      help="dask: send each mesh's bytes with its task, or let "
+                                                           "workers read the root path they share "
+                                                           "(default: render.ship_meshes, else ship)."),
            params_path: Path = PARAMS_OPT,
            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
     """Run one split end to end: load, normalize, voxelize, render 60 views, entropy, shards.
@@ -104,9 +112,17 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             root_dir = _resolve_root(root, params, params_path)
             classes, entries = scan(root_dir, split.value, jobs=1)
         entries = entries[:limit] if limit else entries
-        jobs = jobs if jobs is not None else int((params.get("render") or {}).get("jobs", 0) or 0)
+        rp = params.get("render") or {}
+        jobs = jobs if jobs is not None else int(rp.get("jobs", 0) or 0)
+        backend = backend or rp.get("backend") or "local"
+        if backend not in ("local", "dask"):
+            raise ValueError(f"unknown backend {backend!r}; choose local or dask")
+        scheduler = scheduler or rp.get("scheduler")
+        if backend == "dask" and not scheduler:
+            raise ValueError("--backend dask needs --scheduler tcp://HOST:PORT (or render.scheduler)")
+        ship = ship_meshes if ship_meshes is not None else bool(rp.get("ship_meshes", True))
         m = render_split(root_dir, entries, classes, out / split.value, split.value, settings, jobs=jobs,
-                         progress=not quiet)
+                         progress=not quiet, scheduler=scheduler if backend == "dask" else None, ship_meshes=ship)
     except (DatasetError, MeshError, ValueError, OSError) as e:
         _fail(str(e))
     c = m["counts"]
@@ -211,6 +227,39 @@ def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's s
             typer.echo(f"wrote {path}")
             return
     _fail(f"object {object_id!r} not found under {data}")
+
+
+@app.command()
+def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, STL, GLB...)."),
+            models: Path = typer.Option(Path("data/models"), help="Folder with entropy/model.pt and "
+                                                                  "classifier/model.pt (from `dvc repro`)."),
+            renderer: Renderer = typer.Option(Renderer.open3d, help="Depth backend for the selected views."),
+            top_k: Optional[int] = typer.Option(None, min=1, help="Use at most the K best views "
+                                                                  "(default: every peak of the predicted map)."),
+            png: Optional[Path] = typer.Option(None, help="Also write a PNG of the views used and their "
+                                                          "predictions."),
+            output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here "
+                                                                               "(default: standard output).")):
+    """Predict class and pose of one mesh: entropy model -> best views -> classifier -> majority votes."""
+    from .infer import Predictor, prediction_png
+    from .meshio import load_mesh
+
+    try:
+        v, f = load_mesh(mesh)
+        pred = Predictor(models, renderer=renderer.value, top_k=top_k)
+        result = pred.predict(v, f, source=str(mesh))
+    except (DatasetError, MeshError, ValueError) as e:
+        _fail(str(e))
+    if png:
+        prediction_png(result, png, pred.rig.n_azimuths)
+    result.pop("_depth", None)
+    text = json.dumps(result, indent=2)
+    if output:
+        from .shards import write_json
+
+        write_json(output, result)
+    else:
+        typer.echo(text)
 
 
 @app.command()

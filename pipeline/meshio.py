@@ -144,14 +144,15 @@ def validate(vertices: np.ndarray, faces: np.ndarray, path=None) -> tuple[np.nda
     return v, f
 
 
-def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+def load_mesh(path: str | Path, data: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Load and validate a mesh file: ``(vertices (V,3) float64, faces (F,3) int64)``.
 
     ``.off`` goes through :func:`parse_off`; other formats (OBJ, PLY, STL, GLB...)
-    through trimesh, with scenes concatenated into one mesh.
+    through trimesh, with scenes concatenated into one mesh. With ``data`` the
+    file's bytes are given (``path`` then only names it and gives its format).
     """
     path = Path(path)
-    data = _read_bytes(path)
+    data = _read_bytes(path) if data is None else data
     if path.suffix.lower() == ".off":
         v, f = parse_off(data, path)
     else:

@@ -29,7 +29,8 @@ class DepthRenderer:
     def __init__(self, rig: Rig):
         self.rig = rig
 
-    def __call__(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    def __call__(self, vertices: np.ndarray, faces: np.ndarray, views=None) -> np.ndarray:
+        """Depth of every view, or of ``views`` (a list of view indices, in that order)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -63,7 +64,7 @@ class PyrenderRenderer(DepthRenderer):
             self._camera = pyrender.OrthographicCamera(xmag=h, ymag=h, znear=rig.near, zfar=rig.far)
         self._poses = rig.poses()
 
-    def __call__(self, vertices, faces):
+    def __call__(self, vertices, faces, views=None):
         pr = self._pr
         faces = np.asarray(faces, np.uint32)
         # pyrender's depth-only pass always culls back faces, whatever the material
@@ -73,9 +74,10 @@ class PyrenderRenderer(DepthRenderer):
                             material=self._material, mode=pr.constants.GLTF.TRIANGLES)
         scene = pr.Scene()
         scene.add(pr.Mesh([prim]))
-        cam = scene.add(self._camera, pose=self._poses[0])
-        out = np.empty((len(self._poses), self.rig.image_size, self.rig.image_size), np.float32)
-        for i, pose in enumerate(self._poses):
+        poses = self._poses if views is None else self._poses[list(views)]
+        cam = scene.add(self._camera, pose=poses[0])
+        out = np.empty((len(poses), self.rig.image_size, self.rig.image_size), np.float32)
+        for i, pose in enumerate(poses):
             scene.set_pose(cam, pose)
             out[i] = self._renderer.render(scene, flags=pr.RenderFlags.DEPTH_ONLY)
         if self.rig.projection == "orthographic":
@@ -156,18 +158,19 @@ class Open3DRenderer(DepthRenderer):
                       np.floor(col.min(1)) - 1, np.ceil(col.max(1)) + 2], axis=1)
         return np.clip(b, 0, n).astype(np.int64)
 
-    def __call__(self, vertices, faces):
+    def __call__(self, vertices, faces, views=None):
         o3d = self._o3d
         v = np.asarray(vertices, np.float32)
         scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads) if _has_nthreads_arg(o3d) else \
             o3d.t.geometry.RaycastingScene()
         scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(np.asarray(faces, np.uint32)))
         n = self.rig.image_size
+        idx = np.arange(len(self._rays)) if views is None else np.asarray(list(views), dtype=np.int64)
         if not self.crop:
-            t = scene.cast_rays(o3d.core.Tensor(self._rays), nthreads=self.threads)["t_hit"].numpy()
+            t = scene.cast_rays(o3d.core.Tensor(self._rays[idx]), nthreads=self.threads)["t_hit"].numpy()
         else:
-            bounds = self.pixel_bounds(_hull_points(v[np.unique(faces)].astype(np.float64)))
-            parts = [self._rays[i, r0:r1, c0:c1].reshape(-1, 6) for i, (r0, r1, c0, c1) in enumerate(bounds)]
+            bounds = self.pixel_bounds(_hull_points(v[np.unique(faces)].astype(np.float64)))[idx]
+            parts = [self._rays[j, r0:r1, c0:c1].reshape(-1, 6) for j, (r0, r1, c0, c1) in zip(idx, bounds)]
             hits = scene.cast_rays(o3d.core.Tensor(np.concatenate(parts)), nthreads=self.threads)["t_hit"].numpy()
             t = np.full((len(bounds), n, n), np.inf, np.float32)
             start = 0

@@ -49,10 +49,17 @@ def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, titl
     fig.colorbar(im, ax=a1, fraction=0.04)
     if title:
         fig.suptitle(title)
+    return save_figure(fig, path, dpi=80)
+
+
+def save_figure(fig, path: str | Path, dpi: int = 90) -> Path:
+    """Lay out, write atomically as PNG (temp file, then rename) and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=80)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     tmp.replace(path)
     return path

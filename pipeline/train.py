@@ -114,7 +114,7 @@ class ShardStream(IterableDataset):
     def _row(self, r):
         if self.kind == "objects":
             vox = self.reader.unpack_voxels(r["voxels"]).astype(np.float32)[None]
-            return torch.from_numpy(vox), torch.from_numpy(np.asarray(r["entropy"], np.float32))
+            return torch.from_numpy(vox), torch.from_numpy(np.array(r["entropy"], np.float32))
         from .depth import png_decode
 
         d = r["depth"]
@@ -282,6 +282,7 @@ def train_entropy(train_dir: str | Path, test_dir: str | Path, out: str | Path, 
                "baseline_mse": m["base_mse"], "test_objects": m["n"], "epochs": len(history)}
     _finish(out, model, metrics, history, {
         "model": "EntropyNet", "params": asdict(cfg), "data": data_hash(train_dir, test_dir), "grid": grid,
+        "data_params": tr.manifest["params"],
         "n_views": n_views, "classes": tr.classes, "train_objects": len(train_ids), "val_objects": len(val_ids),
         "train_mean_entropy": mean.tolist()})
     return metrics
@@ -387,6 +388,7 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     os.replace(tmp, out / "confusion.csv")
     _finish(out, model, metrics, history, {
         "model": "ViewClassifier", "backbone": cfg.backbone, "params": asdict(cfg),
+        "data_params": tr.manifest["params"],
         "data": data_hash(train_dir, test_dir), "classes": tr.classes, "n_views": n_views,
         "image_size": cfg.image_size, "train_objects": len(train_ids), "val_objects": len(val_ids)})
     return metrics

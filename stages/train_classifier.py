@@ -1,4 +1,4 @@
-"""Stage `train_classifier`: shards -> data/models/classifier/ (model.pt, card.json, metrics, plots)."""
+"""Stage `train_classifier` (and `train_fraction@*` with --fraction/--out): shards -> data/models/<name>/."""
 
 import sys
 from pathlib import Path
@@ -9,7 +9,16 @@ from pipeline.params import load_params  # noqa: E402
 from pipeline.train import ClassifierConfig, from_params, train_classifier  # noqa: E402
 
 if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--fraction", type=float, default=None, help="override train_classifier.train_fraction")
+    ap.add_argument("--out", default="data/models/classifier")
+    args = ap.parse_args()
     cfg = from_params(ClassifierConfig, load_params().get("train_classifier"))
-    m = train_classifier("data/shards/train", "data/shards/test", "data/models/classifier", cfg,
-                         checkpoint="data/checkpoints/classifier.pt")
-    print("train_classifier:", m)
+    if args.fraction is not None:
+        cfg.train_fraction = args.fraction
+    name = Path(args.out).name
+    m = train_classifier("data/shards/train", "data/shards/test", args.out, cfg,
+                         checkpoint=f"data/checkpoints/{name}.pt")
+    print(f"train_classifier ({name}):", m)

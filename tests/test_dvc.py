@@ -45,7 +45,8 @@ def project(tmp_path_factory):
     sh("dvc", "init", "-q", cwd=repo)
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
                render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
-               train_classifier__epochs=1, train_classifier__image_size=32, train_classifier__workers=0)
+               train_classifier__epochs=1, train_classifier__image_size=32, train_classifier__workers=0,
+               evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05])
     sh("dvc", "repro", cwd=repo)
     return repo
 
@@ -62,7 +63,9 @@ def test_repro_builds_everything(project):
     metrics = json.loads((project / "data" / "metrics" / "dataset.json").read_text())
     assert metrics["test"]["problems"] == 0 and metrics["train"]["objects"] == 10
     shown = sh("dvc", "metrics", "show", "--json", cwd=project)
-    assert "test_mae" in shown and "test_class_acc" in shown
+    assert "test_mae" in shown and "test_class_acc" in shown and "multi_view" in shown
+    ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
+    assert set(ev["train_fraction"]) == {"1", "0.3333", "0.1", "0.05"}
     assert changed_stages(project) == set()
 
 
@@ -75,9 +78,17 @@ def test_a_param_reruns_only_what_it_touches(project):
     assert changed_stages(project) == set()
     set_params(project, train_entropy__lr=0.001)  # one model's knob: only that model
     assert changed_stages(project) == {"train_entropy"}
+    set_params(project, evaluate__noise=[0.07])
+    assert changed_stages(project) == {"evaluate"}
+    set_params(project, evaluate__noise=[0.05])
     set_params(project, train_entropy__lr=0.0005)
     set_params(project, train_classifier__train_fraction=0.5)
     assert changed_stages(project) == {"train_classifier"}
+    set_params(project, train_classifier__train_fraction=1.0)
+    set_params(project, train_classifier__lr=0.002)  # shared by the fraction models
+    assert changed_stages(project) == {"train_classifier"} | {f"train_fraction@{k}" for k in
+                                                               ("third", "tenth", "twentieth")}
+    set_params(project, train_classifier__lr=0.001)
     set_params(project, train_classifier__train_fraction=1.0)
     set_params(project, synthetic__seed=1)
     assert "synthesize" in changed_stages(project) and "render@test" not in changed_stages(project)

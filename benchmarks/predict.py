@@ -1,0 +1,63 @@
+"""Time `predict` on the CPU: one mesh at a time, and a batch of 10 (networks run once per batch).
+
+    python benchmarks/predict.py [--models data/models] [MESH_FOLDER]
+
+The paper reports 10 predictions in 0.048 s on an RTX 2070 (networks only, we assume);
+this prints the whole path (normalize, voxelize, entropy model, peaks, render the best
+views, classifier, votes) and the networks alone.
+"""
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from pipeline.bench import machine  # noqa: E402
+from pipeline.infer import Predictor  # noqa: E402
+from pipeline.meshio import load_mesh  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("meshes", nargs="?", type=Path, default=Path("data/synthetic"),
+                    help="folder searched for .off files (default: the embedded dataset)")
+    ap.add_argument("--models", type=Path, default=Path("data/models"))
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    files = sorted(args.meshes.rglob("*.off"))[:: max(1, len(list(args.meshes.rglob("*.off"))) // 10)][:10]
+    meshes = [load_mesh(p) for p in files]
+    pred = Predictor(args.models)
+    pred.predict(*meshes[0])  # warm-up
+    one = []
+    for _ in range(args.repeats):
+        for v, f in meshes:
+            t = time.perf_counter()
+            pred.predict(v, f)
+            one.append(time.perf_counter() - t)
+    batch = []
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        pred.predict_many(meshes)
+        batch.append(time.perf_counter() - t)
+    vox = np.zeros((10, pred.grid + 2 * pred.pad, pred.grid + 2 * pred.pad, pred.grid + 2 * pred.pad), bool)
+    views = np.zeros((70, pred.rig.image_size, pred.rig.image_size), np.uint8)
+    nets = []
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        pred.entropy_maps(vox)
+        pred.classify(views)
+        nets.append(time.perf_counter() - t)
+    print(f"machine: {machine()}; models {args.models}; {len(meshes)} meshes from {args.meshes}")
+    print(f"one predict, whole path: median {1000 * statistics.median(one):.1f} ms")
+    print(f"batch of 10, whole path: median {1000 * statistics.median(batch):.1f} ms")
+    print(f"batch of 10, networks only (10 entropy maps + 70 views classified): "
+          f"median {1000 * statistics.median(nets):.1f} ms")
+
+
+if __name__ == "__main__":
+    main()

@@ -70,6 +70,7 @@ stages:
       - stages/train_entropy.py
       - pipeline/models.py
       - pipeline/train.py
+      - pipeline/shards.py
       - data/shards/train
       - data/shards/test
     params:   # all but workers, which never changes the model
@@ -103,6 +104,8 @@ stages:
       - stages/train_classifier.py
       - pipeline/models.py
       - pipeline/train.py
+      - pipeline/shards.py
+      - pipeline/depth.py
       - data/shards/train
       - data/shards/test
     params:   # all but workers
@@ -140,6 +143,8 @@ stages:
         - stages/train_classifier.py
         - pipeline/models.py
         - pipeline/train.py
+        - pipeline/shards.py
+        - pipeline/depth.py
         - data/shards/train
         - data/shards/test
       params:   # train_classifier's, but train_fraction (replaced by ${item}) and workers
@@ -174,6 +179,17 @@ stages:
       - stages/evaluate.py
       - pipeline/evaluate.py
       - pipeline/infer.py
+      - pipeline/models.py
+      - pipeline/train.py
+      - pipeline/shards.py
+      - pipeline/show.py
+      - pipeline/depth.py
+      - pipeline/meshio.py
+      - pipeline/normalize.py
+      - pipeline/peaks.py
+      - pipeline/render.py
+      - pipeline/rig.py
+      - pipeline/voxelize.py
       - ${dataset.root}
       - data/manifest/test.json
       - data/shards/test

@@ -5,8 +5,9 @@ with joblib (workers stay alive across objects and keep their renderer),
 writes shard ``k`` as soon as its objects are done, and writes
 ``manifest.json`` last. A rerun keeps every finished shard written with the
 same settings, code and inputs (its metadata says so) and redoes the rest, so
-an interrupted build resumes where it stopped, losing at most the objects of
-the shards in flight. Results are gathered in input order, so the bytes
+an interrupted build resumes where it stopped. Finished objects of unfinished
+shards are kept too (``OUT/<split>/.partial-<config>/``, removed when the split
+is done), so no finished object is redone. Results are gathered in input order, so the bytes
 written do not depend on the number of jobs.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -65,11 +67,26 @@ class RenderSettings:
 
 
 def code_fingerprint() -> str:
+    """Hash of the code that shapes the shards, blind to comments, docstrings and layout
+    (the syntax tree), so that editing prose does not invalidate finished shards."""
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
     for name in RENDER_CODE:
-        h.update(name.encode() + b"\0" + (here / name).read_bytes())
+        h.update(name.encode() + b"\0" + source_fingerprint((here / name).read_text()).encode())
     return h.hexdigest()[:16]
+
+
+def source_fingerprint(source: str) -> str:
+    """The syntax tree of Python source, docstrings removed, as text."""
+    import ast
+
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and \
+                isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, annotate_fields=False)
 
 
 def config_hash(settings: RenderSettings, classes: list[str]) -> str:
@@ -195,13 +212,23 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
         if all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas):
             done[k] = metas[1]
             keep.update(names)
+    partial = out / f".partial-{cfg}"  # finished objects of unfinished shards
     for p in out.iterdir():
         if p.is_file() and p.name not in keep and (p.name.startswith((".", "objects-", "views-"))
                                                    or p.name == "manifest.json"):
             p.unlink()
+        elif p.is_dir() and p.name.startswith(".partial-") and p != partial:
+            shutil.rmtree(p, ignore_errors=True)
+    partial.mkdir(exist_ok=True)
 
     todo = [k for k in range(count) if k not in done]
-    n_todo = sum(len(chunks[k]) for k in todo)
+    cached = {}
+    for k in todo:
+        for i, e in enumerate(chunks[k]):
+            r = _load_partial(partial / f"{k:05d}-{i:05d}.npz", e)
+            if r is not None:
+                cached[k, i] = r
+    n_todo = sum(len(chunks[k]) for k in todo) - len(cached)
     ctx = contextlib.ExitStack()
     if scheduler:
         client = _dask_client(scheduler)
@@ -219,11 +246,46 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
         except (MeshError, DatasetError):
             return None  # the worker tries the path and reports why it cannot
 
-    tasks = (delayed(process_entry)(str(root), e, settings, threads, read(e)) for k in todo for e in chunks[k])
+    tasks = (delayed(process_entry)(str(root), e, settings, threads, read(e))
+             for k in todo for i, e in enumerate(chunks[k]) if (k, i) not in cached)
     with ctx:
         results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if n_todo else iter(())
-        return _collect(results, todo, chunks, chunk_meta, done, out, count, settings, entries, split, cfg, classes,
-                        n_todo, progress, tqdm)
+        m = _collect(results, cached, partial, todo, chunks, chunk_meta, done, out, count, settings, entries, split,
+                     cfg, classes, n_todo, progress, tqdm)
+    shutil.rmtree(partial, ignore_errors=True)
+    return m
+
+
+def _save_partial(path: Path, r: dict) -> None:
+    """One finished object of an unfinished shard, so that a rerun need not redo it."""
+    meta = {k: v for k, v in r.items() if k not in ("voxels", "entropy", "png")}
+    arrays = {"meta": np.array(json.dumps(meta))}
+    if "png" in r:
+        arrays.update(voxels=np.frombuffer(r["voxels"], np.uint8), entropy=r["entropy"],
+                      png=np.frombuffer(b"".join(r["png"]), np.uint8),
+                      png_sizes=np.array([len(p) for p in r["png"]], np.int64))
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    os.replace(tmp, path)
+
+
+def _load_partial(path: Path, entry: dict) -> dict | None:
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            r = json.loads(str(z["meta"]))
+            if r.get("object_id") != entry["object_id"] or r.get("source_sha256", entry["sha256"]) != entry["sha256"]:
+                return None
+            if "reject" not in r:
+                ends = np.cumsum(z["png_sizes"])
+                buf = z["png"].tobytes()
+                r.update(voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
+                         png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
+            return r
+    except Exception:  # a damaged leftover: just redo that object
+        return None
 
 
 def _dask_client(address: str):
@@ -237,21 +299,27 @@ def _dask_client(address: str):
         raise DatasetError(f"cannot reach the Dask scheduler at {address}: {e}") from None
 
 
-def _collect(results, todo, chunks, chunk_meta, done, out, count, settings, entries, split, cfg, classes, n_todo,
-             progress, tqdm):
-    bar = tqdm(total=len(entries), initial=len(entries) - n_todo, desc=f"render {split}", unit="obj",
+def _collect(results, cached, partial, todo, chunks, chunk_meta, done, out, count, settings, entries, split, cfg,
+             classes, n_todo, progress, tqdm):
+    pending = sum(len(chunks[k]) for k in todo)
+    bar = tqdm(total=len(entries), initial=len(entries) - pending, desc=f"render {split}", unit="obj",
                disable=not progress or None, dynamic_ncols=True)
     try:
         for k in todo:
             rows, rejects = [], []
-            for _ in chunks[k]:
-                r = next(results)
+            for i in range(len(chunks[k])):
+                r = cached.get((k, i))
+                if r is None:
+                    r = next(results)
+                    _save_partial(partial / f"{k:05d}-{i:05d}.npz", r)
                 (rejects if "reject" in r else rows).append(r)
                 bar.update(1)
             meta = {**chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
                                                  for r in rejects], "rows": len(rows)}
             write_shard(out, k, count, settings.format, rows, meta, settings.rig.n_views)
             done[k] = meta
+            for p in partial.glob(f"{k:05d}-*.npz"):
+                p.unlink()
     finally:
         bar.close()
         if hasattr(results, "close"):

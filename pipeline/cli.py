@@ -263,6 +263,41 @@ def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, S
 
 
 @app.command()
+def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or depth image (PNG, with "
+                                                 "--intrinsics)."),
+          models: Path = typer.Option(Path("data/models"), help="Folder with the trained models."),
+          intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the depth camera (depth images)."),
+          depth_scale: float = typer.Option(1000.0, help="Depth image units per scene unit (1000: mm -> m)."),
+          plane_distance: float = typer.Option(0.01, help="RANSAC inlier distance for the table plane."),
+          cluster_eps: float = typer.Option(0.03, help="Euclidean clustering radius."),
+          min_points: int = typer.Option(100, help="Smallest cluster kept as an object candidate."),
+          png: Optional[Path] = typer.Option(None, help="Write a top-down overview PNG with boxes and labels."),
+          output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here "
+                                                                             "(default: standard output).")):
+    """Find the objects on a table in a scene and recognize each: label, confidence, pose, oriented box."""
+    from .infer import Predictor
+    from .scene import SceneParams, load_points, overview_png, recognize
+
+    p = SceneParams(plane_distance=plane_distance, cluster_eps=cluster_eps, min_points=min_points)
+    try:
+        intr = tuple(float(x) for x in intrinsics.split(",")) if intrinsics else None
+        if intr is not None and len(intr) != 4:
+            raise ValueError("--intrinsics takes four numbers: fx,fy,cx,cy")
+        pts = load_points(path, intr, depth_scale)
+        result = recognize(pts, Predictor(models), p, source=str(path))
+    except (DatasetError, ValueError) as e:
+        _fail(str(e))
+    if png:
+        overview_png(pts, result, png, p)
+    if output:
+        from .shards import write_json
+
+        write_json(output, result)
+    else:
+        typer.echo(json.dumps(result, indent=2))
+
+
+@app.command()
 def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10"),
                                       help="A ModelNet-style folder of meshes."),
           split: Split = typer.Option(Split.test, help="Which split's meshes to time."),

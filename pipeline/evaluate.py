@@ -183,7 +183,7 @@ def _violin(views_per_class: dict, path: Path) -> None:
     data = [views_per_class[c] for c in names]
     ax.violinplot(data, showmedians=True)
     ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
-    ax.set_ylabel("best views used (peaks of the predicted entropy map)")
+    ax.set_ylabel("best views used")
     ax.set_title("views chosen per class (test split)")
     save_figure(fig, path)
 

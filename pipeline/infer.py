@@ -129,6 +129,20 @@ class Predictor:
         depth, _ = encode_depth_counts(self.renderer(v, faces, views=views))
         return self.decide(views, *self.classify(depth), emap=emap, source=source, depth=depth)
 
+    def predict_points(self, points: np.ndarray, source: str = "") -> dict:
+        """The same path for an object given as points (a scene candidate): voxels from the
+        points, best views from the predicted map, splat depth views of the points."""
+        from .depth import encode_depth_counts
+        from .peaks import find_peaks
+        from .points import normalize_points, render_points, voxelize_points
+
+        p, _ = normalize_points(points)
+        vox = voxelize_points(p, grid=self.grid, pad=self.pad)
+        emap = self.entropy_maps(vox[None])[0]
+        views = [r * self.rig.n_azimuths + a for r, a in find_peaks(emap, top_k=self.top_k)]
+        depth, _ = encode_depth_counts(render_points(p, self.rig, views=views))
+        return self.decide(views, *self.classify(depth), emap=emap, source=source, depth=depth)
+
     def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]]) -> list[dict]:
         """:meth:`predict` for several meshes, each network run once on the whole batch."""
         from .depth import encode_depth_counts

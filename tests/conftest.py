@@ -56,3 +56,33 @@ def box_mesh(extents=(1.0, 0.6, 0.4), centre=(0.0, 0.0, 0.0)):
 
     m = trimesh.creation.box(extents=extents)
     return np.asarray(m.vertices) + np.asarray(centre), np.asarray(m.faces)
+
+
+@pytest.fixture(scope="session")
+def trained_models(tmp_path_factory):
+    """Both models trained for one epoch on a tiny synthetic dataset (3 classes), with its shards
+    and manifests: ``BASE/{shards,manifest,models}``."""
+    pytest.importorskip("torch", reason="the train extra is not installed")
+    from pipeline import Rig
+    from pipeline.build import RenderSettings, render_split
+    from pipeline.dataset import scan
+    from pipeline.shards import write_json
+    from pipeline.synthetic import write_dataset
+    from pipeline.train import ClassifierConfig, EntropyConfig, train_classifier, train_entropy
+
+    base = tmp_path_factory.mktemp("e2e")
+    root = base / "root"
+    write_dataset(root, per_split={"train": 2, "test": 1}, classes=["chair", "monitor", "table"])
+    s = RenderSettings(rig=Rig(image_size=64), shard_size=4)
+    (base / "manifest").mkdir()
+    for split in ("train", "test"):
+        classes, entries = scan(root, split)
+        render_split(root, entries, classes, base / "shards" / split, split, s, jobs=1, progress=False)
+        write_json(base / "manifest" / f"{split}.json",
+                   {"root": "../root", "split": split, "classes": classes, "entries": [e.to_dict() for e in entries]})
+    quiet = lambda *_: None  # noqa: E731
+    train_entropy(base / "shards/train", base / "shards/test", base / "models/entropy",
+                  EntropyConfig(epochs=1, batch=4, workers=0), log=quiet)
+    train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier",
+                     ClassifierConfig(epochs=1, image_size=32, batch=16, workers=0, lr=1e-3), log=quiet)
+    return base

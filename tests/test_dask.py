@@ -41,3 +41,34 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path):
     with pytest.raises(DatasetError, match="cannot reach the Dask scheduler"):
         render_split(root, entries, classes, tmp_path / "o", "test", RenderSettings(), scheduler="tcp://127.0.0.1:9",
                      progress=False)
+
+
+def test_a_lost_worker_is_retried_not_lost(tmp_path):
+    import os
+    import signal
+    import threading
+    import time
+
+    root = tmp_path / "root"
+    write_dataset(root, per_split={"train": 0, "test": 4}, classes=["bed", "chair", "desk", "sofa"])
+    classes, entries = scan(root, "test")
+    s = RenderSettings(shard_size=4)
+    local = render_split(root, entries, classes, tmp_path / "local", "test", s, jobs=1, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        out = tmp_path / "dask"
+        result = {}
+        t = threading.Thread(target=lambda: result.update(m=render_split(
+            root, entries, classes, out, "test", s, scheduler=cluster.scheduler_address, progress=False)))
+        t.start()
+        with distributed.Client(cluster.scheduler_address) as client:
+            deadline = time.time() + 120
+            while time.time() < deadline and not list(out.glob("objects-*.parquet")):
+                time.sleep(0.05)
+            pids = client.run(os.getpid)
+            unfinished = not (out / "manifest.json").exists()
+            os.kill(next(iter(pids.values())), signal.SIGKILL)  # one worker dies mid-run
+        t.join(timeout=300)
+    assert unfinished, "the build finished before the worker was killed; the test proves nothing"
+    assert result["m"] == local
+    assert files(out) == files(tmp_path / "local")

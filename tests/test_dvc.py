@@ -78,10 +78,10 @@ def test_a_param_reruns_only_what_it_touches(project):
     assert changed_stages(project) == set()
     set_params(project, train_entropy__lr=0.001)  # one model's knob: only that model
     assert changed_stages(project) == {"train_entropy"}
+    set_params(project, train_entropy__lr=0.0005)
     set_params(project, evaluate__noise=[0.07])
     assert changed_stages(project) == {"evaluate"}
     set_params(project, evaluate__noise=[0.05])
-    set_params(project, train_entropy__lr=0.0005)
     set_params(project, train_classifier__train_fraction=0.5)
     assert changed_stages(project) == {"train_classifier"}
     set_params(project, train_classifier__train_fraction=1.0)

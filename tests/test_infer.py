@@ -57,34 +57,7 @@ def test_symmetry_steps_of_a_turned_copy():
 torch = pytest.importorskip("torch", reason="the train extra is not installed")
 
 
-@pytest.fixture(scope="module")
-def models(tmp_path_factory):
-    from pipeline import Rig
-    from pipeline.build import RenderSettings, render_split
-    from pipeline.dataset import scan
-    from pipeline.shards import write_json
-    from pipeline.synthetic import write_dataset
-    from pipeline.train import ClassifierConfig, EntropyConfig, train_classifier, train_entropy
-
-    base = tmp_path_factory.mktemp("e2e")
-    root = base / "root"
-    write_dataset(root, per_split={"train": 2, "test": 1}, classes=["chair", "monitor", "table"])
-    s = RenderSettings(rig=Rig(image_size=64), shard_size=4)
-    (base / "manifest").mkdir()
-    for split in ("train", "test"):
-        classes, entries = scan(root, split)
-        render_split(root, entries, classes, base / "shards" / split, split, s, jobs=1, progress=False)
-        write_json(base / "manifest" / f"{split}.json",
-                   {"root": "../root", "split": split, "classes": classes, "entries": [e.to_dict() for e in entries]})
-    quiet = lambda *_: None  # noqa: E731
-    train_entropy(base / "shards/train", base / "shards/test", base / "models/entropy",
-                  EntropyConfig(epochs=1, batch=4, workers=0), log=quiet)
-    train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier",
-                     ClassifierConfig(epochs=1, image_size=32, batch=16, workers=0, lr=1e-3), log=quiet)
-    return base
-
-
-def test_predict_end_to_end_on_a_generated_mesh(models, tmp_path):
+def test_predict_end_to_end_on_a_generated_mesh(trained_models, tmp_path):
     from typer.testing import CliRunner
 
     from pipeline.cli import app
@@ -93,7 +66,7 @@ def test_predict_end_to_end_on_a_generated_mesh(models, tmp_path):
 
     v, f = make_shape("chair", np.random.default_rng(42))
     write_off(tmp_path / "chair.off", rotate_z(v, 4), f)
-    r = CliRunner().invoke(app, ["predict", str(tmp_path / "chair.off"), "--models", str(models / "models"),
+    r = CliRunner().invoke(app, ["predict", str(tmp_path / "chair.off"), "--models", str(trained_models / "models"),
                                  "--png", str(tmp_path / "p.png"), "-o", str(tmp_path / "p.json")])
     assert r.exit_code == 0, r.output
     out = json.loads((tmp_path / "p.json").read_text())
@@ -109,10 +82,10 @@ def test_predict_end_to_end_on_a_generated_mesh(models, tmp_path):
     assert bad.exit_code == 1 and "model file not found" in bad.output
 
 
-def test_evaluate_writes_every_figure(models, tmp_path):
+def test_evaluate_writes_every_figure(trained_models, tmp_path):
     from pipeline.evaluate import EvalConfig, evaluate
 
-    m = evaluate(models / "shards/test", models / "manifest/test.json", models / "models", tmp_path,
+    m = evaluate(trained_models / "shards/test", trained_models / "manifest/test.json", trained_models / "models", tmp_path,
                  EvalConfig(rotations=[0, 3], noise=[0.02], max_objects=2), log=lambda *_: None)
     assert m["objects"] == 2
     for s in ("best", "all", "random_k", "true_top_k"):

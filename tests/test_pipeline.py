@@ -127,6 +127,36 @@ def test_resume_keeps_finished_shards_and_ends_identical(root, built, tmp_path, 
     assert files_bytes(work) == files_bytes(out)
 
 
+def test_finished_objects_of_an_unfinished_shard_are_not_redone(root, built, tmp_path, monkeypatch):
+    out, m, classes, entries = built
+    import pipeline.build as build
+
+    real = build.process_entry
+    calls = []
+
+    def crash_on_fifth(root_, entry, *a, **k):
+        if len(calls) == 4:
+            raise KeyboardInterrupt  # the build stops in the middle of shard 1
+        calls.append(entry["object_id"])
+        return real(root_, entry, *a, **k)
+
+    monkeypatch.setattr(build, "process_entry", crash_on_fifth)
+    with pytest.raises(KeyboardInterrupt):
+        render_split(root, entries, classes, tmp_path / "test", "test", SETTINGS, jobs=1, progress=False)
+    assert not (tmp_path / "test" / "manifest.json").exists()
+    seen = []
+
+    def spy(root_, entry, *a, **k):
+        seen.append(entry["object_id"])
+        return real(root_, entry, *a, **k)
+
+    monkeypatch.setattr(build, "process_entry", spy)
+    render_split(root, entries, classes, tmp_path / "test", "test", SETTINGS, jobs=1, progress=False)
+    assert seen == [e.object_id for e in entries[4:]]  # objects 0-3 were done: 0-2 in shard 0, 3 partial
+    assert files_bytes(tmp_path / "test") == files_bytes(out)
+    assert not any(p.is_dir() for p in (tmp_path / "test").iterdir())
+
+
 def test_changed_settings_discard_old_shards(root, built, tmp_path):
     out, m, classes, entries = built
     work = tmp_path / "test"
@@ -198,3 +228,12 @@ def test_reader_refuses_other_schema_versions(built, tmp_path):
         SplitReader(tmp_path / "t")
     with pytest.raises(DatasetError, match="no manifest"):
         SplitReader(tmp_path)
+
+
+def test_code_fingerprint_ignores_prose_but_not_code():
+    from pipeline.build import source_fingerprint
+
+    a = 'def f(x):\n    """Doc."""\n    return x + 1  # one\n'
+    b = 'def f(x):\n    """Another doc,\n    longer."""\n\n    return x + 1\n'
+    c = 'def f(x):\n    return x + 2\n'
+    assert source_fingerprint(a) == source_fingerprint(b) != source_fingerprint(c)

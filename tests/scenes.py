@@ -15,8 +15,9 @@ def look_at(eye, target=(0, 0, 0)):
     return f, up, np.cross(f, up)
 
 
-def make_scene(objects, eye=(1.6, -1.3, 1.5), size=(640, 480), fov_deg=60, noise=0.002, seed=0):
-    """``objects``: [(class, (x, y), yaw_steps)]. Returns (points (N,3), [(vertices, faces)] as placed)."""
+def make_scene(objects, eye=(1.6, -1.3, 1.5), size=(640, 480), fov_deg=60, noise=0.002, seed=0, depth=False):
+    """``objects``: [(class, (x, y), yaw_steps)]. Returns (points (N,3), [(vertices, faces)] as placed),
+    and with ``depth`` also the camera's (H, W) z-depth image and its intrinsics (fx, fy, cx, cy)."""
     import open3d as o3d
 
     from pipeline.infer import rotate_z
@@ -42,4 +43,8 @@ def make_scene(objects, eye=(1.6, -1.3, 1.5), size=(640, 480), fov_deg=60, noise
     t = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
     hit = np.isfinite(t)
     pts = rays[hit, :3] + rays[hit, 3:] * t[hit, None]
-    return pts + rng.normal(0, noise, pts.shape), placed
+    pts = pts + rng.normal(0, noise, pts.shape)
+    if depth:  # the ray directions have forward component 1: t is z-depth
+        z = np.where(hit, t, 0.0).reshape(h, w)
+        return pts, placed, z, (fpx, fpx, w / 2 - 0.5, h / 2 - 0.5)
+    return pts, placed

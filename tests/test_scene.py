@@ -32,6 +32,21 @@ def test_segmentation_finds_each_object(scene):
     assert len({int(np.argmin([np.linalg.norm(pts[i][:, :2].mean(0) - x) for x in centres])) for i in clusters}) == 3
 
 
+def test_a_depth_image_with_intrinsics_is_a_scene_too(tmp_path):
+    from PIL import Image
+
+    from pipeline.scene import load_points
+
+    _, _, z, intr = make_scene(OBJECTS, depth=True)
+    Image.fromarray(np.round(z * 1000).astype(np.uint16)).save(tmp_path / "depth.png")
+    pts = load_points(tmp_path / "depth.png", intr, depth_scale=1000.0)
+    assert len(pts) == (z > 0).sum()
+    plane, clusters = segment(pts, SceneParams())  # camera frame: the plane is tilted, still found
+    assert len(clusters) == len(OBJECTS)
+    with pytest.raises(Exception, match="intrinsics"):
+        load_points(tmp_path / "depth.png")
+
+
 def test_point_views_resemble_mesh_views_of_the_same_object(scene):
     import trimesh
 

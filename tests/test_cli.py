@@ -64,3 +64,23 @@ def test_clear_errors(tmp_path):
     assert r.exit_code == 1 and "dataset root is not a folder" in r.output
     v = runner.invoke(app, ["verify", str(tmp_path)])
     assert v.exit_code == 1 and "not a more-data dataset" in v.output
+
+
+def test_the_readme_python_example_works(modelnet10):
+    import re
+
+    from .conftest import ROOT
+
+    block = re.search(r"## In Python\n\n```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+    assert len(block.strip().splitlines()) == 3
+    import os
+
+    cwd = os.getcwd()
+    try:
+        os.chdir(ROOT)
+        scope = {}
+        exec(block, scope)
+    finally:
+        os.chdir(cwd)
+    obj = scope["obj"]
+    assert obj.voxels.shape == (56, 56, 56) and obj.depth.shape == (60, 224, 224) and obj.entropy.shape == (60,)

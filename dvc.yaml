@@ -36,6 +36,7 @@ stages:
         - pipeline/dataset.py
         - pipeline/depth.py
         - pipeline/entropy.py
+        - pipeline/jit.py
         - pipeline/meshio.py
         - pipeline/normalize.py
         - pipeline/process.py
@@ -190,6 +191,7 @@ stages:
       - pipeline/render.py
       - pipeline/rig.py
       - pipeline/voxelize.py
+      - pipeline/jit.py
       - ${dataset.root}
       - data/manifest/test.json
       - data/shards/test

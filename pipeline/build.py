@@ -31,8 +31,8 @@ from .shards import (FORMATS, SCHEMA_VERSION, read_shard_meta, shard_names, shar
 
 # The modules whose code shapes the shards: their hash is part of the config,
 # and dvc.yaml's render stage lists the same files as deps.
-RENDER_CODE = ("build.py", "dataset.py", "depth.py", "entropy.py", "meshio.py", "normalize.py", "process.py",
-               "render.py", "rig.py", "shards.py", "voxelize.py")
+RENDER_CODE = ("build.py", "dataset.py", "depth.py", "entropy.py", "jit.py", "meshio.py", "normalize.py",
+               "process.py", "render.py", "rig.py", "shards.py", "voxelize.py")
 
 
 @dataclass(frozen=True)

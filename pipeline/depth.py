@@ -15,6 +15,8 @@ import zlib
 
 import numpy as np
 
+from .jit import lazy_njit
+
 
 def encode_depth(depth: np.ndarray) -> np.ndarray:
     """Float z-depth (..., H, W), 0 = background -> uint8 of the same shape.
@@ -47,18 +49,6 @@ def encode_depth_counts(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, hist
 
 
-_KERNEL = None
-
-
-def _encode_kernel():
-    global _KERNEL
-    if _KERNEL is None:
-        from numba import njit
-
-        _KERNEL = njit(cache=True, nogil=True)(_encode_loop)
-    return _KERNEL
-
-
 def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
     n, h, w = d.shape
     for i in range(n):
@@ -83,6 +73,9 @@ def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
                     v = int(np.float32(1.0) + np.rint(np.float32(254.0) * (far - x) / span))
                 out[i, r, c] = v
                 hist[i, v] += 1
+
+
+_encode_kernel = lazy_njit(_encode_loop)
 
 
 def png_bytes(image: np.ndarray, level: int = 3) -> bytes:

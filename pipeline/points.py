@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jit import lazy_njit
 from .rig import Rig
 from .voxelize import GRID, PAD
 
@@ -77,18 +78,6 @@ def render_points(points: np.ndarray, rig: Rig, views=None, splat: int | None = 
     return out
 
 
-_KERNEL = None
-
-
-def _splat_kernel():
-    global _KERNEL
-    if _KERNEL is None:
-        from numba import njit
-
-        _KERNEL = njit(cache=True, nogil=True)(_splat_loop)
-    return _KERNEL
-
-
 def _splat_loop(rows, cols, z, size, img):  # pragma: no cover - runs compiled
     h, w = img.shape
     lo = -((size - 1) // 2)
@@ -106,3 +95,6 @@ def _splat_loop(rows, cols, z, size, img):  # pragma: no cover - runs compiled
                     continue
                 if img[r, c] == 0 or z[k] < img[r, c]:
                     img[r, c] = z[k]
+
+
+_splat_kernel = lazy_njit(_splat_loop)

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .jit import lazy_njit
+
 GRID = 50
 PAD = 3
 _EPS = 1e-6
@@ -113,18 +115,11 @@ def triangle_box_overlap(tri: np.ndarray, half: float) -> np.ndarray:
     return ok
 
 
-_KERNEL = None
-
-
 def _numba_kernel():
     """The compiled per-triangle loop; the same arithmetic, in the same order, as the numpy path."""
-    global _KERNEL, _sat
-    if _KERNEL is None:
-        from numba import njit
-
-        _sat = njit(cache=True, nogil=True)(_sat_py)
-        _KERNEL = njit(cache=True, nogil=True)(_surface_loop)
-    return _KERNEL
+    global _sat
+    _sat = _sat_kernel()  # the loop calls _sat: it must be compiled first
+    return _surface_kernel()
 
 
 def _surface_loop(tri, grid, eps, occ):  # pragma: no cover - runs compiled
@@ -187,3 +182,7 @@ def _sat_py(v, half):  # pragma: no cover - runs compiled
 
 def _sat(v, half):  # replaced by its compiled version on first use
     return _sat_py(v, half)
+
+
+_sat_kernel = lazy_njit(_sat_py)
+_surface_kernel = lazy_njit(_surface_loop)

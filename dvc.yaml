@@ -15,6 +15,8 @@ stages:
     cmd: python stages/prepare.py
     deps:
       - stages/prepare.py
+      - pipeline/cli.py
+      - pipeline/params.py
       - pipeline/dataset.py
       - pipeline/meshio.py
       - ${dataset.root}
@@ -31,6 +33,8 @@ stages:
       cmd: python stages/render.py --split ${item}
       deps:
         - stages/render.py
+        - pipeline/cli.py      # the stage runs `more-data render`
+        - pipeline/params.py
         - data/manifest/${item}.json
         - pipeline/build.py
         - pipeline/dataset.py

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from enum import Enum
 from pathlib import Path
 from typing import Optional
@@ -318,7 +317,3 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
     if not files:
         _fail(f"no meshes in {root} for split {split.value}")
     report(files, root, split.value, jobs, renderer.value, baseline=baseline, limit=limit, echo=typer.echo)
-
-
-def main():  # pragma: no cover
-    sys.exit(app())

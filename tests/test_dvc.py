@@ -98,7 +98,7 @@ def test_a_param_reruns_only_what_it_touches(project):
 def test_render_stage_deps_list_the_code_that_shapes_the_shards():
     stage = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["render"]["do"]
     code = {d for d in stage["deps"] if d.startswith("pipeline/")}
-    assert code == {f"pipeline/{m}" for m in RENDER_CODE}
+    assert code == {f"pipeline/{m}" for m in RENDER_CODE} | {"pipeline/cli.py", "pipeline/params.py"}
 
 
 def test_another_repository_imports_the_shards(project, tmp_path):

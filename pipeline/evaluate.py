@@ -31,7 +31,6 @@ from .dataset import safe_join
 from .infer import Predictor, rotate_z, vote_class, vote_pose
 from .meshio import load_mesh
 from .normalize import normalize
-from .peaks import find_peaks
 from .shards import SplitReader, write_json
 from .show import save_figure
 
@@ -106,7 +105,7 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         sym = symmetry_steps(depth, n_r, n_a)
         n_sym += len(sym) > 1
         emap = pred.entropy_maps(o["voxels"][None])[0]
-        best = [r * n_a + a for r, a in find_peaks(emap, top_k=pred.top_k)]
+        best = pred.best_views(emap)
         k = len(best)
         choice = {"best": best, "all": list(range(n_r * n_a)),
                   "random_k": sorted(rng.choice(n_r * n_a, size=k, replace=False).tolist()),

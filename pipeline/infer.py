@@ -104,6 +104,12 @@ class Predictor:
             e = self.entropy_model(x).numpy()
         return e.reshape(len(e), self.rig.n_rings, self.rig.n_azimuths)
 
+    def best_views(self, emap: np.ndarray) -> list[int]:
+        """View indices of the peaks of a (rings, azimuths) map, best first (at most ``top_k``)."""
+        from .peaks import find_peaks
+
+        return [r * self.rig.n_azimuths + a for r, a in find_peaks(emap, top_k=self.top_k)]
+
     def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, H, W) uint8 views -> (class softmax (N, C), viewpoint softmax (N, 60))."""
         from .models import preprocess_views
@@ -118,14 +124,12 @@ class Predictor:
         """The whole path on one validated mesh; returns the JSON-ready result."""
         from .depth import encode_depth_counts
         from .normalize import normalize
-        from .peaks import find_peaks
         from .voxelize import voxelize
 
         v, _ = normalize(vertices, faces)
         vox = voxelize(v, faces, grid=self.grid, pad=self.pad, fill=self.fill)
         emap = self.entropy_maps(vox[None])[0]
-        peaks = find_peaks(emap, top_k=self.top_k)
-        views = [r * self.rig.n_azimuths + a for r, a in peaks]
+        views = self.best_views(emap)
         depth, _ = encode_depth_counts(self.renderer(v, faces, views=views))
         return self.decide(views, *self.classify(depth), emap=emap, source=source, depth=depth)
 
@@ -133,13 +137,12 @@ class Predictor:
         """The same path for an object given as points (a scene candidate): voxels from the
         points, best views from the predicted map, splat depth views of the points."""
         from .depth import encode_depth_counts
-        from .peaks import find_peaks
         from .points import normalize_points, render_points, voxelize_points
 
         p, _ = normalize_points(points)
         vox = voxelize_points(p, grid=self.grid, pad=self.pad)
         emap = self.entropy_maps(vox[None])[0]
-        views = [r * self.rig.n_azimuths + a for r, a in find_peaks(emap, top_k=self.top_k)]
+        views = self.best_views(emap)
         depth, _ = encode_depth_counts(render_points(p, self.rig, views=views))
         return self.decide(views, *self.classify(depth), emap=emap, source=source, depth=depth)
 
@@ -147,13 +150,12 @@ class Predictor:
         """:meth:`predict` for several meshes, each network run once on the whole batch."""
         from .depth import encode_depth_counts
         from .normalize import normalize
-        from .peaks import find_peaks
         from .voxelize import voxelize
 
         norm = [(normalize(v, f)[0], f) for v, f in meshes]
         vox = np.stack([voxelize(v, f, grid=self.grid, pad=self.pad, fill=self.fill) for v, f in norm])
         emaps = self.entropy_maps(vox)
-        views = [[r * self.rig.n_azimuths + a for r, a in find_peaks(e, top_k=self.top_k)] for e in emaps]
+        views = [self.best_views(e) for e in emaps]
         depth = [encode_depth_counts(self.renderer(v, f, views=vs))[0] for (v, f), vs in zip(norm, views)]
         cp, vp = self.classify(np.concatenate(depth))
         out, start = [], 0

@@ -82,6 +82,7 @@ stages:
       - train_entropy.epochs
       - train_entropy.batch
       - train_entropy.lr
+      - train_entropy.schedule
       - train_entropy.lr_factor
       - train_entropy.lr_min
       - train_entropy.patience
@@ -111,20 +112,24 @@ stages:
       - pipeline/train.py
       - pipeline/shards.py
       - pipeline/depth.py
+      - pipeline/viewcache.py
       - data/shards/train
       - data/shards/test
-    params:   # all but workers
+    params:   # all but threads, which never changes the model
       - train_classifier.backbone
+      - train_classifier.width
       - train_classifier.weights
       - train_classifier.image_size
       - train_classifier.epochs
       - train_classifier.batch
+      - train_classifier.views_per_object
       - train_classifier.lr
+      - train_classifier.schedule
+      - train_classifier.weight_decay
       - train_classifier.lr_factor
       - train_classifier.lr_min
       - train_classifier.patience
       - train_classifier.val_fraction
-      - train_classifier.shuffle_buffer
       - train_classifier.seed
       - train_classifier.train_fraction
     outs:
@@ -150,20 +155,24 @@ stages:
         - pipeline/train.py
         - pipeline/shards.py
         - pipeline/depth.py
+        - pipeline/viewcache.py
         - data/shards/train
         - data/shards/test
-      params:   # train_classifier's, but train_fraction (replaced by ${item}) and workers
+      params:   # train_classifier's, but train_fraction (replaced by ${item}) and threads
         - train_classifier.backbone
+        - train_classifier.width
         - train_classifier.weights
         - train_classifier.image_size
         - train_classifier.epochs
         - train_classifier.batch
+        - train_classifier.views_per_object
         - train_classifier.lr
+        - train_classifier.schedule
+        - train_classifier.weight_decay
         - train_classifier.lr_factor
         - train_classifier.lr_min
         - train_classifier.patience
         - train_classifier.val_fraction
-        - train_classifier.shuffle_buffer
         - train_classifier.seed
         - fractions.${key}
       outs:
@@ -184,6 +193,7 @@ stages:
       - stages/evaluate.py
       - pipeline/evaluate.py
       - pipeline/infer.py
+      - pipeline/viewcache.py
       - pipeline/models.py
       - pipeline/train.py
       - pipeline/shards.py

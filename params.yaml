@@ -41,6 +41,7 @@ train_entropy:
   epochs: 8
   batch: 16
   lr: 0.0005        # paper: 0.00005 (needs far more epochs)
+  schedule: plateau # plateau (ReduceLROnPlateau on the validation MAE, the paper) or onecycle
   lr_factor: 0.3
   lr_min: 3.0e-07
   patience: 3
@@ -54,20 +55,23 @@ train_entropy:
   workers: 0        # DataLoader worker processes (the objects are small)
 
 train_classifier:
-  backbone: mobilenet_v2   # or vgg16
+  backbone: mobilenet_v2   # mobilenet_v2 or vgg16 (the paper's), or convnet (small, for CPUs)
+  width: 32         # convnet only: channels of its first stage
   weights: null     # path to a torchvision ImageNet state dict; null = from scratch
-  image_size: 64    # paper: 224 (views are stored at 224 and resized on the fly)
+  image_size: 64    # classifier input size; paper: 224 (views are resized once into data/cache)
   epochs: 3
   batch: 32
+  views_per_object: 0      # views drawn per training object each epoch (0: all 60)
   lr: 0.001         # paper: 0.0001
+  schedule: plateau # plateau (ReduceLROnPlateau on the validation loss, the paper) or onecycle
+  weight_decay: 0.0
   lr_factor: 0.5
   lr_min: 1.0e-08
   patience: 2
   train_fraction: 1.0      # 1, 1/3, 1/10, 1/20 of the training objects (Table 3)
   val_fraction: 0.1
-  shuffle_buffer: 2048
   seed: 0
-  workers: 2
+  threads: 0        # torch CPU threads (0: one per core); never changes the model
 
 fractions:          # extra classifiers trained on a fraction of the training objects (Table 3)
   third: 0.3333

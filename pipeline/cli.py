@@ -317,3 +317,39 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
     if not files:
         _fail(f"no meshes in {root} for split {split.value}")
     report(files, root, split.value, jobs, renderer.value, baseline=baseline, limit=limit, echo=typer.echo)
+
+
+@app.command()
+def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder ROOT/<class>/<train|test>/*.off "
+                                                     "(e.g. a full ModelNet10)."),
+               profile: Path = typer.Option(Path("profiles/modelnet10.yaml"), help="Params profile: the "
+                                            "params.yaml keys to set for this run (default: the real-data "
+                                            "profile)."),
+               name: Optional[str] = typer.Option(None, help="Experiment name in `dvc exp show` "
+                                                             "(default: DVC picks one)."),
+               target: Optional[list[str]] = typer.Option(None, help="Run only up to these stages "
+                                                                     "(repeatable; default: the whole DAG)."),
+               dry_run: bool = typer.Option(False, "--dry-run", help="Print the dvc command and stop."),
+               params_path: Path = PARAMS_OPT):
+    """Build ROOT and train and evaluate both models with a params profile, as one `dvc exp run`.
+
+    Run from the repository root. The outputs land where the default DAG puts them
+    (data/shards, data/models, data/eval/metrics.json); `dvc exp show` lists the runs
+    side by side; per-stage wall times go to data/experiment-times.json.
+    """
+    from .experiment import load_profile, overrides, run_experiment
+    from .params import load_params
+
+    if not root.is_dir():
+        _fail(f"{root}: not a folder")
+    try:
+        sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, load_params(params_path)))
+        if dry_run:
+            typer.echo(" ".join(["dvc", "exp", "run"] + (["-n", name] if name else [])
+                                + [f"-S '{s}'" for s in sets] + list(target or [])))
+            return
+        result = run_experiment(sets, name, list(target or []), echo=typer.echo)
+    except DatasetError as e:
+        _fail(str(e))
+    typer.echo("\nstage wall times (s): " + ", ".join(f"{k} {v:g}" for k, v in result["stages"].items())
+               + f"; total {result['total_s']:g}")

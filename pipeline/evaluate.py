@@ -14,7 +14,8 @@ Symmetric objects: an object is symmetric under a turn of d azimuth steps when i
 60 canonical views, shifted by d in azimuth, match themselves (mean silhouette IoU
 >= 0.95 and mean 8-bit depth difference <= 8 where both hit). A pose counts as correct
 when the predicted turn differs from the true one by such a d (d = 0 always) and the
-ring offset is 0.
+ring offset is 0 (``pose_acc``); ``yaw_acc`` asks only the first (the turn about +Z,
+whatever the ring offset voted).
 """
 
 from __future__ import annotations
@@ -87,12 +88,13 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     n_r, n_a = pred.rig.n_rings, pred.rig.n_azimuths
     rng = np.random.default_rng(cfg.seed)
     strategies = ("best", "all", "random_k", "true_top_k")
-    acc = {s: {"class": 0, "pose": 0} for s in strategies}
+    acc = {s: {"class": 0, "pose": 0, "yaw": 0} for s in strategies}
     sv_class = sv_view = n_views_total = 0
     views_per_class: dict[str, list[int]] = {c: [] for c in reader.classes}
     confusion = []
     rot_class = np.zeros(len(cfg.rotations))
     rot_pose = np.zeros(len(cfg.rotations))
+    rot_yaw = np.zeros(len(cfg.rotations))
     noise_class = np.zeros(len(cfg.noise))
     n_obj = n_sym = 0
     for o, depth in _objects_with_views(reader, cfg.max_objects):
@@ -115,6 +117,7 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
             (dr, da), _, _ = vote_pose(views, vp[views], n_a)
             acc[s]["class"] += c == label
             acc[s]["pose"] += dr == 0 and da in sym
+            acc[s]["yaw"] += da in sym
             if s == "best":
                 confusion.append((reader.classes[label], reader.classes[c]))
         views_per_class[o["class_name"]].append(k)
@@ -124,7 +127,9 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         for i, steps in enumerate(cfg.rotations):
             r = pred.predict(rotate_z(v, steps, n_a), f)
             rot_class[i] += r["label"] == label
-            rot_pose[i] += r["pose"]["ring_steps"] == 0 and (r["pose"]["azimuth_steps"] - steps) % n_a in sym
+            yaw_ok = (r["pose"]["azimuth_steps"] - steps) % n_a in sym
+            rot_pose[i] += r["pose"]["ring_steps"] == 0 and yaw_ok
+            rot_yaw[i] += yaw_ok
         for i, sigma in enumerate(cfg.noise):
             noisy = v + np.random.default_rng([cfg.seed, n_obj, i]).normal(0.0, sigma, v.shape)
             noise_class[i] += pred.predict(noisy, f)["label"] == label
@@ -135,11 +140,12 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     metrics = {
         "objects": n_obj, "symmetric_objects": n_sym,
         "single_view": {"class_acc": sv_class / n_views_total, "view_acc": sv_view / n_views_total},
-        "multi_view": {s: {"class_acc": acc[s]["class"] / n_obj, "pose_acc": acc[s]["pose"] / n_obj}
-                       for s in strategies},
+        "multi_view": {s: {"class_acc": acc[s]["class"] / n_obj, "pose_acc": acc[s]["pose"] / n_obj,
+                           "yaw_acc": acc[s]["yaw"] / n_obj} for s in strategies},
         "views_used": {"mean": float(np.mean([k for ks in views_per_class.values() for k in ks]))},
         "rotated": {"class_acc": float(rot_class.sum() / (n_obj * len(cfg.rotations))),
                     "pose_acc": float(rot_pose.sum() / (n_obj * len(cfg.rotations))),
+                    "yaw_acc": float(rot_yaw.sum() / (n_obj * len(cfg.rotations))),
                     "per_rotation_pose_acc": {str(30 * s): float(a / n_obj) for s, a in zip(cfg.rotations, rot_pose)}},
         "noise": {f"{s:g}": float(a / n_obj) for s, a in zip(cfg.noise, noise_class)},
     }

@@ -111,14 +111,14 @@ class Predictor:
         return [r * self.rig.n_azimuths + a for r, a in find_peaks(emap, top_k=self.top_k)]
 
     def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(N, H, W) uint8 views -> (class softmax (N, C), viewpoint softmax (N, 60))."""
-        from .models import preprocess_views
+        """(N, H, W) uint8 views -> (class softmax (N, C), viewpoint softmax (N, 60)); the views are
+        resized to the classifier's input size exactly as its training views were (viewcache)."""
+        from .train import classify_views
+        from .viewcache import resize_views
 
+        lc, lv = classify_views(self.classifier, resize_views(depth_u8, self.card["image_size"]))
         torch = self._torch
-        with torch.no_grad():
-            x = preprocess_views(torch.from_numpy(np.ascontiguousarray(depth_u8)), self.card["image_size"])
-            lc, lv = self.classifier(x)
-            return torch.softmax(lc, 1).numpy(), torch.softmax(lv, 1).numpy()
+        return torch.softmax(lc, 1).numpy(), torch.softmax(lv, 1).numpy()
 
     def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> dict:
         """The whole path on one validated mesh; returns the JSON-ready result."""

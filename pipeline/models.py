@@ -4,10 +4,13 @@
   Two branches, Conv3d with ``filters`` kernels of 3³ and of 5³, each followed by
   average pooling, batch norm and dropout, flattened and concatenated; a fully
   connected hidden layer (ReLU, dropout) and a linear output (paper, sec. 3.1/4.2).
-* :class:`ViewClassifier` — one depth view (N, 3, S, S), the gray image replicated
-  to 3 channels and normalized with the ImageNet mean/std, -> class logits and
-  viewpoint logits (60): a torchvision MobileNetV2 or VGG16 whose last layer is
-  split into two heads (late branching, paper sec. 3.2/4.3).
+* :class:`ViewClassifier` — one depth view (N, 1, S, S) float in [0, 1] (from
+  :func:`preprocess_views`) -> class logits and viewpoint logits (60): a backbone
+  whose last layer is split into two heads (late branching, paper sec. 3.2/4.3).
+  Backbones: torchvision MobileNetV2 or VGG16 (the paper's; the gray view is
+  replicated to 3 channels and normalized with the ImageNet mean/std inside the
+  model, so ImageNet weights apply), or ``convnet``, a small plain CNN for CPUs
+  (:func:`convnet`).
 """
 
 from __future__ import annotations
@@ -48,13 +51,56 @@ class EntropyNet(nn.Module):
         return self.head(torch.cat([self.b3(x), self.b5(x)], dim=1))
 
 
+BACKBONES = ("convnet", "mobilenet_v2", "vgg16")
+
+
+def convnet(width: int = 32, dropout: float = 0.2) -> tuple[nn.Sequential, int]:
+    """A small CNN for 1-channel views on a CPU -> ``(features, feature width)``.
+
+    A 5×5 stride-2 stem of ``width`` channels, then three stages of 2w, 4w, 8w
+    channels (3×3 conv, batch norm, ReLU, 2×2 max pooling), 2×2 adaptive average
+    pooling (keeps where things are in the view, which the viewpoint head needs), a
+    fully connected layer of 8w, ReLU and dropout. About 44 M multiply-adds per 56×56
+    view at w = 32 (MobileNetV2 needs fewer, but its depthwise convolutions run far
+    slower per operation on a CPU: README "Real ModelNet10").
+    """
+    def conv(cin, cout, k=3, stride=1):
+        return [nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, bias=False), nn.BatchNorm2d(cout),
+                nn.ReLU(inplace=True)]
+
+    w = width
+    layers = conv(1, w, 5, 2)
+    for cin, cout in ((w, 2 * w), (2 * w, 4 * w), (4 * w, 8 * w)):
+        layers += conv(cin, cout) + [nn.MaxPool2d(2)]
+    layers += [nn.AdaptiveAvgPool2d(2), nn.Flatten(), nn.Linear(8 * w * 4, 8 * w), nn.ReLU(inplace=True),
+               nn.Dropout(dropout)]
+    return nn.Sequential(*layers), 8 * w
+
+
+class ToImageNet(nn.Module):
+    """(N, 1, S, S) in [0, 1] -> (N, 3, S, S) replicated and ImageNet-normalized."""
+
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def forward(self, x):
+        return (x.expand(-1, 3, -1, -1) - self.mean) / self.std
+
+
 class ViewClassifier(nn.Module):
-    def __init__(self, n_classes: int, n_views: int = 60, backbone: str = "mobilenet_v2", dropout: float = 0.2):
+    def __init__(self, n_classes: int, n_views: int = 60, backbone: str = "mobilenet_v2", dropout: float = 0.2,
+                 width: int = 32):
         super().__init__()
         import torchvision
 
         self.backbone_name = backbone
-        if backbone == "mobilenet_v2":
+        self.adapt = nn.Identity() if backbone == "convnet" else ToImageNet()
+        if backbone == "convnet":
+            self.features, width = convnet(width, dropout)
+            net = None
+        elif backbone == "mobilenet_v2":
             net = torchvision.models.mobilenet_v2(weights=None)
             self.features = nn.Sequential(net.features, nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(dropout))
             width = net.last_channel
@@ -63,14 +109,14 @@ class ViewClassifier(nn.Module):
             self.features = nn.Sequential(net.features, net.avgpool, nn.Flatten(), *list(net.classifier)[:-1])
             width = net.classifier[-1].in_features
         else:
-            raise ValueError(f"unknown backbone {backbone!r}; choose mobilenet_v2 or vgg16")
+            raise ValueError(f"unknown backbone {backbone!r}; choose one of {', '.join(BACKBONES)}")
         # the whole torchvision model, unregistered: its key names for loading ImageNet weights
         object.__setattr__(self, "_net", net)
         self.class_head = nn.Linear(width, n_classes)
         self.view_head = nn.Linear(width, n_views)
 
     def forward(self, x):
-        z = self.features(x)
+        z = self.features(self.adapt(x))
         return self.class_head(z), self.view_head(z)
 
     def load_backbone_weights(self, path: str | Path) -> int:
@@ -78,6 +124,8 @@ class ViewClassifier(nn.Module):
         ``torch.save(model.state_dict(), path)``) into the backbone; its own
         classifier layer is skipped. Returns the number of tensors loaded."""
         path = Path(path)
+        if self._net is None:
+            raise DatasetError(f"{path}: the {self.backbone_name} backbone has no pretrained weights to load")
         if not path.is_file():
             raise DatasetError(f"{path}: pretrained weights file not found (set train_classifier.weights to an "
                                f"existing file, or to null to train from scratch)")
@@ -94,11 +142,10 @@ class ViewClassifier(nn.Module):
         return len(take)
 
 
-def preprocess_views(depth_u8: torch.Tensor, size: int) -> torch.Tensor:
-    """(N, H, W) uint8 depth views -> (N, 3, size, size) float, replicated and ImageNet-normalized."""
-    x = depth_u8.float().div_(255.0).unsqueeze(1)
-    if x.shape[-1] != size:
-        x = nn.functional.interpolate(x, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
-    mean = torch.tensor(IMAGENET_MEAN, device=x.device).view(1, 3, 1, 1)
-    std = torch.tensor(IMAGENET_STD, device=x.device).view(1, 3, 1, 1)
-    return (x.expand(-1, 3, -1, -1) - mean) / std
+def preprocess_views(views_u8) -> torch.Tensor:
+    """(N, S, S) uint8 views at the classifier's input size (numpy or tensor) -> (N, 1, S, S)
+    float in [0, 1], channels-last in memory (faster convolutions on a CPU)."""
+    x = torch.as_tensor(views_u8)
+    if x.dtype != torch.uint8 or x.dim() != 3:
+        raise ValueError(f"expected (N, S, S) uint8 views, got {x.dtype} {tuple(x.shape)}")
+    return x.unsqueeze(1).float().div_(255.0).contiguous(memory_format=torch.channels_last)

@@ -20,5 +20,5 @@ if __name__ == "__main__":
         cfg.train_fraction = args.fraction
     name = Path(args.out).name
     m = train_classifier("data/shards/train", "data/shards/test", args.out, cfg,
-                         checkpoint=f"data/checkpoints/{name}.pt")
+                         checkpoint=f"data/checkpoints/{name}.pt", cache_dir="data/cache")
     print(f"train_classifier ({name}):", m)

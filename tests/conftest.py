@@ -84,5 +84,5 @@ def trained_models(tmp_path_factory):
     train_entropy(base / "shards/train", base / "shards/test", base / "models/entropy",
                   EntropyConfig(epochs=1, batch=4, workers=0), log=quiet)
     train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier",
-                     ClassifierConfig(epochs=1, image_size=32, batch=16, workers=0, lr=1e-3), log=quiet)
+                     ClassifierConfig(epochs=1, image_size=32, batch=16, lr=1e-3), log=quiet)
     return base

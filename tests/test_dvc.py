@@ -45,7 +45,7 @@ def project(tmp_path_factory):
     sh("dvc", "init", "-q", cwd=repo)
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
                render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
-               train_classifier__epochs=1, train_classifier__image_size=32, train_classifier__workers=0,
+               train_classifier__epochs=1, train_classifier__image_size=32,
                evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05])
     sh("dvc", "repro", cwd=repo)
     return repo
@@ -120,3 +120,51 @@ def test_another_repository_imports_the_shards(project, tmp_path):
 
     t = pq.read_table(consumer / "shards/test" / theirs.manifest["shards"][0]["views"])
     assert t.num_rows == 4 * 60
+
+
+def test_overrides_flatten_a_profile_into_dvc_sets(tmp_path):
+    from pipeline.errors import DatasetError
+    from pipeline.experiment import load_profile, overrides
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    prof = tmp_path / "p.yaml"
+    prof.write_text("train_classifier:\n  backbone: convnet\n  weights: null\nevaluate:\n  rotations: [0, 6]\n")
+    assert overrides(load_profile(prof, params)) == [
+        "train_classifier.backbone=convnet", "train_classifier.weights=null", "evaluate.rotations=[0, 6]"]
+    prof.write_text("train_classifier:\n  backbnoe: convnet\n")
+    with pytest.raises(DatasetError, match="no key"):
+        load_profile(prof, params)
+    prof.write_text("nonsense:\n  a: 1\n")
+    with pytest.raises(DatasetError, match="not in params.yaml"):
+        load_profile(prof, params)
+
+
+def test_the_shipped_profiles_name_only_real_params():
+    from pipeline.experiment import load_profile
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for prof in sorted((ROOT / "profiles").glob("*.yaml")):
+        assert load_profile(prof, params), prof
+
+
+def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
+    """`more-data experiment ROOT --profile P` = one `dvc exp run`, listed by `dvc exp show`,
+    outputs in the workspace where the default DAG writes them, stage times recorded."""
+    sh("git", "add", "-A", cwd=project)
+    sh("git", "commit", "-qm", "baseline", "--allow-empty", cwd=project)
+    prof = tmp_path / "tiny.yaml"
+    prof.write_text("train_classifier:\n  backbone: convnet\n  width: 4\n  schedule: onecycle\n"
+                    "  views_per_object: 10\n")
+    root = project / "data" / "synthetic"
+    out = sh("python3", "-m", "pipeline", "experiment", str(root), "--profile", str(prof), "--name", "tiny-cnn",
+             cwd=project)
+    assert "stage wall times" in out
+    times = json.loads((project / "data" / "experiment-times.json").read_text())
+    assert "train_classifier" in times["stages"] and "evaluate" in times["stages"], out
+    assert times["total_s"] >= sum(times["stages"].values()) - 1
+    card = json.loads((project / "data" / "models" / "classifier" / "card.json").read_text())
+    assert card["backbone"] == "convnet" and card["params"]["width"] == 4
+    ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
+    assert set(ev["multi_view"]["best"]) == {"class_acc", "pose_acc", "yaw_acc"}
+    shown = json.loads(sh("dvc", "exp", "show", "--json", cwd=project))
+    assert "tiny-cnn" in json.dumps(shown)

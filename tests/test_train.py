@@ -49,8 +49,8 @@ def test_entropy_net_one_step_lowers_the_loss_on_a_tiny_batch():
 def test_classifier_one_step_lowers_the_loss_on_a_tiny_batch():
     torch.manual_seed(0)
     net = ViewClassifier(n_classes=3)
-    x = preprocess_views(torch.randint(0, 256, (6, 64, 64), dtype=torch.uint8), 32)
-    assert x.shape == (6, 3, 32, 32)
+    x = preprocess_views(torch.randint(0, 256, (6, 32, 32), dtype=torch.uint8))
+    assert x.shape == (6, 1, 32, 32) and 0 <= x.min() and x.max() <= 1
     c, v = torch.tensor([0, 1, 2, 0, 1, 2]), torch.tensor([0, 5, 10, 15, 20, 59])
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     losses = []
@@ -67,7 +67,7 @@ def test_classifier_one_step_lowers_the_loss_on_a_tiny_batch():
 
 def test_vgg16_backbone_has_two_heads():
     net = ViewClassifier(n_classes=4, backbone="vgg16").eval()
-    lc, lv = net(torch.zeros(1, 3, 32, 32))
+    lc, lv = net(torch.zeros(1, 1, 32, 32))
     assert lc.shape == (1, 4) and lv.shape == (1, 60)
 
 
@@ -89,7 +89,7 @@ def test_backbone_weights_load_from_a_local_file(tmp_path):
 
 
 def test_missing_weights_file_fails_at_once(shards, tmp_path):
-    cfg = ClassifierConfig(weights=str(tmp_path / "nope.pth"), epochs=1, image_size=32, workers=0)
+    cfg = ClassifierConfig(weights=str(tmp_path / "nope.pth"), epochs=1, image_size=32, )
     with pytest.raises(DatasetError, match="not found"):
         train_classifier(shards / "train", shards / "test", tmp_path / "m", cfg, log=lambda *_: None)
 
@@ -133,7 +133,7 @@ def test_train_both_models_end_to_end_and_resume(shards, tmp_path):
                        log=logs.append)
     assert logs[0] == "entropy: resuming after epoch 2" and m3["epochs"] == 3
 
-    ccfg = ClassifierConfig(epochs=2, image_size=32, batch=16, workers=0, lr=1e-3)
+    ccfg = ClassifierConfig(epochs=2, image_size=32, batch=16, lr=1e-3)
 
     class Stop(Exception):
         pass
@@ -162,3 +162,83 @@ def test_class_lists_must_match(shards, tmp_path):
     (bad / "manifest.json").write_text(json.dumps(man))
     with pytest.raises(DatasetError, match="different class lists"):
         train_entropy(shards / "train", bad, tmp_path / "m", EntropyConfig(epochs=1), log=lambda *_: None)
+
+
+def test_convnet_backbone_has_two_heads_and_learns():
+    torch.manual_seed(0)
+    net = ViewClassifier(n_classes=3, backbone="convnet", width=8)
+    x = preprocess_views(torch.randint(0, 256, (6, 32, 32), dtype=torch.uint8))
+    c, v = torch.tensor([0, 1, 2, 0, 1, 2]), torch.tensor([0, 5, 10, 15, 20, 59])
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(15):
+        lc, lv = net(x)
+        loss = torch.nn.functional.cross_entropy(lc, c) + torch.nn.functional.cross_entropy(lv, v)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert lc.shape == (6, 3) and lv.shape == (6, 60)
+    assert losses[-1] < 0.5 * losses[0]
+    with pytest.raises(DatasetError, match="no pretrained weights"):
+        net.load_backbone_weights("whatever.pth")
+
+
+def test_epoch_views_draws_k_distinct_views_of_every_object():
+    from pipeline.train import epoch_views
+
+    obj, view = epoch_views(7, 60, 5, np.random.default_rng(0))
+    assert len(obj) == 35 and np.array_equal(np.bincount(obj), [5] * 7)
+    for o in range(7):
+        assert len(set(view[obj == o].tolist())) == 5
+    assert not np.array_equal(obj, np.sort(obj))  # shuffled across objects
+    obj, view = epoch_views(3, 60, 0, np.random.default_rng(0))  # 0: every view
+    assert sorted(zip(obj.tolist(), view.tolist())) == [(o, v) for o in range(3) for v in range(60)]
+    a = epoch_views(4, 60, 3, np.random.default_rng([0, 1]))
+    b = epoch_views(4, 60, 3, np.random.default_rng([0, 2]))
+    assert not np.array_equal(a[1], b[1])  # another epoch, other views
+
+
+def test_best_model_keeps_the_lowest_validation_score():
+    from pipeline.train import BestModel
+
+    net = torch.nn.Linear(2, 1)
+    best = BestModel()
+    for epoch, (score, w) in enumerate([(0.5, 1.0), (0.3, 2.0), (0.4, 3.0), (0.3, 4.0)], start=1):
+        torch.nn.init.constant_(net.weight, w)
+        best.update(epoch, score, net)
+    assert best.epoch == 2 and best.score == 0.3   # a tie later does not replace it
+    again = BestModel(best.state())                # as stored in a checkpoint
+    again.restore(net)
+    assert torch.all(net.weight == 2.0)
+
+
+def test_the_best_validation_epoch_is_the_model_kept(shards, tmp_path):
+    """model.pt holds the epoch of lowest validation loss, and the test figures are its own."""
+    from pipeline.train import _eval_classifier
+    from pipeline.viewcache import load_view_cache
+
+    # a learning rate this high makes validation loss jump around, so the last epoch is rarely the best
+    cfg = ClassifierConfig(backbone="convnet", width=8, epochs=4, image_size=32, batch=8, lr=0.05, val_fraction=0.3)
+    m = train_classifier(shards / "train", shards / "test", tmp_path / "cls", cfg, cache_dir=tmp_path / "cache",
+                         log=lambda *_: None)
+    hist = list(csv_rows(tmp_path / "cls" / "history.csv"))
+    val = [float(r["val_loss"]) for r in hist]
+    assert m["best_epoch"] == 1 + int(np.argmin(val))
+    model, card = load_model(tmp_path / "cls" / "model.pt")
+    assert card["best_epoch"] == m["best_epoch"]
+    test = load_view_cache(shards / "test", 32, tmp_path / "cache")
+    again = _eval_classifier(model, test.images, test.labels, torch.device("cpu"))
+    assert again["class_acc"] == m["test_class_acc"] and again["view_acc"] == m["test_view_acc"]
+    ckpt = torch.load(tmp_path / "cls" / "checkpoint.pt", weights_only=True)
+    last = ckpt["model"]
+    if m["best_epoch"] != len(val):  # then the file is not simply the last epoch's weights
+        assert any(not torch.equal(last[k], v) for k, v in model.state_dict().items())
+    assert all(torch.equal(ckpt["best"]["model"][k], v) for k, v in model.state_dict().items())
+
+
+def csv_rows(path):
+    import csv
+
+    with open(path, newline="") as f:
+        yield from csv.DictReader(f)

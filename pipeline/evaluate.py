@@ -51,12 +51,13 @@ def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_min: fl
     hit = d > 0
     out = {0}
     for s in range(1, n_azimuths):
-        e, he = np.roll(d, s, axis=1), np.roll(hit, s, axis=1)
-        inter = (hit & he).sum(axis=(2, 3))
-        union = np.maximum((hit | he).sum(axis=(2, 3)), 1)
+        he = np.roll(hit, s, axis=1)
         both = hit & he
-        diff = np.abs(d - e)[both].mean() if both.any() else 255.0
-        if (inter / union).mean() >= iou_min and diff <= diff_max:
+        union = np.maximum((hit | he).sum(axis=(2, 3)), 1)
+        if (both.sum(axis=(2, 3)) / union).mean() < iou_min:
+            continue   # the silhouettes differ: no need to compare depths
+        diff = np.abs(d - np.roll(d, s, axis=1))[both].mean() if both.any() else 255.0
+        if diff <= diff_max:
             out.add(s)
     return out
 
@@ -124,15 +125,16 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         # end to end from the mesh: turned, and noisy
         v, f = load_mesh(safe_join(root, sources[o["object_id"]]))
         v, _ = normalize(v, f)
-        for i, steps in enumerate(cfg.rotations):
-            r = pred.predict(rotate_z(v, steps, n_a), f)
+        turned = pred.predict_many([(rotate_z(v, steps, n_a), f) for steps in cfg.rotations]) if cfg.rotations else []
+        for i, (steps, r) in enumerate(zip(cfg.rotations, turned)):
             rot_class[i] += r["label"] == label
             yaw_ok = (r["pose"]["azimuth_steps"] - steps) % n_a in sym
             rot_pose[i] += r["pose"]["ring_steps"] == 0 and yaw_ok
             rot_yaw[i] += yaw_ok
-        for i, sigma in enumerate(cfg.noise):
-            noisy = v + np.random.default_rng([cfg.seed, n_obj, i]).normal(0.0, sigma, v.shape)
-            noise_class[i] += pred.predict(noisy, f)["label"] == label
+        noisy = [(v + np.random.default_rng([cfg.seed, n_obj, i]).normal(0.0, sigma, v.shape), f)
+                 for i, sigma in enumerate(cfg.noise)]
+        for i, r in enumerate(pred.predict_many(noisy) if noisy else []):
+            noise_class[i] += r["label"] == label
         if n_obj % 10 == 0:
             log(f"evaluate: {n_obj} objects")
     if n_obj == 0:

@@ -46,21 +46,27 @@ def test_entropy_net_one_step_lowers_the_loss_on_a_tiny_batch():
     assert np.mean(losses[-3:]) < 0.85 * np.mean(losses[:3])
 
 
-def test_classifier_one_step_lowers_the_loss_on_a_tiny_batch():
+def fit_tiny_batch(net, steps: int, lr: float):
+    """Train a classifier on 6 random views for ``steps`` steps -> (last logits, losses)."""
     torch.manual_seed(0)
-    net = ViewClassifier(n_classes=3)
     x = preprocess_views(torch.randint(0, 256, (6, 32, 32), dtype=torch.uint8))
     assert x.shape == (6, 1, 32, 32) and 0 <= x.min() and x.max() <= 1
     c, v = torch.tensor([0, 1, 2, 0, 1, 2]), torch.tensor([0, 5, 10, 15, 20, 59])
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
     losses = []
-    for _ in range(8):
+    for _ in range(steps):
         lc, lv = net(x)
         loss = torch.nn.functional.cross_entropy(lc, c) + torch.nn.functional.cross_entropy(lv, v)
         opt.zero_grad()
         loss.backward()
         opt.step()
         losses.append(loss.item())
+    return (lc, lv), losses
+
+
+def test_classifier_one_step_lowers_the_loss_on_a_tiny_batch():
+    torch.manual_seed(0)
+    (lc, lv), losses = fit_tiny_batch(ViewClassifier(n_classes=3), 8, 1e-3)
     assert lc.shape == (6, 3) and lv.shape == (6, 60)
     assert losses[-1] < 0.5 * losses[0]
 
@@ -167,17 +173,7 @@ def test_class_lists_must_match(shards, tmp_path):
 def test_convnet_backbone_has_two_heads_and_learns():
     torch.manual_seed(0)
     net = ViewClassifier(n_classes=3, backbone="convnet", width=8)
-    x = preprocess_views(torch.randint(0, 256, (6, 32, 32), dtype=torch.uint8))
-    c, v = torch.tensor([0, 1, 2, 0, 1, 2]), torch.tensor([0, 5, 10, 15, 20, 59])
-    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(15):
-        lc, lv = net(x)
-        loss = torch.nn.functional.cross_entropy(lc, c) + torch.nn.functional.cross_entropy(lv, v)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    (lc, lv), losses = fit_tiny_batch(net, 15, 3e-3)
     assert lc.shape == (6, 3) and lv.shape == (6, 60)
     assert losses[-1] < 0.5 * losses[0]
     with pytest.raises(DatasetError, match="no pretrained weights"):

@@ -436,6 +436,7 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
         history, start = state["history"], state["epoch"]
         log(f"classifier: resuming after epoch {start}")
     images, labels = train_cache.images, torch.from_numpy(train_cache.labels)
+    val_images, val_labels = images[val_idx], train_cache.labels[val_idx]   # gathered once, not per epoch
     for epoch in range(start, cfg.epochs):
         t0 = time.time()
         model.train()
@@ -457,7 +458,7 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
                 sched.step()
             tot, n = tot + loss.item() * len(o), n + len(o)
         seconds = time.time() - t0
-        v = _eval_classifier(model, images[val_idx], train_cache.labels[val_idx], dev) if len(val_idx) else None
+        v = _eval_classifier(model, val_images, val_labels, dev) if len(val_idx) else None
         val_loss = v["loss"] if v else tot / max(n, 1)
         if cfg.schedule == "plateau":
             sched.step(val_loss)

@@ -49,6 +49,7 @@ stages:
         - pipeline/shards.py
         - pipeline/voxelize.py
       params:
+        - frame
         - voxels
         - views
         - render.renderer
@@ -193,6 +194,8 @@ stages:
       - stages/evaluate.py
       - pipeline/evaluate.py
       - pipeline/infer.py
+      - pipeline/pose.py
+      - pipeline/selection.py
       - pipeline/viewcache.py
       - pipeline/models.py
       - pipeline/train.py
@@ -217,6 +220,7 @@ stages:
       - data/models/classifier-ftwentieth/metrics.json
     params:
       - evaluate
+      - select
     metrics:
       - data/eval/metrics.json:
           cache: false
@@ -228,6 +232,12 @@ stages:
       - data/eval/train_fraction.csv:
           cache: false
       - data/eval/rotation.csv:
+          cache: false
+      - data/eval/selection_curve.csv:
+          cache: false
+      - data/eval/symmetric.csv:
+          cache: false
+      - data/eval/selection_curve.png:
           cache: false
       - data/eval/views_per_class.png:
           cache: false
@@ -266,6 +276,15 @@ plots:
       x: rotation_deg
       y:
         data/eval/rotation.csv: pose_acc
+  - view selection, class accuracy:
+      x: k
+      y:
+        data/eval/selection_curve.csv: [peaks_class, spread_class, random_class, true_top_class]
+  - view selection, pose accuracy:
+      x: k
+      y:
+        data/eval/selection_curve.csv: [peaks_pose, spread_pose, random_pose, true_top_pose]
+  - data/eval/selection_curve.png
   - data/eval/views_per_class.png
   - data/eval/confusion.png
 

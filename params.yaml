@@ -11,6 +11,10 @@ synthetic:          # the embedded default dataset (stage: synthesize)
   train_per_class: 30
   test_per_class: 10
 
+frame:              # stage: render; how a mesh is put into the unit cube (README: "Conventions")
+  normalize: cube   # cube: bounding box, largest extent 1 (the paper); yaw: invariant to turns
+                    # about +Z (footprint's enclosing circle and height; README "Pose")
+
 voxels:             # stage: render
   grid: 50          # voxels per side over the unit cube (voxel size 1/grid)
   pad: 3            # empty voxels added on every side: 50 + 2*3 = 56
@@ -78,8 +82,15 @@ fractions:          # extra classifiers trained on a fraction of the training ob
   tenth: 0.1
   twentieth: 0.05
 
+select:             # how `predict` and `evaluate` choose the views to classify (README "View selection")
+  strategy: peaks   # peaks (local maxima of the predicted entropy map, the paper) or spread
+  k: 0              # views to use; 0 = as many as the map has peaks
+  min_distance: 2   # spread: rig steps (ring or azimuth) between chosen views
+
 evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z
+  continuous_turns: 2                                # + random (seeded) turns in [0, 360) per object
+  curve_k: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]   # view counts of the selection curve
   noise: [0.02, 0.04, 0.06, 0.08, 0.10]              # sigma of vertex noise, normalized units
   max_objects: null # evaluate only the first N test objects (null: all)
   seed: 0

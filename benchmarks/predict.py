@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from pipeline.bench import machine  # noqa: E402
-from pipeline.infer import Predictor  # noqa: E402
+from pipeline.infer import NetworkPredictor  # noqa: E402
 from pipeline.meshio import load_mesh  # noqa: E402
 
 
@@ -31,7 +31,7 @@ def main():
     args = ap.parse_args()
     files = sorted(args.meshes.rglob("*.off"))[:: max(1, len(list(args.meshes.rglob("*.off"))) // 10)][:10]
     meshes = [load_mesh(p) for p in files]
-    pred = Predictor(args.models)
+    pred = NetworkPredictor(args.models)
     pred.predict(*meshes[0])  # warm-up
     one = []
     for _ in range(args.repeats):

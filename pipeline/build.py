@@ -42,6 +42,7 @@ class RenderSettings:
     grid: int = 50
     pad: int = 3
     fill: bool = False
+    normalize: str = "cube"
     rig: Rig = field(default_factory=Rig)
     renderer: str = "open3d"
     shard_size: int = 64
@@ -56,6 +57,10 @@ class RenderSettings:
             raise ValueError(f"unknown renderer {self.renderer!r}; choose one of {', '.join(RENDERERS)}")
         if self.shard_size < 1:
             raise ValueError("shard_size must be at least 1")
+        from .normalize import MODES
+
+        if self.normalize not in MODES:
+            raise ValueError(f"unknown normalization {self.normalize!r}; choose one of {', '.join(MODES)}")
         if self.grid < 1 or self.pad < 0:
             raise ValueError("grid must be positive and pad non-negative")
 
@@ -149,7 +154,7 @@ def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int
             return {**ident, "reject": "file changed since the manifest was made (sha256 differs)"}
         v, f = load_mesh(path, data=data)
         obj = process_mesh(v, f, _renderer(settings, threads), grid=settings.grid, pad=settings.pad,
-                           fill=settings.fill)
+                           fill=settings.fill, normalize_mode=settings.normalize)
     except MeshError as e:
         return {**ident, "reject": e.reason}
     except (OSError, DatasetError) as e:

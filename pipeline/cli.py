@@ -26,6 +26,11 @@ class Renderer(str, Enum):
     pyrender = "pyrender"
 
 
+class Strategy(str, Enum):
+    peaks = "peaks"
+    spread = "spread"
+
+
 class Format(str, Enum):
     parquet = "parquet"
     npz = "npz"
@@ -228,24 +233,42 @@ def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's s
     _fail(f"object {object_id!r} not found under {data}")
 
 
+def _selection(params: Path, **overrides):
+    """The view selection: params.yaml's ``select`` section, with command-line overrides."""
+    from .params import load_params
+    from .selection import Selection
+    from .train import from_params
+
+    sel = from_params(Selection, load_params(params).get("select"))
+    from dataclasses import replace
+
+    return replace(sel, **{k: v for k, v in overrides.items() if v is not None})
+
+
 @app.command()
 def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, STL, GLB...)."),
             models: Path = typer.Option(Path("data/models"), help="Folder with entropy/model.pt and "
                                                                   "classifier/model.pt (from `dvc repro`)."),
-            renderer: Renderer = typer.Option(Renderer.open3d, help="Depth backend for the selected views."),
-            top_k: Optional[int] = typer.Option(None, min=1, help="Use at most the K best views "
-                                                                  "(default: every peak of the predicted map)."),
+            renderer: Optional[Renderer] = typer.Option(None, help="Depth backend for the selected views "
+                                                                   "(default: the one the training data used)."),
+            strategy: Optional[Strategy] = typer.Option(None, help="How views are chosen from the predicted "
+                                                                   "entropy map: peaks (the paper) or spread "
+                                                                   "(default: params.yaml `select`)."),
+            views: Optional[int] = typer.Option(None, min=0, help="Views to use (0: as many as the map has "
+                                                                  "peaks; default: params.yaml `select.k`)."),
             png: Optional[Path] = typer.Option(None, help="Also write a PNG of the views used and their "
                                                           "predictions."),
             output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here "
-                                                                               "(default: standard output).")):
-    """Predict class and pose of one mesh: entropy model -> best views -> classifier -> majority votes."""
-    from .infer import Predictor, prediction_png
+                                                                               "(default: standard output)."),
+            params: Path = PARAMS_OPT):
+    """Predict class and pose (yaw about +Z) of one mesh: entropy model -> chosen views -> classifier -> votes."""
+    from .infer import NetworkPredictor, prediction_png
     from .meshio import load_mesh
 
     try:
+        sel = _selection(params, strategy=strategy.value if strategy else None, k=views)
         v, f = load_mesh(mesh)
-        pred = Predictor(models, renderer=renderer.value, top_k=top_k)
+        pred = NetworkPredictor(models, renderer=renderer.value if renderer else None, selection=sel)
         result = pred.predict(v, f, source=str(mesh))
     except (DatasetError, MeshError, ValueError) as e:
         _fail(str(e))
@@ -272,9 +295,10 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
           min_points: int = typer.Option(100, help="Smallest cluster kept as an object candidate."),
           png: Optional[Path] = typer.Option(None, help="Write a top-down overview PNG with boxes and labels."),
           output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here "
-                                                                             "(default: standard output).")):
+                                                                             "(default: standard output)."),
+          params: Path = PARAMS_OPT):
     """Find the objects on a table in a scene and recognize each: label, confidence, pose, oriented box."""
-    from .infer import Predictor
+    from .infer import NetworkPredictor
     from .scene import SceneParams, load_points, overview_png, recognize
 
     p = SceneParams(plane_distance=plane_distance, cluster_eps=cluster_eps, min_points=min_points)
@@ -283,7 +307,7 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
         if intr is not None and len(intr) != 4:
             raise ValueError("--intrinsics takes four numbers: fx,fy,cx,cy")
         pts = load_points(path, intr, depth_scale)
-        result = recognize(pts, Predictor(models), p, source=str(path))
+        result = recognize(pts, NetworkPredictor(models, selection=_selection(params)), p, source=str(path))
     except (DatasetError, ValueError) as e:
         _fail(str(e))
     if png:

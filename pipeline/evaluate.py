@@ -1,21 +1,26 @@
 """The paper's experiments on the test split (Tables 3-5, Fig. 8), as metrics and plots.
 
-* single view: class and viewpoint accuracy over every test view (Table 3, "Full");
-* multi view, canonical pose: class and pose accuracy voting over the predicted best
-  views, beside all 60 views, k random views and the k views of highest true entropy
-  (k = the number of predicted best views of that object) (Table 4);
-* pose under rotation: every test mesh turned by each multiple of 30 degrees about +Z,
-  re-normalized, re-voxelized and re-rendered, then predicted end to end;
-* views chosen per class (Fig. 8), the confusion matrix, noise robustness (Table 5:
-  Gaussian noise of sigma on the normalized mesh's vertices, re-rendered) and accuracy
-  against the training fraction (Table 3).
+Each experiment is one function returning its table:
+
+* :func:`single_view`: class and viewpoint accuracy over every test view (Table 3, "Full");
+* :func:`multi_view`: class and pose (yaw) accuracy voting over the chosen views, beside
+  all 60 views, k random views and the k views of highest true entropy (k = the number
+  of views the predictor chose for that object) (Table 4);
+* :func:`selection_curve`: the same votes against the number of views k for each view
+  selection strategy (:mod:`pipeline.selection`);
+* :func:`turned`: every test mesh turned about +Z by each multiple of 30 degrees,
+  re-normalized, re-voxelized, re-rendered and predicted end to end (discrete pose:
+  the paper's vote);
+* :func:`continuous`: every test mesh turned by random (seeded) angles: median yaw
+  error and accuracy within 15 and 30 degrees, of the continuous yaw and of the vote;
+* :func:`noisy`: Gaussian noise of sigma on the normalized mesh's vertices (Table 5);
+* :func:`train_fraction`: accuracy against the training fraction (Table 3);
+* views chosen per class (Fig. 8), the confusion matrix, the objects called symmetric.
 
 Symmetric objects: an object is symmetric under a turn of d azimuth steps when its own
-60 canonical views, shifted by d in azimuth, match themselves (mean silhouette IoU
->= 0.95 and mean 8-bit depth difference <= 8 where both hit). A pose counts as correct
-when the predicted turn differs from the true one by such a d (d = 0 always) and the
-ring offset is 0 (``pose_acc``); ``yaw_acc`` asks only the first (the turn about +Z,
-whatever the ring offset voted).
+60 canonical views, shifted by d in azimuth, match themselves: silhouette IoU >= 0.98 on
+average and >= 0.95 in every view, and mean 8-bit depth difference <= 3 where both hit.
+A yaw counts as correct when it differs from the true turn by such a d (d = 0 always).
 """
 
 from __future__ import annotations
@@ -29,23 +34,41 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import safe_join
-from .infer import Predictor, rotate_z, vote_class, vote_pose
+from .infer import NetworkPredictor, Predictor, vote_class
 from .meshio import load_mesh
-from .normalize import normalize
+from .pose import ring_agreement, rotate_z, step_of, vote_yaw, yaw_error
+from .selection import peak_views, random_views, spread_views, top_views
 from .shards import SplitReader, write_json
 from .show import save_figure
 
 
 @dataclass
 class EvalConfig:
-    rotations: list[int] = field(default_factory=lambda: list(range(12)))
+    rotations: list[int] = field(default_factory=lambda: list(range(12)))  # turns in rig steps
+    continuous_turns: int = 2          # random (seeded) continuous turns per test mesh
     noise: list[float] = field(default_factory=lambda: [0.02, 0.04, 0.06, 0.08, 0.10])
+    curve_k: list[int] = field(default_factory=lambda: list(range(1, 13)))   # selection curve
     max_objects: int | None = None
     seed: int = 0
 
 
-def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_min: float = 0.95,
-                   diff_max: float = 8.0) -> set[int]:
+@dataclass
+class ObjectRecord:
+    """One test object in its canonical pose, with the predictions on all its views."""
+
+    object_id: str
+    class_name: str
+    label: int
+    source: str                 # mesh path relative to the dataset root
+    entropy: np.ndarray         # (n_views,) true entropies
+    emap: np.ndarray            # (rings, azimuths) predicted entropy map
+    class_probs: np.ndarray     # (n_views, n_classes)
+    view_probs: np.ndarray      # (n_views, n_views)
+    symmetric: set              # azimuth turns (steps) under which the object matches itself
+
+
+def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_mean: float = 0.98,
+                   iou_min: float = 0.95, diff_max: float = 3.0) -> set[int]:
     """Azimuth turns (in steps) under which an object's (n_views, H, W) uint8 views match themselves."""
     d = depth.reshape(n_rings, n_azimuths, *depth.shape[1:]).astype(np.int16)
     hit = d > 0
@@ -53,8 +76,8 @@ def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_min: fl
     for s in range(1, n_azimuths):
         he = np.roll(hit, s, axis=1)
         both = hit & he
-        union = np.maximum((hit | he).sum(axis=(2, 3)), 1)
-        if (both.sum(axis=(2, 3)) / union).mean() < iou_min:
+        iou = both.sum(axis=(2, 3)) / np.maximum((hit | he).sum(axis=(2, 3)), 1)
+        if iou.mean() < iou_mean or iou.min() < iou_min:
             continue   # the silhouettes differ: no need to compare depths
         diff = np.abs(d - np.roll(d, s, axis=1))[both].mean() if both.any() else 255.0
         if diff <= diff_max:
@@ -62,110 +85,262 @@ def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_min: fl
     return out
 
 
-def _objects_with_views(reader: SplitReader, limit: int | None):
-    objs = reader.objects()
+def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str], limit: int | None = None,
+                   keep: set | None = None, log=print) -> list[ObjectRecord]:
+    """Classify all views of each object (``keep``: only these ids) and predict its entropy map."""
+    n_r, n_a = pred.rig.n_rings, pred.rig.n_azimuths
+    out = []
     views = reader.views()
-    for i, o in enumerate(objs):
-        if limit is not None and i >= limit:
-            return
+    for o in reader.objects():
         imgs = [next(views) for _ in range(reader.n_views)]
         assert all(v["object_id"] == o["object_id"] for v in imgs), "views out of step with objects"
-        yield o, np.stack([v["depth"] for v in imgs])
+        if keep is not None and o["object_id"] not in keep:
+            continue
+        if limit is not None and len(out) >= limit:
+            break
+        depth = np.stack([v["depth"] for v in imgs])
+        cp, vp = pred.classify(depth)
+        out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]), sources.get(o["object_id"], ""),
+                                np.asarray(o["entropy"]), pred.entropy_maps(o["voxels"][None])[0], cp, vp,
+                                symmetry_steps(depth, n_r, n_a)))
+        if len(out) % 50 == 0:
+            log(f"evaluate: {len(out)} objects classified")
+    return out
 
 
-def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out: str | Path, cfg: EvalConfig,
-             fraction_models: dict[float, Path] | None = None, log=print) -> dict:
-    """Run every experiment; write ``out/metrics.json`` and the plots; return the metrics."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    reader = SplitReader(test_dir)
-    pred = Predictor(models)
-    if pred.classes != reader.classes:
-        raise ValueError(f"models were trained on classes {pred.classes}, the test split has {reader.classes}")
+def _vote(rec: ObjectRecord, views: list[int], n_a: int) -> tuple[int, int]:
+    """(class right, yaw right) of one object's vote over ``views``, in its canonical pose."""
+    c, _, _ = vote_class(rec.class_probs[views])
+    step, _, _ = vote_yaw(views, rec.view_probs[views], n_a)
+    return int(c == rec.label), int(step in rec.symmetric)
+
+
+def single_view(records: list[ObjectRecord]) -> dict:
+    """Table 3 "Full": per-view class and viewpoint accuracy."""
+    cls = np.concatenate([r.class_probs.argmax(1) == r.label for r in records])
+    vp = np.concatenate([r.view_probs.argmax(1) == np.arange(len(r.view_probs)) for r in records])
+    return {"class_acc": float(cls.mean()), "view_acc": float(vp.mean())}
+
+
+def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> tuple[dict, list, dict]:
+    """Table 4: votes over the chosen views and the baselines with as many views.
+
+    Returns ``(table, confusion pairs of the chosen views' vote, views used per class)``.
+    """
+    n_a, n_v = pred.rig.n_azimuths, pred.rig.n_views
+    rng = np.random.default_rng(seed)
+    strategies = ("best", "all", "random_k", "true_top_k")
+    hits = {s: np.zeros(3) for s in strategies}
+    confusion, per_class = [], {}
+    for r in records:
+        best = pred.best_views(r.emap)
+        k = len(best)
+        choice = {"best": best, "all": list(range(n_v)), "random_k": random_views(n_v, k, rng),
+                  "true_top_k": top_views(r.entropy, k)}
+        for s, views in choice.items():
+            c_ok, y_ok = _vote(r, views, n_a)
+            hits[s] += (c_ok, y_ok, ring_agreement(views, r.view_probs[views], n_a))
+        confusion.append((r.class_name, pred.classes[vote_class(r.class_probs[best])[0]]))
+        per_class.setdefault(r.class_name, []).append(k)
+    n = len(records)
+    table = {s: {"class_acc": h[0] / n, "pose_acc": h[1] / n, "ring_agreement": h[2] / n} for s, h in hits.items()}
+    return table, confusion, per_class
+
+
+def curve_views(strategy: str, rec: ObjectRecord, k: int, n_views: int, rng, min_distance: int = 2) -> list[int]:
+    """The k views of one selection strategy (``peaks`` may give fewer: the map's peaks)."""
+    if strategy == "peaks":
+        return peak_views(rec.emap, k)
+    if strategy == "spread":
+        return spread_views(rec.emap, k, min_distance)
+    if strategy == "random":
+        return random_views(n_views, k, rng)
+    if strategy == "true_top":
+        return top_views(rec.entropy, k)
+    raise ValueError(f"unknown strategy {strategy!r}")
+
+
+CURVE_STRATEGIES = ("peaks", "spread", "random", "true_top")
+
+
+def selection_curve(records: list[ObjectRecord], n_azimuths: int, ks: list[int], seed: int = 0,
+                    min_distance: int = 2) -> list[dict]:
+    """Class and pose accuracy against the number of views, per strategy; rows
+    ``{k, <strategy>_class, <strategy>_pose, ...}`` and a last row ``k = n_views`` (all views)."""
+    n_v = len(records[0].entropy)
+    rows = []
+    for k in list(ks) + [n_v]:
+        row = {"k": k}
+        for s in CURVE_STRATEGIES:
+            rng = np.random.default_rng([seed, k])
+            hits = np.array([_vote(r, curve_views(s, r, k, n_v, rng, min_distance), n_azimuths) for r in records])
+            row[f"{s}_class"], row[f"{s}_pose"] = float(hits[:, 0].mean()), float(hits[:, 1].mean())
+        rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------ end to end from the mesh
+def mesh_variants(rec: ObjectRecord, index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[str, float]]:
+    """What to do to one test mesh: ``("turn", degrees)`` for each discrete and continuous turn,
+    ``("noise", sigma)`` for each noise level; seeded by ``(cfg.seed, index)``."""
+    step = 360.0 / n_azimuths
+    rng = np.random.default_rng([cfg.seed, index])
+    out = [("turn", step * s) for s in cfg.rotations]
+    out += [("yaw", float(a)) for a in rng.uniform(0.0, 360.0, cfg.continuous_turns)]
+    return out + [("noise", float(s)) for s in cfg.noise]
+
+
+def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg: EvalConfig,
+                     log=print) -> list[list[tuple[str, float, dict]]]:
+    """Per record, ``(kind, value, prediction)`` for each of :func:`mesh_variants`, the mesh
+    normalized, changed and predicted end to end (one batch per object)."""
+    from .normalize import normalize
+
+    out = []
+    for i, rec in enumerate(records):
+        v, f = load_mesh(safe_join(root, rec.source))
+        v, _ = normalize(v, f, pred.normalize_mode)
+        todo = mesh_variants(rec, i, cfg, pred.rig.n_azimuths)
+        meshes = []
+        for j, (kind, x) in enumerate(todo):
+            if kind == "noise":
+                meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
+            else:
+                meshes.append((rotate_z(v, x), f))
+        out.append([(k, x, r) for (k, x), r in zip(todo, pred.predict_many(meshes) if meshes else [])])
+        if (i + 1) % 50 == 0:
+            log(f"evaluate: {i + 1} objects turned and noised")
+    return out
+
+
+def turned(records, variants, n_azimuths: int) -> dict:
+    """Discrete turns (multiples of the rig step): class and vote accuracy, per turn."""
+    per: dict[float, list] = {}
+    for rec, vs in zip(records, variants):
+        for kind, deg, r in vs:
+            if kind == "turn":
+                ok = (r["pose"]["vote_step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
+                per.setdefault(deg, []).append((r["label"] == rec.label, ok))
+    if not per:
+        return {}
+    allv = np.array([x for v in per.values() for x in v], float)
+    return {"class_acc": float(allv[:, 0].mean()), "pose_acc": float(allv[:, 1].mean()),
+            "per_rotation_pose_acc": {f"{d:g}": float(np.mean([x[1] for x in v])) for d, v in sorted(per.items())}}
+
+
+def continuous(records, variants, n_azimuths: int) -> dict:
+    """Random continuous turns: yaw error of the continuous reading and of the vote."""
+    err, verr, cls = [], [], []
+    for rec, vs in zip(records, variants):
+        for kind, deg, r in vs:
+            if kind == "yaw":
+                err.append(yaw_error(r["pose"]["yaw_deg"], deg, rec.symmetric, n_azimuths))
+                verr.append(yaw_error(r["pose"]["vote_deg"], deg, rec.symmetric, n_azimuths))
+                cls.append(r["label"] == rec.label)
+    if not err:
+        return {}
+    err, verr = np.array(err), np.array(verr)
+    return {"turns": len(err), "class_acc": float(np.mean(cls)),
+            "median_yaw_error_deg": float(np.median(err)), "within_15": float((err <= 15).mean()),
+            "within_30": float((err <= 30).mean()),
+            "vote": {"median_yaw_error_deg": float(np.median(verr)), "within_15": float((verr <= 15).mean()),
+                     "within_30": float((verr <= 30).mean())}}
+
+
+def noisy(records, variants) -> dict:
+    """Table 5: class accuracy per noise sigma."""
+    per: dict[float, list] = {}
+    for rec, vs in zip(records, variants):
+        for kind, sigma, r in vs:
+            if kind == "noise":
+                per.setdefault(sigma, []).append(r["label"] == rec.label)
+    return {f"{s:g}": float(np.mean(v)) for s, v in per.items()}
+
+
+def train_fraction(models: Path, fraction_models: dict[float, Path] | None) -> dict:
+    """Table 3: test accuracy of the classifiers trained on fractions of the training objects
+    (those whose ``metrics.json`` exists)."""
+    found = {}
+    for frac, d in [(1.0, Path(models) / "classifier")] + sorted((fraction_models or {}).items(), reverse=True):
+        mpath = Path(d) / "metrics.json"
+        if mpath.is_file():
+            found[f"{frac:g}"] = json.loads(mpath.read_text())
+    return {f: {"class_acc": m["test_class_acc"], "view_acc": m["test_view_acc"]} for f, m in found.items()}
+
+
+def split_sources(manifest: str | Path) -> tuple[Path, dict[str, str]]:
+    """The dataset root and each object's mesh path, from a split's manifest."""
     man = json.loads(Path(manifest).read_text())
     root = Path(man["root"])
     root = root if root.is_absolute() else Path(manifest).resolve().parent / root
-    sources = {e["object_id"]: e["path"] for e in man["entries"]}
-    n_r, n_a = pred.rig.n_rings, pred.rig.n_azimuths
-    rng = np.random.default_rng(cfg.seed)
-    strategies = ("best", "all", "random_k", "true_top_k")
-    acc = {s: {"class": 0, "pose": 0, "yaw": 0} for s in strategies}
-    sv_class = sv_view = n_views_total = 0
-    views_per_class: dict[str, list[int]] = {c: [] for c in reader.classes}
-    confusion = []
-    rot_class = np.zeros(len(cfg.rotations))
-    rot_pose = np.zeros(len(cfg.rotations))
-    rot_yaw = np.zeros(len(cfg.rotations))
-    noise_class = np.zeros(len(cfg.noise))
-    n_obj = n_sym = 0
-    for o, depth in _objects_with_views(reader, cfg.max_objects):
-        n_obj += 1
-        label = int(o["label"])
-        cp, vp = pred.classify(depth)
-        sv_class += int((cp.argmax(1) == label).sum())
-        sv_view += int((vp.argmax(1) == np.arange(len(vp))).sum())
-        n_views_total += len(vp)
-        sym = symmetry_steps(depth, n_r, n_a)
-        n_sym += len(sym) > 1
-        emap = pred.entropy_maps(o["voxels"][None])[0]
-        best = pred.best_views(emap)
-        k = len(best)
-        choice = {"best": best, "all": list(range(n_r * n_a)),
-                  "random_k": sorted(rng.choice(n_r * n_a, size=k, replace=False).tolist()),
-                  "true_top_k": np.argsort(-o["entropy"], kind="stable")[:k].tolist()}
-        for s, views in choice.items():
-            c, _, _ = vote_class(cp[views])
-            (dr, da), _, _ = vote_pose(views, vp[views], n_a)
-            acc[s]["class"] += c == label
-            acc[s]["pose"] += dr == 0 and da in sym
-            acc[s]["yaw"] += da in sym
-            if s == "best":
-                confusion.append((reader.classes[label], reader.classes[c]))
-        views_per_class[o["class_name"]].append(k)
-        # end to end from the mesh: turned, and noisy
-        v, f = load_mesh(safe_join(root, sources[o["object_id"]]))
-        v, _ = normalize(v, f)
-        turned = pred.predict_many([(rotate_z(v, steps, n_a), f) for steps in cfg.rotations]) if cfg.rotations else []
-        for i, (steps, r) in enumerate(zip(cfg.rotations, turned)):
-            rot_class[i] += r["label"] == label
-            yaw_ok = (r["pose"]["azimuth_steps"] - steps) % n_a in sym
-            rot_pose[i] += r["pose"]["ring_steps"] == 0 and yaw_ok
-            rot_yaw[i] += yaw_ok
-        noisy = [(v + np.random.default_rng([cfg.seed, n_obj, i]).normal(0.0, sigma, v.shape), f)
-                 for i, sigma in enumerate(cfg.noise)]
-        for i, r in enumerate(pred.predict_many(noisy) if noisy else []):
-            noise_class[i] += r["label"] == label
-        if n_obj % 10 == 0:
-            log(f"evaluate: {n_obj} objects")
-    if n_obj == 0:
-        raise ValueError(f"{test_dir}: no test objects")
+    return root, {e["object_id"]: e["path"] for e in man["entries"]}
+
+
+def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=print) -> list[ObjectRecord]:
+    """Records of the training objects that both models held out for validation (their cards'
+    ``val_fraction`` and ``seed``): the data to choose a view selection on without the test split."""
+    from .train import choose_objects
+
+    reader = SplitReader(train_dir)
+    ids = [o["object_id"] for o in reader.objects(columns=["object_id"])]
+    held_out = None
+    for card in (pred.card, pred.entropy_card):
+        _, val = choose_objects(ids, 1.0, card["params"]["val_fraction"], card["params"]["seed"])
+        held_out = val if held_out is None else held_out & val
+    return object_records(reader, pred, {}, keep=held_out, log=log)
+
+
+def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out: str | Path, cfg: EvalConfig,
+             fraction_models: dict[float, Path] | None = None, predictor: Predictor | None = None,
+             selection=None, log=print) -> dict:
+    """Run every experiment; write ``out/metrics.json`` and the plots; return the metrics.
+
+    ``predictor``: default the trained models under ``models``, rendering with the
+    renderer recorded in the test shards' manifest; ``selection`` its view selection.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    reader = SplitReader(test_dir)
+    if predictor is None:
+        predictor = NetworkPredictor(models, renderer=reader.manifest["params"]["renderer"], selection=selection)
+    pred = predictor
+    from .errors import DatasetError
+
+    if pred.classes != reader.classes:
+        raise DatasetError(f"models were trained on classes {pred.classes}, the test split has {reader.classes}")
+    n_a = pred.rig.n_azimuths
+    root, sources = split_sources(manifest)
+    records = object_records(reader, pred, sources, cfg.max_objects, log=log)
+    if not records:
+        raise DatasetError(f"{test_dir}: no test objects")
+    mv, confusion, per_class = multi_view(records, pred, cfg.seed)
+    curve = selection_curve(records, n_a, cfg.curve_k, cfg.seed)
+    variants = predict_variants(records, root, pred, cfg, log=log)
+    symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
+                 for r in records if len(r.symmetric) > 1]
     metrics = {
-        "objects": n_obj, "symmetric_objects": n_sym,
-        "single_view": {"class_acc": sv_class / n_views_total, "view_acc": sv_view / n_views_total},
-        "multi_view": {s: {"class_acc": acc[s]["class"] / n_obj, "pose_acc": acc[s]["pose"] / n_obj,
-                           "yaw_acc": acc[s]["yaw"] / n_obj} for s in strategies},
-        "views_used": {"mean": float(np.mean([k for ks in views_per_class.values() for k in ks]))},
-        "rotated": {"class_acc": float(rot_class.sum() / (n_obj * len(cfg.rotations))),
-                    "pose_acc": float(rot_pose.sum() / (n_obj * len(cfg.rotations))),
-                    "yaw_acc": float(rot_yaw.sum() / (n_obj * len(cfg.rotations))),
-                    "per_rotation_pose_acc": {str(30 * s): float(a / n_obj) for s, a in zip(cfg.rotations, rot_pose)}},
-        "noise": {f"{s:g}": float(a / n_obj) for s, a in zip(cfg.noise, noise_class)},
+        "objects": len(records), "symmetric_objects": len(symmetric),
+        "selection": {"strategy": pred.selection.strategy, "k": pred.selection.k,
+                      "min_distance": pred.selection.min_distance, "renderer": pred.renderer_name},
+        "single_view": single_view(records),
+        "multi_view": mv,
+        "views_used": {"mean": float(np.mean([k for ks in per_class.values() for k in ks]))},
+        "rotated": turned(records, variants, n_a),
+        "continuous_yaw": continuous(records, variants, n_a),
+        "noise": noisy(records, variants),
+        "train_fraction": train_fraction(Path(models), fraction_models),
     }
-    fractions = {"1": json.loads((Path(models) / "classifier" / "metrics.json").read_text())}
-    for frac, d in sorted((fraction_models or {}).items(), reverse=True):
-        mpath = Path(d) / "metrics.json"
-        if mpath.is_file():
-            fractions[f"{frac:g}"] = json.loads(mpath.read_text())
-    metrics["train_fraction"] = {f: {"class_acc": m["test_class_acc"], "view_acc": m["test_view_acc"]}
-                                 for f, m in fractions.items()}
     write_json(out / "metrics.json", metrics)
     _write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
-    _write_csv(out / "noise.csv", ["sigma", "class_acc"], [(s, metrics["noise"][f"{s:g}"]) for s in cfg.noise])
+    _write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
+    _write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
     _write_csv(out / "train_fraction.csv", ["fraction", "class_acc", "view_acc"],
                [(f, m["class_acc"], m["view_acc"]) for f, m in metrics["train_fraction"].items()])
     _write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
-               [(30 * s, a / n_obj) for s, a in zip(cfg.rotations, rot_pose)])
-    _violin(views_per_class, out / "views_per_class.png")
+               [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
+    _write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])
+    _curve_png(curve, out / "selection_curve.png", n_a)
+    _violin(per_class, out / "views_per_class.png")
     _confusion_png(confusion, reader.classes, out / "confusion.png")
     return metrics
 
@@ -177,6 +352,26 @@ def _write_csv(path: Path, header, rows) -> None:
         w.writerow(header)
         w.writerows(rows)
     os.replace(tmp, path)
+
+
+def _curve_png(rows: list[dict], path: Path, n_azimuths: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    ks = [r["k"] for r in rows[:-1]]
+    for ax, what in zip(axes, ("class", "pose")):
+        for s in CURVE_STRATEGIES:
+            ax.plot(ks, [r[f"{s}_{what}"] for r in rows[:-1]], marker="o", ms=3, label=s)
+        ax.axhline(rows[-1][f"peaks_{what}"], color="0.4", ls="--", label=f"all {rows[-1]['k']} views")
+        ax.set_xlabel("views used (k)")
+        ax.set_title(f"{what} accuracy" + (" (yaw, vote)" if what == "pose" else ""))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("accuracy (test split)")
+    axes[1].legend(fontsize=8)
+    save_figure(fig, path)
 
 
 def _violin(views_per_class: dict, path: Path) -> None:
@@ -213,6 +408,6 @@ def _confusion_png(pairs, classes, path: Path) -> None:
                         color="white" if m[i, j] > m.max() / 2 else "black")
     ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right", fontsize=8)
     ax.set_yticks(range(len(classes)), classes, fontsize=8)
-    ax.set_xlabel("predicted (majority vote over the best views)")
+    ax.set_xlabel("predicted (majority vote over the chosen views)")
     ax.set_ylabel("actual")
     save_figure(fig, path)

@@ -17,18 +17,15 @@ from .rig import Rig
 from .voxelize import GRID, PAD
 
 
-def normalize_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centre the points' bounding box on the origin, largest extent 1; ``(points, transform 4x4)``."""
+def normalize_points(points: np.ndarray, mode: str = "cube") -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pipeline.normalize.normalize` of a point set (every point counts); ``(points, transform 4x4)``."""
+    from .normalize import normalize
+
     p = np.asarray(points, np.float64)
-    lo, hi = p.min(0), p.max(0)
-    ext = (hi - lo).max()
-    if not ext > 0:
-        raise ValueError("zero-extent point cloud cannot be normalized")
-    c, s = (lo + hi) / 2, 1.0 / ext
-    t = np.eye(4)
-    t[:3, :3] *= s
-    t[:3, 3] = -s * c
-    return (p - c) * s, t
+    try:
+        return normalize(p, np.arange(len(p))[:, None], mode)
+    except ValueError as e:
+        raise ValueError(str(e).replace("mesh", "point cloud")) from None
 
 
 def voxelize_points(points: np.ndarray, grid: int = GRID, pad: int = PAD) -> np.ndarray:

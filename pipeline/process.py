@@ -30,9 +30,10 @@ class ObjectData:
 
 
 def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer, grid: int = GRID,
-                 pad: int = PAD, fill: bool = False) -> ObjectData:
-    """Run the whole per-object path on a validated mesh (see :func:`pipeline.meshio.load_mesh`)."""
-    v, transform = normalize(vertices, faces)
+                 pad: int = PAD, fill: bool = False, normalize_mode: str = "cube") -> ObjectData:
+    """Run the whole per-object path on a validated mesh (see :func:`pipeline.meshio.load_mesh`);
+    ``normalize_mode`` as in :func:`pipeline.normalize.normalize`."""
+    v, transform = normalize(vertices, faces, normalize_mode)
     vox = voxelize(v, faces, grid=grid, pad=pad, fill=fill)
     depth8, hist = encode_depth_counts(renderer(v, faces))
     ent = entropy_from_counts(hist).astype(np.float32)

@@ -91,14 +91,14 @@ def plane_frame(plane: np.ndarray) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z])
 
 
-def oriented_box(points_obj: np.ndarray, azimuth_steps: int, frame: np.ndarray, n_azimuths: int = 12) -> dict:
-    """The upright box of object-frame points, turned by the predicted azimuth; in scene coordinates."""
-    from .infer import rotate_z
+def oriented_box(points_obj: np.ndarray, yaw_deg: float, frame: np.ndarray) -> dict:
+    """The upright box of object-frame points, turned by the predicted yaw; in scene coordinates."""
+    from .pose import rotate_z
 
-    local = rotate_z(points_obj, -azimuth_steps, n_azimuths)  # into the object's own canonical heading
+    local = rotate_z(points_obj, -yaw_deg)  # into the object's own canonical heading
     lo, hi = local.min(0), local.max(0)
-    centre_local = rotate_z(((lo + hi) / 2)[None], azimuth_steps, n_azimuths)[0]
-    t = np.radians(360.0 / n_azimuths * azimuth_steps)
+    centre_local = rotate_z(((lo + hi) / 2)[None], yaw_deg)[0]
+    t = np.radians(yaw_deg)
     yaw = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1.0]])
     rot = frame.T @ yaw  # columns: the box axes in scene coordinates
     return {"center": (frame.T @ centre_local).tolist(), "rotation": rot.tolist(), "extent": (hi - lo).tolist()}
@@ -113,7 +113,7 @@ def recognize(points: np.ndarray, predictor, p: SceneParams, source: str = "") -
         obj = (np.asarray(points)[idx]) @ frame.T  # object frame: +Z up from the table
         r = predictor.predict_points(obj, source=f"{source}#{k}")
         r.pop("_depth", None)
-        box = oriented_box(obj, r["pose"]["azimuth_steps"], frame, predictor.rig.n_azimuths)
+        box = oriented_box(obj, r["pose"]["yaw_deg"], frame)
         out["candidates"].append({"id": k, "n_points": int(len(idx)), "class": r["class"],
                                   "confidence": r["confidence"], "pose": r["pose"], "box": box,
                                   "views_used": r["views_used"], "per_view": r["per_view"]})
@@ -147,7 +147,7 @@ def overview_png(points: np.ndarray, result: dict, path: str | Path, p: ScenePar
         ax.plot(xy[:, 0], xy[:, 1], color=col, lw=2)
         front = centre[:2] + rot[:2, 0] * ex[0]
         ax.plot([centre[0], front[0]], [centre[1], front[1]], color=col, lw=1)
-        ax.text(xy[2, 0], xy[2, 1], f"{c['class']} {c['confidence']:.2f}\n{c['pose']['azimuth_deg']:g}°",
+        ax.text(xy[2, 0], xy[2, 1], f"{c['class']} {c['confidence']:.2f}\n{c['pose']['yaw_deg']:.0f}°",
                 color=col, fontsize=9, weight="bold")
     ax.set_aspect("equal")
     ax.set_title(f"{Path(result['source']).name}: {len(result['candidates'])} object(s) on the plane "

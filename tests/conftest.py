@@ -86,3 +86,28 @@ def trained_models(tmp_path_factory):
     train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier",
                      ClassifierConfig(epochs=1, image_size=32, batch=16, lr=1e-3), log=quiet)
     return base
+
+
+@pytest.fixture(scope="session")
+def oracle_data(tmp_path_factory):
+    """One synthetic test mesh per class (chair, monitor, table) rendered at 64 px with
+    ``normalize: yaw``: ``(base, meshes {class: (v, f)}, data params)``; ``base`` holds
+    ``shards/test`` and ``manifest/test.json`` as the DVC stages write them."""
+    from pipeline import Rig
+    from pipeline.build import RenderSettings, render_split
+    from pipeline.dataset import scan
+    from pipeline.meshio import load_mesh
+    from pipeline.shards import write_json
+    from pipeline.synthetic import write_dataset
+
+    base = tmp_path_factory.mktemp("oracle")
+    root = base / "root"
+    write_dataset(root, per_split={"test": 1}, classes=["chair", "monitor", "table"])
+    s = RenderSettings(rig=Rig(image_size=64), shard_size=2, normalize="yaw")
+    classes, entries = scan(root, "test")
+    man = render_split(root, entries, classes, base / "shards" / "test", "test", s, jobs=1, progress=False)
+    (base / "manifest").mkdir()
+    write_json(base / "manifest" / "test.json",
+               {"root": "../root", "split": "test", "classes": classes, "entries": [e.to_dict() for e in entries]})
+    meshes = {e.class_name: load_mesh(root / e.path) for e in entries}
+    return base, meshes, man["params"]

@@ -16,11 +16,11 @@ def look_at(eye, target=(0, 0, 0)):
 
 
 def make_scene(objects, eye=(1.6, -1.3, 1.5), size=(640, 480), fov_deg=60, noise=0.002, seed=0, depth=False):
-    """``objects``: [(class, (x, y), yaw_steps)]. Returns (points (N,3), [(vertices, faces)] as placed),
+    """``objects``: [(class, (x, y), yaw_deg)]. Returns (points (N,3), [(vertices, faces)] as placed),
     and with ``depth`` also the camera's (H, W) z-depth image and its intrinsics (fx, fy, cx, cy)."""
     import open3d as o3d
 
-    from pipeline.infer import rotate_z
+    from pipeline.pose import rotate_z
 
     rng = np.random.default_rng(seed)
     scene = o3d.t.geometry.RaycastingScene()

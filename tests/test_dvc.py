@@ -46,7 +46,8 @@ def project(tmp_path_factory):
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
                render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
                train_classifier__epochs=1, train_classifier__image_size=32,
-               evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05])
+               evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05],
+               evaluate__continuous_turns=1, evaluate__curve_k=[1, 2])
     sh("dvc", "repro", cwd=repo)
     return repo
 
@@ -82,6 +83,12 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, evaluate__noise=[0.07])
     assert changed_stages(project) == {"evaluate"}
     set_params(project, evaluate__noise=[0.05])
+    set_params(project, select__strategy="spread")   # view selection: evaluation only
+    assert changed_stages(project) == {"evaluate"}
+    set_params(project, select__strategy="peaks")
+    set_params(project, frame__normalize="yaw")      # the frame shapes the data
+    assert changed_stages(project) == {"render@train", "render@test"}
+    set_params(project, frame__normalize="cube")
     set_params(project, train_classifier__train_fraction=0.5)
     assert changed_stages(project) == {"train_classifier"}
     set_params(project, train_classifier__train_fraction=1.0)
@@ -165,6 +172,7 @@ def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
     card = json.loads((project / "data" / "models" / "classifier" / "card.json").read_text())
     assert card["backbone"] == "convnet" and card["params"]["width"] == 4
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
-    assert set(ev["multi_view"]["best"]) == {"class_acc", "pose_acc", "yaw_acc"}
+    assert set(ev["multi_view"]["best"]) == {"class_acc", "pose_acc", "ring_agreement"}
+    assert set(ev["continuous_yaw"]) >= {"median_yaw_error_deg", "within_15", "within_30"}
     shown = json.loads(sh("dvc", "exp", "show", "--json", cwd=project))
     assert "tiny-cnn" in json.dumps(shown)

@@ -132,3 +132,24 @@ def test_peaks_are_local_maxima_of_random_maps():
                         assert m[r + dr, (a + da) % 12] < m[r, a]
         vals = [m[p] for p in peaks]
         assert vals == sorted(vals, reverse=True)
+
+
+def test_every_local_maximum_of_a_random_map_is_found():
+    """Against a brute-force definition: with distinct values, a peak is a cell above its 8
+    neighbours (azimuth wrapping, rings not); the finder must return exactly those."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        m = rng.random((5, 12))
+        padded = np.pad(m, ((1, 1), (0, 0)), constant_values=-np.inf)
+        is_max = np.ones((5, 12), bool)
+        for dr in (-1, 0, 1):
+            for da in (-1, 0, 1):
+                if dr or da:
+                    is_max &= m > np.roll(padded, (-dr, -da), axis=(0, 1))[1:-1]
+        expected = sorted(zip(*np.nonzero(is_max)), key=lambda p: -m[p])
+        assert find_peaks(m) == [(int(r), int(a)) for r, a in expected]
+    # with plateaus (few distinct values) every peak is still a strict local maximum of its plateau
+    for _ in range(100):
+        m = rng.integers(0, 4, (5, 12)).astype(float)
+        for r, a in find_peaks(m):
+            assert m[r, a] == max(m[max(r - 1, 0):r + 2, [(a - 1) % 12, a, (a + 1) % 12]].ravel())

@@ -39,6 +39,53 @@ def test_normalize_is_idempotent_on_real_meshes(modelnet10):
         np.testing.assert_allclose((used.max(0) + used.min(0)) / 2, 0, atol=1e-12)
 
 
+def test_enclosing_circle_is_the_smallest_that_holds_every_point():
+    from itertools import combinations
+
+    from pipeline.normalize import enclosing_circle
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 7, 40):
+        pts = rng.normal(size=(n, 2))
+        cx, cy, r = enclosing_circle(pts)
+        assert np.linalg.norm(pts - [cx, cy], axis=1).max() <= r * (1 + 1e-9) + 1e-12
+        # brute force: the smallest circle holding all points is on 2 or 3 of them
+        best = np.inf
+        for k in (2, 3):
+            for q in combinations(pts, k):
+                q = np.array(q)
+                if k == 2:
+                    c = q.mean(0)
+                else:
+                    a = 2 * np.array([q[1] - q[0], q[2] - q[0]])
+                    if abs(np.linalg.det(a)) < 1e-12:
+                        continue
+                    c = np.linalg.solve(a, [q[1] @ q[1] - q[0] @ q[0], q[2] @ q[2] - q[0] @ q[0]])
+                rr = np.linalg.norm(pts - c, axis=1).max()
+                best = min(best, rr)
+        assert r == pytest.approx(best if n > 1 else 0.0, rel=1e-9, abs=1e-12)
+    np.testing.assert_allclose(enclosing_circle([[0, 0], [1, 0], [2, 0]]), (1, 0, 1))   # collinear
+
+
+def test_yaw_normalization_commutes_with_turns_about_z(modelnet10):
+    """normalize(turn(mesh)) == turn(normalize(mesh)) for any angle: the scale under rotation
+    stays; the cube mode changes it unless the turn is a multiple of 90 degrees."""
+    from pipeline.pose import rotate_z
+
+    for p in sample_files(every=9):
+        v, f = load_mesh(p)
+        base, _ = normalize(v, f, "yaw")
+        used = base[np.unique(f)]
+        assert np.isclose(max(np.ptp(used[:, 2]), 2 * np.linalg.norm(used[:, :2], axis=1).max()), 1.0)
+        assert (np.abs(used) <= 0.5 + 1e-9).all()
+        for deg in (37.0, 90.0, 200.0):
+            np.testing.assert_allclose(normalize(rotate_z(v, deg), f, "yaw")[0], rotate_z(base, deg), atol=1e-9)
+        cube, _ = normalize(v, f)
+        np.testing.assert_allclose(normalize(rotate_z(v, 90.0), f)[0], rotate_z(cube, 90.0), atol=1e-9)
+    with pytest.raises(ValueError, match="unknown normalization"):
+        normalize(v, f, "sphere")
+
+
 # ---------------------------------------------------------------- voxelize
 def test_grid_shape_and_empty_padding():
     v, f = normalize(*box_mesh())[0], box_mesh()[1]

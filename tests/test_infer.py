@@ -1,12 +1,18 @@
-"""Votes and pose arithmetic on hand-made predictions; predict and evaluate end to end."""
+"""Votes, yaw and view selection on hand-made predictions; predict and evaluate end to end with
+predictors whose answers are known (tests/oracle.py)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from pipeline.infer import pose_offsets, rotate_z, vote_class, vote_pose
-from pipeline.evaluate import symmetry_steps
+from pipeline.evaluate import EvalConfig, evaluate, mesh_variants, symmetry_steps
+from pipeline.infer import vote_class
+from pipeline.pose import (angle_diff, azimuth_offsets, continuous_yaw, rotate_z, step_of, vote_yaw,
+                           yaw_distribution, yaw_error)
+from pipeline.selection import Selection, random_views, spread_views, top_views, view_distance
+
+from .oracle import ConstantPredictor, OraclePredictor
 
 
 def onehot(idx, n, p=0.9):
@@ -23,27 +29,50 @@ def test_class_vote_majority_and_tie_break_by_summed_confidence():
     assert (label, votes) == (2, 2) and np.isclose(conf, (0.1 + 0.8 + 0.9 + 0.05) / 4)
 
 
-def test_pose_offsets_wrap_around_in_azimuth():
+def test_azimuth_offsets_wrap_and_ignore_rings():
     # rendered from azimuth 1, recognized as canonical azimuth 11: turned by 2 steps (60 deg)
-    assert pose_offsets([12 * 2 + 1], [12 * 2 + 11]) == [(0, 2)]
-    assert pose_offsets([0], [12 * 0 + 1]) == [(0, 11)]
-    assert pose_offsets([12 * 3 + 5], [12 * 2 + 5]) == [(1, 0)]
+    assert azimuth_offsets([12 * 2 + 1], [12 * 2 + 11]).tolist() == [2]
+    assert azimuth_offsets([0], [1]).tolist() == [11]
+    assert azimuth_offsets([12 * 3 + 5], [12 * 1 + 5]).tolist() == [0]   # a wrong ring costs nothing
 
 
-def test_pose_vote_majority_then_confidence():
+def test_yaw_vote_majority_then_confidence():
     views = [0, 13, 26, 39]  # (0,0) (1,1) (2,2) (3,3)
-    # the object turned by 3 steps: canonical azimuth = rendered - 3
-    pred = [9, 12 + 10, 24 + 11, 36 + 7]  # last one disagrees (offset 8)
-    (dr, da), conf, votes = vote_pose(views, onehot(pred, 60), 12)
-    assert (dr, da, votes) == (0, 3, 3)
+    # the object turned by 3 steps: canonical azimuth = rendered - 3; one view has the wrong ring
+    pred = [9, 24 + 10, 24 + 11, 36 + 7]  # last one disagrees (offset 8)
+    step, conf, votes = vote_yaw(views, onehot(pred, 60), 12)
+    assert (step, votes) == (3, 3) and np.isclose(conf, 3 * 0.9 / 4)
     # a tie between offsets 3 and 5 is broken by the summed confidence of the voters
     probs = np.vstack([onehot([9], 60, 0.5), onehot([12 + 8], 60, 0.95)])
-    assert vote_pose([0, 13], probs, 12)[0] == (0, 5)
+    assert vote_yaw([0, 13], probs, 12)[0] == 5
 
 
-def test_rotate_z_turns_counter_clockwise():
-    np.testing.assert_allclose(rotate_z(np.array([[1.0, 0, 0]]), 3), [[0, 1, 0]], atol=1e-12)
-    np.testing.assert_allclose(rotate_z(np.array([[1.0, 0, 0]]), 12), [[1, 0, 0]], atol=1e-12)
+def test_yaw_distribution_shifts_each_view_by_its_azimuth():
+    # a view from azimuth 4 recognized as azimuth 1 (any ring) says: turned by 3 steps
+    p = np.zeros((2, 60))
+    p[0, 12 * 3 + 1] = 1.0
+    p[1, 12 * 0 + (7 - 3)] = 0.5      # a view from azimuth 7 recognized as azimuth 4, half sure...
+    p[1, 12 * 4 + (7 - 4)] = 0.5      # ...and as azimuth 3 (turned by 4), other ring
+    d = yaw_distribution([12 * 2 + 4, 7], p, 12)
+    np.testing.assert_allclose(d, np.eye(12)[3] * 0.75 + np.eye(12)[4] * 0.25)
+
+
+def test_continuous_yaw_reads_between_the_steps():
+    assert continuous_yaw(np.eye(12)[4]) == pytest.approx(120.0)
+    assert continuous_yaw(0.5 * np.eye(12)[1] + 0.5 * np.eye(12)[2]) == pytest.approx(45.0)
+    assert continuous_yaw(0.5 * np.eye(12)[11] + 0.5 * np.eye(12)[0]) == pytest.approx(345.0)
+    # the answer moves towards the heavier neighbour, never past half a step
+    y = continuous_yaw(0.7 * np.eye(12)[2] + 0.3 * np.eye(12)[3])
+    assert 60 < y < 75
+
+
+def test_angles_and_symmetric_yaw_error():
+    np.testing.assert_allclose(rotate_z(np.array([[1.0, 0, 0]]), 90), [[0, 1, 0]], atol=1e-12)
+    np.testing.assert_allclose(rotate_z(np.array([[1.0, 0, 0]]), 360), [[1, 0, 0]], atol=1e-12)
+    assert angle_diff(350, 10) == 20 and angle_diff(10, 190) == 180
+    assert yaw_error(200, 15) == 175
+    assert yaw_error(200, 15, {6}) == 5           # 180-degree symmetric: 15 and 195 are the same pose
+    assert step_of(44.9) == 1 and step_of(346) == 0
 
 
 def test_symmetry_steps_of_a_turned_copy():
@@ -52,45 +81,139 @@ def test_symmetry_steps_of_a_turned_copy():
     assert symmetry_steps(base.reshape(60, 20, 20), 5, 12) == {0}
     periodic = np.concatenate([base[:, :6], base[:, :6]], axis=1)  # the same every 6 steps (180 deg)
     assert symmetry_steps(periodic.reshape(60, 20, 20), 5, 12) == {0, 6}
+    near = periodic.copy()
+    near[:, 6:, :2] = 0           # the back differs in 10% of every view: not symmetric any more
+    assert symmetry_steps(near.reshape(60, 20, 20), 5, 12) == {0}
 
 
-torch = pytest.importorskip("torch", reason="the train extra is not installed")
+def test_spread_views_keep_their_distance():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        emap = rng.random((5, 12))
+        for k, d in ((4, 2), (6, 3), (12, 2)):
+            v = spread_views(emap, k, d)
+            assert len(v) == len(set(v)) == k
+            assert v[0] == int(emap.argmax())
+            assert all(view_distance(a, b) >= d for i, a in enumerate(v) for b in v[:i]) or k * (2 * d - 1) ** 2 > 60
+        assert len(spread_views(emap, 60, 3)) == 60               # relaxed down to 0: every view
+    assert view_distance(0, 11) == 1 and view_distance(0, 12 * 4 + 6) == 6
+    assert top_views(np.arange(60.0), 3) == [59, 58, 57]
+    assert random_views(60, 5, np.random.default_rng(0)) == random_views(60, 5, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="unknown view selection"):
+        Selection("best")
 
 
-def test_predict_end_to_end_on_a_generated_mesh(trained_models, tmp_path):
+# ---------------------------------------------------------------- with known answers
+@pytest.fixture(scope="module")
+def oracle(oracle_data):
+    _, meshes, params = oracle_data
+    return OraclePredictor(meshes, params)
+
+
+@pytest.mark.parametrize("selection", [Selection("peaks"), Selection("spread", 6, 2)])
+def test_oracle_predict_names_class_and_yaw_of_turned_meshes(oracle_data, oracle, selection):
+    _, meshes, _ = oracle_data
+    oracle.selection = selection
+    for name, (v, f) in meshes.items():
+        for deg in (0, 30, 120, 270):
+            r = oracle.predict(rotate_z(v, deg), f)
+            assert r["class"] == name, (name, deg)
+            assert r["pose"]["vote_step"] == deg // 30 and r["pose"]["vote_deg"] == deg, (name, deg, r["pose"])
+            assert angle_diff(r["pose"]["yaw_deg"], deg) < 3, (name, deg, r["pose"])
+            assert r["pose"]["ring_agreement"] == 1.0
+        err, vote_err = [], []
+        for deg in (15, 45, 75, 195):   # half-way between two rig steps: the continuous yaw answers between them
+            r = oracle.predict(rotate_z(v, deg), f)
+            assert r["pose"]["vote_step"] in (deg // 30, deg // 30 + 1)
+            err.append(angle_diff(r["pose"]["yaw_deg"], deg))
+            vote_err.append(angle_diff(r["pose"]["vote_deg"], deg))
+        assert max(err) < 12 and np.mean(err) < np.mean(vote_err) == 15, (name, err)
+    oracle.selection = Selection()
+
+
+def test_predict_many_equals_predict(oracle_data, oracle):
+    _, meshes, _ = oracle_data
+    batch = [(rotate_z(v, 75), f) for v, f in meshes.values()]
+    many = oracle.predict_many(batch)
+    for (v, f), m in zip(batch, many):
+        one = oracle.predict(v, f)
+        one.pop("_depth")
+        assert one == m
+
+
+def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, oracle, tmp_path):
+    base, _, _ = oracle_data
+    cfg = EvalConfig(rotations=list(range(12)), continuous_turns=3, noise=[0.005], curve_k=[1, 3])
+    m = evaluate(base / "shards/test", base / "manifest/test.json", base / "models", tmp_path, cfg,
+                 predictor=oracle, log=lambda *_: None)
+    assert m["objects"] == 3 and m["symmetric_objects"] == 0
+    assert m["single_view"] == {"class_acc": 1.0, "view_acc": 1.0}
+    for s in ("best", "all", "random_k", "true_top_k"):
+        assert m["multi_view"][s]["class_acc"] == m["multi_view"][s]["pose_acc"] == 1.0, s
+    assert m["rotated"]["class_acc"] == m["rotated"]["pose_acc"] == 1.0
+    assert set(m["rotated"]["per_rotation_pose_acc"]) == {str(30 * s) for s in range(12)}
+    c = m["continuous_yaw"]
+    assert c["turns"] == 9 and c["class_acc"] == 1.0 and c["within_30"] == 1.0 and c["median_yaw_error_deg"] < 8
+    assert c["median_yaw_error_deg"] < c["vote"]["median_yaw_error_deg"]   # reading between steps helps
+    assert m["noise"] == {"0.005": 1.0}
+    rows = (tmp_path / "selection_curve.csv").read_text().splitlines()
+    assert rows[0].split(",")[:3] == ["k", "peaks_class", "peaks_pose"] and [r.split(",")[0] for r in rows[1:]] == ["1", "3", "60"]
+    assert all(float(x) == 1.0 for r in rows[1:] for x in r.split(",")[1:])
+    for name in ("metrics.json", "confusion.csv", "symmetric.csv", "noise.csv", "train_fraction.csv",
+                 "rotation.csv", "selection_curve.png", "views_per_class.png", "confusion.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert json.loads((tmp_path / "metrics.json").read_text()) == json.loads(json.dumps(m))
+
+
+def test_evaluate_with_a_constant_predictor_gives_chance(oracle_data, tmp_path):
+    base, meshes, params = oracle_data
+    const = ConstantPredictor(list(meshes), params)
+    cfg = EvalConfig(rotations=list(range(12)), continuous_turns=4, noise=[], curve_k=[2])
+    m = evaluate(base / "shards/test", base / "manifest/test.json", base / "models", tmp_path, cfg,
+                 predictor=const, log=lambda *_: None)
+    # class 0 is one object in three; viewpoint 0 is one view in 60
+    assert m["single_view"] == {"class_acc": pytest.approx(1 / 3), "view_acc": pytest.approx(1 / 60)}
+    assert m["multi_view"]["best"]["class_acc"] == pytest.approx(1 / 3)
+    # a flat map has one peak, view 0: it always says "not turned", right for one turn in 12
+    assert m["views_used"]["mean"] == 1 and m["rotated"]["pose_acc"] == pytest.approx(1 / 12)
+    assert m["rotated"]["per_rotation_pose_acc"]["0"] == 1.0 and m["rotated"]["per_rotation_pose_acc"]["30"] == 0.0
+    # continuous: the error of "0 degrees" against the seeded turns, computed here independently
+    from pipeline.evaluate import ObjectRecord
+
+    turns = [x for i in range(3) for kind, x in mesh_variants(ObjectRecord, i, cfg, 12) if kind == "yaw"]
+    err = np.minimum(np.array(turns) % 360, 360 - np.array(turns) % 360)
+    assert m["continuous_yaw"]["median_yaw_error_deg"] == pytest.approx(float(np.median(err)), abs=0.01)
+    assert m["continuous_yaw"]["within_30"] == pytest.approx(float((err <= 30).mean()))
+
+
+
+def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):   # trained_models needs torch
     from typer.testing import CliRunner
 
     from pipeline.cli import app
+    from pipeline.infer import NetworkPredictor
     from pipeline.meshio import write_off
     from pipeline.synthetic import make_shape
 
     v, f = make_shape("chair", np.random.default_rng(42))
-    write_off(tmp_path / "chair.off", rotate_z(v, 4), f)
-    r = CliRunner().invoke(app, ["predict", str(tmp_path / "chair.off"), "--models", str(trained_models / "models"),
-                                 "--png", str(tmp_path / "p.png"), "-o", str(tmp_path / "p.json")])
+    write_off(tmp_path / "chair.off", rotate_z(v, 120), f)
+    args = ["predict", str(tmp_path / "chair.off"), "--models", str(trained_models / "models"),
+            "--params", str(tmp_path / "none.yaml"), "--png", str(tmp_path / "p.png"), "-o", str(tmp_path / "p.json")]
+    r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     out = json.loads((tmp_path / "p.json").read_text())
-    assert out["class"] in ("chair", "monitor", "table") and 0 < out["confidence"] <= 1
-    assert 0 <= out["pose"]["azimuth_steps"] < 12 and out["pose"]["azimuth_deg"] == 30 * out["pose"]["azimuth_steps"]
-    assert len(out["views_used"]) == len(out["per_view"]) >= 1
-    assert np.array(out["entropy_map"]).shape == (5, 12)
+    from pipeline.meshio import load_mesh
+
+    direct = NetworkPredictor(trained_models / "models").predict(*load_mesh(tmp_path / "chair.off"),
+                                                                 source=str(tmp_path / "chair.off"))
+    direct.pop("_depth")
+    assert out == json.loads(json.dumps(direct))
     from pipeline.peaks import find_peaks
 
     assert out["views_used"] == [12 * r_ + a for r_, a in find_peaks(np.array(out["entropy_map"]))]
     assert (tmp_path / "p.png").stat().st_size > 1000
+    r = CliRunner().invoke(app, args[:-4] + ["--strategy", "spread", "--views", "5", "-o", str(tmp_path / "s.json")])
+    assert r.exit_code == 0, r.output
+    assert len(json.loads((tmp_path / "s.json").read_text())["views_used"]) == 5
     bad = CliRunner().invoke(app, ["predict", str(tmp_path / "chair.off"), "--models", str(tmp_path)])
     assert bad.exit_code == 1 and "model file not found" in bad.output
-
-
-def test_evaluate_writes_every_figure(trained_models, tmp_path):
-    from pipeline.evaluate import EvalConfig, evaluate
-
-    m = evaluate(trained_models / "shards/test", trained_models / "manifest/test.json", trained_models / "models", tmp_path,
-                 EvalConfig(rotations=[0, 3], noise=[0.02], max_objects=2), log=lambda *_: None)
-    assert m["objects"] == 2
-    for s in ("best", "all", "random_k", "true_top_k"):
-        assert 0 <= m["multi_view"][s]["class_acc"] <= 1 and 0 <= m["multi_view"][s]["pose_acc"] <= 1
-    assert set(m["rotated"]["per_rotation_pose_acc"]) == {"0", "90"} and set(m["noise"]) == {"0.02"}
-    for name in ("metrics.json", "confusion.csv", "noise.csv", "train_fraction.csv", "rotation.csv",
-                 "views_per_class.png", "confusion.png"):
-        assert (tmp_path / name).stat().st_size > 0, name

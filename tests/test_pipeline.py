@@ -78,6 +78,29 @@ def test_reader_round_trip_matches_direct_computation(root, built):
     np.testing.assert_allclose([v["entropy"] for v in views], direct.entropy)
 
 
+def test_stored_entropies_are_skimage_entropies_of_the_stored_views(built, modelnet10, tmp_path):
+    """Independent check of the label: skimage's Shannon entropy of each decoded stored view,
+    on the synthetic split and on real ModelNet meshes."""
+    from skimage.measure import shannon_entropy
+
+    from .conftest import sample_files
+
+    real = tmp_path / "real"
+    (real / "bed" / "test").mkdir(parents=True)
+    for p in sample_files("bed/test/*.off")[:2]:
+        (real / "bed" / "test" / p.name).symlink_to(p)
+    classes, entries = scan(real, "test")
+    render_split(real, entries, classes, tmp_path / "out", "test", RenderSettings(shard_size=2), jobs=1,
+                 progress=False)
+    for out in (built[0], tmp_path / "out"):
+        reader = SplitReader(out)
+        stored = {o["object_id"]: o["entropy"] for o in reader.objects()}
+        for v in reader.views():
+            assert v["depth"].shape == (reader.manifest["params"]["image_size"],) * 2
+            assert abs(shannon_entropy(v["depth"]) - v["entropy"]) < 1e-5
+            assert v["entropy"] == stored[v["object_id"]][v["view"]]
+
+
 def test_npz_holds_the_same_content(root, built, tmp_path):
     out, m, classes, entries = built
     import dataclasses

@@ -86,3 +86,29 @@ def test_backends_agree_on_real_meshes(modelnet10, renderers):
         diff = np.abs(a - b)[ha & hb]
         assert np.median(diff) < 5e-3, p.name
         assert (diff < 2e-2).mean() > 0.95, p.name
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_every_view_sees_a_marker_where_an_independent_projection_puts_it(name):
+    """Ring order, azimuth direction and image orientation of all 60 views, against a pinhole
+    projection written here from the convention's words (not through ``Rig.poses``)."""
+    rig = Rig()
+    p = np.array([0.3, 0.12, 0.22])
+    v, f = box_mesh((0.05, 0.05, 0.05), centre=p)
+    depth = make_renderer(name, rig)(v, f)
+    fpx = 112 / np.tan(np.radians(30))
+    for ring in range(5):
+        for az in range(12):
+            th, ph = np.radians(30 * (ring + 1)), np.radians(30 * az)   # from +Z; from +X counter-clockwise
+            cam = 2.0 * np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+            fwd = -cam / np.linalg.norm(cam)
+            right = np.cross(fwd, [0, 0, 1.0])
+            right /= np.linalg.norm(right)
+            up = np.cross(right, fwd)
+            x, y, z = (p - cam) @ right, (p - cam) @ up, (p - cam) @ fwd
+            col, row = 112 + fpx * x / z - 0.5, 112 - fpx * y / z - 0.5     # pixel centres at +0.5
+            d = depth[12 * ring + az]
+            rows, cols = np.nonzero(d > 0)
+            assert len(rows) >= 9, (ring, az)
+            assert abs(rows.mean() - row) < 1.0 and abs(cols.mean() - col) < 1.0, (name, ring, az, row, col)
+            assert abs(d[d > 0].min() - z) < 0.045, (name, ring, az)

@@ -11,7 +11,7 @@ from pipeline.scene import SceneParams, plane_frame, segment
 
 from .scenes import make_scene
 
-OBJECTS = [("chair", (-0.5, 0.4), 0), ("monitor", (0.45, 0.35), 3), ("bed", (0.0, -0.5), 1)]
+OBJECTS = [("chair", (-0.5, 0.4), 0), ("monitor", (0.45, 0.35), 90), ("bed", (0.0, -0.5), 30)]
 
 
 @pytest.fixture(scope="module")
@@ -79,10 +79,31 @@ def test_point_views_resemble_mesh_views_of_the_same_object(scene):
         assert g.shape == (56, 56, 56) and g[3:53, 3:53, 3:53].any() and not g[:3].any()
 
 
-torch = pytest.importorskip("torch", reason="the train extra is not installed")
+def test_an_oracle_recognizes_every_object_of_the_scene_with_its_yaw(scene):
+    """Known answers: a classifier that knows the canonical meshes (tests/oracle.py) names each
+    candidate's class and yaw, and its box sits on the object."""
+    from pipeline.build import RenderSettings
+    from pipeline.pose import angle_diff
+    from pipeline.scene import recognize
+    from pipeline.synthetic import make_shape
+
+    from .oracle import OraclePredictor
+
+    pts, placed = scene
+    meshes = {c: make_shape(c, np.random.default_rng([0, i])) for i, (c, _, _) in enumerate(OBJECTS)}
+    out = recognize(pts, OraclePredictor(meshes, RenderSettings().params()), SceneParams())
+    assert len(out["candidates"]) == len(OBJECTS)
+    for c in out["candidates"]:
+        centre = np.asarray(c["box"]["center"])[:2]
+        name, xy, yaw = min(OBJECTS, key=lambda o: np.linalg.norm(centre - o[1]))
+        assert np.linalg.norm(centre - xy) < 0.05
+        assert c["class"] == name and angle_diff(c["pose"]["yaw_deg"], yaw) < 5, (name, yaw, c["pose"])
+        assert c["pose"]["vote_deg"] == yaw
+        rot = np.asarray(c["box"]["rotation"])
+        np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-9)
 
 
-def test_scene_recognition_json_and_png(scene, tmp_path, trained_models):
+def test_scene_recognition_json_and_png(scene, tmp_path, trained_models):   # trained_models needs torch
     import open3d as o3d
     from typer.testing import CliRunner
 

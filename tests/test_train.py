@@ -153,9 +153,12 @@ def test_train_both_models_end_to_end_and_resume(shards, tmp_path):
     logs.clear()
     mc = train_classifier(shards / "train", shards / "test", tmp_path / "cls", ccfg, log=logs.append)
     assert logs[0] == "classifier: resuming after epoch 1"  # ...resumes
-    assert mc["epochs"] == 2 and 0 <= mc["test_class_acc"] <= 1 and mc["test_views"] == 180
+    assert mc["epochs"] == 2 and mc["test_views"] == 180
     lines = (tmp_path / "cls" / "confusion.csv").read_text().splitlines()
     assert lines[0] == "actual,predicted" and len(lines) == 181
+    # the reported accuracy is the one of the per-view predictions it wrote
+    pairs = [ln.split(",") for ln in lines[1:]]
+    assert mc["test_class_acc"] == pytest.approx(sum(a == b for a, b in pairs) / 180)
     with pytest.raises(DatasetError, match="trained on classes"):
         load_model(tmp_path / "cls" / "model.pt", expect_classes=["chair", "sofa", "table"])
 

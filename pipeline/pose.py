@@ -1,0 +1,103 @@
+"""Pose as a yaw about +Z, from the viewpoints the classifier recognizes.
+
+Convention: the pose of an object is the angle, in degrees in [0, 360), by which
+it is turned counter-clockwise about +Z (seen from above) from its canonical frame
+(upright, as the training meshes sit). A view rendered from azimuth ``a`` that the
+classifier recognizes as canonical viewpoint ``(ring', a')`` says the object is
+turned by ``(a - a') mod n_azimuths`` azimuth steps (``360 / n_azimuths`` degrees
+each). Rings do not enter the pose: a turn about +Z never moves a view to another
+ring (ring agreement is kept as a diagnostic).
+
+Two readings of the same predictions:
+
+* :func:`vote_yaw`, the paper's: every view votes for its azimuth offset, the most
+  votes win (ties by summed confidence); a whole number of rig steps.
+* :func:`yaw_distribution` + :func:`continuous_yaw`: each view's viewpoint softmax,
+  summed over rings and shifted by the view's own azimuth, is a distribution over
+  the 12 turns; the views' distributions are summed, and the yaw is the circular
+  mean of the mode and its two neighbours weighted by their mass, so a turn between
+  two rig steps is answered between them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotate_z(vertices: np.ndarray, degrees: float) -> np.ndarray:
+    """(V, 3) vertices turned counter-clockwise about +Z (seen from above) by ``degrees``."""
+    t = np.radians(float(degrees))
+    c, s = np.cos(t), np.sin(t)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(vertices, np.float64) @ rot.T
+
+
+def azimuth_offsets(views, predicted, n_azimuths: int = 12) -> np.ndarray:
+    """Per view, the turn it says in steps: rendered azimuth minus predicted azimuth, mod ``n_azimuths``."""
+    views, predicted = np.asarray(views, int), np.asarray(predicted, int)
+    return (views % n_azimuths - predicted % n_azimuths) % n_azimuths
+
+
+def vote_yaw(views, view_probs: np.ndarray, n_azimuths: int = 12) -> tuple[int, float, int]:
+    """Views rendered and their (n, n_views) viewpoint softmax -> ``(step, confidence, votes)``.
+
+    Majority of the per-view azimuth offsets; ties by the summed top probability of
+    the voting views, then by the smaller step. Confidence = that sum / n.
+    """
+    view_probs = np.asarray(view_probs, np.float64)
+    pred = view_probs.argmax(1)
+    offs = azimuth_offsets(views, pred, n_azimuths)
+    votes = np.bincount(offs, minlength=n_azimuths)
+    conf = np.bincount(offs, weights=view_probs[np.arange(len(pred)), pred], minlength=n_azimuths)
+    best = max(range(n_azimuths), key=lambda s: (votes[s], conf[s], -s))
+    return int(best), float(conf[best] / len(offs)), int(votes[best])
+
+
+def ring_agreement(views, view_probs: np.ndarray, n_azimuths: int = 12) -> float:
+    """Fraction of views whose predicted ring is the ring they were rendered from (diagnostic)."""
+    pred = np.asarray(view_probs).argmax(1)
+    return float(np.mean(np.asarray(views) // n_azimuths == pred // n_azimuths))
+
+
+def yaw_distribution(views, view_probs: np.ndarray, n_azimuths: int = 12) -> np.ndarray:
+    """(n_azimuths,) distribution over turns in steps, summed over the views (sums to 1).
+
+    View ``v`` at azimuth ``a`` with softmax ``p`` gives turn ``s`` the mass
+    ``sum_r p[n_azimuths * r + (a - s) mod n_azimuths]``.
+    """
+    p = np.asarray(view_probs, np.float64)
+    by_az = p.reshape(len(p), -1, n_azimuths).sum(1)          # (n, n_azimuths): predicted azimuth
+    a = np.asarray(views, int)[:, None] % n_azimuths
+    s = np.arange(n_azimuths)[None, :]
+    d = np.take_along_axis(by_az, (a - s) % n_azimuths, axis=1).sum(0)
+    return d / d.sum()
+
+
+def continuous_yaw(dist: np.ndarray) -> float:
+    """Yaw in degrees [0, 360) from a distribution over equally spaced turns: the circular
+    mean of the mode and its two neighbours, weighted by their mass."""
+    dist = np.asarray(dist, np.float64)
+    n = len(dist)
+    m = int(np.argmax(dist))
+    idx = np.array([m - 1, m, m + 1]) % n
+    ang = 2 * np.pi * idx / n
+    w = dist[idx]
+    return float(np.degrees(np.arctan2((w * np.sin(ang)).sum(), (w * np.cos(ang)).sum())) % 360.0)
+
+
+def angle_diff(a, b) -> np.ndarray:
+    """Smallest absolute difference of angles in degrees, in [0, 180]."""
+    d = np.abs((np.asarray(a, np.float64) - np.asarray(b, np.float64)) % 360.0)
+    return np.minimum(d, 360.0 - d)
+
+
+def yaw_error(predicted_deg: float, true_deg: float, symmetric_steps=(0,), n_azimuths: int = 12) -> float:
+    """Degrees between a predicted and the true yaw, the smallest over the object's symmetric
+    turns (``symmetric_steps`` in rig steps; 0 is always one)."""
+    step = 360.0 / n_azimuths
+    return float(min(angle_diff(predicted_deg, true_deg + step * s) for s in set(symmetric_steps) | {0}))
+
+
+def step_of(yaw_deg: float, n_azimuths: int = 12) -> int:
+    """The rig step a yaw rounds to."""
+    return int(round(yaw_deg / (360.0 / n_azimuths))) % n_azimuths

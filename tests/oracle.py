@@ -1,0 +1,70 @@
+"""Predictors with known answers, for tests of the model-driven paths (predict, evaluate, scene).
+
+``OraclePredictor`` knows the canonical meshes: it classifies a view by its nearest view
+among their 60 canonical renders (mean absolute 8-bit difference at 32x32), so it names
+the true class and viewpoint of any canonical view; its probabilities fall off with the
+distance, so a view between two viewpoints shares its mass between them. Its entropy map
+of a voxel grid is the true map of the canonical object with the most similar grid.
+``ConstantPredictor`` always says class 0, viewpoint 0, and predicts a flat map.
+"""
+
+import numpy as np
+
+from pipeline.depth import encode_depth_counts
+from pipeline.entropy import entropy_from_counts
+from pipeline.infer import Predictor
+from pipeline.normalize import normalize
+from pipeline.viewcache import resize_views
+from pipeline.voxelize import voxelize
+
+SIZE = 32
+
+
+class OraclePredictor(Predictor):
+    def __init__(self, meshes: dict, data_params: dict, temperature: float = 2.0, **kw):
+        """``meshes``: {class name: (vertices, faces)} in canonical pose, one per class."""
+        super().__init__(list(meshes), data_params, **kw)
+        self.temperature = temperature
+        gallery, grids, maps = [], [], []
+        for v, f in meshes.values():
+            v, _ = normalize(v, f, self.normalize_mode)
+            depth, counts = encode_depth_counts(self.renderer(v, f))
+            gallery.append(resize_views(depth, SIZE).reshape(len(depth), -1).astype(np.float32))
+            grids.append(voxelize(v, f, grid=self.grid, pad=self.pad, fill=self.fill))
+            maps.append(entropy_from_counts(counts).reshape(self.rig.n_rings, self.rig.n_azimuths))
+        self.gallery = np.stack(gallery)              # (C, n_views, SIZE*SIZE)
+        self.grids, self.maps = np.stack(grids), np.stack(maps)
+
+    def entropy_maps(self, voxels):
+        out = []
+        for g in np.asarray(voxels, bool):
+            iou = (g & self.grids).sum((1, 2, 3)) / np.maximum((g | self.grids).sum((1, 2, 3)), 1)
+            out.append(self.maps[int(iou.argmax())])
+        return np.stack(out)
+
+    def classify(self, depth_u8):
+        x = resize_views(depth_u8, SIZE).reshape(len(depth_u8), 1, 1, -1).astype(np.float32)
+        d = np.abs(x - self.gallery[None]).mean(-1)   # (N, C, n_views)
+        cls = _softmax(-d.min(2) / self.temperature)
+        best = d.min(2).argmin(1)
+        view = _softmax(-d[np.arange(len(d)), best] / self.temperature)
+        return cls, view
+
+
+class ConstantPredictor(Predictor):
+    def entropy_maps(self, voxels):
+        return np.zeros((len(voxels), self.rig.n_rings, self.rig.n_azimuths))
+
+    def classify(self, depth_u8):
+        n = len(depth_u8)
+        cls = np.full((n, len(self.classes)), 0.1 / max(len(self.classes) - 1, 1))
+        cls[:, 0] = 0.9
+        view = np.full((n, self.rig.n_views), 0.1 / (self.rig.n_views - 1))
+        view[:, 0] = 0.9
+        return cls, view
+
+
+def _softmax(z):
+    z = z - z.max(1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(1, keepdims=True)

@@ -83,9 +83,9 @@ fractions:          # extra classifiers trained on a fraction of the training ob
   twentieth: 0.05
 
 select:             # how `predict` and `evaluate` choose the views to classify (README "View selection")
-  strategy: peaks   # peaks (local maxima of the predicted entropy map, the paper) or spread
-  k: 0              # views to use; 0 = as many as the map has peaks
-  min_distance: 2   # spread: rig steps (ring or azimuth) between chosen views
+  strategy: spread  # spread (chosen on validation objects) or peaks (local maxima of the map, the paper)
+  k: 12             # views to use; 0 = as many as the map has peaks
+  min_distance: 1   # spread: rig steps (ring or azimuth) between chosen views
 
 evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z

@@ -27,9 +27,9 @@ STRATEGIES = ("peaks", "spread")
 class Selection:
     """How :class:`pipeline.infer.Predictor` chooses the views it classifies."""
 
-    strategy: str = "peaks"
-    k: int = 0              # views to use; 0 = the number of peaks of the predicted map
-    min_distance: int = 2   # spread only: rig steps between chosen views
+    strategy: str = "spread"   # chosen on validation objects (README "View selection")
+    k: int = 12                # views to use; 0 = the number of peaks of the predicted map
+    min_distance: int = 1      # spread only: rig steps between chosen views
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:

@@ -24,3 +24,7 @@ train_classifier:
   lr: 0.003
   schedule: onecycle
   weight_decay: 0.0
+
+evaluate:               # ~13 end-to-end predictions per test object instead of 19: ~14 min for 899
+  rotations: [0, 3, 6, 9]   # the turns of the paper's rig that keep the cube's scale
+  continuous_turns: 4       # + 4 random (seeded) turns in [0, 360) per test mesh

@@ -4,8 +4,10 @@ stages:
     cmd: python stages/synthesize.py
     deps:
       - stages/synthesize.py
+      - pipeline/config.py
       - pipeline/synthetic.py
       - pipeline/meshio.py
+      - pipeline/fileio.py
     params:
       - synthetic
     outs:
@@ -16,7 +18,8 @@ stages:
     deps:
       - stages/prepare.py
       - pipeline/cli.py
-      - pipeline/params.py
+      - pipeline/config.py
+      - pipeline/fileio.py
       - pipeline/dataset.py
       - pipeline/meshio.py
       - ${dataset.root}
@@ -34,7 +37,8 @@ stages:
       deps:
         - stages/render.py
         - pipeline/cli.py      # the stage runs `more-data render`
-        - pipeline/params.py
+        - pipeline/config.py
+        - pipeline/fileio.py
         - data/manifest/${item}.json
         - pipeline/build.py
         - pipeline/dataset.py
@@ -74,8 +78,11 @@ stages:
     cmd: python stages/train_entropy.py
     deps:
       - stages/train_entropy.py
+      - pipeline/config.py
+      - pipeline/fileio.py
       - pipeline/models.py
       - pipeline/train.py
+      - pipeline/torchdata.py
       - pipeline/shards.py
       - data/shards/train
       - data/shards/test
@@ -109,8 +116,11 @@ stages:
     cmd: python stages/train_classifier.py
     deps:
       - stages/train_classifier.py
+      - pipeline/config.py
+      - pipeline/fileio.py
       - pipeline/models.py
       - pipeline/train.py
+      - pipeline/torchdata.py
       - pipeline/shards.py
       - pipeline/depth.py
       - pipeline/viewcache.py
@@ -120,7 +130,7 @@ stages:
       - train_classifier.backbone
       - train_classifier.width
       - train_classifier.weights
-      - train_classifier.image_size
+      - train_classifier.input_size
       - train_classifier.epochs
       - train_classifier.batch
       - train_classifier.views_per_object
@@ -152,8 +162,11 @@ stages:
       cmd: python stages/train_classifier.py --fraction ${item} --out data/models/classifier-f${key}
       deps:
         - stages/train_classifier.py
+        - pipeline/config.py
+        - pipeline/fileio.py
         - pipeline/models.py
         - pipeline/train.py
+        - pipeline/torchdata.py
         - pipeline/shards.py
         - pipeline/depth.py
         - pipeline/viewcache.py
@@ -163,7 +176,7 @@ stages:
         - train_classifier.backbone
         - train_classifier.width
         - train_classifier.weights
-        - train_classifier.image_size
+        - train_classifier.input_size
         - train_classifier.epochs
         - train_classifier.batch
         - train_classifier.views_per_object
@@ -192,6 +205,9 @@ stages:
     cmd: python stages/evaluate.py
     deps:
       - stages/evaluate.py
+      - pipeline/config.py
+      - pipeline/fileio.py
+      - pipeline/process.py
       - pipeline/evaluate.py
       - pipeline/infer.py
       - pipeline/pose.py

@@ -21,8 +21,8 @@ voxels:             # stage: render
   fill: false       # false: surface occupancy (the paper); true: solid
 
 views:              # stage: render; the camera rig (README: "Conventions")
-  rings: 5          # polar angles 30, 60, 90, 120, 150 degrees from +Z
-  azimuths: 12      # 0, 30, ..., 330 degrees from +X, counter-clockwise
+  n_rings: 5        # polar angles 30, 60, 90, 120, 150 degrees from +Z
+  n_azimuths: 12    # 0, 30, ..., 330 degrees from +X, counter-clockwise
   image_size: 224
   projection: perspective   # or orthographic
   yfov_deg: 60.0    # perspective field of view
@@ -39,7 +39,7 @@ render:             # stage: render
   ship_meshes: true # dask: send mesh bytes with each task (false: workers read dataset.root)
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
-# (pipeline/train.py); the values here are the embedded default's, chosen to train on
+# (pipeline/config.py); the values here are the embedded default's, chosen to train on
 # 2 CPU cores in minutes. README "Training" gives the paper settings as one override.
 train_entropy:
   epochs: 8
@@ -62,7 +62,7 @@ train_classifier:
   backbone: mobilenet_v2   # mobilenet_v2 or vgg16 (the paper's), or convnet (small, for CPUs)
   width: 32         # convnet only: channels of its first stage
   weights: null     # path to a torchvision ImageNet state dict; null = from scratch
-  image_size: 64    # classifier input size; paper: 224 (views are resized once into data/cache)
+  input_size: 64    # classifier input size; paper: 224 (views are resized once into data/cache)
   epochs: 3
   batch: 32
   views_per_object: 0      # views drawn per training object each epoch (0: all 60)

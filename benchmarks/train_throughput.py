@@ -32,7 +32,8 @@ from torch import nn  # noqa: E402
 
 from pipeline.models import ViewClassifier, preprocess_views  # noqa: E402
 from pipeline.shards import SplitReader  # noqa: E402
-from pipeline.train import ShardStream, epoch_views, loader  # noqa: E402
+from pipeline.torchdata import ShardStream, loader  # noqa: E402
+from pipeline.train import epoch_views  # noqa: E402
 from pipeline.viewcache import load_view_cache  # noqa: E402
 
 

@@ -18,10 +18,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.evaluate import (CURVE_STRATEGIES, _curve_png, _write_csv, multi_view,  # noqa: E402
-                               selection_curve, validation_records)
+from pipeline.evaluate import CURVE_STRATEGIES, multi_view, selection_curve, validation_records  # noqa: E402
+from pipeline.fileio import write_csv  # noqa: E402
+from pipeline.show import selection_curve_png  # noqa: E402
 from pipeline.infer import NetworkPredictor  # noqa: E402
-from pipeline.selection import Selection  # noqa: E402
+from pipeline.config import SelectConfig  # noqa: E402
 
 
 def main():
@@ -38,7 +39,7 @@ def main():
     print(f"{len(recs)} validation objects, {platform.processor() or platform.machine()}, "
           f"classified in {time.time() - t:.0f} s")
     n_a = pred.rig.n_azimuths
-    candidates = []   # (score, -k, strategy == peaks, Selection)
+    candidates = []   # (score, -k, strategy == peaks, SelectConfig)
     for d in a.min_distance:
         rows = selection_curve(recs, n_a, list(range(1, 13)), min_distance=d)
         print(f"\nspread min_distance = {d}")
@@ -47,14 +48,14 @@ def main():
             print(f"{r['k']:<3d} " + "  ".join(f"{r[f'{s}_class']:12.3f} {r[f'{s}_pose']:13.3f}"
                                               for s in CURVE_STRATEGIES))
         for r in rows[:-1]:
-            candidates.append((round(r["spread_class"] + r["spread_pose"], 6), -r["k"], 0, Selection("spread", r["k"], d)))
+            candidates.append((round(r["spread_class"] + r["spread_pose"], 6), -r["k"], 0, SelectConfig("spread", r["k"], d)))
             if d == a.min_distance[0]:
-                candidates.append((round(r["peaks_class"] + r["peaks_pose"], 6), -r["k"], 1, Selection("peaks", r["k"])))
+                candidates.append((round(r["peaks_class"] + r["peaks_pose"], 6), -r["k"], 1, SelectConfig("peaks", r["k"])))
         if d == a.min_distance[0]:
-            _write_csv(out / "selection_curve.csv", list(rows[0]), [list(r.values()) for r in rows])
-            _curve_png(rows, out / "selection_curve.png", n_a)
+            write_csv(out / "selection_curve.csv", list(rows[0]), [list(r.values()) for r in rows])
+            selection_curve_png(rows, out / "selection_curve.png")
     print("\nthe predictor's own selection at its default k (0 = number of peaks):")
-    for sel in [Selection("peaks")] + [Selection("spread", 0, d) for d in a.min_distance]:
+    for sel in [SelectConfig("peaks", 0)] + [SelectConfig("spread", 0, d) for d in a.min_distance]:
         pred.selection = sel
         mv, _, per_class = multi_view(recs, pred)
         k = sum(sum(v) for v in per_class.values()) / len(recs)

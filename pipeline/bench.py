@@ -122,12 +122,13 @@ def end_to_end(root: Path, split: str, jobs: int, renderer: str = "open3d", limi
     """A real render_split into a temp folder: wall time, objects/s, peak RSS per worker."""
     from joblib import Parallel, delayed
 
-    from .build import RenderSettings, render_split
+    from .build import render_split
+    from .config import DataSpec
     from .dataset import scan
 
     classes, entries = scan(root, split)
     entries = entries[:limit] if limit else entries
-    settings = RenderSettings(renderer=renderer)
+    settings = DataSpec(renderer=renderer)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         m = render_split(root, entries, classes, Path(tmp) / split, split, settings, jobs=jobs, progress=False)

@@ -17,7 +17,7 @@ import hashlib
 import json
 import os
 import shutil
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,50 +25,14 @@ import numpy as np
 from .dataset import Entry, safe_join
 from .depth import png_bytes
 from .errors import DatasetError, MeshError
-from .rig import Rig
-from .shards import (FORMATS, SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, write_json,
-                     write_shard)
+from .config import DataSpec
+from .fileio import atomic_write, write_json
+from .shards import SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, write_shard
 
 # The modules whose code shapes the shards: their hash is part of the config,
 # and dvc.yaml's render stage lists the same files as deps.
 RENDER_CODE = ("build.py", "dataset.py", "depth.py", "entropy.py", "jit.py", "meshio.py", "normalize.py",
                "process.py", "render.py", "rig.py", "shards.py", "voxelize.py")
-
-
-@dataclass(frozen=True)
-class RenderSettings:
-    """Every knob that shapes the data of a split."""
-
-    grid: int = 50
-    pad: int = 3
-    fill: bool = False
-    normalize: str = "cube"
-    rig: Rig = field(default_factory=Rig)
-    renderer: str = "open3d"
-    shard_size: int = 64
-    format: str = "parquet"
-
-    def __post_init__(self):
-        if self.format not in FORMATS:
-            raise ValueError(f"unknown shard format {self.format!r}; choose from {', '.join(FORMATS)}")
-        from .render import RENDERERS
-
-        if self.renderer not in RENDERERS:
-            raise ValueError(f"unknown renderer {self.renderer!r}; choose one of {', '.join(RENDERERS)}")
-        if self.shard_size < 1:
-            raise ValueError("shard_size must be at least 1")
-        from .normalize import MODES
-
-        if self.normalize not in MODES:
-            raise ValueError(f"unknown normalization {self.normalize!r}; choose one of {', '.join(MODES)}")
-        if self.grid < 1 or self.pad < 0:
-            raise ValueError("grid must be positive and pad non-negative")
-
-    def params(self) -> dict:
-        """The flat params record stored in manifests and shard metadata."""
-        d = {k: v for k, v in asdict(self).items() if k != "rig"}
-        d.update(asdict(self.rig))
-        return d
 
 
 def code_fingerprint() -> str:
@@ -94,8 +58,8 @@ def source_fingerprint(source: str) -> str:
     return ast.dump(tree, annotate_fields=False)
 
 
-def config_hash(settings: RenderSettings, classes: list[str]) -> str:
-    blob = json.dumps({"schema": SCHEMA_VERSION, "params": settings.params(), "classes": classes,
+def config_hash(spec: DataSpec, classes: list[str]) -> str:
+    blob = json.dumps({"schema": SCHEMA_VERSION, "params": spec.params(), "classes": classes,
                        "code": code_fingerprint()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -104,14 +68,14 @@ def config_hash(settings: RenderSettings, classes: list[str]) -> str:
 _RENDERERS: dict = {}
 
 
-def _renderer(settings: RenderSettings, threads: int):
+def _renderer(spec: DataSpec, threads: int):
     from .render import make_renderer
 
-    key = (settings.renderer, settings.rig, threads)
+    key = (spec.renderer, spec.rig, threads)
     if key not in _RENDERERS:
         _keep_worker_alive()
-        kw = {"threads": threads} if settings.renderer == "open3d" else {}
-        _RENDERERS[key] = make_renderer(settings.renderer, settings.rig, **kw)
+        kw = {"threads": threads} if spec.renderer == "open3d" else {}
+        _RENDERERS[key] = make_renderer(spec.renderer, spec.rig, **kw)
     return _RENDERERS[key]
 
 
@@ -131,7 +95,7 @@ def _keep_worker_alive() -> None:
         pass
 
 
-def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int = 1,
+def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
                   data: bytes | None = None) -> dict:
     """Worker task: one manifest entry -> an object row (with PNGs) or a reject.
 
@@ -140,7 +104,7 @@ def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int
     """
     import hashlib
 
-    from .meshio import _read_bytes, load_mesh
+    from .meshio import load_mesh, read_bytes
     from .process import process_mesh
 
     ident = {"object_id": entry["object_id"], "source": entry["path"]}
@@ -149,12 +113,11 @@ def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int
     try:
         path = safe_join(root, entry["path"])
         if data is None:
-            data = _read_bytes(path)
+            data = read_bytes(path)
         if hashlib.sha256(data).hexdigest() != entry["sha256"]:
             return {**ident, "reject": "file changed since the manifest was made (sha256 differs)"}
         v, f = load_mesh(path, data=data)
-        obj = process_mesh(v, f, _renderer(settings, threads), grid=settings.grid, pad=settings.pad,
-                           fill=settings.fill, normalize_mode=settings.normalize)
+        obj = process_mesh(v, f, _renderer(spec, threads), spec)
     except MeshError as e:
         return {**ident, "reject": e.reason}
     except (OSError, DatasetError) as e:
@@ -172,8 +135,77 @@ def process_entry(root: str, entry: dict, settings: RenderSettings, threads: int
 
 
 # ---------------------------------------------------------------- driver side
+@dataclass
+class RenderPlan:
+    """One split's build: its entries cut into shards, what a previous run already finished,
+    and where everything goes."""
+
+    out: Path
+    split: str
+    spec: DataSpec
+    classes: list[str]
+    entries: list[dict]
+    config: str                     # config hash: params + classes + shaping code
+    chunks: list[list[dict]]        # shard k's entries
+    done: dict = field(default_factory=dict)     # k -> metadata of a finished shard
+    cached: dict = field(default_factory=dict)   # (k, i) -> finished object of an unfinished shard
+
+    @property
+    def count(self) -> int:
+        return len(self.chunks)
+
+    @property
+    def partial(self) -> Path:
+        """Finished objects of unfinished shards, one file each."""
+        return self.out / f".partial-{self.config}"
+
+    @property
+    def todo(self) -> list[int]:
+        return [k for k in range(self.count) if k not in self.done]
+
+    def chunk_meta(self, k: int) -> dict:
+        grid_n = self.spec.voxels.grid + 2 * self.spec.voxels.pad
+        return {"config": self.config, "split": self.split, "n_azimuths": self.spec.rig.n_azimuths,
+                "image_size": self.spec.rig.image_size, "voxel_bytes": (grid_n ** 3 + 7) // 8,
+                "inputs": [[e["object_id"], e["sha256"]] for e in self.chunks[k]]}
+
+    def missing(self) -> list[tuple[int, int, dict]]:
+        """``(shard, index, entry)`` of every object still to compute, in order."""
+        return [(k, i, e) for k in self.todo for i, e in enumerate(self.chunks[k]) if (k, i) not in self.cached]
+
+
+def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, spec: DataSpec) -> RenderPlan:
+    """The plan of a build into ``out``: finished shards of this very config are kept (and
+    their finished objects), everything else this package wrote there is removed."""
+    size = spec.shard_size
+    count = (len(entries) + size - 1) // size
+    plan = RenderPlan(out, split, spec, list(classes), entries, config_hash(spec, classes),
+                      [entries[k * size:(k + 1) * size] for k in range(count)])
+    keep = set()
+    for k in range(count):
+        names = shard_names(k, count, spec.format)
+        metas = [read_shard_meta(out / n) if (out / n).is_file() else None for n in names]
+        want = plan.chunk_meta(k)
+        if all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas):
+            plan.done[k] = metas[1]
+            keep.update(names)
+    for p in out.iterdir():
+        if p.is_file() and p.name not in keep and (p.name.startswith((".", "objects-", "views-"))
+                                                   or p.name == "manifest.json"):
+            p.unlink()
+        elif p.is_dir() and p.name.startswith(".partial-") and p != plan.partial:
+            shutil.rmtree(p, ignore_errors=True)
+    plan.partial.mkdir(exist_ok=True)
+    for k in plan.todo:
+        for i, e in enumerate(plan.chunks[k]):
+            r = _load_partial(plan.partial / f"{k:05d}-{i:05d}.npz", e)
+            if r is not None:
+                plan.cached[k, i] = r
+    return plan
+
+
 def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
-                 settings: RenderSettings, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
+                 spec: DataSpec, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
                  ship_meshes: bool = True) -> dict:
     """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
 
@@ -187,7 +219,6 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
     import contextlib
 
     from joblib import Parallel, delayed, parallel_config
-    from tqdm.auto import tqdm
 
     entries = [e.to_dict() if isinstance(e, Entry) else dict(e) for e in entries]
     if not entries:
@@ -196,44 +227,8 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or os.cpu_count() or 1
     threads = max(1, (os.cpu_count() or 1) // jobs)
-    cfg = config_hash(settings, classes)
-    size = settings.shard_size
-    count = (len(entries) + size - 1) // size
-    chunks = [entries[k * size:(k + 1) * size] for k in range(count)]
-    grid_n = settings.grid + 2 * settings.pad
-    base_meta = {"config": cfg, "split": split, "n_azimuths": settings.rig.n_azimuths,
-                 "image_size": settings.rig.image_size, "voxel_bytes": (grid_n ** 3 + 7) // 8}
-
-    def chunk_meta(k):
-        return {**base_meta, "inputs": [[e["object_id"], e["sha256"]] for e in chunks[k]]}
-
-    # Keep finished shards of this very config; remove everything else we own.
-    done: dict[int, dict] = {}
-    keep = set()
-    for k in range(count):
-        names = shard_names(k, count, settings.format)
-        metas = [read_shard_meta(out / n) if (out / n).is_file() else None for n in names]
-        want = chunk_meta(k)
-        if all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas):
-            done[k] = metas[1]
-            keep.update(names)
-    partial = out / f".partial-{cfg}"  # finished objects of unfinished shards
-    for p in out.iterdir():
-        if p.is_file() and p.name not in keep and (p.name.startswith((".", "objects-", "views-"))
-                                                   or p.name == "manifest.json"):
-            p.unlink()
-        elif p.is_dir() and p.name.startswith(".partial-") and p != partial:
-            shutil.rmtree(p, ignore_errors=True)
-    partial.mkdir(exist_ok=True)
-
-    todo = [k for k in range(count) if k not in done]
-    cached = {}
-    for k in todo:
-        for i, e in enumerate(chunks[k]):
-            r = _load_partial(partial / f"{k:05d}-{i:05d}.npz", e)
-            if r is not None:
-                cached[k, i] = r
-    n_todo = sum(len(chunks[k]) for k in todo) - len(cached)
+    plan = plan_split(entries, classes, out, split, spec)
+    missing = plan.missing()
     ctx = contextlib.ExitStack()
     if scheduler:
         client = _dask_client(scheduler)
@@ -244,20 +239,18 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
     def read(e):
         if not (scheduler and ship_meshes) or e.get("error"):
             return None
-        from .meshio import _read_bytes
+        from .meshio import read_bytes
 
         try:
-            return _read_bytes(safe_join(root, e["path"]))
+            return read_bytes(safe_join(root, e["path"]))
         except (MeshError, DatasetError):
             return None  # the worker tries the path and reports why it cannot
 
-    tasks = (delayed(process_entry)(str(root), e, settings, threads, read(e))
-             for k in todo for i, e in enumerate(chunks[k]) if (k, i) not in cached)
+    tasks = (delayed(process_entry)(str(root), e, spec, threads, read(e)) for _, _, e in missing)
     with ctx:
-        results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if n_todo else iter(())
-        m = _collect(results, cached, partial, todo, chunks, chunk_meta, done, out, count, settings, entries, split,
-                     cfg, classes, n_todo, progress, tqdm)
-    shutil.rmtree(partial, ignore_errors=True)
+        results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if missing else iter(())
+        m = _collect(plan, results, progress)
+    shutil.rmtree(plan.partial, ignore_errors=True)
     return m
 
 
@@ -269,10 +262,7 @@ def _save_partial(path: Path, r: dict) -> None:
         arrays.update(voxels=np.frombuffer(r["voxels"], np.uint8), entropy=r["entropy"],
                       png=np.frombuffer(b"".join(r["png"]), np.uint8),
                       png_sizes=np.array([len(p) for p in r["png"]], np.int64))
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
+    atomic_write(path, lambda f: np.savez(f, **arrays))
 
 
 def _load_partial(path: Path, entry: dict) -> dict | None:
@@ -304,26 +294,29 @@ def _dask_client(address: str):
         raise DatasetError(f"cannot reach the Dask scheduler at {address}: {e}") from None
 
 
-def _collect(results, cached, partial, todo, chunks, chunk_meta, done, out, count, settings, entries, split, cfg,
-             classes, n_todo, progress, tqdm):
-    pending = sum(len(chunks[k]) for k in todo)
-    bar = tqdm(total=len(entries), initial=len(entries) - pending, desc=f"render {split}", unit="obj",
-               disable=not progress or None, dynamic_ncols=True)
+def _collect(plan: RenderPlan, results, progress: bool) -> dict:
+    """Write each unfinished shard as its objects arrive (in input order), then the manifest."""
+    from tqdm.auto import tqdm
+
+    spec, out = plan.spec, plan.out
+    pending = sum(len(plan.chunks[k]) for k in plan.todo)
+    bar = tqdm(total=len(plan.entries), initial=len(plan.entries) - pending, desc=f"render {plan.split}",
+               unit="obj", disable=not progress or None, dynamic_ncols=True)
     try:
-        for k in todo:
+        for k in plan.todo:
             rows, rejects = [], []
-            for i in range(len(chunks[k])):
-                r = cached.get((k, i))
+            for i in range(len(plan.chunks[k])):
+                r = plan.cached.get((k, i))
                 if r is None:
                     r = next(results)
-                    _save_partial(partial / f"{k:05d}-{i:05d}.npz", r)
+                    _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
                 (rejects if "reject" in r else rows).append(r)
                 bar.update(1)
-            meta = {**chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
-                                                 for r in rejects], "rows": len(rows)}
-            write_shard(out, k, count, settings.format, rows, meta, settings.rig.n_views)
-            done[k] = meta
-            for p in partial.glob(f"{k:05d}-*.npz"):
+            meta = {**plan.chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
+                                                      for r in rejects], "rows": len(rows)}
+            write_shard(out, k, plan.count, spec.format, rows, meta, spec.rig.n_views)
+            plan.done[k] = meta
+            for p in plan.partial.glob(f"{k:05d}-*.npz"):
                 p.unlink()
     finally:
         bar.close()
@@ -331,19 +324,19 @@ def _collect(results, cached, partial, todo, chunks, chunk_meta, done, out, coun
             results.close()
 
     shards, rejects, n_obj = [], [], 0
-    for k in range(count):
-        shards.append({**shard_record(out, k, count, settings.format), "rows": done[k]["rows"]})
+    for k in range(plan.count):
+        shards.append({**shard_record(out, k, plan.count, spec.format), "rows": plan.done[k]["rows"]})
         rejects += [{"object_id": r["object_id"], "source": r["source"], "reason": r["reject"]}
-                    for r in done[k]["rejects"]]
-        n_obj += done[k]["rows"]
+                    for r in plan.done[k]["rejects"]]
+        n_obj += plan.done[k]["rows"]
     manifest = {
         "schema_version": SCHEMA_VERSION,
-        "format": settings.format,
-        "split": split,
-        "config": cfg,
-        "params": settings.params(),
-        "classes": list(classes),
-        "counts": {"inputs": len(entries), "objects": n_obj, "views": n_obj * settings.rig.n_views,
+        "format": spec.format,
+        "split": plan.split,
+        "config": plan.config,
+        "params": spec.params(),
+        "classes": list(plan.classes),
+        "counts": {"inputs": len(plan.entries), "objects": n_obj, "views": n_obj * spec.rig.n_views,
                    "rejected": len(rejects)},
         "shards": shards,
         "rejects": rejects,

@@ -45,25 +45,38 @@ def _fail(msg: str, code: int = 1):
     raise typer.Exit(code)
 
 
-def _resolve_root(root: Optional[Path], params: dict, params_path: Path) -> Path:
+def _config(params_path: Path):
+    from .config import load_config
+
+    try:
+        return load_config(params_path)
+    except DatasetError as e:
+        _fail(str(e))
+
+
+def _resolve_root(root: Optional[Path], cfg, params_path: Path) -> Path:
     if root is not None:
         return root
-    r = (params.get("dataset") or {}).get("root")
-    if not r:
-        _fail("no dataset root: pass --root DIR or set dataset.root in params.yaml")
-    r = Path(r)
+    r = Path(cfg.dataset.root)
     return r if r.is_absolute() else params_path.resolve().parent / r
 
 
 @app.command()
 def synth(out: Path = typer.Argument(Path("data/synthetic"), help="Folder to write ROOT/<class>/<split>/*.off into."),
-          seed: int = typer.Option(0, help="Random seed; the same seed gives byte-identical files."),
-          train: int = typer.Option(8, help="Objects per class in the train split."),
-          test: int = typer.Option(4, help="Objects per class in the test split.")):
+          seed: Optional[int] = typer.Option(None, help="Random seed; the same seed gives byte-identical files "
+                                                        "(default: synthetic.seed)."),
+          train: Optional[int] = typer.Option(None, help="Objects per class in the train split "
+                                                         "(default: synthetic.train_per_class)."),
+          test: Optional[int] = typer.Option(None, help="Objects per class in the test split "
+                                                        "(default: synthetic.test_per_class)."),
+          params_path: Path = PARAMS_OPT):
     """Generate the embedded synthetic ModelNet-style dataset (10 furniture classes)."""
     from .synthetic import write_dataset
 
-    paths = write_dataset(out, seed=seed, per_split={"train": train, "test": test})
+    p = _config(params_path).synthetic
+    paths = write_dataset(out, seed=p.seed if seed is None else seed,
+                          per_split={"train": p.train_per_class if train is None else train,
+                                     "test": p.test_per_class if test is None else test})
     typer.echo(f"wrote {len(paths)} meshes under {out}")
 
 
@@ -98,14 +111,17 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
     manifest.json with their reasons; the run goes on. Rerunning resumes: shards
     already written with the same settings are kept.
     """
+    from dataclasses import replace
+
     from .build import render_split
     from .dataset import scan
-    from .params import load_params, render_settings
 
+    cfg = _config(params_path)
     try:
-        params = load_params(params_path)
-        settings = render_settings(params, renderer=renderer.value if renderer else None,
-                                   format=fmt.value if fmt else None, projection=projection)
+        spec = cfg.data
+        if projection:
+            spec = replace(spec, rig=replace(spec.rig, projection=projection))
+        spec = replace(spec, **{k: v.value for k, v in (("renderer", renderer), ("format", fmt)) if v})
         if manifest is not None:
             prepared = json.loads(manifest.read_text())
             root_dir = Path(prepared["root"]) if root is None else root
@@ -113,19 +129,19 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                 root_dir = manifest.resolve().parent / root_dir
             classes, entries = prepared["classes"], prepared["entries"]
         else:
-            root_dir = _resolve_root(root, params, params_path)
+            root_dir = _resolve_root(root, cfg, params_path)
             classes, entries = scan(root_dir, split.value, jobs=1)
         entries = entries[:limit] if limit else entries
-        rp = params.get("render") or {}
-        jobs = jobs if jobs is not None else int(rp.get("jobs", 0) or 0)
-        backend = backend or rp.get("backend") or "local"
+        rp = cfg.render
+        jobs = jobs if jobs is not None else rp.jobs
+        backend = backend or rp.backend
         if backend not in ("local", "dask"):
             raise ValueError(f"unknown backend {backend!r}; choose local or dask")
-        scheduler = scheduler or rp.get("scheduler")
+        scheduler = scheduler or rp.scheduler
         if backend == "dask" and not scheduler:
             raise ValueError("--backend dask needs --scheduler tcp://HOST:PORT (or render.scheduler)")
-        ship = ship_meshes if ship_meshes is not None else bool(rp.get("ship_meshes", True))
-        m = render_split(root_dir, entries, classes, out / split.value, split.value, settings, jobs=jobs,
+        ship = ship_meshes if ship_meshes is not None else rp.ship_meshes
+        m = render_split(root_dir, entries, classes, out / split.value, split.value, spec, jobs=jobs,
                          progress=not quiet, scheduler=scheduler if backend == "dask" else None, ship_meshes=ship)
     except (DatasetError, MeshError, ValueError, OSError) as e:
         _fail(str(e))
@@ -148,11 +164,9 @@ def prepare(root: Optional[Path] = typer.Option(None, help="Dataset root (defaul
             params_path: Path = PARAMS_OPT):
     """List every mesh of each split with class, label, sha256 and counts (or why it is unusable)."""
     from .dataset import SPLITS, scan
-    from .params import load_params
-    from .shards import write_json
+    from .fileio import write_json
 
-    params = load_params(params_path)
-    root_dir = _resolve_root(root, params, params_path)
+    root_dir = _resolve_root(root, _config(params_path), params_path)
     out.mkdir(parents=True, exist_ok=True)
     try:
         for split in SPLITS:
@@ -235,14 +249,9 @@ def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's s
 
 def _selection(params: Path, **overrides):
     """The view selection: params.yaml's ``select`` section, with command-line overrides."""
-    from .params import load_params
-    from .selection import Selection
-    from .train import from_params
-
-    sel = from_params(Selection, load_params(params).get("select"))
     from dataclasses import replace
 
-    return replace(sel, **{k: v for k, v in overrides.items() if v is not None})
+    return replace(_config(params).select, **{k: v for k, v in overrides.items() if v is not None})
 
 
 @app.command()
@@ -262,7 +271,8 @@ def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, S
                                                                                "(default: standard output)."),
             params: Path = PARAMS_OPT):
     """Predict class and pose (yaw about +Z) of one mesh: entropy model -> chosen views -> classifier -> votes."""
-    from .infer import NetworkPredictor, prediction_png
+    from .infer import NetworkPredictor
+    from .show import prediction_png
     from .meshio import load_mesh
 
     try:
@@ -277,7 +287,7 @@ def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, S
     result.pop("_depth", None)
     text = json.dumps(result, indent=2)
     if output:
-        from .shards import write_json
+        from .fileio import write_json
 
         write_json(output, result)
     else:
@@ -299,9 +309,11 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
           params: Path = PARAMS_OPT):
     """Find the objects on a table in a scene and recognize each: label, confidence, pose, oriented box."""
     from .infer import NetworkPredictor
-    from .scene import SceneParams, load_points, overview_png, recognize
+    from .config import SceneConfig
+    from .scene import load_points, recognize
+    from .show import overview_png
 
-    p = SceneParams(plane_distance=plane_distance, cluster_eps=cluster_eps, min_points=min_points)
+    p = SceneConfig(plane_distance=plane_distance, cluster_eps=cluster_eps, min_points=min_points)
     try:
         intr = tuple(float(x) for x in intrinsics.split(",")) if intrinsics else None
         if intr is not None and len(intr) != 4:
@@ -311,9 +323,9 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
     except (DatasetError, ValueError) as e:
         _fail(str(e))
     if png:
-        overview_png(pts, result, png, p)
+        overview_png(pts, result, png)
     if output:
-        from .shards import write_json
+        from .fileio import write_json
 
         write_json(output, result)
     else:
@@ -361,13 +373,13 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
     (data/shards, data/models, data/eval/metrics.json); `dvc exp show` lists the runs
     side by side; per-stage wall times go to data/experiment-times.json.
     """
+    from .config import read_params
     from .experiment import load_profile, overrides, run_experiment
-    from .params import load_params
 
     if not root.is_dir():
         _fail(f"{root}: not a folder")
     try:
-        sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, load_params(params_path)))
+        sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, read_params(params_path)))
         if dry_run:
             typer.echo(" ".join(["dvc", "exp", "run"] + (["-n", name] if name else [])
                                 + [f"-S '{s}'" for s in sets] + list(target or [])))

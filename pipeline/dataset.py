@@ -12,7 +12,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .errors import DatasetError, MeshError
-from .meshio import load_mesh, sha256_file
+from .fileio import sha256_file
+from .meshio import load_mesh
 
 MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
 SPLITS = ("train", "test")

@@ -25,10 +25,8 @@ A yaw counts as correct when it differs from the true turn by such a d (d = 0 al
 
 from __future__ import annotations
 
-import csv
 import json
-import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,18 +36,10 @@ from .infer import NetworkPredictor, Predictor, vote_class
 from .meshio import load_mesh
 from .pose import ring_agreement, rotate_z, step_of, vote_yaw, yaw_error
 from .selection import peak_views, random_views, spread_views, top_views
-from .shards import SplitReader, write_json
-from .show import save_figure
-
-
-@dataclass
-class EvalConfig:
-    rotations: list[int] = field(default_factory=lambda: list(range(12)))  # turns in rig steps
-    continuous_turns: int = 2          # random (seeded) continuous turns per test mesh
-    noise: list[float] = field(default_factory=lambda: [0.02, 0.04, 0.06, 0.08, 0.10])
-    curve_k: list[int] = field(default_factory=lambda: list(range(1, 13)))   # selection curve
-    max_objects: int | None = None
-    seed: int = 0
+from .config import EvalConfig
+from .fileio import write_csv, write_json
+from .shards import SplitReader
+from .show import confusion_png, selection_curve_png, views_per_class_png
 
 
 @dataclass
@@ -199,7 +189,7 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     out = []
     for i, rec in enumerate(records):
         v, f = load_mesh(safe_join(root, rec.source))
-        v, _ = normalize(v, f, pred.normalize_mode)
+        v, _ = normalize(v, f, pred.spec.frame.normalize)
         todo = mesh_variants(rec, i, cfg, pred.rig.n_azimuths)
         meshes = []
         for j, (kind, x) in enumerate(todo):
@@ -314,7 +304,7 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     if not records:
         raise DatasetError(f"{test_dir}: no test objects")
     mv, confusion, per_class = multi_view(records, pred, cfg.seed)
-    curve = selection_curve(records, n_a, cfg.curve_k, cfg.seed)
+    curve = selection_curve(records, n_a, cfg.curve_k, cfg.seed, pred.selection.min_distance)
     variants = predict_variants(records, root, pred, cfg, log=log)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
                  for r in records if len(r.symmetric) > 1]
@@ -331,83 +321,15 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         "train_fraction": train_fraction(Path(models), fraction_models),
     }
     write_json(out / "metrics.json", metrics)
-    _write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
-    _write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
-    _write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
-    _write_csv(out / "train_fraction.csv", ["fraction", "class_acc", "view_acc"],
+    write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
+    write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
+    write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
+    write_csv(out / "train_fraction.csv", ["fraction", "class_acc", "view_acc"],
                [(f, m["class_acc"], m["view_acc"]) for f, m in metrics["train_fraction"].items()])
-    _write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
+    write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
                [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
-    _write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])
-    _curve_png(curve, out / "selection_curve.png", n_a)
-    _violin(per_class, out / "views_per_class.png")
-    _confusion_png(confusion, reader.classes, out / "confusion.png")
+    write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])
+    selection_curve_png(curve, out / "selection_curve.png")
+    views_per_class_png(per_class, out / "views_per_class.png")
+    confusion_png(confusion, reader.classes, out / "confusion.png")
     return metrics
-
-
-def _write_csv(path: Path, header, rows) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
-    os.replace(tmp, path)
-
-
-def _curve_png(rows: list[dict], path: Path, n_azimuths: int) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    ks = [r["k"] for r in rows[:-1]]
-    for ax, what in zip(axes, ("class", "pose")):
-        for s in CURVE_STRATEGIES:
-            ax.plot(ks, [r[f"{s}_{what}"] for r in rows[:-1]], marker="o", ms=3, label=s)
-        ax.axhline(rows[-1][f"peaks_{what}"], color="0.4", ls="--", label=f"all {rows[-1]['k']} views")
-        ax.set_xlabel("views used (k)")
-        ax.set_title(f"{what} accuracy" + (" (yaw, vote)" if what == "pose" else ""))
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("accuracy (test split)")
-    axes[1].legend(fontsize=8)
-    save_figure(fig, path)
-
-
-def _violin(views_per_class: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = [c for c, ks in views_per_class.items() if ks]
-    fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(names)), 4))
-    data = [views_per_class[c] for c in names]
-    ax.violinplot(data, showmedians=True)
-    ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
-    ax.set_ylabel("best views used")
-    ax.set_title("views chosen per class (test split)")
-    save_figure(fig, path)
-
-
-def _confusion_png(pairs, classes, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    m = np.zeros((len(classes), len(classes)), int)
-    for a, p in pairs:
-        m[classes.index(a), classes.index(p)] += 1
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    ax.imshow(m, cmap="Blues")
-    for i in range(len(classes)):
-        for j in range(len(classes)):
-            if m[i, j]:
-                ax.text(j, i, m[i, j], ha="center", va="center", fontsize=8,
-                        color="white" if m[i, j] > m.max() / 2 else "black")
-    ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right", fontsize=8)
-    ax.set_yticks(range(len(classes)), classes, fontsize=8)
-    ax.set_xlabel("predicted (majority vote over the chosen views)")
-    ax.set_ylabel("actual")
-    save_figure(fig, path)

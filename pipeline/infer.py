@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import DataSpec, SelectConfig
 from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distribution
-from .rig import Rig
-from .selection import Selection
+from .selection import choose_views
 
 
 def vote_class(probs: np.ndarray) -> tuple[int, float, int]:
@@ -32,12 +32,6 @@ def vote_class(probs: np.ndarray) -> tuple[int, float, int]:
     return int(best), float(score[best] / len(probs)), int(votes[best])
 
 
-def rig_of(data_params: dict) -> Rig:
-    """The rig a dataset was rendered with, from its manifest's (or model card's) flat params."""
-    return Rig(**{k: data_params[k] for k in ("n_rings", "n_azimuths", "distance", "yfov_deg", "image_size",
-                                              "projection", "ortho_half_extent")})
-
-
 class Predictor:
     """Class and pose of meshes (or point sets) from an entropy-map predictor and a view classifier.
 
@@ -48,18 +42,15 @@ class Predictor:
     """
 
     def __init__(self, classes: list[str], data_params: dict, renderer: str | None = None,
-                 selection: Selection | None = None):
+                 selection: SelectConfig | None = None):
         from .render import make_renderer
 
-        p = data_params
         self.classes = list(classes)
-        self.data_params = dict(p)
-        self.grid, self.pad, self.fill = p["grid"], p["pad"], p["fill"]
-        self.normalize_mode = p.get("normalize", "cube")   # data made before the mode existed: cube
-        self.rig = rig_of(p)
-        self.renderer_name = renderer or p.get("renderer", "open3d")
+        self.spec = DataSpec.from_params(data_params)
+        self.rig = self.spec.rig
+        self.renderer_name = renderer or self.spec.renderer
         self.renderer = make_renderer(self.renderer_name, self.rig)
-        self.selection = selection or Selection()
+        self.selection = selection or SelectConfig()
 
     # -- the model-specific steps, batched over objects or views
     def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
@@ -72,7 +63,7 @@ class Predictor:
 
     def best_views(self, emap: np.ndarray) -> list[int]:
         """View indices chosen from a (rings, azimuths) map by :attr:`selection`, best first."""
-        return self.selection.choose(emap)
+        return choose_views(emap, self.selection)
 
     # -- the whole path
     def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> dict:
@@ -85,8 +76,8 @@ class Predictor:
         from .depth import encode_depth_counts
         from .points import normalize_points, render_points, voxelize_points
 
-        p, _ = normalize_points(points, self.normalize_mode)
-        vox = voxelize_points(p, grid=self.grid, pad=self.pad)
+        p, _ = normalize_points(points, self.spec.frame.normalize)
+        vox = voxelize_points(p, grid=self.spec.voxels.grid, pad=self.spec.voxels.pad)
         emap = self.entropy_maps(vox[None])[0]
         views = self.best_views(emap)
         depth, _ = encode_depth_counts(render_points(p, self.rig, views=views))
@@ -96,12 +87,11 @@ class Predictor:
                      keep_depth: bool = False) -> list[dict]:
         """:meth:`predict` for several meshes, each network run once on the whole batch."""
         from .depth import encode_depth_counts
-        from .normalize import normalize
-        from .voxelize import voxelize
+        from .process import prepare_mesh
 
-        norm = [(normalize(v, f, self.normalize_mode)[0], f) for v, f in meshes]
-        vox = np.stack([voxelize(v, f, grid=self.grid, pad=self.pad, fill=self.fill) for v, f in norm])
-        emaps = self.entropy_maps(vox)
+        prepared = [prepare_mesh(v, f, self.spec) for v, f in meshes]
+        norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
+        emaps = self.entropy_maps(np.stack([p[1] for p in prepared]))
         views = [self.best_views(e) for e in emaps]
         depth = [encode_depth_counts(self.renderer(v, f, views=vs))[0] for (v, f), vs in zip(norm, views)]
         cp, vp = self.classify(np.concatenate(depth))
@@ -145,11 +135,11 @@ class NetworkPredictor(Predictor):
     """The trained models (``MODELS/entropy/model.pt``, ``MODELS/classifier/model.pt``)."""
 
     def __init__(self, models: str | Path = "data/models", renderer: str | None = None,
-                 selection: Selection | None = None):
+                 selection: SelectConfig | None = None):
         import torch
 
         from .errors import DatasetError
-        from .train import load_model
+        from .models import load_model
 
         models = Path(models)
         self.entropy_model, self.entropy_card = load_model(models / "entropy" / "model.pt")
@@ -172,36 +162,9 @@ class NetworkPredictor(Predictor):
     def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The views are resized to the classifier's input size exactly as its training views were
         (:func:`pipeline.viewcache.resize_views`)."""
-        from .train import classify_views
+        from .models import classify_views
         from .viewcache import resize_views
 
-        lc, lv = classify_views(self.classifier, resize_views(depth_u8, self.card["image_size"]))
+        lc, lv = classify_views(self.classifier, resize_views(depth_u8, self.card["input_size"]))
         torch = self._torch
         return torch.softmax(lc, 1).numpy(), torch.softmax(lv, 1).numpy()
-
-
-def prediction_png(result: dict, path: str | Path, n_azimuths: int = 12) -> Path:
-    """A picture of the views used, each with its predicted class and viewpoint."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    depth = result["_depth"]
-    n = len(depth)
-    cols = min(n, 6)
-    rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.9 * rows + 0.6), squeeze=False)
-    for ax in axes.ravel():
-        ax.axis("off")
-    for ax, img, pv in zip(axes.ravel(), depth, result["per_view"]):
-        ax.imshow(img, cmap="gray", vmin=0, vmax=255)
-        ok = pv["class"] == result["class"]
-        ax.set_title(f"view {pv['view']} (r{pv['ring']}, a{pv['azimuth']})\n{pv['class']} {pv['class_prob']:.2f}"
-                     f" | vp {pv['viewpoint']}", fontsize=8, color="black" if ok else "red")
-    pose = result["pose"]
-    fig.suptitle(f"{Path(result['source']).name}: {result['class']} (confidence {result['confidence']:.2f}), "
-                 f"turned {pose['yaw_deg']:.0f}° about +Z (vote: {pose['vote_deg']:g}°)", fontsize=10)
-    from .show import save_figure
-
-    return save_figure(fig, path)

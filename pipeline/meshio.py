@@ -7,7 +7,6 @@ Every failure is a :class:`~pipeline.errors.MeshError` naming file and reason.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 from pathlib import Path
@@ -15,22 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError
+from .fileio import atomic_write_bytes
 
 # The largest OFF file we accept; ModelNet's biggest is ~40 MB.
 MAX_FILE_BYTES = 512 * 1024 * 1024
 _HEADER = re.compile(rb"^\s*(?:ST)?C?N?4?n?OFF")
 
 
-def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while b := f.read(chunk):
-            h.update(b)
-    return h.hexdigest()
-
-
-def _read_bytes(path: Path) -> bytes:
+def read_bytes(path: Path) -> bytes:
+    """A mesh file's bytes; a :class:`MeshError` naming the file when it is too big or unreadable."""
     try:
         size = os.stat(path).st_size
         if size > MAX_FILE_BYTES:
@@ -152,7 +144,7 @@ def load_mesh(path: str | Path, data: bytes | None = None) -> tuple[np.ndarray, 
     file's bytes are given (``path`` then only names it and gives its format).
     """
     path = Path(path)
-    data = _read_bytes(path) if data is None else data
+    data = read_bytes(path) if data is None else data
     if path.suffix.lower() == ".off":
         v, f = parse_off(data, path)
     else:
@@ -181,6 +173,4 @@ def write_off(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None
     lines = ["OFF", f"{len(vertices)} {len(faces)} 0"]
     lines += [f"{x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
     lines += [f"3 {a} {b} {c}" for a, b, c in faces]
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -149,3 +150,38 @@ def preprocess_views(views_u8) -> torch.Tensor:
     if x.dtype != torch.uint8 or x.dim() != 3:
         raise ValueError(f"expected (N, S, S) uint8 views, got {x.dtype} {tuple(x.shape)}")
     return x.unsqueeze(1).float().div_(255.0).contiguous(memory_format=torch.channels_last)
+
+
+def load_model(path: str | Path, expect_classes: list[str] | None = None):
+    """Load a trained model file (``model.pt``) -> ``(model, card)``, on the CPU, eval mode."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: model file not found (run `dvc repro` to train)")
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    card = blob["card"]
+    if expect_classes is not None and card["classes"] != list(expect_classes):
+        raise DatasetError(f"{path}: trained on classes {card['classes']}, the data has {list(expect_classes)}")
+    p = card["params"]
+    if card["model"] == "EntropyNet":
+        model = EntropyNet(card["grid"], card["n_views"], p["filters"], p["hidden"], p["conv_dropout"],
+                           p["fc_dropout"], p["pool"])
+    else:
+        model = ViewClassifier(len(card["classes"]), card["n_views"], card["backbone"], width=p.get("width", 32))
+        card.setdefault("input_size", card.get("image_size"))   # cards written before the rename
+    model.load_state_dict(blob["state_dict"])
+    return model.eval(), card
+
+
+@torch.no_grad()
+def classify_views(model: nn.Module, views_u8: np.ndarray, batch: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N, S, S) uint8 views at the model's input size -> (class logits, viewpoint logits), float32 on the CPU."""
+    model.eval()
+    dev = next(model.parameters()).device
+    cs, vs = [], []
+    for b in range(0, len(views_u8), batch):
+        lc, lv = model(preprocess_views(np.ascontiguousarray(views_u8[b:b + batch])).to(dev))
+        cs.append(lc.float().cpu())
+        vs.append(lv.float().cpu())
+    if not cs:
+        return torch.zeros(0), torch.zeros(0)
+    return torch.cat(cs), torch.cat(vs)

@@ -6,11 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import DataSpec
 from .depth import encode_depth_counts
 from .entropy import entropy_from_counts
 from .normalize import normalize
 from .render import DepthRenderer
-from .voxelize import GRID, PAD, voxelize
+from .voxelize import voxelize
 
 
 @dataclass
@@ -29,12 +30,21 @@ class ObjectData:
     transform: np.ndarray
 
 
-def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer, grid: int = GRID,
-                 pad: int = PAD, fill: bool = False, normalize_mode: str = "cube") -> ObjectData:
-    """Run the whole per-object path on a validated mesh (see :func:`pipeline.meshio.load_mesh`);
-    ``normalize_mode`` as in :func:`pipeline.normalize.normalize`."""
-    v, transform = normalize(vertices, faces, normalize_mode)
-    vox = voxelize(v, faces, grid=grid, pad=pad, fill=fill)
+def prepare_mesh(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalize and voxelize a validated mesh as ``spec`` says (default: the paper's) ->
+    ``(normalized vertices (V, 3), voxels (G, G, G) bool, transform (4, 4))``."""
+    spec = spec or DataSpec()
+    v, transform = normalize(vertices, faces, spec.frame.normalize)
+    vox = voxelize(v, faces, grid=spec.voxels.grid, pad=spec.voxels.pad, fill=spec.voxels.fill)
+    return v, vox, transform
+
+
+def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer,
+                 spec: DataSpec | None = None) -> ObjectData:
+    """Run the whole per-object path on a validated mesh (see :func:`pipeline.meshio.load_mesh`):
+    :func:`prepare_mesh`, all views rendered, 8-bit encoded, entropies."""
+    v, vox, transform = prepare_mesh(vertices, faces, spec)
     depth8, hist = encode_depth_counts(renderer(v, faces))
     ent = entropy_from_counts(hist).astype(np.float32)
     return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform)

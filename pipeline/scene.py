@@ -11,21 +11,12 @@ normal by the predicted azimuth.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .config import SceneConfig
 from .errors import DatasetError
-
-
-@dataclass
-class SceneParams:
-    plane_distance: float = 0.01   # RANSAC inlier distance, scene units
-    cluster_eps: float = 0.03      # DBSCAN neighbourhood radius, scene units
-    min_points: int = 100          # smallest cluster kept as a candidate
-    ransac_iterations: int = 1000
-    seed: int = 0
 
 
 def load_points(path: str | Path, intrinsics: tuple[float, float, float, float] | None = None,
@@ -57,7 +48,7 @@ def load_points(path: str | Path, intrinsics: tuple[float, float, float, float] 
     return pts
 
 
-def segment(points: np.ndarray, p: SceneParams) -> tuple[np.ndarray, list[np.ndarray]]:
+def segment(points: np.ndarray, p: SceneConfig) -> tuple[np.ndarray, list[np.ndarray]]:
     """``(plane (a, b, c, d) with unit normal towards the objects, [index arrays of clusters])``."""
     import open3d as o3d
 
@@ -104,7 +95,7 @@ def oriented_box(points_obj: np.ndarray, yaw_deg: float, frame: np.ndarray) -> d
     return {"center": (frame.T @ centre_local).tolist(), "rotation": rot.tolist(), "extent": (hi - lo).tolist()}
 
 
-def recognize(points: np.ndarray, predictor, p: SceneParams, source: str = "") -> dict:
+def recognize(points: np.ndarray, predictor, p: SceneConfig, source: str = "") -> dict:
     """Segment a scene and predict every candidate; the JSON-ready result."""
     plane, clusters = segment(points, p)
     frame = plane_frame(plane)
@@ -118,38 +109,3 @@ def recognize(points: np.ndarray, predictor, p: SceneParams, source: str = "") -
                                   "confidence": r["confidence"], "pose": r["pose"], "box": box,
                                   "views_used": r["views_used"], "per_view": r["per_view"]})
     return out
-
-
-def overview_png(points: np.ndarray, result: dict, path: str | Path, p: SceneParams) -> Path:
-    """The scene seen from above the plane: points (candidates coloured) with boxes and labels."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .show import save_figure
-
-    plane = np.asarray(result["plane"])
-    frame = plane_frame(plane)
-    local = np.asarray(points) @ frame.T
-    fig, ax = plt.subplots(figsize=(7, 7))
-    step = max(1, len(local) // 60000)
-    ax.scatter(local[::step, 0], local[::step, 1], s=0.3, c="0.75")
-    colours = plt.cm.tab10.colors
-    for c in result["candidates"]:
-        col = colours[c["id"] % 10]
-        b = c["box"]
-        centre = frame @ np.asarray(b["center"])
-        rot = frame @ np.asarray(b["rotation"])
-        ex = np.asarray(b["extent"]) / 2
-        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * ex[:2]
-        xy = corners @ rot[:2, :2].T + centre[:2]
-        ax.plot(xy[:, 0], xy[:, 1], color=col, lw=2)
-        front = centre[:2] + rot[:2, 0] * ex[0]
-        ax.plot([centre[0], front[0]], [centre[1], front[1]], color=col, lw=1)
-        ax.text(xy[2, 0], xy[2, 1], f"{c['class']} {c['confidence']:.2f}\n{c['pose']['yaw_deg']:.0f}°",
-                color=col, fontsize=9, weight="bold")
-    ax.set_aspect("equal")
-    ax.set_title(f"{Path(result['source']).name}: {len(result['candidates'])} object(s) on the plane "
-                 f"(view from above; line = front)")
-    return save_figure(fig, path)

@@ -14,34 +14,16 @@ All return view indices ``n_azimuths * ring + azimuth``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from .config import SelectConfig
 from .peaks import find_peaks
 
-STRATEGIES = ("peaks", "spread")
-
-
-@dataclass(frozen=True)
-class Selection:
-    """How :class:`pipeline.infer.Predictor` chooses the views it classifies."""
-
-    strategy: str = "spread"   # chosen on validation objects (README "View selection")
-    k: int = 12                # views to use; 0 = the number of peaks of the predicted map
-    min_distance: int = 1      # spread only: rig steps between chosen views
-
-    def __post_init__(self):
-        if self.strategy not in STRATEGIES:
-            raise ValueError(f"unknown view selection {self.strategy!r}; choose one of {', '.join(STRATEGIES)}")
-        if self.k < 0 or self.min_distance < 0:
-            raise ValueError("k and min_distance must be >= 0")
-
-    def choose(self, emap: np.ndarray) -> list[int]:
-        """(rings, azimuths) predicted entropy map -> view indices, best first."""
-        if self.strategy == "peaks":
-            return peak_views(emap, self.k or None)
-        return spread_views(emap, self.k or len(find_peaks(emap)), self.min_distance)
+def choose_views(emap: np.ndarray, cfg: SelectConfig) -> list[int]:
+    """(rings, azimuths) predicted entropy map -> view indices chosen by ``cfg``, best first."""
+    if cfg.strategy == "peaks":
+        return peak_views(emap, cfg.k or None)
+    return spread_views(emap, cfg.k or len(find_peaks(emap)), cfg.min_distance)
 
 
 def peak_views(emap: np.ndarray, k: int | None = None) -> list[int]:

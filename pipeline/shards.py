@@ -16,10 +16,8 @@ definition.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
-import os
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,6 +26,7 @@ import numpy as np
 
 from .depth import png_decode
 from .errors import DatasetError
+from .fileio import atomic_write, sha256_file
 from .rig import ring_azimuth
 
 SCHEMA_VERSION = 1
@@ -41,44 +40,6 @@ VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entro
 def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
     """File names ``(objects, views)`` of shard ``index`` of ``count``."""
     return (f"objects-{index:05d}-of-{count:05d}.{fmt}", f"views-{index:05d}-of-{count:05d}.{fmt}")
-
-
-def sha256_bytes(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while b := f.read(1 << 20):
-            h.update(b)
-    return h.hexdigest()
-
-
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
-def _fsync_dir(d: Path) -> None:
-    """Make a rename durable: fsync the folder that holds it (POSIX; a no-op elsewhere)."""
-    try:
-        fd = os.open(d, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def write_json(path: Path, obj) -> None:
-    """Atomically write JSON (sorted keys, 2-space indent, trailing newline)."""
-    data = (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
-    _atomic_write(Path(path), lambda f: f.write(data))
 
 
 # ---------------------------------------------------------------- writing
@@ -127,8 +88,8 @@ def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[dict], m
 def shard_record(out: Path, index: int, count: int, fmt: str) -> dict:
     obj_name, view_name = shard_names(index, count, fmt)
     return {
-        "objects": obj_name, "objects_sha256": sha256_bytes(out / obj_name),
-        "views": view_name, "views_sha256": sha256_bytes(out / view_name),
+        "objects": obj_name, "objects_sha256": sha256_file(out / obj_name),
+        "views": view_name, "views_sha256": sha256_file(out / view_name),
     }
 
 
@@ -162,7 +123,7 @@ def _write_parquet(path: Path, table) -> None:
     def write(f):
         pq.write_table(table, f, compression="zstd", row_group_size=600, write_statistics=False)
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
 
 
 def _write_npz(path: Path, arrays: dict, meta: dict) -> None:
@@ -181,7 +142,7 @@ def _write_npz(path: Path, arrays: dict, meta: dict) -> None:
                 info.external_attr = 0o644 << 16
                 z.writestr(info, buf.getvalue())
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
 
 
 def read_shard_meta(path: Path) -> dict | None:
@@ -228,10 +189,43 @@ class SplitReader:
     def __len__(self) -> int:
         return self.manifest["counts"]["objects"]
 
-    def _files(self, kind: str) -> list[Path]:
+    def files(self, kind: str) -> list[Path]:
+        """The shard files of ``kind`` (``objects`` or ``views``), in shard order."""
         from .dataset import safe_join
 
         return [safe_join(self.path, s[kind]) for s in self.manifest["shards"]]
+
+    def units(self, kind: str) -> list[tuple[Path, int | None]]:
+        """The smallest readable pieces of a kind, in order: ``(file, row group)`` for Parquet,
+        ``(file, None)`` for NPZ (one shard is read whole)."""
+        out = []
+        for f in self.files(kind):
+            if self.format == "parquet":
+                import pyarrow.parquet as pq
+
+                out += [(f, rg) for rg in range(pq.ParquetFile(f).num_row_groups)]
+            else:
+                out.append((f, None))
+        return out
+
+    def read_unit(self, unit: tuple[Path, int | None], columns: list[str] | None = None) -> dict:
+        """One unit as columns: ``{name: array or list}`` (``object_id`` always included)."""
+        path, rg = unit
+        if rg is not None:
+            import pyarrow.parquet as pq
+
+            t = pq.ParquetFile(path).read_row_group(rg, columns=columns)
+            return {name: _column(t.column(name)) for name in t.column_names}
+        with np.load(path, allow_pickle=False) as z:
+            names = [n for n in z.files if n != "__meta__" and (columns is None or n in columns)]
+            if "object_id" not in names:
+                names.append("object_id")
+            return {n: (z[n].tolist() if z[n].dtype.kind == "U" else z[n]) for n in names}
+
+    def batches(self, kind: str, columns: list[str] | None = None) -> Iterator[dict]:
+        """Every unit of a kind as columns, in order (one row group in memory at a time)."""
+        for unit in self.units(kind):
+            yield self.read_unit(unit, columns)
 
     def unpack_voxels(self, packed) -> np.ndarray:
         n = self.grid_size
@@ -241,41 +235,24 @@ class SplitReader:
     def objects(self, columns: list[str] | None = None) -> Iterator[dict]:
         """One dict per object: the object columns, ``voxels`` unpacked to (56,56,56) bool,
         ``entropy`` a (60,) float32 array."""
-        for f in self._files("objects"):
-            for batch in self._batches(f, columns):
-                for i in range(len(batch["object_id"])):
-                    row = {k: batch[k][i] for k in batch}
-                    if "voxels" in row:
-                        row["voxels"] = self.unpack_voxels(row["voxels"])
-                    if "entropy" in row:
-                        row["entropy"] = np.asarray(row["entropy"], np.float32)
-                    yield row
+        for batch in self.batches("objects", columns):
+            for i in range(len(batch["object_id"])):
+                row = {k: batch[k][i] for k in batch}
+                if "voxels" in row:
+                    row["voxels"] = self.unpack_voxels(row["voxels"])
+                if "entropy" in row:
+                    row["entropy"] = np.asarray(row["entropy"], np.float32)
+                yield row
 
     def views(self, decode: bool = True, columns: list[str] | None = None) -> Iterator[dict]:
         """One dict per view: ``object_id, label, view, ring, azimuth, depth, entropy``;
         ``depth`` a (224,224) uint8 array (PNG bytes with ``decode=False``, Parquet only)."""
-        for f in self._files("views"):
-            for batch in self._batches(f, columns):
-                for i in range(len(batch["object_id"])):
-                    row = {k: batch[k][i] for k in batch}
-                    if decode and isinstance(row.get("depth"), bytes):
-                        row["depth"] = png_decode(row["depth"])
-                    yield row
-
-    def _batches(self, path: Path, columns) -> Iterator[dict]:
-        if self.format == "parquet":
-            import pyarrow.parquet as pq
-
-            pf = pq.ParquetFile(path)
-            for rg in range(pf.num_row_groups):
-                t = pf.read_row_group(rg, columns=columns)
-                yield {name: _column(t.column(name)) for name in t.column_names}
-        else:
-            with np.load(path, allow_pickle=False) as z:
-                names = [n for n in z.files if n != "__meta__" and (columns is None or n in columns)]
-                if "object_id" not in names:
-                    names.append("object_id")
-                yield {n: (z[n].tolist() if z[n].dtype.kind == "U" else z[n]) for n in names}
+        for batch in self.batches("views", columns):
+            for i in range(len(batch["object_id"])):
+                row = {k: batch[k][i] for k in batch}
+                if decode and isinstance(row.get("depth"), bytes):
+                    row["depth"] = png_decode(row["depth"])
+                yield row
 
 
 def _column(col):
@@ -287,8 +264,3 @@ def _column(col):
     if pa.types.is_binary(col.type) or pa.types.is_string(col.type):
         return col.to_pylist()
     return col.to_numpy()
-
-
-def open_split(path: str | Path) -> SplitReader:
-    """Open ``OUT/<split>`` for reading."""
-    return SplitReader(path)

@@ -1,4 +1,5 @@
-"""Pictures: the 60 views of an object as a contact sheet beside its entropy map."""
+"""Pictures, written as PNGs (matplotlib, Agg backend): an object's 60 views beside its
+entropy map, a prediction's views, a scene from above, and the evaluation's plots."""
 
 from __future__ import annotations
 
@@ -10,15 +11,23 @@ from .entropy import entropy_map
 from .peaks import find_peaks
 
 
-def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, title: str = "",
-                  n_rings: int = 5, n_azimuths: int = 12, polar_deg=None, azimuth_deg=None) -> Path:
-    """Write a PNG: (n_views, H, W) uint8 views as a rings x azimuths sheet, and the
-    entropy heat map with its peaks (best views) marked; peaks are framed on the sheet too."""
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, title: str = "",
+                  n_rings: int = 5, n_azimuths: int = 12, polar_deg=None, azimuth_deg=None) -> Path:
+    """Write a PNG: (n_views, H, W) uint8 views as a rings x azimuths sheet, and the
+    entropy heat map with its peaks (best views) marked; peaks are framed on the sheet too."""
     from matplotlib.patches import Rectangle
+
+    plt = pyplot()
 
     emap = entropy_map(entropy, n_rings, n_azimuths)
     peaks = find_peaks(emap)
@@ -53,13 +62,119 @@ def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, titl
 
 
 def save_figure(fig, path: str | Path, dpi: int = 90) -> Path:
-    """Lay out, write atomically as PNG (temp file, then rename) and close a matplotlib figure."""
-    import matplotlib.pyplot as plt
+    """Lay out, write atomically as PNG (:func:`pipeline.fileio.atomic_write`) and close a matplotlib figure."""
+    from .fileio import atomic_write
 
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    try:
+        return atomic_write(path, lambda f: fig.savefig(f, dpi=dpi, format="png"))
+    finally:
+        pyplot().close(fig)
+
+
+def prediction_png(result: dict, path: str | Path, n_azimuths: int = 12) -> Path:
+    """A picture of the views used, each with its predicted class and viewpoint."""
+    plt = pyplot()
+
+    depth = result["_depth"]
+    n = len(depth)
+    cols = min(n, 6)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.9 * rows + 0.6), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, img, pv in zip(axes.ravel(), depth, result["per_view"]):
+        ax.imshow(img, cmap="gray", vmin=0, vmax=255)
+        ok = pv["class"] == result["class"]
+        ax.set_title(f"view {pv['view']} (r{pv['ring']}, a{pv['azimuth']})\n{pv['class']} {pv['class_prob']:.2f}"
+                     f" | vp {pv['viewpoint']}", fontsize=8, color="black" if ok else "red")
+    pose = result["pose"]
+    fig.suptitle(f"{Path(result['source']).name}: {result['class']} (confidence {result['confidence']:.2f}), "
+                 f"turned {pose['yaw_deg']:.0f}° about +Z (vote: {pose['vote_deg']:g}°)", fontsize=10)
+    return save_figure(fig, path)
+
+
+def overview_png(points: np.ndarray, result: dict, path: str | Path) -> Path:
+    """The scene seen from above the plane: points (candidates coloured) with boxes and labels."""
+    from .scene import plane_frame
+
+    plt = pyplot()
+
+    plane = np.asarray(result["plane"])
+    frame = plane_frame(plane)
+    local = np.asarray(points) @ frame.T
+    fig, ax = plt.subplots(figsize=(7, 7))
+    step = max(1, len(local) // 60000)
+    ax.scatter(local[::step, 0], local[::step, 1], s=0.3, c="0.75")
+    colours = plt.cm.tab10.colors
+    for c in result["candidates"]:
+        col = colours[c["id"] % 10]
+        b = c["box"]
+        centre = frame @ np.asarray(b["center"])
+        rot = frame @ np.asarray(b["rotation"])
+        ex = np.asarray(b["extent"]) / 2
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * ex[:2]
+        xy = corners @ rot[:2, :2].T + centre[:2]
+        ax.plot(xy[:, 0], xy[:, 1], color=col, lw=2)
+        front = centre[:2] + rot[:2, 0] * ex[0]
+        ax.plot([centre[0], front[0]], [centre[1], front[1]], color=col, lw=1)
+        ax.text(xy[2, 0], xy[2, 1], f"{c['class']} {c['confidence']:.2f}\n{c['pose']['yaw_deg']:.0f}°",
+                color=col, fontsize=9, weight="bold")
+    ax.set_aspect("equal")
+    ax.set_title(f"{Path(result['source']).name}: {len(result['candidates'])} object(s) on the plane "
+                 f"(view from above; line = front)")
+    return save_figure(fig, path)
+
+
+def selection_curve_png(rows: list[dict], path: str | Path) -> Path:
+    """Class and pose accuracy against the number of views, one line per strategy (rows of
+    :func:`pipeline.evaluate.selection_curve`), the all-views vote dashed."""
+    plt = pyplot()
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    ks = [r["k"] for r in rows[:-1]]
+    for ax, what in zip(axes, ("class", "pose")):
+        for s in [c.removesuffix("_class") for c in rows[0] if c.endswith("_class")]:
+            ax.plot(ks, [r[f"{s}_{what}"] for r in rows[:-1]], marker="o", ms=3, label=s)
+        ax.axhline(rows[-1][f"random_{what}"], color="0.4", ls="--", label=f"all {rows[-1]['k']} views")
+        ax.set_xlabel("views used (k)")
+        ax.set_title(f"{what} accuracy" + (" (yaw, vote)" if what == "pose" else ""))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("accuracy (test split)")
+    axes[1].legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def views_per_class_png(views_per_class: dict, path: str | Path) -> Path:
+    """Violin plot of the number of views used per object, per class (Fig. 8)."""
+    plt = pyplot()
+
+    names = [c for c, ks in views_per_class.items() if ks]
+    fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(names)), 4))
+    data = [views_per_class[c] for c in names]
+    ax.violinplot(data, showmedians=True)
+    ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
+    ax.set_ylabel("best views used")
+    ax.set_title("views chosen per class (test split)")
+    return save_figure(fig, path)
+
+
+def confusion_png(pairs, classes, path: str | Path) -> Path:
+    """The confusion matrix of ``(actual, predicted)`` class-name pairs, counts written in."""
+    plt = pyplot()
+
+    m = np.zeros((len(classes), len(classes)), int)
+    for a, p in pairs:
+        m[classes.index(a), classes.index(p)] += 1
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    ax.imshow(m, cmap="Blues")
+    for i in range(len(classes)):
+        for j in range(len(classes)):
+            if m[i, j]:
+                ax.text(j, i, m[i, j], ha="center", va="center", fontsize=8,
+                        color="white" if m[i, j] > m.max() / 2 else "black")
+    ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right", fontsize=8)
+    ax.set_yticks(range(len(classes)), classes, fontsize=8)
+    ax.set_xlabel("predicted (majority vote over the chosen views)")
+    ax.set_ylabel("actual")
+    return save_figure(fig, path)

@@ -10,7 +10,8 @@ import numpy as np
 from .depth import png_decode
 from .entropy import view_entropies
 from .errors import DatasetError
-from .shards import SCHEMA_VERSION, SplitReader, read_shard_meta, sha256_bytes
+from .fileio import sha256_file
+from .shards import SCHEMA_VERSION, SplitReader, read_shard_meta
 
 
 def verify_split(path: str | Path, deep: bool = True) -> list[str]:
@@ -37,7 +38,7 @@ def verify_split(path: str | Path, deep: bool = True) -> list[str]:
             if not f.is_file():
                 problems.append(f"{f}: missing shard")
                 continue
-            if sha256_bytes(f) != s[f"{kind}_sha256"]:
+            if sha256_file(f) != s[f"{kind}_sha256"]:
                 problems.append(f"{f}: sha256 differs from the manifest (corrupt or replaced)")
                 continue
             meta = read_shard_meta(f)

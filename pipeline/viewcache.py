@@ -93,9 +93,10 @@ def _shard_views(split_dir: Path, index: int, size: int) -> tuple[np.ndarray, li
     from .shards import SplitReader
 
     reader = SplitReader(split_dir)
-    path = reader._files("views")[index]  # noqa: SLF001 (the reader's public API is per row)
+    path = reader.files("views")[index]
     imgs, ids, labels, views = [], [], [], []
-    for batch in reader._batches(path, ["object_id", "label", "view", "depth"]):  # noqa: SLF001
+    for unit in (u for u in reader.units("views") if u[0] == path):
+        batch = reader.read_unit(unit, ["object_id", "label", "view", "depth"])
         depth = batch["depth"]
         decoded = np.stack([png_decode(d) for d in depth]) if isinstance(depth, list) else np.asarray(depth)
         imgs.append(resize_views(decoded, size))
@@ -118,7 +119,8 @@ def load_view_cache(split_dir: str | Path, size: int, cache_dir: str | Path, job
 
     ``jobs`` decoding processes for a build (0: all cores). The array is read into memory.
     """
-    from .shards import SplitReader, _atomic_write, write_json
+    from .fileio import atomic_write, write_json
+    from .shards import SplitReader
 
     split_dir, cache_dir = Path(split_dir), Path(cache_dir)
     reader = SplitReader(split_dir)
@@ -141,7 +143,7 @@ def load_view_cache(split_dir: str | Path, size: int, cache_dir: str | Path, job
         cache_dir.mkdir(parents=True, exist_ok=True)
         for old in cache_dir.glob(f"{stem}-*"):   # older keys of this split and size
             old.unlink()
-        _atomic_write(npy, lambda f: np.save(f, images, allow_pickle=False))
+        atomic_write(npy, lambda f: np.save(f, images, allow_pickle=False))
         write_json(meta_path, {"key": key, "split_dir": str(split_dir), "size": int(size),
                                "resize_version": RESIZE_VERSION, "classes": reader.classes,
                                "object_ids": ids, "labels": labels.tolist()})

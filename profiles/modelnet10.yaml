@@ -17,7 +17,7 @@ train_entropy:          # ~150 s per epoch over 3,500 objects on 2 cores
 train_classifier:
   backbone: convnet     # 44 M multiply-adds per 56x56 view; ~650 training views/s here
   width: 32
-  image_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
+  input_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
   epochs: 8
   batch: 64
   views_per_object: 20  # of 60, drawn anew each epoch

@@ -5,11 +5,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.params import load_params  # noqa: E402
-from pipeline.train import EntropyConfig, from_params, train_entropy  # noqa: E402
+from pipeline.config import load_config  # noqa: E402
+from pipeline.train import train_entropy  # noqa: E402
 
 if __name__ == "__main__":
-    cfg = from_params(EntropyConfig, load_params().get("train_entropy"))
-    m = train_entropy("data/shards/train", "data/shards/test", "data/models/entropy", cfg,
+    m = train_entropy("data/shards/train", "data/shards/test", "data/models/entropy", load_config().train_entropy,
                       checkpoint="data/checkpoints/entropy.pt")
     print("train_entropy:", m)

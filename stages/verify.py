@@ -5,7 +5,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.shards import write_json  # noqa: E402
+from pipeline.fileio import write_json  # noqa: E402
 from pipeline.verify import summary, verify_split  # noqa: E402
 
 if __name__ == "__main__":

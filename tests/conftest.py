@@ -64,16 +64,18 @@ def trained_models(tmp_path_factory):
     and manifests: ``BASE/{shards,manifest,models}``."""
     pytest.importorskip("torch", reason="the train extra is not installed")
     from pipeline import Rig
-    from pipeline.build import RenderSettings, render_split
+    from pipeline.build import render_split
+    from pipeline.config import DataSpec
     from pipeline.dataset import scan
-    from pipeline.shards import write_json
+    from pipeline.fileio import write_json
     from pipeline.synthetic import write_dataset
-    from pipeline.train import ClassifierConfig, EntropyConfig, train_classifier, train_entropy
+    from pipeline.config import ClassifierConfig, EntropyConfig
+    from pipeline.train import train_classifier, train_entropy
 
     base = tmp_path_factory.mktemp("e2e")
     root = base / "root"
     write_dataset(root, per_split={"train": 2, "test": 1}, classes=["chair", "monitor", "table"])
-    s = RenderSettings(rig=Rig(image_size=64), shard_size=4)
+    s = DataSpec(rig=Rig(image_size=64), shard_size=4)
     (base / "manifest").mkdir()
     for split in ("train", "test"):
         classes, entries = scan(root, split)
@@ -84,7 +86,7 @@ def trained_models(tmp_path_factory):
     train_entropy(base / "shards/train", base / "shards/test", base / "models/entropy",
                   EntropyConfig(epochs=1, batch=4, workers=0), log=quiet)
     train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier",
-                     ClassifierConfig(epochs=1, image_size=32, batch=16, lr=1e-3), log=quiet)
+                     ClassifierConfig(epochs=1, input_size=32, batch=16, lr=1e-3), log=quiet)
     return base
 
 
@@ -94,16 +96,17 @@ def oracle_data(tmp_path_factory):
     ``normalize: yaw``: ``(base, meshes {class: (v, f)}, data params)``; ``base`` holds
     ``shards/test`` and ``manifest/test.json`` as the DVC stages write them."""
     from pipeline import Rig
-    from pipeline.build import RenderSettings, render_split
+    from pipeline.build import render_split
+    from pipeline.config import DataSpec, FrameConfig
     from pipeline.dataset import scan
     from pipeline.meshio import load_mesh
-    from pipeline.shards import write_json
+    from pipeline.fileio import write_json
     from pipeline.synthetic import write_dataset
 
     base = tmp_path_factory.mktemp("oracle")
     root = base / "root"
     write_dataset(root, per_split={"test": 1}, classes=["chair", "monitor", "table"])
-    s = RenderSettings(rig=Rig(image_size=64), shard_size=2, normalize="yaw")
+    s = DataSpec(rig=Rig(image_size=64), shard_size=2, frame=FrameConfig("yaw"))
     classes, entries = scan(root, "test")
     man = render_split(root, entries, classes, base / "shards" / "test", "test", s, jobs=1, progress=False)
     (base / "manifest").mkdir()

@@ -13,9 +13,8 @@ import numpy as np
 from pipeline.depth import encode_depth_counts
 from pipeline.entropy import entropy_from_counts
 from pipeline.infer import Predictor
-from pipeline.normalize import normalize
+from pipeline.process import prepare_mesh
 from pipeline.viewcache import resize_views
-from pipeline.voxelize import voxelize
 
 SIZE = 32
 
@@ -27,10 +26,10 @@ class OraclePredictor(Predictor):
         self.temperature = temperature
         gallery, grids, maps = [], [], []
         for v, f in meshes.values():
-            v, _ = normalize(v, f, self.normalize_mode)
+            v, grid, _ = prepare_mesh(v, f, self.spec)
             depth, counts = encode_depth_counts(self.renderer(v, f))
             gallery.append(resize_views(depth, SIZE).reshape(len(depth), -1).astype(np.float32))
-            grids.append(voxelize(v, f, grid=self.grid, pad=self.pad, fill=self.fill))
+            grids.append(grid)
             maps.append(entropy_from_counts(counts).reshape(self.rig.n_rings, self.rig.n_azimuths))
         self.gallery = np.stack(gallery)              # (C, n_views, SIZE*SIZE)
         self.grids, self.maps = np.stack(grids), np.stack(maps)

@@ -5,7 +5,8 @@ import pytest
 distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
 
 from pipeline import Rig  # noqa: E402
-from pipeline.build import RenderSettings, render_split  # noqa: E402
+from pipeline.build import render_split  # noqa: E402
+from pipeline.config import DataSpec  # noqa: E402
 from pipeline.dataset import scan  # noqa: E402
 from pipeline.synthetic import write_dataset  # noqa: E402
 
@@ -19,7 +20,7 @@ def test_dask_build_is_byte_identical_to_a_local_build(tmp_path):
     write_dataset(root, per_split={"train": 0, "test": 2}, classes=["bed", "chair", "sofa"])
     (root / "chair" / "test" / "chair_0099.off").write_bytes(b"OFF\n1 1 0\n")  # a reject travels too
     classes, entries = scan(root, "test")
-    s = RenderSettings(rig=Rig(image_size=64), shard_size=3)
+    s = DataSpec(rig=Rig(image_size=64), shard_size=3)
     local = render_split(root, entries, classes, tmp_path / "local", "test", s, jobs=1, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
@@ -39,7 +40,7 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path):
     write_dataset(root, per_split={"train": 0, "test": 1}, classes=["bed"])
     classes, entries = scan(root, "test")
     with pytest.raises(DatasetError, match="cannot reach the Dask scheduler"):
-        render_split(root, entries, classes, tmp_path / "o", "test", RenderSettings(), scheduler="tcp://127.0.0.1:9",
+        render_split(root, entries, classes, tmp_path / "o", "test", DataSpec(), scheduler="tcp://127.0.0.1:9",
                      progress=False)
 
 
@@ -52,7 +53,7 @@ def test_a_lost_worker_is_retried_not_lost(tmp_path):
     root = tmp_path / "root"
     write_dataset(root, per_split={"train": 0, "test": 4}, classes=["bed", "chair", "desk", "sofa"])
     classes, entries = scan(root, "test")
-    s = RenderSettings(shard_size=4)
+    s = DataSpec(shard_size=4)
     local = render_split(root, entries, classes, tmp_path / "local", "test", s, jobs=1, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:

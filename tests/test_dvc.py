@@ -45,7 +45,7 @@ def project(tmp_path_factory):
     sh("dvc", "init", "-q", cwd=repo)
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
                render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
-               train_classifier__epochs=1, train_classifier__image_size=32,
+               train_classifier__epochs=1, train_classifier__input_size=32,
                evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05],
                evaluate__continuous_turns=1, evaluate__curve_k=[1, 2])
     sh("dvc", "repro", cwd=repo)
@@ -83,9 +83,9 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, evaluate__noise=[0.07])
     assert changed_stages(project) == {"evaluate"}
     set_params(project, evaluate__noise=[0.05])
-    set_params(project, select__strategy="spread")   # view selection: evaluation only
+    set_params(project, select__strategy="peaks")    # view selection: evaluation only
     assert changed_stages(project) == {"evaluate"}
-    set_params(project, select__strategy="peaks")
+    set_params(project, select__strategy="spread")
     set_params(project, frame__normalize="yaw")      # the frame shapes the data
     assert changed_stages(project) == {"render@train", "render@test"}
     set_params(project, frame__normalize="cube")
@@ -105,7 +105,8 @@ def test_a_param_reruns_only_what_it_touches(project):
 def test_render_stage_deps_list_the_code_that_shapes_the_shards():
     stage = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["render"]["do"]
     code = {d for d in stage["deps"] if d.startswith("pipeline/")}
-    assert code == {f"pipeline/{m}" for m in RENDER_CODE} | {"pipeline/cli.py", "pipeline/params.py"}
+    assert code == {f"pipeline/{m}" for m in RENDER_CODE} | {"pipeline/cli.py", "pipeline/config.py",
+                                                                 "pipeline/fileio.py"}
 
 
 def test_another_repository_imports_the_shards(project, tmp_path):

@@ -6,11 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.evaluate import EvalConfig, evaluate, mesh_variants, symmetry_steps
+from pipeline.config import EvalConfig, SelectConfig
+from pipeline.evaluate import evaluate, mesh_variants, symmetry_steps
 from pipeline.infer import vote_class
 from pipeline.pose import (angle_diff, azimuth_offsets, continuous_yaw, rotate_z, step_of, vote_yaw,
                            yaw_distribution, yaw_error)
-from pipeline.selection import Selection, random_views, spread_views, top_views, view_distance
+from pipeline.selection import random_views, spread_views, top_views, view_distance
 
 from .oracle import ConstantPredictor, OraclePredictor
 
@@ -99,8 +100,8 @@ def test_spread_views_keep_their_distance():
     assert view_distance(0, 11) == 1 and view_distance(0, 12 * 4 + 6) == 6
     assert top_views(np.arange(60.0), 3) == [59, 58, 57]
     assert random_views(60, 5, np.random.default_rng(0)) == random_views(60, 5, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="unknown view selection"):
-        Selection("best")
+    with pytest.raises(ValueError, match="select.strategy must be one of"):
+        SelectConfig("best")
 
 
 # ---------------------------------------------------------------- with known answers
@@ -110,7 +111,7 @@ def oracle(oracle_data):
     return OraclePredictor(meshes, params)
 
 
-@pytest.mark.parametrize("selection", [Selection("peaks"), Selection("spread", 6, 2)])
+@pytest.mark.parametrize("selection", [SelectConfig("peaks", 0), SelectConfig("spread", 6, 2)])
 def test_oracle_predict_names_class_and_yaw_of_turned_meshes(oracle_data, oracle, selection):
     _, meshes, _ = oracle_data
     oracle.selection = selection
@@ -128,7 +129,7 @@ def test_oracle_predict_names_class_and_yaw_of_turned_meshes(oracle_data, oracle
             err.append(angle_diff(r["pose"]["yaw_deg"], deg))
             vote_err.append(angle_diff(r["pose"]["vote_deg"], deg))
         assert max(err) < 12 and np.mean(err) < np.mean(vote_err) == 15, (name, err)
-    oracle.selection = Selection()
+    oracle.selection = SelectConfig()
 
 
 def test_predict_many_equals_predict(oracle_data, oracle):
@@ -167,7 +168,7 @@ def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, ora
 
 def test_evaluate_with_a_constant_predictor_gives_chance(oracle_data, tmp_path):
     base, meshes, params = oracle_data
-    const = ConstantPredictor(list(meshes), params)
+    const = ConstantPredictor(list(meshes), params, selection=SelectConfig("peaks", 0))
     cfg = EvalConfig(rotations=list(range(12)), continuous_turns=4, noise=[], curve_k=[2])
     m = evaluate(base / "shards/test", base / "manifest/test.json", base / "models", tmp_path, cfg,
                  predictor=const, log=lambda *_: None)
@@ -204,16 +205,20 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     out = json.loads((tmp_path / "p.json").read_text())
     from pipeline.meshio import load_mesh
 
-    direct = NetworkPredictor(trained_models / "models").predict(*load_mesh(tmp_path / "chair.off"),
-                                                                 source=str(tmp_path / "chair.off"))
+    from pipeline.peaks import find_peaks
+    from pipeline.process import prepare_mesh
+
+    pred = NetworkPredictor(trained_models / "models")
+    mesh = load_mesh(tmp_path / "chair.off")
+    direct = pred.predict(*mesh, source=str(tmp_path / "chair.off"))
     direct.pop("_depth")
     assert out == json.loads(json.dumps(direct))
-    from pipeline.peaks import find_peaks
-
-    assert out["views_used"] == [12 * r_ + a for r_, a in find_peaks(np.array(out["entropy_map"]))]
+    emap = pred.entropy_maps(prepare_mesh(*mesh, pred.spec)[1][None])[0]
+    assert out["views_used"] == spread_views(emap, 12, 1)   # the default selection
     assert (tmp_path / "p.png").stat().st_size > 1000
-    r = CliRunner().invoke(app, args[:-4] + ["--strategy", "spread", "--views", "5", "-o", str(tmp_path / "s.json")])
+    r = CliRunner().invoke(app, args[:-4] + ["--strategy", "peaks", "--views", "0", "-o", str(tmp_path / "s.json")])
     assert r.exit_code == 0, r.output
-    assert len(json.loads((tmp_path / "s.json").read_text())["views_used"]) == 5
+    peaks = json.loads((tmp_path / "s.json").read_text())
+    assert peaks["views_used"] == [12 * r_ + a for r_, a in find_peaks(np.array(peaks["entropy_map"]))]
     bad = CliRunner().invoke(app, ["predict", str(tmp_path / "chair.off"), "--models", str(tmp_path)])
     assert bad.exit_code == 1 and "model file not found" in bad.output

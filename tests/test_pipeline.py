@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 
 from pipeline import DatasetError, Rig, load_mesh, make_renderer, process_mesh
-from pipeline.build import RenderSettings, render_split
+from pipeline.build import render_split
+from pipeline.config import DataSpec
 from pipeline.dataset import scan
 from pipeline.shards import SplitReader
 from pipeline.synthetic import write_dataset
 from pipeline.verify import verify_split
 
-SETTINGS = RenderSettings(shard_size=3, rig=Rig(image_size=96))
+SETTINGS = DataSpec(shard_size=3, rig=Rig(image_size=96))
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +91,7 @@ def test_stored_entropies_are_skimage_entropies_of_the_stored_views(built, model
     for p in sample_files("bed/test/*.off")[:2]:
         (real / "bed" / "test" / p.name).symlink_to(p)
     classes, entries = scan(real, "test")
-    render_split(real, entries, classes, tmp_path / "out", "test", RenderSettings(shard_size=2), jobs=1,
+    render_split(real, entries, classes, tmp_path / "out", "test", DataSpec(shard_size=2), jobs=1,
                  progress=False)
     for out in (built[0], tmp_path / "out"):
         reader = SplitReader(out)
@@ -227,15 +228,15 @@ def test_verify_detects_damage(built, tmp_path):
     assert any("missing" in p for p in damaged(lambda w: (w / shard).unlink()))
 
     def foreign(w):  # a shard of another run, with its checksum patched into the manifest
-        import dataclasses
-        from pipeline.shards import sha256_bytes, write_shard
+        from pipeline.fileio import sha256_file
+        from pipeline.shards import write_shard
 
         rows = []
         man = json.loads((w / "manifest.json").read_text())
         write_shard(w, 1, 3, "parquet", rows, {"config": "someotherrun", "n_azimuths": 12, "image_size": 96,
                                                "voxel_bytes": 21952, "rows": 0, "rejects": [], "inputs": []}, 60)
         for kind in ("objects", "views"):
-            man["shards"][1][f"{kind}_sha256"] = sha256_bytes(w / man["shards"][1][kind])
+            man["shards"][1][f"{kind}_sha256"] = sha256_file(w / man["shards"][1][kind])
         (w / "manifest.json").write_text(json.dumps(man))
 
     assert any("another run" in p for p in damaged(foreign))

@@ -1,7 +1,6 @@
 """Bad input among good, crashes mid-run, property-based tests."""
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -15,7 +14,6 @@ from hypothesis import strategies as st
 from pipeline import MeshError, find_peaks, image_entropy, parse_off
 from pipeline.synthetic import write_dataset
 
-from .conftest import ROOT
 
 TRI = b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
 CORPUS = {

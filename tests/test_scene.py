@@ -7,7 +7,8 @@ import pytest
 
 from pipeline import Rig, make_renderer, normalize
 from pipeline.points import normalize_points, render_points, voxelize_points
-from pipeline.scene import SceneParams, plane_frame, segment
+from pipeline.config import SceneConfig, SelectConfig
+from pipeline.scene import plane_frame, segment
 
 from .scenes import make_scene
 
@@ -21,7 +22,7 @@ def scene():
 
 def test_segmentation_finds_each_object(scene):
     pts, placed = scene
-    plane, clusters = segment(pts, SceneParams())
+    plane, clusters = segment(pts, SceneConfig())
     np.testing.assert_allclose(np.abs(plane[:3]), [0, 0, 1], atol=0.02)
     assert plane[2] > 0, "the normal points towards the objects"
     assert len(clusters) == len(OBJECTS)
@@ -41,7 +42,7 @@ def test_a_depth_image_with_intrinsics_is_a_scene_too(tmp_path):
     Image.fromarray(np.round(z * 1000).astype(np.uint16)).save(tmp_path / "depth.png")
     pts = load_points(tmp_path / "depth.png", intr, depth_scale=1000.0)
     assert len(pts) == (z > 0).sum()
-    plane, clusters = segment(pts, SceneParams())  # camera frame: the plane is tilted, still found
+    plane, clusters = segment(pts, SceneConfig())  # camera frame: the plane is tilted, still found
     assert len(clusters) == len(OBJECTS)
     with pytest.raises(Exception, match="intrinsics"):
         load_points(tmp_path / "depth.png")
@@ -62,7 +63,7 @@ def test_point_views_resemble_mesh_views_of_the_same_object(scene):
     assert np.mean(iou) > 0.85 and min(iou) > 0.7
     # seen by one camera: the views towards the camera still match
     pts, placed = scene
-    plane, clusters = segment(pts, SceneParams())
+    plane, clusters = segment(pts, SceneConfig())
     frame = plane_frame(plane)
     for idx, (v, f) in zip(sorted(clusters, key=lambda i: pts[i][:, 0].mean()),
                            sorted(placed, key=lambda m: m[0][:, 0].mean())):
@@ -82,7 +83,7 @@ def test_point_views_resemble_mesh_views_of_the_same_object(scene):
 def test_an_oracle_recognizes_every_object_of_the_scene_with_its_yaw(scene):
     """Known answers: a classifier that knows the canonical meshes (tests/oracle.py) names each
     candidate's class and yaw, and its box sits on the object."""
-    from pipeline.build import RenderSettings
+    from pipeline.config import DataSpec
     from pipeline.pose import angle_diff
     from pipeline.scene import recognize
     from pipeline.synthetic import make_shape
@@ -91,7 +92,9 @@ def test_an_oracle_recognizes_every_object_of_the_scene_with_its_yaw(scene):
 
     pts, placed = scene
     meshes = {c: make_shape(c, np.random.default_rng([0, i])) for i, (c, _, _) in enumerate(OBJECTS)}
-    out = recognize(pts, OraclePredictor(meshes, RenderSettings().params()), SceneParams())
+    # the paper's peaks: 12 spread views of a one-sided point cloud include views of its unseen back
+    oracle = OraclePredictor(meshes, DataSpec().params(), selection=SelectConfig("peaks", 0))
+    out = recognize(pts, oracle, SceneConfig())
     assert len(out["candidates"]) == len(OBJECTS)
     for c in out["candidates"]:
         centre = np.asarray(c["box"]["center"])[:2]

@@ -9,12 +9,14 @@ import pytest
 torch = pytest.importorskip("torch", reason="the train extra (torch, torchvision) is not installed")
 
 from pipeline import DatasetError, Rig  # noqa: E402
-from pipeline.build import RenderSettings, render_split  # noqa: E402
+from pipeline.build import render_split  # noqa: E402
+from pipeline.config import DataSpec  # noqa: E402
 from pipeline.dataset import scan  # noqa: E402
-from pipeline.models import EntropyNet, ViewClassifier, preprocess_views  # noqa: E402
+from pipeline.config import ClassifierConfig, EntropyConfig  # noqa: E402
+from pipeline.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
 from pipeline.synthetic import write_dataset  # noqa: E402
-from pipeline.train import (ClassifierConfig, EntropyConfig, ShardStream, choose_objects, load_model,  # noqa: E402
-                            train_classifier, train_entropy)
+from pipeline.torchdata import ShardStream  # noqa: E402
+from pipeline.train import choose_objects, train_classifier, train_entropy  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +24,7 @@ def shards(tmp_path_factory):
     root = tmp_path_factory.mktemp("root")
     write_dataset(root, per_split={"train": 3, "test": 1}, classes=["chair", "monitor", "table"])
     out = tmp_path_factory.mktemp("shards")
-    s = RenderSettings(rig=Rig(image_size=64), shard_size=4)
+    s = DataSpec(rig=Rig(image_size=64), shard_size=4)
     for split in ("train", "test"):
         classes, entries = scan(root, split)
         render_split(root, entries, classes, out / split, split, s, jobs=1, progress=False)
@@ -95,7 +97,7 @@ def test_backbone_weights_load_from_a_local_file(tmp_path):
 
 
 def test_missing_weights_file_fails_at_once(shards, tmp_path):
-    cfg = ClassifierConfig(weights=str(tmp_path / "nope.pth"), epochs=1, image_size=32, )
+    cfg = ClassifierConfig(weights=str(tmp_path / "nope.pth"), epochs=1, input_size=32, )
     with pytest.raises(DatasetError, match="not found"):
         train_classifier(shards / "train", shards / "test", tmp_path / "m", cfg, log=lambda *_: None)
 
@@ -139,7 +141,7 @@ def test_train_both_models_end_to_end_and_resume(shards, tmp_path):
                        log=logs.append)
     assert logs[0] == "entropy: resuming after epoch 2" and m3["epochs"] == 3
 
-    ccfg = ClassifierConfig(epochs=2, image_size=32, batch=16, lr=1e-3)
+    ccfg = ClassifierConfig(epochs=2, input_size=32, batch=16, lr=1e-3)
 
     class Stop(Exception):
         pass
@@ -218,7 +220,7 @@ def test_the_best_validation_epoch_is_the_model_kept(shards, tmp_path):
     from pipeline.viewcache import load_view_cache
 
     # a learning rate this high makes validation loss jump around, so the last epoch is rarely the best
-    cfg = ClassifierConfig(backbone="convnet", width=8, epochs=4, image_size=32, batch=8, lr=0.05, val_fraction=0.3)
+    cfg = ClassifierConfig(backbone="convnet", width=8, epochs=4, input_size=32, batch=8, lr=0.05, val_fraction=0.3)
     m = train_classifier(shards / "train", shards / "test", tmp_path / "cls", cfg, cache_dir=tmp_path / "cache",
                          log=lambda *_: None)
     hist = list(csv_rows(tmp_path / "cls" / "history.csv"))

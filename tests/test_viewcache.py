@@ -7,7 +7,8 @@ import pytest
 from PIL import Image
 
 from pipeline import Rig
-from pipeline.build import RenderSettings, render_split
+from pipeline.build import render_split
+from pipeline.config import DataSpec
 from pipeline.dataset import scan
 from pipeline.errors import DatasetError
 from pipeline.shards import SplitReader
@@ -21,7 +22,7 @@ def split(tmp_path_factory):
     write_dataset(root, per_split={"train": 3, "test": 1}, classes=["chair", "monitor", "table"])
     out = tmp_path_factory.mktemp("shards")
     classes, entries = scan(root, "train")
-    render_split(root, entries, classes, out / "train", "train", RenderSettings(rig=Rig(image_size=64), shard_size=4),
+    render_split(root, entries, classes, out / "train", "train", DataSpec(rig=Rig(image_size=64), shard_size=4),
                  jobs=1, progress=False)
     return out / "train"
 

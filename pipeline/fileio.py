@@ -1,0 +1,73 @@
+"""Writing files so that a reader never sees half of one, and hashing them.
+
+Every write goes to a hidden temp file beside the target (``.NAME.tmp``), is flushed
+and fsynced, then renamed over the target (atomic on POSIX), and the folder is fsynced
+so that the rename survives a crash.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+from pathlib import Path
+
+
+def atomic_write(path: str | Path, write) -> Path:
+    """Call ``write(f)`` on a binary file object, then put the result at ``path`` atomically."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+    return path
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    return atomic_write(path, lambda f: f.write(data))
+
+
+def write_json(path: str | Path, obj) -> Path:
+    """Atomically write JSON (sorted keys, 2-space indent, trailing newline)."""
+    return atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
+
+
+def write_csv(path: str | Path, header, rows) -> Path:
+    """Atomically write a CSV file: one header row, then ``rows``."""
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    return atomic_write_bytes(path, buf.getvalue().encode())
+
+
+def fsync_dir(d: str | Path) -> None:
+    """Make a rename durable: fsync the folder that holds it (POSIX; a no-op elsewhere)."""
+    try:
+        fd = os.open(d, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while b := f.read(chunk):
+            h.update(b)
+    return h.hexdigest()

@@ -58,6 +58,34 @@ def source_fingerprint(source: str) -> str:
     return ast.dump(tree, annotate_fields=False)
 
 
+def library_versions(renderer: str) -> dict[str, str]:
+    """Versions of what shapes the bytes of a build: Python, numpy, numba, trimesh, scipy,
+    Pillow and zlib (PNG), pyarrow, and the depth backend (open3d; or pyrender, PyOpenGL and
+    the Mesa drivers' Debian package). Recorded in the manifest, not part of the config hash."""
+    import platform
+    import subprocess
+    import zlib
+    from importlib import metadata
+
+    def version(dist):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    names = ["numpy", "numba", "trimesh", "scipy", "pillow", "pyarrow"]
+    names += ["open3d"] if renderer == "open3d" else ["pyrender", "PyOpenGL"]
+    out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION,
+           **{n.lower(): version(n) for n in names}}
+    if renderer == "pyrender":
+        try:
+            out["mesa"] = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "libgl1-mesa-dri"],
+                                         capture_output=True, text=True, timeout=10).stdout.strip() or "unknown"
+        except (OSError, subprocess.SubprocessError):
+            out["mesa"] = "unknown"
+    return out
+
+
 def config_hash(spec: DataSpec, classes: list[str]) -> str:
     blob = json.dumps({"schema": SCHEMA_VERSION, "params": spec.params(), "classes": classes,
                        "code": code_fingerprint()}, sort_keys=True)
@@ -335,6 +363,7 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
         "split": plan.split,
         "config": plan.config,
         "params": spec.params(),
+        "versions": library_versions(spec.renderer),
         "classes": list(plan.classes),
         "counts": {"inputs": len(plan.entries), "objects": n_obj, "views": n_obj * spec.rig.n_views,
                    "rejected": len(rejects)},

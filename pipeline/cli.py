@@ -254,8 +254,27 @@ def _selection(params: Path, **overrides):
     return replace(_config(params).select, **{k: v for k, v in overrides.items() if v is not None})
 
 
+MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
+
+
+def _mesh_paths(items: list[Path]) -> list[Path]:
+    """Files as given; folders -> their mesh files (recursive, sorted); quoted globs expanded."""
+    import glob
+
+    out = []
+    for item in items:
+        if item.is_dir():
+            out += sorted(p for p in item.rglob("*") if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
+        elif not item.exists() and any(c in str(item) for c in "*?["):
+            out += sorted(Path(p) for p in glob.glob(str(item), recursive=True) if Path(p).is_file())
+        else:
+            out.append(item)
+    return out
+
+
 @app.command()
-def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, STL, GLB...)."),
+def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ, PLY, STL, GLB...), folders "
+                                                         "(every mesh below) or quoted globs."),
             models: Path = typer.Option(Path("data/models"), help="Folder with entropy/model.pt and "
                                                                   "classifier/model.pt (from `dvc repro`)."),
             renderer: Optional[Renderer] = typer.Option(None, help="Depth backend for the selected views "
@@ -266,32 +285,60 @@ def predict(mesh: Path = typer.Argument(..., help="A mesh file (OFF, OBJ, PLY, S
             views: Optional[int] = typer.Option(None, min=0, help="Views to use (0: as many as the map has "
                                                                   "peaks; default: params.yaml `select.k`)."),
             png: Optional[Path] = typer.Option(None, help="Also write a PNG of the views used and their "
-                                                          "predictions."),
-            output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here "
-                                                                               "(default: standard output)."),
+                                                          "predictions (one mesh only)."),
+            output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here: the result "
+                                                  "of one mesh, or an array for several (default: standard "
+                                                  "output, one JSON line per mesh for several)."),
             params: Path = PARAMS_OPT):
-    """Predict class and pose (yaw about +Z) of one mesh: entropy model -> chosen views -> classifier -> votes."""
-    from .infer import NetworkPredictor
-    from .show import prediction_png
-    from .meshio import load_mesh
+    """Predict class and pose (yaw about +Z) of meshes: entropy model -> chosen views -> classifier -> votes.
 
+    The models load once for all meshes; a mesh that cannot be read gives a line with
+    its `error` and the others go on (exit 1 at the end). Timing goes to standard error.
+    """
+    import time
+
+    from .infer import NetworkPredictor
+    from .meshio import load_mesh
+    from .show import prediction_png
+
+    t0 = time.perf_counter()
+    paths = _mesh_paths(meshes)
+    if not paths:
+        _fail("no mesh files found in " + ", ".join(map(str, meshes)))
+    if png and len(paths) > 1:
+        _fail("--png takes one mesh")
     try:
         sel = _selection(params, strategy=strategy.value if strategy else None, k=views)
-        v, f = load_mesh(mesh)
         pred = NetworkPredictor(models, renderer=renderer.value if renderer else None, selection=sel)
-        result = pred.predict(v, f, source=str(mesh))
-    except (DatasetError, MeshError, ValueError) as e:
+    except (DatasetError, ValueError) as e:
         _fail(str(e))
-    if png:
-        prediction_png(result, png, pred.rig.n_azimuths)
-    result.pop("_depth", None)
-    text = json.dumps(result, indent=2)
+    t1 = time.perf_counter()
+    results, failed = [], 0
+    for path in paths:
+        try:
+            r = pred.predict(*load_mesh(path), source=str(path))
+        except (DatasetError, MeshError, ValueError) as e:
+            if len(paths) == 1:
+                _fail(str(e))
+            r, failed = {"source": str(path), "error": str(e)}, failed + 1
+        if png:
+            prediction_png(r, png, pred.rig.n_azimuths)
+        r.pop("_depth", None)
+        results.append(r)
+        if len(paths) > 1 and not output:
+            typer.echo(json.dumps(r))
+    t2 = time.perf_counter()
     if output:
         from .fileio import write_json
 
-        write_json(output, result)
-    else:
-        typer.echo(text)
+        write_json(output, results[0] if len(paths) == 1 else results)
+    elif len(paths) == 1:
+        typer.echo(json.dumps(results[0], indent=2))
+    typer.echo(f"predict: {len(paths)} mesh(es) in {t2 - t1:.2f} s ({1000 * (t2 - t1) / len(paths):.1f} ms per mesh) "
+               f"after {t1 - t0:.2f} s loading the models", err=True)
+    if failed:
+        typer.secho(f"error: {failed} of {len(paths)} meshes could not be predicted", err=True, fg=typer.colors.RED)
+        raise typer.Exit(1)
 
 
 @app.command()

@@ -222,3 +222,19 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     assert peaks["views_used"] == [12 * r_ + a for r_, a in find_peaks(np.array(peaks["entropy_map"]))]
     bad = CliRunner().invoke(app, ["predict", str(tmp_path / "chair.off"), "--models", str(tmp_path)])
     assert bad.exit_code == 1 and "model file not found" in bad.output
+    # many meshes in one call: a folder, the models loaded once, one JSON line per mesh, a bad one reported
+    many = tmp_path / "many"
+    many.mkdir()
+    write_off(many / "a.off", rotate_z(v, 120), f)
+    write_off(many / "b.off", v, f)
+    (many / "c.off").write_text("OFF\n3 1 0\n0 0 0\n0 0 0\n0 0 0\n3 0 1 2\n")   # zero extent
+    r = CliRunner().invoke(app, ["predict", str(many), "--models", str(trained_models / "models"),
+                                 "--params", str(tmp_path / "none.yaml")])
+    assert r.exit_code == 1
+    lines = [json.loads(x) for x in r.stdout.splitlines() if x.startswith("{")]
+    assert [x["source"] for x in lines] == [str(many / n) for n in ("a.off", "b.off", "c.off")]
+    assert {k: lines[0][k] for k in ("class", "pose", "views_used")} == {k: out[k] for k in ("class", "pose", "views_used")}
+    assert "error" in lines[2] and "zero" in lines[2]["error"]
+    r = CliRunner().invoke(app, ["predict", str(many / "*.off"), "--models", str(trained_models / "models"),
+                                 "--params", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "all.json")])
+    assert len(json.loads((tmp_path / "all.json").read_text())) == 3

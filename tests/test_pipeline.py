@@ -45,6 +45,10 @@ def test_manifest_and_layout(built):
         [f"views-0000{k}-of-00003.parquet" for k in range(3)]
     assert [s["rows"] for s in m["shards"]] == [3, 3, 2]
     assert m["params"]["image_size"] == 96 and m["params"]["renderer"] == "open3d"
+    import numpy
+    import open3d
+
+    assert m["versions"]["numpy"] == numpy.__version__ and m["versions"]["open3d"] == open3d.__version__
 
 
 def test_parquet_schema_and_metadata(built):

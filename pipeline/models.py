@@ -94,7 +94,10 @@ class ViewClassifier(nn.Module):
     def __init__(self, n_classes: int, n_views: int = 60, backbone: str = "mobilenet_v2", dropout: float = 0.2,
                  width: int = 32):
         super().__init__()
-        import torchvision
+        if backbone not in BACKBONES:
+            raise ValueError(f"unknown backbone {backbone!r}; choose one of {', '.join(BACKBONES)}")
+        if backbone != "convnet":
+            import torchvision   # 1-2 s to import: only for the torchvision backbones
 
         self.backbone_name = backbone
         self.adapt = nn.Identity() if backbone == "convnet" else ToImageNet()

@@ -15,7 +15,6 @@ they are.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from .jit import lazy_njit
 
@@ -37,6 +36,8 @@ def voxelize(vertices: np.ndarray, faces: np.ndarray, grid: int = GRID, pad: int
     """
     occ = surface_voxels(vertices, faces, grid, method=method)
     if fill:
+        from scipy import ndimage
+
         occ = ndimage.binary_fill_holes(occ)
     return np.pad(occ, pad)
 

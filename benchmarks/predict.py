@@ -44,7 +44,8 @@ def main():
         t = time.perf_counter()
         pred.predict_many(meshes)
         batch.append(time.perf_counter() - t)
-    vox = np.zeros((10, pred.grid + 2 * pred.pad, pred.grid + 2 * pred.pad, pred.grid + 2 * pred.pad), bool)
+    g = pred.spec.voxels.grid + 2 * pred.spec.voxels.pad
+    vox = np.zeros((10, g, g, g), bool)
     views = np.zeros((70, pred.rig.image_size, pred.rig.image_size), np.uint8)
     nets = []
     for _ in range(args.repeats):

@@ -79,8 +79,10 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
                    keep: set | None = None, log=print) -> list[ObjectRecord]:
     """Classify all views of each object (``keep``: only these ids) and predict its entropy map."""
     n_r, n_a = pred.rig.n_rings, pred.rig.n_azimuths
+    from .depth import png_decode
+
     out = []
-    views = reader.views()
+    views = reader.views(decode=False)   # PNGs decoded only for the objects kept
     for o in reader.objects():
         imgs = [next(views) for _ in range(reader.n_views)]
         assert all(v["object_id"] == o["object_id"] for v in imgs), "views out of step with objects"
@@ -88,7 +90,7 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
             continue
         if limit is not None and len(out) >= limit:
             break
-        depth = np.stack([v["depth"] for v in imgs])
+        depth = np.stack([png_decode(v["depth"]) if isinstance(v["depth"], bytes) else v["depth"] for v in imgs])
         cp, vp = pred.classify(depth)
         out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]), sources.get(o["object_id"], ""),
                                 np.asarray(o["entropy"]), pred.entropy_maps(o["voxels"][None])[0], cp, vp,
@@ -170,8 +172,8 @@ def selection_curve(records: list[ObjectRecord], n_azimuths: int, ks: list[int],
 
 
 # ------------------------------------------------------------ end to end from the mesh
-def mesh_variants(rec: ObjectRecord, index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[str, float]]:
-    """What to do to one test mesh: ``("turn", degrees)`` for each discrete and continuous turn,
+def mesh_variants(index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[str, float]]:
+    """What to do to test mesh number ``index``: ``("turn", degrees)`` for each discrete and continuous turn,
     ``("noise", sigma)`` for each noise level; seeded by ``(cfg.seed, index)``."""
     step = 360.0 / n_azimuths
     rng = np.random.default_rng([cfg.seed, index])
@@ -190,7 +192,7 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     for i, rec in enumerate(records):
         v, f = load_mesh(safe_join(root, rec.source))
         v, _ = normalize(v, f, pred.spec.frame.normalize)
-        todo = mesh_variants(rec, i, cfg, pred.rig.n_azimuths)
+        todo = mesh_variants(i, cfg, pred.rig.n_azimuths)
         meshes = []
         for j, (kind, x) in enumerate(todo):
             if kind == "noise":

@@ -179,9 +179,7 @@ def test_evaluate_with_a_constant_predictor_gives_chance(oracle_data, tmp_path):
     assert m["views_used"]["mean"] == 1 and m["rotated"]["pose_acc"] == pytest.approx(1 / 12)
     assert m["rotated"]["per_rotation_pose_acc"]["0"] == 1.0 and m["rotated"]["per_rotation_pose_acc"]["30"] == 0.0
     # continuous: the error of "0 degrees" against the seeded turns, computed here independently
-    from pipeline.evaluate import ObjectRecord
-
-    turns = [x for i in range(3) for kind, x in mesh_variants(ObjectRecord, i, cfg, 12) if kind == "yaw"]
+    turns = [x for i in range(3) for kind, x in mesh_variants(i, cfg, 12) if kind == "yaw"]
     err = np.minimum(np.array(turns) % 360, 360 - np.array(turns) % 360)
     assert m["continuous_yaw"]["median_yaw_error_deg"] == pytest.approx(float(np.median(err)), abs=0.01)
     assert m["continuous_yaw"]["within_30"] == pytest.approx(float((err <= 30).mean()))

@@ -35,8 +35,8 @@ from .dataset import safe_join
 from .infer import NetworkPredictor, Predictor, vote_class
 from .meshio import load_mesh
 from .pose import ring_agreement, rotate_z, step_of, vote_yaw, yaw_error
-from .selection import peak_views, random_views, spread_views, top_views
-from .config import EvalConfig
+from .selection import choose_views, random_views, top_views
+from .config import STRATEGIES, EvalConfig, SelectConfig
 from .fileio import write_csv, write_json
 from .shards import SplitReader
 from .show import confusion_png, selection_curve_png, views_per_class_png
@@ -141,10 +141,8 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
 
 def curve_views(strategy: str, rec: ObjectRecord, k: int, n_views: int, rng, min_distance: int = 2) -> list[int]:
     """The k views of one selection strategy (``peaks`` may give fewer: the map's peaks)."""
-    if strategy == "peaks":
-        return peak_views(rec.emap, k)
-    if strategy == "spread":
-        return spread_views(rec.emap, k, min_distance)
+    if strategy in STRATEGIES:   # the predictor's own strategies, as predict runs them
+        return choose_views(rec.emap, SelectConfig(strategy, k, min_distance))
     if strategy == "random":
         return random_views(n_views, k, rng)
     if strategy == "true_top":

@@ -41,6 +41,7 @@ stages:
         - pipeline/fileio.py
         - data/manifest/${item}.json
         - pipeline/build.py
+        - pipeline/card.py     # the split's README.md (not part of the shards' config hash)
         - pipeline/dataset.py
         - pipeline/depth.py
         - pipeline/entropy.py
@@ -62,6 +63,17 @@ stages:
       outs:
         - data/shards/${item}:
             persist: true   # finished shards survive an interrupted run; render resumes
+
+  card:
+    cmd: python stages/card.py
+    deps:
+      - stages/card.py
+      - pipeline/card.py
+      - data/shards/train
+      - data/shards/test
+    outs:
+      - data/shards/README.md:
+          cache: false
 
   verify:
     cmd: python stages/verify.py

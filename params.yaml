@@ -31,7 +31,8 @@ views:              # stage: render; the camera rig (README: "Conventions")
 
 render:             # stage: render
   renderer: open3d  # open3d (Embree ray casting) or pyrender (OpenGL via EGL)
-  shard_size: 64    # objects per shard
+  shard_size: 0     # objects per shard; 0: auto (parquet 1024, ~118 MB per views shard on
+                    # ModelNet10; npz: what fits 256 MB decoded, 89 at 224 px) - README "Shards"
   format: parquet   # parquet or npz
   jobs: 0           # worker processes, 0 = all cores (does not change the output)
   backend: local    # local, or dask (the per-object work on a Dask cluster; same bytes)

@@ -25,6 +25,7 @@ import numpy as np
 from .dataset import Entry, safe_join
 from .depth import png_bytes
 from .errors import DatasetError, MeshError
+from .card import write_split_card
 from .config import DataSpec
 from .fileio import atomic_write, write_json
 from .shards import SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, write_shard
@@ -205,7 +206,7 @@ class RenderPlan:
 def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, spec: DataSpec) -> RenderPlan:
     """The plan of a build into ``out``: finished shards of this very config are kept (and
     their finished objects), everything else this package wrote there is removed."""
-    size = spec.shard_size
+    size = spec.objects_per_shard
     count = (len(entries) + size - 1) // size
     plan = RenderPlan(out, split, spec, list(classes), entries, config_hash(spec, classes),
                       [entries[k * size:(k + 1) * size] for k in range(count)])
@@ -370,5 +371,6 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
         "shards": shards,
         "rejects": rejects,
     }
+    write_split_card(out, manifest)
     write_json(out / "manifest.json", manifest)
     return manifest

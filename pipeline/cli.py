@@ -36,6 +36,10 @@ class Format(str, Enum):
     npz = "npz"
 
 
+class ExportFormat(str, Enum):
+    wds = "wds"
+
+
 PARAMS_OPT = typer.Option(Path("params.yaml"), "--params", help="params.yaml to read defaults from "
                                                                 "(missing file: built-in defaults).")
 
@@ -103,6 +107,10 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                                       help="dask: send each mesh's bytes with its task, or let "
                                                            "workers read the root path they share "
                                                            "(default: render.ship_meshes, else ship)."),
+           card: bool = typer.Option(True, "--card/--no-card",
+                                     help="Also rewrite OUT/README.md, the dataset card of every finished split "
+                                          "(the split's own card, OUT/<split>/README.md, is always written; "
+                                          "the DVC pipeline writes the root card in its `card` stage)."),
            params_path: Path = PARAMS_OPT,
            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
     """Run one split end to end: load, normalize, voxelize, render 60 views, entropy, shards.
@@ -148,6 +156,13 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
     c = m["counts"]
     typer.echo(f"{split.value}: {c['objects']} objects, {c['views']} views in {len(m['shards'])} shard(s) "
                f"under {out / split.value}")
+    if card:
+        from .card import write_root_card
+
+        try:
+            typer.echo(f"dataset card: {write_root_card(out)}")
+        except DatasetError as e:   # e.g. the other split was built with other params: say so, keep the split
+            typer.secho(f"warning: no root dataset card: {e}", err=True, fg=typer.colors.YELLOW)
     if c["rejected"]:
         typer.secho(f"warning: {c['rejected']} input(s) rejected (reasons in {out / split.value / 'manifest.json'})",
                     err=True, fg=typer.colors.YELLOW)
@@ -213,6 +228,38 @@ def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) o
                        f"{len(m['shards'])} shard(s))")
     if bad:
         raise typer.Exit(1)
+
+
+@app.command()
+def card(out: Path = typer.Argument(Path("data/shards"), help="Dataset folder OUT (with <split>/ folders).")):
+    """Write OUT/README.md: a Hugging Face dataset card of every finished split (configs `views` and
+    `objects`, features, counts, params, conventions), so `datasets.load_dataset(OUT, "views")` works."""
+    from .card import write_root_card
+
+    try:
+        typer.echo(f"wrote {write_root_card(out)}")
+    except (DatasetError, OSError) as e:
+        _fail(str(e))
+
+
+@app.command()
+def export(split_dir: Path = typer.Argument(..., help="A finished split folder (OUT/<split>)."),
+           out: Path = typer.Option(..., help="Folder to write the export's shards and manifest.json into."),
+           fmt: ExportFormat = typer.Option(ExportFormat.wds, "--format",
+                                            help="wds: WebDataset tars, one sample per object (voxels, entropy, "
+                                                 "60 depth PNGs, JSON metadata), one tar per shard."),
+           compress: bool = typer.Option(True, "--gzip/--no-gzip", help="Write .tar.gz (about the size of the "
+                                                                         "Parquet shards) or plain .tar."),
+           quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
+    """Export a built split for other loaders: WebDataset tars for streaming from object storage."""
+    from .export import export_wds
+
+    try:
+        m = export_wds(split_dir, out, compress=compress, progress=not quiet)
+    except (DatasetError, OSError) as e:
+        _fail(str(e))
+    typer.echo(f"{m['split']}: {m['samples']} samples in {len(m['shards'])} tar(s) under {out} "
+               f"(urls: {out / m['urls']})")
 
 
 @app.command()

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .errors import DatasetError
 from .rig import Rig
-from .shards import FORMATS
+from .shards import FORMATS, default_shard_size
 from .voxelize import GRID, PAD
 
 DEFAULT_PARAMS = Path("params.yaml")
@@ -78,7 +78,7 @@ class RenderConfig:
     never change the bytes)."""
 
     renderer: str = "open3d"
-    shard_size: int = 64
+    shard_size: int = 0        # objects per shard; 0: auto (shards.default_shard_size)
     format: str = "parquet"
     jobs: int = 0
     backend: str = "local"
@@ -91,28 +91,36 @@ class RenderConfig:
         _choice("render", "renderer", self.renderer, RENDERERS)
         _choice("render", "format", self.format, FORMATS)
         _choice("render", "backend", self.backend, ("local", "dask"))
-        if self.shard_size < 1:
-            raise ValueError("render.shard_size must be at least 1")
+        if self.shard_size < 0:
+            raise ValueError("render.shard_size must be 0 (auto) or a positive number of objects")
 
 
 @dataclass(frozen=True)
 class DataSpec:
-    """Every knob that shapes the data of a split: frame, voxels, rig, depth backend, storage."""
+    """Every knob that shapes the data of a split: frame, voxels, rig, depth backend, storage.
+
+    ``shard_size`` 0 means auto: :attr:`objects_per_shard` is then
+    :func:`pipeline.shards.default_shard_size` of the format and rig; manifests record the
+    number used."""
 
     frame: FrameConfig = field(default_factory=FrameConfig)
     voxels: VoxelConfig = field(default_factory=VoxelConfig)
     rig: Rig = field(default_factory=Rig)
-    renderer: str = "open3d"
-    shard_size: int = 64
-    format: str = "parquet"
+    renderer: str = RenderConfig.renderer
+    shard_size: int = RenderConfig.shard_size
+    format: str = RenderConfig.format
 
     def __post_init__(self):
         RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format)  # validates
 
+    @property
+    def objects_per_shard(self) -> int:
+        return self.shard_size or default_shard_size(self.format, self.rig.n_views, self.rig.image_size)
+
     def params(self) -> dict:
         """The flat record stored in manifests, shard metadata and model cards."""
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
-                "shard_size": self.shard_size, "format": self.format}
+                "shard_size": self.objects_per_shard, "format": self.format}
 
     @classmethod
     def from_params(cls, p: dict) -> "DataSpec":

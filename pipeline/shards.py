@@ -33,8 +33,24 @@ SCHEMA_VERSION = 1
 FORMATS = ("parquet", "npz")
 META_KEY = "more_data"
 
+# Storage sizes. A Parquet row group holds ROW_GROUP_OBJECTS whole objects (so the views of
+# one object never straddle two groups, and row group g of a views shard holds the views of
+# the objects of row group g of its objects shard). A Parquet shard holds PARQUET_SHARD_OBJECTS
+# objects (about 118 MB of views per shard on ModelNet10 at 224 px); an NPZ shard is read
+# whole, so it holds as many objects as fit NPZ_SHARD_BYTES of decoded depth images.
+ROW_GROUP_OBJECTS = 10
+PARQUET_SHARD_OBJECTS = 1024
+NPZ_SHARD_BYTES = 256 * 2 ** 20
+
 OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source_sha256", "voxels", "entropy")
 VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy")
+
+
+def default_shard_size(fmt: str, n_views: int, image_size: int) -> int:
+    """Objects per shard when ``render.shard_size`` is 0 (auto)."""
+    if fmt == "npz":
+        return max(1, min(PARQUET_SHARD_OBJECTS, NPZ_SHARD_BYTES // (n_views * image_size ** 2)))
+    return PARQUET_SHARD_OBJECTS
 
 
 def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
@@ -65,8 +81,8 @@ def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[dict], m
     pngs = [p for r in rows for p in r["png"]]
     obj_cols = {k: [r[k] for r in rows] for k in OBJECT_COLUMNS}
     if fmt == "parquet":
-        _write_parquet(out / view_name, _views_table(view_cols, pngs, meta))
-        _write_parquet(out / obj_name, _objects_table(obj_cols, meta, n_views))
+        _write_parquet(out / view_name, _views_table(view_cols, pngs, meta), ROW_GROUP_OBJECTS * n_views)
+        _write_parquet(out / obj_name, _objects_table(obj_cols, meta, n_views), ROW_GROUP_OBJECTS)
     elif fmt == "npz":
         size = meta["image_size"]
         depth = np.stack([png_decode(p) for p in pngs]) if pngs else np.zeros((0, size, size), np.uint8)
@@ -117,11 +133,11 @@ def _views_table(cols, pngs, meta):
     return pa.table({**cols, "depth": pngs}, schema=schema)
 
 
-def _write_parquet(path: Path, table) -> None:
+def _write_parquet(path: Path, table, row_group_size: int) -> None:
     import pyarrow.parquet as pq
 
     def write(f):
-        pq.write_table(table, f, compression="zstd", row_group_size=600, write_statistics=False)
+        pq.write_table(table, f, compression="zstd", row_group_size=row_group_size, write_statistics=False)
 
     atomic_write(path, write)
 
@@ -198,15 +214,15 @@ class SplitReader:
     def units(self, kind: str) -> list[tuple[Path, int | None]]:
         """The smallest readable pieces of a kind, in order: ``(file, row group)`` for Parquet,
         ``(file, None)`` for NPZ (one shard is read whole)."""
-        out = []
-        for f in self.files(kind):
-            if self.format == "parquet":
-                import pyarrow.parquet as pq
+        return [u for f in self.files(kind) for u in self.file_units(f)]
 
-                out += [(f, rg) for rg in range(pq.ParquetFile(f).num_row_groups)]
-            else:
-                out.append((f, None))
-        return out
+    def file_units(self, path: Path) -> list[tuple[Path, int | None]]:
+        """The units of one shard file, in order."""
+        if self.format == "parquet":
+            import pyarrow.parquet as pq
+
+            return [(path, rg) for rg in range(pq.ParquetFile(path).num_row_groups)]
+        return [(path, None)]
 
     def read_unit(self, unit: tuple[Path, int | None], columns: list[str] | None = None) -> dict:
         """One unit as columns: ``{name: array or list}`` (``object_id`` always included)."""

@@ -12,4 +12,5 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--split", required=True, choices=["train", "test"])
     args = ap.parse_args()
-    app(["render", "--split", args.split, "--manifest", f"data/manifest/{args.split}.json", "--out", "data/shards"])
+    app(["render", "--split", args.split, "--manifest", f"data/manifest/{args.split}.json", "--out", "data/shards",
+         "--no-card"])   # the root card is the `card` stage's output

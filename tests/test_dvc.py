@@ -67,6 +67,8 @@ def test_repro_builds_everything(project):
     assert "test_mae" in shown and "test_class_acc" in shown and "multi_view" in shown
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
     assert set(ev["train_fraction"]) == {"1", "0.3333", "0.1", "0.05"}
+    card = (project / "data" / "shards" / "README.md").read_text()   # the `card` stage
+    assert "config_name: views" in card and "path: test/views-*.parquet" in card
     assert changed_stages(project) == set()
 
 
@@ -106,7 +108,7 @@ def test_render_stage_deps_list_the_code_that_shapes_the_shards():
     stage = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["render"]["do"]
     code = {d for d in stage["deps"] if d.startswith("pipeline/")}
     assert code == {f"pipeline/{m}" for m in RENDER_CODE} | {"pipeline/cli.py", "pipeline/config.py",
-                                                                 "pipeline/fileio.py"}
+                                                                 "pipeline/fileio.py", "pipeline/card.py"}
 
 
 def test_another_repository_imports_the_shards(project, tmp_path):

@@ -41,7 +41,7 @@ def test_manifest_and_layout(built):
     assert m["schema_version"] == 1 and m["counts"] == {"inputs": 8, "objects": 8, "views": 480, "rejected": 0}
     assert m["classes"] == ["chair", "monitor", "table", "toilet"]
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["manifest.json"] + [f"objects-0000{k}-of-00003.parquet" for k in range(3)] + \
+    assert names == ["README.md", "manifest.json"] + [f"objects-0000{k}-of-00003.parquet" for k in range(3)] + \
         [f"views-0000{k}-of-00003.parquet" for k in range(3)]
     assert [s["rows"] for s in m["shards"]] == [3, 3, 2]
     assert m["params"]["image_size"] == 96 and m["params"]["renderer"] == "open3d"
@@ -194,7 +194,7 @@ def test_changed_settings_discard_old_shards(root, built, tmp_path):
     m2 = render_split(root, entries, classes, work, "test", dataclasses.replace(SETTINGS, shard_size=8),
                       jobs=1, progress=False)
     assert len(m2["shards"]) == 1 and m2["config"] != m["config"]
-    assert sorted(p.name for p in work.iterdir()) == ["manifest.json", "objects-00000-of-00001.parquet",
+    assert sorted(p.name for p in work.iterdir()) == ["README.md", "manifest.json", "objects-00000-of-00001.parquet",
                                                       "views-00000-of-00001.parquet"]
 
 

@@ -83,7 +83,7 @@ def test_sigkill_at_any_moment_then_rerun_gives_the_uninterrupted_bytes(tmp_path
     clean = tmp_path / "clean"
     subprocess.run(_render_cmd(root, clean, tmp_path), check=True, timeout=300)
     want = {p.name: p.read_bytes() for p in (clean / "test").iterdir()}
-    assert len(want) == 1 + 2 * 6
+    assert len(want) == 2 + 2 * 6   # manifest, card, 6 shard pairs
     # kill before any output, just after the first shard file lands, and mid-way
     for when in ("start", 1, 5):
         out = tmp_path / f"killed-{when}"

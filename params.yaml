@@ -38,6 +38,7 @@ render:             # stage: render
   backend: local    # local, or dask (the per-object work on a Dask cluster; same bytes)
   scheduler: null   # tcp://HOST:PORT of the Dask scheduler, for backend: dask
   ship_meshes: true # dask: send mesh bytes with each task (false: workers read dataset.root)
+  solo_faces: 250000  # meshes with more triangles run one at a time, alone (README "Heavy input")
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/config.py); the values here are the embedded default's, chosen to train on

@@ -17,6 +17,7 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,10 +25,11 @@ import numpy as np
 
 from .dataset import Entry, safe_join
 from .depth import png_bytes
-from .errors import DatasetError, MeshError
+from .errors import DatasetError, DiskFullError, MeshError
 from .card import write_split_card
-from .config import DataSpec
+from .config import DataSpec, RenderConfig
 from .fileio import atomic_write, write_json
+from .lock import LOCK_NAME, split_lock
 from .shards import SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, write_shard
 
 # The modules whose code shapes the shards: their hash is part of the config,
@@ -219,8 +221,8 @@ def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, s
             plan.done[k] = metas[1]
             keep.update(names)
     for p in out.iterdir():
-        if p.is_file() and p.name not in keep and (p.name.startswith((".", "objects-", "views-"))
-                                                   or p.name == "manifest.json"):
+        ours = p.name.startswith((".", "objects-", "views-")) or p.name == "manifest.json"
+        if p.is_file() and p.name not in keep and p.name != LOCK_NAME and ours:
             p.unlink()
         elif p.is_dir() and p.name.startswith(".partial-") and p != plan.partial:
             shutil.rmtree(p, ignore_errors=True)
@@ -235,52 +237,103 @@ def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, s
 
 def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
                  spec: DataSpec, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
-                 ship_meshes: bool = True) -> dict:
+                 ship_meshes: bool = True, solo_faces: int = RenderConfig.solo_faces, wait: bool = False,
+                 log: Callable[[str], None] = lambda _: None) -> dict:
     """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
 
-    ``jobs``: worker processes (0 = all cores, 1 = in this process). ``scheduler``:
+    ``jobs``: worker processes (0 = all cores, 1 = in this process). ``solo_faces``: with
+    more than one job, meshes of more triangles than this (by the manifest's ``n_faces``)
+    are done first, one at a time in a single worker process with nothing else running
+    (:func:`solo_entries`), so the peak memory is that of one large mesh or of ``jobs``
+    ordinary ones, never of several large ones together. ``scheduler``:
     the address of a Dask distributed scheduler (``tcp://host:port``): the
     per-object work then runs on that cluster through joblib's dask backend, with
     the mesh bytes shipped in each task (``ship_meshes``) or read by the workers
     from ``root`` (a path they share). Shards are written here either way, in the
     same order, so the output is byte-identical to a local build.
+
+    One writer at a time: the split's lock (:func:`pipeline.lock.split_lock`) is held
+    throughout; if another process holds it, :class:`~pipeline.lock.SplitLocked` at once,
+    or with ``wait`` after it is done (``log`` says so).
     """
+    entries = [e.to_dict() if isinstance(e, Entry) else dict(e) for e in entries]
+    if not entries:
+        raise DatasetError(f"split {split!r} has no input files")
     import contextlib
 
     from joblib import Parallel, delayed, parallel_config
 
-    entries = [e.to_dict() if isinstance(e, Entry) else dict(e) for e in entries]
-    if not entries:
-        raise DatasetError(f"split {split!r} has no input files")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs or os.cpu_count() or 1
-    threads = max(1, (os.cpu_count() or 1) // jobs)
-    plan = plan_split(entries, classes, out, split, spec)
-    missing = plan.missing()
-    ctx = contextlib.ExitStack()
-    if scheduler:
-        client = _dask_client(scheduler)
-        ctx.callback(client.close)
-        ctx.enter_context(parallel_config(backend="dask", wait_for_workers_timeout=60))
-        jobs, threads = -1, 1
+    with split_lock(out, wait=wait, log=log):
+        jobs = jobs or os.cpu_count() or 1
+        threads = max(1, (os.cpu_count() or 1) // jobs)
+        plan = plan_split(entries, classes, out, split, spec)
+        if jobs > 1 and not scheduler:
+            _render_solo(plan, solo_entries(plan.missing(), solo_faces), str(root), progress)
+        missing = plan.missing()
+        ctx = contextlib.ExitStack()
+        if scheduler:
+            client = _dask_client(scheduler)
+            ctx.callback(client.close)
+            ctx.enter_context(parallel_config(backend="dask", wait_for_workers_timeout=60))
+            jobs, threads = -1, 1
 
-    def read(e):
-        if not (scheduler and ship_meshes) or e.get("error"):
-            return None
-        from .meshio import read_bytes
+        def read(e):
+            if not (scheduler and ship_meshes) or e.get("error"):
+                return None
+            from .meshio import read_bytes
 
-        try:
-            return read_bytes(safe_join(root, e["path"]))
-        except (MeshError, DatasetError):
-            return None  # the worker tries the path and reports why it cannot
+            try:
+                return read_bytes(safe_join(root, e["path"]))
+            except (MeshError, DatasetError):
+                return None  # the worker tries the path and reports why it cannot
 
-    tasks = (delayed(process_entry)(str(root), e, spec, threads, read(e)) for _, _, e in missing)
-    with ctx:
-        results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if missing else iter(())
-        m = _collect(plan, results, progress)
-    shutil.rmtree(plan.partial, ignore_errors=True)
-    return m
+        tasks = (delayed(process_entry)(str(root), e, spec, threads, read(e)) for _, _, e in missing)
+        with ctx:
+            results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if missing else iter(())
+            try:
+                m = _collect(plan, results, progress)
+            except DiskFullError as e:
+                raise e.needing(space_needed(plan), plan.out) from None
+        shutil.rmtree(plan.partial, ignore_errors=True)
+        return m
+
+
+def space_needed(plan: RenderPlan) -> int:
+    """Bytes the unfinished shards of ``plan`` still need, estimated from what is on disk:
+    the mean size of an object in finished shards and partial objects, times the objects of
+    unfinished shards, twice (partial object and shard exist together until the shard lands)."""
+    done = [plan.out / n for k in plan.done for n in shard_names(k, plan.count, plan.spec.format)]
+    partial = list(plan.partial.glob("*.npz"))
+    n_done = sum(plan.done[k]["rows"] for k in plan.done) + len(partial)
+    size = sum(p.stat().st_size for p in done + partial if p.exists())
+    per_object = size / n_done if n_done else 0
+    left = sum(len(plan.chunks[k]) for k in range(plan.count) if k not in plan.done)
+    return int(2 * per_object * left - sum(p.stat().st_size for p in partial))
+
+
+def solo_entries(missing: list[tuple[int, int, dict]], solo_faces: int) -> list[tuple[int, int, dict]]:
+    """The entries of ``missing`` too large to run beside others: more than ``solo_faces``
+    triangles (entries without a count, or already rejected, are not)."""
+    return [m for m in missing if not m[2].get("error") and (m[2].get("n_faces") or 0) > solo_faces]
+
+
+def _render_solo(plan: RenderPlan, solo: list[tuple[int, int, dict]], root: str, progress: bool) -> None:
+    """Compute ``solo`` one at a time in one fresh worker process (so this process does not
+    keep the large meshes' memory), saving each as a finished partial object."""
+    if not solo:
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm.auto import tqdm
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for k, i, e in tqdm(solo, desc=f"render {plan.split}: large meshes, one at a time", unit="obj",
+                            disable=not progress or None, dynamic_ncols=True):
+            r = pool.submit(process_entry, root, e, plan.spec, os.cpu_count() or 1).result()
+            _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
+            plan.cached[k, i] = r
 
 
 def _save_partial(path: Path, r: dict) -> None:

@@ -107,6 +107,9 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                                       help="dask: send each mesh's bytes with its task, or let "
                                                            "workers read the root path they share "
                                                            "(default: render.ship_meshes, else ship)."),
+           wait: bool = typer.Option(False, "--wait", help="If another render is writing OUT/<split>, wait for "
+                                                           "it to finish (then resume from its shards) instead of "
+                                                           "stopping at once."),
            card: bool = typer.Option(True, "--card/--no-card",
                                      help="Also rewrite OUT/README.md, the dataset card of every finished split "
                                           "(the split's own card, OUT/<split>/README.md, is always written; "
@@ -150,7 +153,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             raise ValueError("--backend dask needs --scheduler tcp://HOST:PORT (or render.scheduler)")
         ship = ship_meshes if ship_meshes is not None else rp.ship_meshes
         m = render_split(root_dir, entries, classes, out / split.value, split.value, spec, jobs=jobs,
-                         progress=not quiet, scheduler=scheduler if backend == "dask" else None, ship_meshes=ship)
+                         progress=not quiet, scheduler=scheduler if backend == "dask" else None, ship_meshes=ship,
+                         solo_faces=rp.solo_faces, wait=wait, log=lambda msg: typer.echo(msg, err=True))
     except (DatasetError, MeshError, ValueError, OSError) as e:
         _fail(str(e))
     c = m["counts"]

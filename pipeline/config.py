@@ -74,8 +74,8 @@ class VoxelConfig:
 
 @dataclass(frozen=True)
 class RenderConfig:
-    """``render``: the depth backend, the storage, and how the work is spread (the last three
-    never change the bytes)."""
+    """``render``: the depth backend, the storage, and how the work is spread (``jobs``,
+    ``backend``, ``scheduler``, ``ship_meshes``, ``solo_faces`` never change the bytes)."""
 
     renderer: str = "open3d"
     shard_size: int = 0        # objects per shard; 0: auto (shards.default_shard_size)
@@ -84,6 +84,7 @@ class RenderConfig:
     backend: str = "local"
     scheduler: str | None = None
     ship_meshes: bool = True
+    solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
 
     def __post_init__(self):
         from .render import RENDERERS

@@ -8,11 +8,15 @@ so that the rename survives a crash.
 from __future__ import annotations
 
 import csv
+import errno
 import hashlib
 import io
 import json
 import os
+import shutil
 from pathlib import Path
+
+from .errors import DiskFullError
 
 
 def atomic_write(path: str | Path, write) -> Path:
@@ -25,11 +29,24 @@ def atomic_write(path: str | Path, write) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
+        full = _disk_full(e)
+        written = tmp.stat().st_size if full and tmp.exists() else 0
         tmp.unlink(missing_ok=True)
+        if full:
+            raise DiskFullError(path, written, shutil.disk_usage(path.parent).free) from e
         raise
     fsync_dir(path.parent)
     return path
+
+
+def _disk_full(e: BaseException) -> bool:
+    """Whether ``e`` (or what it wraps: pyarrow re-raises OSError text) says the disk is full."""
+    if isinstance(e, DiskFullError):
+        return False
+    if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return True
+    return "No space left on device" in str(e) or "Disk quota exceeded" in str(e)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:

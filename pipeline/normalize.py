@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .meshio import used_vertices
+
 MODES = ("cube", "yaw")
 
 
@@ -28,7 +30,7 @@ def normalize(vertices: np.ndarray, faces: np.ndarray, mode: str = "cube") -> tu
     Unused vertices are transformed too, and may fall outside the cube.
     """
     v = np.asarray(vertices, dtype=np.float64)
-    used = v[np.unique(faces)]
+    used = v[used_vertices(faces, len(v))]
     lo, hi = used.min(0), used.max(0)
     if mode == "cube":
         centre = (lo + hi) / 2

@@ -16,6 +16,8 @@ import os
 
 import numpy as np
 
+from .jit import lazy_njit
+from .meshio import used_vertices
 from .rig import Rig
 
 RENDERERS = ("pyrender", "open3d")
@@ -131,32 +133,26 @@ class Open3DRenderer(DepthRenderer):
         self._poses = poses = rig.poses()
         rot = poses[:, :3, :3]
         n = rig.image_size
-        # world = rot @ cam for every view: one (H*W, 3) x (3, views*3) product
-        flat = rot.transpose(2, 0, 1).reshape(3, -1)  # [j, v*3 + i] = rot[v, i, j]
+        # world = rot @ cam, one view at a time (no (views, H, W, 3) float64 temporaries)
         rays = np.empty((len(rot), n, n, 6), np.float32)
-        d = (dirs.reshape(-1, 3) @ flat).reshape(n, n, len(rot), 3)
-        rays[..., 3:] = d.transpose(2, 0, 1, 3)
-        o = (origins.reshape(-1, 3) @ flat).reshape(n, n, len(rot), 3)
-        rays[..., :3] = o.transpose(2, 0, 1, 3) + poses[:, None, None, :3, 3]
+        d, o = dirs.reshape(-1, 3), origins.reshape(-1, 3)
+        for v in range(len(rot)):
+            rays[v, ..., 3:] = (d @ rot[v].T).reshape(n, n, 3)
+            rays[v, ..., :3] = (o @ rot[v].T).reshape(n, n, 3) + poses[v, :3, 3]
         self._rays = rays
 
     def pixel_bounds(self, points: np.ndarray) -> np.ndarray:
         """(n_views, 4) ``row0, row1, col0, col1`` (half-open) of the pixels that anything
         inside the convex hull of ``points`` (P, 3) can cover in each view, with one
-        pixel of margin."""
+        pixel of margin: the extremes of the points' projections (a projection's extremes
+        over a convex hull are at its vertices), one compiled pass, no (views, P) arrays."""
         rig, n = self.rig, self.rig.image_size
-        rot, centre = self._poses[:, :3, :3], self._poses[:, :3, 3]
-        cam = np.matmul(points[None] - centre[:, None], rot)  # (views, P, 3) camera-frame coordinates
-        if rig.projection == "perspective":
-            depth = np.maximum(-cam[..., 2], 1e-9)
-            x, y = rig.focal_px() * cam[..., 0] / depth, rig.focal_px() * cam[..., 1] / depth
-        else:
-            s = rig.ortho_half_extent / (n / 2)
-            x, y = cam[..., 0] / s, cam[..., 1] / s
-        col, row = n / 2 + x - 0.5, n / 2 - y - 0.5  # pixel-centre coordinates
-        b = np.stack([np.floor(row.min(1)) - 1, np.ceil(row.max(1)) + 2,
-                      np.floor(col.min(1)) - 1, np.ceil(col.max(1)) + 2], axis=1)
-        return np.clip(b, 0, n).astype(np.int64)
+        perspective = rig.projection == "perspective"
+        scale = rig.focal_px() if perspective else (n / 2) / rig.ortho_half_extent
+        out = np.empty((len(self._poses), 4), np.int64)
+        _bounds_kernel()(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(self._poses[:, :3, :3]),
+                         np.ascontiguousarray(self._poses[:, :3, 3]), float(scale), perspective, n, out)
+        return out
 
     def __call__(self, vertices, faces, views=None):
         o3d = self._o3d
@@ -169,7 +165,7 @@ class Open3DRenderer(DepthRenderer):
         if not self.crop:
             t = scene.cast_rays(o3d.core.Tensor(self._rays[idx]), nthreads=self.threads)["t_hit"].numpy()
         else:
-            bounds = self.pixel_bounds(_hull_points(v[np.unique(faces)].astype(np.float64)))[idx]
+            bounds = self.pixel_bounds(np.asarray(vertices, np.float64)[used_vertices(faces, len(v))])[idx]
             parts = [self._rays[j, r0:r1, c0:c1].reshape(-1, 6) for j, (r0, r1, c0, c1) in zip(idx, bounds)]
             hits = scene.cast_rays(o3d.core.Tensor(np.concatenate(parts)), nthreads=self.threads)["t_hit"].numpy()
             t = np.full((len(bounds), n, n), np.inf, np.float32)
@@ -183,17 +179,28 @@ class Open3DRenderer(DepthRenderer):
         return t.astype(np.float32, copy=False)
 
 
-def _hull_points(points: np.ndarray) -> np.ndarray:
-    """The vertices of the convex hull of ``points`` (all of them if the hull is flat)."""
-    if len(points) <= 64:
-        return points
-    from scipy.spatial import ConvexHull, QhullError
+def _bounds_loop(points, rot, centre, scale, perspective, n, out):
+    """Per view: project every point (camera frame = (p - centre) @ rot), pixel-centre
+    coordinates, floor/ceil of their extremes with one pixel of margin, clipped to the image."""
+    for v in range(rot.shape[0]):
+        rmin, rmax, cmin, cmax = np.inf, -np.inf, np.inf, -np.inf
+        for p in range(points.shape[0]):
+            dx, dy, dz = points[p, 0] - centre[v, 0], points[p, 1] - centre[v, 1], points[p, 2] - centre[v, 2]
+            cx = dx * rot[v, 0, 0] + dy * rot[v, 1, 0] + dz * rot[v, 2, 0]
+            cy = dx * rot[v, 0, 1] + dy * rot[v, 1, 1] + dz * rot[v, 2, 1]
+            if perspective:
+                d = max(-(dx * rot[v, 0, 2] + dy * rot[v, 1, 2] + dz * rot[v, 2, 2]), 1e-9)
+                x, y = scale * cx / d, scale * cy / d
+            else:
+                x, y = scale * cx, scale * cy
+            col, row = n / 2 + x - 0.5, n / 2 - y - 0.5
+            rmin, rmax, cmin, cmax = min(rmin, row), max(rmax, row), min(cmin, col), max(cmax, col)
+        b = (np.floor(rmin) - 1, np.ceil(rmax) + 2, np.floor(cmin) - 1, np.ceil(cmax) + 2)
+        for k in range(4):
+            out[v, k] = int(min(max(b[k], 0), n))
 
-    try:
-        return points[ConvexHull(points).vertices]
-    except (QhullError, ValueError):
-        lo, hi = points.min(0), points.max(0)
-        return np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
+
+_bounds_kernel = lazy_njit(_bounds_loop)
 
 
 @functools.lru_cache(maxsize=None)

@@ -82,10 +82,10 @@ def main() -> None:
         d.mkdir(parents=True)
         for k in (1, 2):
             (d / f"sphere_000{k}.off").symlink_to(alone / "sphere" / "test" / "sphere_0001.off")
-        for label, extra in (("large meshes alone (default)", []), ("all in the pool", ["--params", str(tmp / "p.yaml")])):
-            (tmp / "p.yaml").write_text("render:\n  solo_faces: 1000000000\n")
-            cmd = base[:-2] + (extra or base[-2:]) + ["--root", str(mixed), "--out", str(tmp / f"o-{len(extra)}"),
-                                                        "--jobs", "2"]
+        (tmp / "pool.yaml").write_text("render:\n  solo_faces: 1000000000\n")
+        runs = (("large meshes alone (default)", tmp / "none.yaml"), ("all in the pool", tmp / "pool.yaml"))
+        for label, params in runs:
+            cmd = base[:-1] + [str(params), "--root", str(mixed), "--out", str(tmp / f"o-{params.stem}"), "--jobs", "2"]
             dt, peak, rc = run(cmd)
             print(f"mixed split ({len(meshes)} sample meshes + 2 spheres), --jobs 2, {label}: "
                   f"{dt:.1f} s, peak {peak:.0f} MB (exit {rc})")

@@ -49,6 +49,7 @@ stages:
         - pipeline/meshio.py
         - pipeline/normalize.py
         - pipeline/process.py
+        - pipeline/raster.py
         - pipeline/render.py
         - pipeline/rig.py
         - pipeline/shards.py
@@ -233,6 +234,7 @@ stages:
       - pipeline/meshio.py
       - pipeline/normalize.py
       - pipeline/peaks.py
+      - pipeline/raster.py
       - pipeline/render.py
       - pipeline/rig.py
       - pipeline/voxelize.py

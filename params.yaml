@@ -30,7 +30,8 @@ views:              # stage: render; the camera rig (README: "Conventions")
   ortho_half_extent: 0.9    # orthographic half height, object units
 
 render:             # stage: render
-  renderer: open3d  # open3d (Embree ray casting) or pyrender (OpenGL via EGL)
+  renderer: raster  # raster (z-buffer, all views in one compiled pass), open3d (Embree ray casting;
+                    # the same pixels, README "Depth backends") or pyrender (OpenGL via EGL)
   shard_size: 0     # objects per shard; 0: auto (parquet 1024, ~118 MB per views shard on
                     # ModelNet10; npz: what fits 256 MB decoded, 89 at 224 px) - README "Shards"
   format: parquet   # parquet or npz

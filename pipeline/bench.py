@@ -70,11 +70,20 @@ def _pil_png(img):
     return b.getvalue()
 
 
-def step_times(files: list[Path], renderer: str = "open3d", baseline: bool = True) -> dict[str, dict[str, list]]:
-    """ms per object for each step: ``{"fast": {step: [ms...]}, "baseline": {...}}``."""
+def step_times(files: list[Path], renderers: tuple[str, ...] = ("raster", "open3d", "pyrender"),
+               baseline: bool = True) -> dict[str, dict[str, list]]:
+    """ms per object for each step, per depth path: ``{renderer: {step: [ms...]}, "baseline": ...}``.
+
+    Every path but the baseline uses the production voxelizer, encoding and PNG writer, so
+    the columns differ by the depth backend only; a backend that cannot start here (pyrender
+    without EGL) is left out with a note."""
     rig = Rig()
-    fast_r = make_renderer(renderer, rig, **({"threads": 1} if renderer == "open3d" else {}))
-    paths = {"fast": (fast_r, "numba", True)}
+    paths = {}
+    for name in renderers:
+        try:
+            paths[name] = (make_renderer(name, rig, **({"threads": 1} if name == "open3d" else {})), "numba", True)
+        except Exception as e:   # e.g. no EGL display for pyrender
+            print(f"note: {name} is left out: {type(e).__name__}: {e}")
     if baseline:
         paths["baseline"] = (_BaselineRenderer(rig), "numpy", False)
     import trimesh
@@ -114,13 +123,20 @@ def step_times(files: list[Path], renderer: str = "open3d", baseline: bool = Tru
 
 
 def _peak_rss_mb() -> float:
+    """This process's peak resident memory (VmHWM: reset by exec, unlike ru_maxrss, which a
+    worker inherits from the process that forked it)."""
     time.sleep(0.2)  # let every worker pick up one of these tasks
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def end_to_end(root: Path, split: str, jobs: int, renderer: str = "open3d", limit: int | None = None) -> dict:
-    """A real render_split into a temp folder: wall time, objects/s, peak RSS per worker."""
+def end_to_end(root: Path, split: str, jobs: int, renderer: str = "raster", limit: int | None = None) -> dict:
+    """A real render_split into a temp folder with fresh workers: wall time, objects/s, peak RSS
+    per worker."""
     from joblib import Parallel, delayed
+    from joblib.externals.loky import get_reusable_executor
 
     from .build import render_split
     from .config import DataSpec
@@ -129,6 +145,7 @@ def end_to_end(root: Path, split: str, jobs: int, renderer: str = "open3d", limi
     classes, entries = scan(root, split)
     entries = entries[:limit] if limit else entries
     settings = DataSpec(renderer=renderer)
+    get_reusable_executor().shutdown(wait=True)   # fresh workers: their peak memory is this run's
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         m = render_split(root, entries, classes, Path(tmp) / split, split, settings, jobs=jobs, progress=False)
@@ -138,23 +155,25 @@ def end_to_end(root: Path, split: str, jobs: int, renderer: str = "open3d", limi
             "objects_per_s": m["counts"]["objects"] / wall, "peak_rss_mb_per_worker": max(rss), "jobs": jobs}
 
 
-def report(files: list[Path], root: Path, split: str, jobs: int, renderer: str, baseline: bool = True,
+def report(files: list[Path], root: Path, split: str, jobs: int, renderers: tuple[str, ...], baseline: bool = True,
            limit: int | None = None, echo=print) -> None:
     echo(f"machine: {machine()}")
-    echo(f"meshes: {len(files)} from {root} (split {split}), renderer {renderer}")
-    st = step_times(files, renderer, baseline)
+    echo(f"meshes: {len(files)} from {root} (split {split}); depth paths {', '.join(renderers)}")
+    st = step_times(files, renderers, baseline)
     cols = list(st)
     echo(f"\nms per object, one process ({' | '.join(cols)}: median, mean)")
-    echo(f"{'step':<16}" + "".join(f"{c + ' med':>14}{c + ' mean':>15}" for c in cols))
+    echo(f"{'step':<16}" + "".join(f"{c + ' med':>16}{c + ' mean':>16}" for c in cols))
     for k in STEPS:
-        echo(f"{k:<16}" + "".join(f"{statistics.median(st[c][k]):>14.1f}{statistics.mean(st[c][k]):>15.1f}"
+        echo(f"{k:<16}" + "".join(f"{statistics.median(st[c][k]):>16.1f}{statistics.mean(st[c][k]):>16.1f}"
                                   for c in cols))
-    if baseline:
-        ratio = sum(st["baseline"]["total"]) / sum(st["fast"]["total"])
-        echo(f"speed-up of the per-object path over the baseline, same run: {ratio:.1f}x")
-    echo(f"\nend to end (render_split with --jobs {jobs}: read, normalize, voxelize, render, encode, entropy, PNG, "
-         f"shard write):")
-    for label in ("cold (workers start, import, compile)", "warm (workers already running)"):
-        e = end_to_end(root, split, jobs, renderer, limit)
-        echo(f"  {label}: {e['objects']} objects in {e['wall_s']:.2f} s = {e['objects_per_s']:.1f} objects/s; "
-             f"peak memory per worker {e['peak_rss_mb_per_worker']:.0f} MB")
+    first = cols[0]
+    for c in cols[1:]:
+        ratio = sum(st[c]["total"]) / sum(st[first]["total"])
+        echo(f"per-object path, {first} against {c}, same run: {ratio:.1f}x faster")
+    echo(f"\nend to end (render_split with --jobs {jobs}, fresh workers: read, normalize, voxelize, render, encode, "
+         f"entropy, PNG, shard write):")
+    for r in [c for c in cols if c != "baseline"]:
+        for label in ("cold (workers start, import, compile)", "warm (compiled kernels cached)"):
+            e = end_to_end(root, split, jobs, r, limit)
+            echo(f"  {r}, {label}: {e['objects']} objects in {e['wall_s']:.2f} s = {e['objects_per_s']:.1f} "
+                 f"objects/s; peak memory per worker {e['peak_rss_mb_per_worker']:.0f} MB")

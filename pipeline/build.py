@@ -35,7 +35,7 @@ from .shards import SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, 
 # The modules whose code shapes the shards: their hash is part of the config,
 # and dvc.yaml's render stage lists the same files as deps.
 RENDER_CODE = ("build.py", "dataset.py", "depth.py", "entropy.py", "jit.py", "meshio.py", "normalize.py",
-               "process.py", "render.py", "rig.py", "shards.py", "voxelize.py")
+               "process.py", "raster.py", "render.py", "rig.py", "shards.py", "voxelize.py")
 
 
 def code_fingerprint() -> str:
@@ -63,8 +63,9 @@ def source_fingerprint(source: str) -> str:
 
 def library_versions(renderer: str) -> dict[str, str]:
     """Versions of what shapes the bytes of a build: Python, numpy, numba, trimesh, scipy,
-    Pillow and zlib (PNG), pyarrow, and the depth backend (open3d; or pyrender, PyOpenGL and
-    the Mesa drivers' Debian package). Recorded in the manifest, not part of the config hash."""
+    Pillow and zlib (PNG), pyarrow, and the depth backend's (raster: numba, listed already;
+    open3d; or pyrender, PyOpenGL and the Mesa drivers' Debian package). Recorded in the
+    manifest, not part of the config hash."""
     import platform
     import subprocess
     import zlib
@@ -77,7 +78,7 @@ def library_versions(renderer: str) -> dict[str, str]:
             return "not installed"
 
     names = ["numpy", "numba", "trimesh", "scipy", "pillow", "pyarrow"]
-    names += ["open3d"] if renderer == "open3d" else ["pyrender", "PyOpenGL"]
+    names += {"open3d": ["open3d"], "pyrender": ["pyrender", "PyOpenGL"]}.get(renderer, [])
     out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION,
            **{n.lower(): version(n) for n in names}}
     if renderer == "pyrender":
@@ -344,7 +345,7 @@ def _save_partial(path: Path, r: dict) -> None:
         arrays.update(voxels=np.frombuffer(r["voxels"], np.uint8), entropy=r["entropy"],
                       png=np.frombuffer(b"".join(r["png"]), np.uint8),
                       png_sizes=np.array([len(p) for p in r["png"]], np.int64))
-    atomic_write(path, lambda f: np.savez(f, **arrays))
+    atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
 
 
 def _load_partial(path: Path, entry: dict) -> dict | None:

@@ -22,6 +22,7 @@ class Split(str, Enum):
 
 
 class Renderer(str, Enum):
+    raster = "raster"
     open3d = "open3d"
     pyrender = "pyrender"
 
@@ -141,7 +142,9 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             classes, entries = prepared["classes"], prepared["entries"]
         else:
             root_dir = _resolve_root(root, cfg, params_path)
-            classes, entries = scan(root_dir, split.value, jobs=1)
+            rp = cfg.render
+            classes, entries = scan(root_dir, split.value, jobs=(jobs if jobs is not None else rp.jobs) or -1,
+                                    progress=not quiet)
         entries = entries[:limit] if limit else entries
         rp = cfg.render
         jobs = jobs if jobs is not None else rp.jobs
@@ -210,7 +213,8 @@ def _relpath(target: Path, start: Path) -> str:
 @app.command()
 def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) or a folder of splits (OUT)."),
            quick: bool = typer.Option(False, help="Only manifest, checksums and shard metadata; "
-                                                  "skip decoding every image.")):
+                                                  "skip decoding every image."),
+           jobs: int = typer.Option(0, min=0, help="Worker processes decoding row groups in parallel (0: all cores).")):
     """Check a dataset: schema, counts, checksums, PNGs, 60 views per object, voxel padding, entropies."""
     from .verify import verify_split
 
@@ -220,7 +224,7 @@ def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) o
         _fail(f"{path}: no manifest.json here or in its subfolders (not a more-data dataset)")
     bad = 0
     for s in splits:
-        problems = verify_split(s, deep=not quick)
+        problems = verify_split(s, deep=not quick, jobs=jobs)
         if problems:
             bad += 1
             typer.secho(f"{s}: {len(problems)} problem(s)", err=True, fg=typer.colors.RED)
@@ -435,11 +439,14 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
                                       help="A ModelNet-style folder of meshes."),
           split: Split = typer.Option(Split.test, help="Which split's meshes to time."),
           jobs: int = typer.Option(2, min=1, help="Worker processes for the end-to-end run."),
-          renderer: Renderer = typer.Option(Renderer.open3d, help="Depth backend to time (pyrender uses the GPU "
-                                                                  "through EGL where one is present)."),
+          renderer: list[Renderer] = typer.Option(["raster", "open3d", "pyrender"], "--renderer",
+                                                  help="Depth backends to time side by side, the first against the "
+                                                       "others (repeat the option; pyrender uses the GPU through "
+                                                       "EGL where one is present)."),
           limit: Optional[int] = typer.Option(None, min=1, help="Only the first N meshes."),
           baseline: bool = typer.Option(True, help="Also time the straightforward per-view baseline.")):
-    """Print ms per object for each step (fast path beside a per-view baseline) and end-to-end objects/s."""
+    """Print ms per object for each step of each depth path (and a straightforward per-view baseline), then
+    end-to-end objects/s and memory per worker, all measured in the same run."""
     from .bench import report
     from .dataset import list_split
 
@@ -450,7 +457,8 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
     files = files[:limit] if limit else files
     if not files:
         _fail(f"no meshes in {root} for split {split.value}")
-    report(files, root, split.value, jobs, renderer.value, baseline=baseline, limit=limit, echo=typer.echo)
+    report(files, root, split.value, jobs, tuple(r.value for r in renderer), baseline=baseline, limit=limit,
+           echo=typer.echo)
 
 
 @app.command()

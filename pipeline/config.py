@@ -77,7 +77,7 @@ class RenderConfig:
     """``render``: the depth backend, the storage, and how the work is spread (``jobs``,
     ``backend``, ``scheduler``, ``ship_meshes``, ``solo_faces`` never change the bytes)."""
 
-    renderer: str = "open3d"
+    renderer: str = "raster"
     shard_size: int = 0        # objects per shard; 0: auto (shards.default_shard_size)
     format: str = "parquet"
     jobs: int = 0

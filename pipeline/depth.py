@@ -43,27 +43,37 @@ def encode_depth_counts(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = np.ascontiguousarray(depth, dtype=np.float32)
     if d.ndim != 3:
         raise ValueError(f"expected (N, H, W) depth views, got shape {d.shape}")
-    out = np.empty(d.shape, np.uint8)
+    out = np.zeros(d.shape, np.uint8)
     hist = np.zeros((d.shape[0], 256), np.int64)
     _encode_kernel()(d, out, hist)
     return out, hist
 
 
 def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
+    """``out`` preset to 0. Pass 1 finds each view's depth range and the rows and columns
+    that hold hits; pass 2 encodes only that box (the rest is background: 0, counted at once)."""
     n, h, w = d.shape
     for i in range(n):
         near = np.float32(np.inf)
         far = np.float32(-np.inf)
+        r0, r1, c0, c1 = h, -1, w, -1
         for r in range(h):
+            row_lo, row_hi = w, -1
             for c in range(w):
                 x = d[i, r, c]
                 if x > 0:
                     near = min(near, x)
                     far = max(far, x)
+                    row_lo = min(row_lo, c)
+                    row_hi = c
+            if row_hi >= 0:
+                r0, r1 = min(r0, r), r
+                c0, c1 = min(c0, row_lo), max(c1, row_hi)
         flat = not far > near
         span = np.float32(1.0) if flat else far - near
-        for r in range(h):
-            for c in range(w):
+        box = 0
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
                 x = d[i, r, c]
                 if not x > 0:
                     v = 0
@@ -73,16 +83,20 @@ def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
                     v = int(np.float32(1.0) + np.rint(np.float32(254.0) * (far - x) / span))
                 out[i, r, c] = v
                 hist[i, v] += 1
+                box += 1
+        hist[i, 0] += h * w - box
 
 
-_encode_kernel = lazy_njit(_encode_loop)
+_encode_kernel = lazy_njit(_encode_loop, error_model="numpy")   # span is never 0
 
 
 def png_bytes(image: np.ndarray, level: int = 3) -> bytes:
     """Encode a (H, W) uint8 image as 8-bit grayscale PNG bytes.
 
-    Deterministic: every row uses PNG's "Up" filter, then zlib at ``level``.
-    Any PNG reader decodes it (tested against Pillow).
+    Deterministic: every row uses PNG's "Up" filter, then zlib at ``level`` with the
+    run-length strategy (``Z_RLE``: the background and the Up-filtered depth are mostly runs;
+    on ModelNet views it is faster than the default strategy and smaller). Any PNG reader
+    decodes it (tested against Pillow).
     """
     im = np.ascontiguousarray(image, dtype=np.uint8)
     if im.ndim != 2:
@@ -93,8 +107,9 @@ def png_bytes(image: np.ndarray, level: int = 3) -> bytes:
     raw[0, 1:] = im[0]
     np.subtract(im[1:], im[:-1], out=raw[1:, 1:])
     ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)  # 8-bit grayscale, no interlace
-    return _PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(raw.tobytes(), level)) + \
-        _chunk(b"IEND", b"")
+    z = zlib.compressobj(level, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
+    idat = z.compress(raw.tobytes()) + z.flush()
+    return _PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
 
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -105,10 +120,54 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def png_decode(data: bytes) -> np.ndarray:
-    """PNG bytes -> (H, W) uint8 (8-bit grayscale)."""
+    """PNG bytes -> (H, W) uint8 (8-bit grayscale).
+
+    PNGs as :func:`png_bytes` writes them (8-bit grayscale, no interlace, every row "Up")
+    are decoded here directly: inflate, then a running sum down the columns (mod 256), with
+    the CRC of every chunk checked; anything else goes to Pillow. Both give the same array
+    (tested)."""
+    fast = _decode_own_png(data)
+    if fast is not None:
+        return fast
     from PIL import Image
 
     with Image.open(io.BytesIO(data)) as im:
         if im.mode != "L":
             raise ValueError(f"expected an 8-bit grayscale PNG, got mode {im.mode}")
         return np.asarray(im, dtype=np.uint8).copy()
+
+
+def _decode_own_png(data: bytes) -> np.ndarray | None:
+    """The image of a PNG in :func:`png_bytes`'s layout, or None for any other PNG."""
+    if not data.startswith(_PNG_SIGNATURE):
+        return None
+    pos, idat, size = len(_PNG_SIGNATURE), [], None
+    while pos + 12 <= len(data):
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + length]
+        if len(body) != length or struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])[0] != \
+                zlib.crc32(kind + body):
+            return None
+        if kind == b"IHDR":
+            w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", body)
+            if (depth, colour, interlace) != (8, 0, 0):
+                return None
+            size = (h, w)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"IEND":
+            break
+        pos += 12 + length
+    if size is None or not idat:
+        return None
+    h, w = size
+    try:
+        raw = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
+    except zlib.error:
+        return None
+    if raw.size != h * (w + 1):
+        return None
+    raw = raw.reshape(h, w + 1)
+    if not np.all(raw[:, 0] == 2):
+        return None
+    return np.cumsum(raw[:, 1:], axis=0, dtype=np.uint8)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jit import lazy_njit
 from .rig import N_AZIMUTHS, N_RINGS
 
 
@@ -21,12 +22,40 @@ def view_entropies(images: np.ndarray) -> np.ndarray:
     imgs = np.asarray(images)
     if imgs.dtype != np.uint8:
         raise TypeError(f"entropy is defined on uint8 images, got {imgs.dtype}")
-    n = imgs.shape[0]
-    flat = imgs.reshape(n, -1)
-    # one bincount over all views: offset each view's values by 256 * view
-    hist = np.bincount((flat + (np.arange(n, dtype=np.int64) * 256)[:, None]).ravel(),
-                       minlength=256 * n).reshape(n, 256)
-    return entropy_from_counts(hist)
+    return entropy_from_counts(histograms(imgs))
+
+
+def histograms(images: np.ndarray) -> np.ndarray:
+    """(N, ...) uint8 -> (N, 256) int64: how many pixels of each image hold each value."""
+    imgs = np.ascontiguousarray(images, np.uint8)
+    flat = imgs.reshape(imgs.shape[0], -1)
+    hist = np.zeros((flat.shape[0], 256), np.int64)
+    _histogram_kernel()(flat, hist)
+    return hist
+
+
+def _histogram_loop(flat, hist):  # pragma: no cover - runs compiled
+    """Four interleaved partial histograms, summed: runs of one value (the background) do
+    not wait on one counter."""
+    part = np.zeros((4, 256), np.int64)
+    for i in range(flat.shape[0]):
+        part[:] = 0
+        m = flat.shape[1]
+        j = 0
+        while j + 4 <= m:
+            part[0, flat[i, j]] += 1
+            part[1, flat[i, j + 1]] += 1
+            part[2, flat[i, j + 2]] += 1
+            part[3, flat[i, j + 3]] += 1
+            j += 4
+        while j < m:
+            part[0, flat[i, j]] += 1
+            j += 1
+        for v in range(256):
+            hist[i, v] = part[0, v] + part[1, v] + part[2, v] + part[3, v]
+
+
+_histogram_kernel = lazy_njit(_histogram_loop)
 
 
 def entropy_from_counts(hist: np.ndarray) -> np.ndarray:

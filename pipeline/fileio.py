@@ -19,15 +19,19 @@ from pathlib import Path
 from .errors import DiskFullError
 
 
-def atomic_write(path: str | Path, write) -> Path:
-    """Call ``write(f)`` on a binary file object, then put the result at ``path`` atomically."""
+def atomic_write(path: str | Path, write, durable: bool = True) -> Path:
+    """Call ``write(f)`` on a binary file object, then put the result at ``path`` atomically.
+
+    ``durable=False`` skips the fsyncs: for caches whose loss or damage after a power cut is
+    detected and redone (a reader still never sees a half-written file)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         with open(tmp, "wb") as f:
             write(f)
             f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException as e:
         full = _disk_full(e)
@@ -36,7 +40,8 @@ def atomic_write(path: str | Path, write) -> Path:
         if full:
             raise DiskFullError(path, written, shutil.disk_usage(path.parent).free) from e
         raise
-    fsync_dir(path.parent)
+    if durable:
+        fsync_dir(path.parent)
     return path
 
 

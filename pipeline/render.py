@@ -7,6 +7,8 @@ each image at the top, 0.0 where the ray hits nothing (see :mod:`pipeline.rig`).
 * ``"pyrender"``: OpenGL rasterization, headless through EGL (default) or OSMesa
   (``PYOPENGL_PLATFORM``); triangles are drawn in both windings (no culling).
 * ``"open3d"``: Embree ray casting through Open3D's ``RaycastingScene``.
+* ``"raster"``: a z-buffer rasterizer for all views in one compiled pass
+  (:mod:`pipeline.raster`), sampling the same pixel centres as the ray cast.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from .jit import lazy_njit
 from .meshio import used_vertices
 from .rig import Rig
 
-RENDERERS = ("pyrender", "open3d")
+RENDERERS = ("raster", "open3d", "pyrender")
 
 
 class DepthRenderer:
@@ -43,6 +45,27 @@ class DepthRenderer:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class RasterRenderer(DepthRenderer):
+    """Z-buffer rasterization of every view in one numba pass (:func:`pipeline.raster.rasterize`):
+    the ray cast's images without a ray table or a scene, in a few milliseconds."""
+
+    name = "raster"
+
+    def __init__(self, rig: Rig):
+        super().__init__(rig)
+        self._poses = rig.poses()
+
+    def __call__(self, vertices, faces, views=None):
+        from .raster import rasterize
+
+        poses = self._poses if views is None else self._poses[list(views)]
+        rig = self.rig
+        if rig.projection == "perspective":
+            return rasterize(vertices, faces, poses, rig.image_size, focal_px=rig.focal_px())
+        pixel = rig.ortho_half_extent / (rig.image_size / 2)
+        return rasterize(vertices, faces, poses, rig.image_size, pixel_size=pixel)
 
 
 class PyrenderRenderer(DepthRenderer):
@@ -213,7 +236,9 @@ def _has_nthreads_arg(o3d) -> bool:
 
 
 def make_renderer(name: str, rig: Rig, **kwargs) -> DepthRenderer:
-    """Create the named backend (``"pyrender"`` or ``"open3d"``) for ``rig``."""
+    """Create the named backend (``"raster"``, ``"open3d"`` or ``"pyrender"``) for ``rig``."""
+    if name == "raster":
+        return RasterRenderer(rig)
     if name == "pyrender":
         return PyrenderRenderer(rig)
     if name == "open3d":

@@ -12,7 +12,7 @@ if __name__ == "__main__":
     metrics, failed = {}, False
     for split in ("train", "test"):
         path = Path("data/shards") / split
-        problems = verify_split(path)
+        problems = verify_split(path, jobs=0)
         for p in problems:
             print(f"{path}: {p}", file=sys.stderr)
         failed |= bool(problems)

@@ -44,11 +44,16 @@ def test_manifest_and_layout(built):
     assert names == ["README.md", "manifest.json"] + [f"objects-0000{k}-of-00003.parquet" for k in range(3)] + \
         [f"views-0000{k}-of-00003.parquet" for k in range(3)]
     assert [s["rows"] for s in m["shards"]] == [3, 3, 2]
-    assert m["params"]["image_size"] == 96 and m["params"]["renderer"] == "open3d"
+    assert m["params"]["image_size"] == 96 and m["params"]["renderer"] == "raster"
+    import numba
     import numpy
+
+    assert m["versions"]["numpy"] == numpy.__version__ and m["versions"]["numba"] == numba.__version__
+    assert "open3d" not in m["versions"]          # the raster backend does not use it
+    from pipeline.build import library_versions
     import open3d
 
-    assert m["versions"]["numpy"] == numpy.__version__ and m["versions"]["open3d"] == open3d.__version__
+    assert library_versions("open3d")["open3d"] == open3d.__version__
 
 
 def test_parquet_schema_and_metadata(built):

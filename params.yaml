@@ -32,8 +32,8 @@ views:              # stage: render; the camera rig (README: "Conventions")
 render:             # stage: render
   renderer: raster  # raster (z-buffer, all views in one compiled pass), open3d (Embree ray casting;
                     # the same pixels, README "Depth backends") or pyrender (OpenGL via EGL)
-  shard_size: 0     # objects per shard; 0: auto (parquet 1024, ~118 MB per views shard on
-                    # ModelNet10; npz: what fits 256 MB decoded, 89 at 224 px) - README "Shards"
+  shard_size: 0     # objects per shard; 0: auto (parquet 2048, ~200 MB per views shard on
+                    # ModelNet10; npz: what fits 256 MB decoded, 89 at 224 px) - README "Shard format"
   format: parquet   # parquet or npz
   jobs: 0           # worker processes, 0 = all cores (does not change the output)
   backend: local    # local, or dask (the per-object work on a Dask cluster; same bytes)

@@ -30,7 +30,7 @@ from .card import write_split_card
 from .config import DataSpec, RenderConfig
 from .fileio import atomic_write, write_json
 from .lock import LOCK_NAME, split_lock
-from .shards import SCHEMA_VERSION, read_shard_meta, shard_names, shard_record, write_shard
+from .shards import SCHEMA_VERSION, ShardWriter, read_shard_meta, shard_names, shard_record
 
 # The modules whose code shapes the shards: their hash is part of the config,
 # and dvc.yaml's render stage lists the same files as deps.
@@ -378,7 +378,8 @@ def _dask_client(address: str):
 
 
 def _collect(plan: RenderPlan, results, progress: bool) -> dict:
-    """Write each unfinished shard as its objects arrive (in input order), then the manifest."""
+    """Write each unfinished shard as its objects arrive (in input order, one row group at a
+    time), then the manifest."""
     from tqdm.auto import tqdm
 
     spec, out = plan.spec, plan.out
@@ -387,17 +388,26 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
                unit="obj", disable=not progress or None, dynamic_ncols=True)
     try:
         for k in plan.todo:
-            rows, rejects = [], []
-            for i in range(len(plan.chunks[k])):
-                r = plan.cached.get((k, i))
-                if r is None:
-                    r = next(results)
-                    _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
-                (rejects if "reject" in r else rows).append(r)
-                bar.update(1)
-            meta = {**plan.chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
-                                                      for r in rejects], "rows": len(rows)}
-            write_shard(out, k, plan.count, spec.format, rows, meta, spec.rig.n_views)
+            writer = ShardWriter(out, k, plan.count, spec.format, spec.rig.n_views, spec.rig.n_azimuths)
+            try:
+                rows, rejects = 0, []
+                for i in range(len(plan.chunks[k])):
+                    r = plan.cached.pop((k, i), None)
+                    if r is None:
+                        r = next(results)
+                        _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
+                    if "reject" in r:
+                        rejects.append(r)
+                    else:
+                        writer.add(r)
+                        rows += 1
+                    bar.update(1)
+                meta = {**plan.chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
+                                                          for r in rejects], "rows": rows}
+                writer.close(meta)
+            except BaseException:
+                writer.abort()
+                raise
             plan.done[k] = meta
             for p in plan.partial.glob(f"{k:05d}-*.npz"):
                 p.unlink()

@@ -19,30 +19,57 @@ from pathlib import Path
 from .errors import DiskFullError
 
 
-def atomic_write(path: str | Path, write, durable: bool = True) -> Path:
-    """Call ``write(f)`` on a binary file object, then put the result at ``path`` atomically.
+class AtomicFile:
+    """A file written under a temp name beside ``path`` and renamed over it by :meth:`commit`
+    (fsynced first, and the folder after, unless ``durable=False``: for caches whose loss or
+    damage after a power cut is detected and redone). :meth:`abort` removes the temp file.
+    A full disk, at any point, is a :class:`DiskFullError` naming ``path``."""
 
-    ``durable=False`` skips the fsyncs: for caches whose loss or damage after a power cut is
-    detected and redone (a reader still never sees a half-written file)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            if durable:
-                os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as e:
-        full = _disk_full(e)
-        written = tmp.stat().st_size if full and tmp.exists() else 0
-        tmp.unlink(missing_ok=True)
-        if full:
-            raise DiskFullError(path, written, shutil.disk_usage(path.parent).free) from e
-        raise
-    if durable:
-        fsync_dir(path.parent)
-    return path
+    def __init__(self, path: str | Path, durable: bool = True):
+        self.path, self.durable = Path(path), durable
+        self.tmp = self.path.with_name(f".{self.path.name}.tmp")
+        self.file = self.guard(lambda: open(self.tmp, "wb"))
+
+    def guard(self, step):
+        """Run ``step()``; on failure remove the temp file, and turn a full disk into DiskFullError."""
+        try:
+            return step()
+        except BaseException as e:
+            full = _disk_full(e)
+            written = self.tmp.stat().st_size if full and self.tmp.exists() else 0
+            self.abort()
+            if full:
+                raise DiskFullError(self.path, written, shutil.disk_usage(self.path.parent).free) from e
+            raise
+
+    def commit(self) -> Path:
+        def finish():
+            self.file.flush()
+            if self.durable:
+                os.fsync(self.file.fileno())
+            self.file.close()
+            os.replace(self.tmp, self.path)
+
+        self.guard(finish)
+        if self.durable:
+            fsync_dir(self.path.parent)
+        return self.path
+
+    def abort(self) -> None:
+        if getattr(self, "file", None) is not None and not self.file.closed:
+            try:
+                self.file.close()
+            except OSError:   # flushing what is buffered can meet the full disk again
+                pass
+        self.tmp.unlink(missing_ok=True)
+
+
+def atomic_write(path: str | Path, write, durable: bool = True) -> Path:
+    """Call ``write(f)`` on a binary file object, then put the result at ``path`` atomically
+    (:class:`AtomicFile`)."""
+    af = AtomicFile(path, durable)
+    af.guard(lambda: write(af.file))
+    return af.commit()
 
 
 def _disk_full(e: BaseException) -> bool:

@@ -26,7 +26,7 @@ import numpy as np
 
 from .depth import png_decode
 from .errors import DatasetError
-from .fileio import atomic_write, sha256_file
+from .fileio import AtomicFile, atomic_write, sha256_file
 from .rig import ring_azimuth
 
 SCHEMA_VERSION = 1
@@ -36,10 +36,10 @@ META_KEY = "more_data"
 # Storage sizes. A Parquet row group holds ROW_GROUP_OBJECTS whole objects (so the views of
 # one object never straddle two groups, and row group g of a views shard holds the views of
 # the objects of row group g of its objects shard). A Parquet shard holds PARQUET_SHARD_OBJECTS
-# objects (about 118 MB of views per shard on ModelNet10 at 224 px); an NPZ shard is read
+# objects (about 200 MB of views per shard on ModelNet10 at 224 px); an NPZ shard is read
 # whole, so it holds as many objects as fit NPZ_SHARD_BYTES of decoded depth images.
 ROW_GROUP_OBJECTS = 10
-PARQUET_SHARD_OBJECTS = 1024
+PARQUET_SHARD_OBJECTS = 2048
 NPZ_SHARD_BYTES = 256 * 2 ** 20
 
 OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source_sha256", "voxels", "entropy")
@@ -61,44 +61,113 @@ def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
 # ---------------------------------------------------------------- writing
 def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[dict], meta: dict,
                 n_views: int) -> dict:
-    """Write one shard pair atomically (views first, objects last); return its manifest record.
+    """Write one shard pair of ``rows`` at once (:class:`ShardWriter`); return its manifest record."""
+    w = ShardWriter(out, index, count, fmt, n_views, meta["n_azimuths"])
+    try:
+        for r in rows:
+            w.add(r)
+        return w.close(meta)
+    except BaseException:
+        w.abort()
+        raise
 
-    ``rows`` are the accepted objects: dicts with the object columns plus
-    ``png`` (list of n_views PNG bytes) in place of the view rows.
+
+class ShardWriter:
+    """One shard pair, written as its objects arrive.
+
+    ``add(row)`` takes an accepted object: a dict with the object columns plus ``png`` (list
+    of n_views PNG bytes) in place of the view rows. Parquet shards are written one row group
+    (:data:`ROW_GROUP_OBJECTS` objects) at a time into temp files, so memory holds one row
+    group, not the shard; ``close(meta)`` adds the shard metadata (known only at the end: rows,
+    rejects) to both files and renames them into place, views first, objects last. NPZ shards
+    are written whole at ``close``. ``abort()`` removes the temp files.
     """
-    obj_name, view_name = shard_names(index, count, fmt)
-    meta = {**meta, "schema_version": SCHEMA_VERSION, "shard": index, "of": count}
-    view_cols = {
-        "object_id": [r["object_id"] for r in rows for _ in range(n_views)],
-        "label": np.repeat(np.array([r["label"] for r in rows], np.int32), n_views),
-        "view": np.tile(np.arange(n_views, dtype=np.int16), len(rows)),
-        "entropy": np.concatenate([r["entropy"] for r in rows]).astype(np.float32) if rows
-        else np.zeros(0, np.float32),
-    }
-    n_az = meta["n_azimuths"]
-    ring, az = ring_azimuth(view_cols["view"], n_az)
-    view_cols["ring"], view_cols["azimuth"] = ring.astype(np.int8), az.astype(np.int8)
-    pngs = [p for r in rows for p in r["png"]]
-    obj_cols = {k: [r[k] for r in rows] for k in OBJECT_COLUMNS}
-    if fmt == "parquet":
-        _write_parquet(out / view_name, _views_table(view_cols, pngs, meta), ROW_GROUP_OBJECTS * n_views)
-        _write_parquet(out / obj_name, _objects_table(obj_cols, meta, n_views), ROW_GROUP_OBJECTS)
-    elif fmt == "npz":
+
+    def __init__(self, out: Path, index: int, count: int, fmt: str, n_views: int, n_azimuths: int):
+        if fmt not in FORMATS:
+            raise ValueError(f"unknown shard format {fmt!r}; choose from {', '.join(FORMATS)}")
+        self.out, self.index, self.count, self.fmt = Path(out), index, count, fmt
+        self.n_views, self.n_azimuths = n_views, n_azimuths
+        self.obj_name, self.view_name = shard_names(index, count, fmt)
+        self.rows: list[dict] = []
+        self.files, self.writers = {}, {}
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            for kind, name, schema in (("views", self.view_name, _views_schema()),
+                                       ("objects", self.obj_name, _objects_schema(n_views))):
+                af = self.files[kind] = AtomicFile(self.out / name)
+                self.writers[kind] = af.guard(lambda: pq.ParquetWriter(af.file, schema, compression="zstd",
+                                                                       write_statistics=False))
+
+    def add(self, row: dict) -> None:
+        self.rows.append(row)
+        if self.fmt == "parquet" and len(self.rows) == ROW_GROUP_OBJECTS:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self.rows:
+            return
+        tables = {"views": _views_table(_view_columns(self.rows, self.n_views, self.n_azimuths),
+                                        [p for r in self.rows for p in r["png"]]),
+                  "objects": _objects_table({k: [r[k] for r in self.rows] for k in OBJECT_COLUMNS}, self.n_views)}
+        for kind, t in tables.items():
+            self.files[kind].guard(lambda: self.writers[kind].write_table(t))
+        self.rows = []
+
+    def close(self, meta: dict) -> dict:
+        """Finish both files with ``meta`` (plus schema version, shard, of); their manifest record."""
+        meta = {**meta, "schema_version": SCHEMA_VERSION, "shard": self.index, "of": self.count}
+        if self.fmt == "npz":
+            self._write_npz(meta)
+        else:
+            self._flush()
+            for kind in ("views", "objects"):
+                w, af = self.writers[kind], self.files[kind]
+                af.guard(lambda: (w.add_key_value_metadata({META_KEY: json.dumps(meta, sort_keys=True)}), w.close()))
+            for kind in ("views", "objects"):
+                self.files[kind].commit()
+        return shard_record(self.out, self.index, self.count, self.fmt)
+
+    def abort(self) -> None:
+        for w in self.writers.values():
+            try:
+                w.close()
+            except Exception:
+                pass
+        for af in self.files.values():
+            af.abort()
+
+    def _write_npz(self, meta: dict) -> None:
+        rows, n_views = self.rows, self.n_views
+        view_cols = _view_columns(rows, n_views, self.n_azimuths)
         size = meta["image_size"]
+        pngs = [p for r in rows for p in r["png"]]
         depth = np.stack([png_decode(p) for p in pngs]) if pngs else np.zeros((0, size, size), np.uint8)
-        _write_npz(out / view_name, {**{k: np.asarray(view_cols[k]) for k in view_cols}, "depth": depth}, meta)
+        _write_npz(self.out / self.view_name, {**{k: np.asarray(view_cols[k]) for k in view_cols}, "depth": depth},
+                   meta)
+        obj_cols = {k: [r[k] for r in rows] for k in OBJECT_COLUMNS}
         arrays = {k: np.asarray(obj_cols[k]) for k in ("object_id", "class_name", "split", "source",
                                                         "source_sha256")}
         arrays["label"] = np.asarray(obj_cols["label"], np.int32)
-        nbytes = meta["voxel_bytes"]
         arrays["voxels"] = (np.stack([np.frombuffer(b, np.uint8) for b in obj_cols["voxels"]]) if rows
-                            else np.zeros((0, nbytes), np.uint8))
+                            else np.zeros((0, meta["voxel_bytes"]), np.uint8))
         arrays["entropy"] = (np.stack(obj_cols["entropy"]).astype(np.float32) if rows
                              else np.zeros((0, n_views), np.float32))
-        _write_npz(out / obj_name, arrays, meta)
-    else:
-        raise ValueError(f"unknown shard format {fmt!r}; choose from {', '.join(FORMATS)}")
-    return shard_record(out, index, count, fmt)
+        _write_npz(self.out / self.obj_name, arrays, meta)
+
+
+def _view_columns(rows: list[dict], n_views: int, n_azimuths: int) -> dict:
+    """The views columns of ``rows`` but the depth: object id, label, view, ring, azimuth, entropy."""
+    view = np.tile(np.arange(n_views, dtype=np.int16), len(rows))
+    ring, az = ring_azimuth(view, n_azimuths)
+    return {
+        "object_id": [r["object_id"] for r in rows for _ in range(n_views)],
+        "label": np.repeat(np.array([r["label"] for r in rows], np.int32), n_views),
+        "view": view, "ring": ring.astype(np.int8), "azimuth": az.astype(np.int8),
+        "entropy": np.concatenate([r["entropy"] for r in rows]).astype(np.float32) if rows
+        else np.zeros(0, np.float32),
+    }
 
 
 def shard_record(out: Path, index: int, count: int, fmt: str) -> dict:
@@ -109,37 +178,38 @@ def shard_record(out: Path, index: int, count: int, fmt: str) -> dict:
     }
 
 
-def _objects_table(cols, meta, n_views):
+def _objects_schema(n_views: int):
     import pyarrow as pa
 
-    schema = pa.schema([
+    return pa.schema([
         ("object_id", pa.string()), ("class_name", pa.string()), ("label", pa.int32()), ("split", pa.string()),
         ("source", pa.string()), ("source_sha256", pa.string()), ("voxels", pa.binary()),
         ("entropy", pa.list_(pa.float32(), n_views)),
-    ], metadata={META_KEY: json.dumps(meta, sort_keys=True)})
+    ])
+
+
+def _views_schema():
+    import pyarrow as pa
+
+    return pa.schema([
+        ("object_id", pa.string()), ("label", pa.int32()), ("view", pa.int16()), ("ring", pa.int8()),
+        ("azimuth", pa.int8()), ("depth", pa.binary()), ("entropy", pa.float32()),
+    ])
+
+
+def _objects_table(cols, n_views):
+    import pyarrow as pa
+
     ent = [np.asarray(e, np.float32) for e in cols["entropy"]]
     data = {**cols, "entropy": pa.FixedSizeListArray.from_arrays(
         pa.array(np.concatenate(ent) if ent else np.zeros(0, np.float32)), n_views)}
-    return pa.table(data, schema=schema)
+    return pa.table(data, schema=_objects_schema(n_views))
 
 
-def _views_table(cols, pngs, meta):
+def _views_table(cols, pngs):
     import pyarrow as pa
 
-    schema = pa.schema([
-        ("object_id", pa.string()), ("label", pa.int32()), ("view", pa.int16()), ("ring", pa.int8()),
-        ("azimuth", pa.int8()), ("depth", pa.binary()), ("entropy", pa.float32()),
-    ], metadata={META_KEY: json.dumps(meta, sort_keys=True)})
-    return pa.table({**cols, "depth": pngs}, schema=schema)
-
-
-def _write_parquet(path: Path, table, row_group_size: int) -> None:
-    import pyarrow.parquet as pq
-
-    def write(f):
-        pq.write_table(table, f, compression="zstd", row_group_size=row_group_size, write_statistics=False)
-
-    atomic_write(path, write)
+    return pa.table({**cols, "depth": pngs}, schema=_views_schema())
 
 
 def _write_npz(path: Path, arrays: dict, meta: dict) -> None:
@@ -167,7 +237,7 @@ def read_shard_meta(path: Path) -> dict | None:
         if path.suffix == ".parquet":
             import pyarrow.parquet as pq
 
-            md = pq.read_schema(path).metadata or {}
+            md = pq.ParquetFile(path).metadata.metadata or {}   # the file's key-value metadata
             return json.loads(md[META_KEY.encode()])
         with np.load(path, allow_pickle=False) as z:
             return json.loads(str(z["__meta__"].reshape(-1)[0]))

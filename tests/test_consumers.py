@@ -108,9 +108,10 @@ def test_row_groups_hold_whole_objects_and_line_up(real):
 
 
 def test_shard_size_auto():
-    assert DataSpec().objects_per_shard == 1024 and DataSpec(shard_size=5).objects_per_shard == 5
+    assert DataSpec().objects_per_shard == 2048 and DataSpec(shard_size=5).objects_per_shard == 5
     assert DataSpec(format="npz").objects_per_shard == 89                 # 256 MiB of 60 x 224^2 uint8
-    assert DataSpec(format="npz", rig=Rig(image_size=64)).objects_per_shard == 1024
+    assert DataSpec(format="npz", rig=Rig(image_size=64)).objects_per_shard == 1092
+    assert DataSpec(format="npz", rig=Rig(image_size=32)).objects_per_shard == 2048
     assert DataSpec(format="npz").params()["shard_size"] == 89
 
 

@@ -63,7 +63,8 @@ def test_parquet_schema_and_metadata(built):
     t = pq.read_table(out / m["shards"][0]["objects"])
     assert t.column_names == ["object_id", "class_name", "label", "split", "source", "source_sha256", "voxels",
                               "entropy"]
-    assert json.loads(t.schema.metadata[b"more_data"])["schema_version"] == 1
+    meta = json.loads(pq.ParquetFile(out / m["shards"][0]["objects"]).metadata.metadata[b"more_data"])
+    assert meta["schema_version"] == 1 and meta["rows"] == 3 and meta["config"] == m["config"]
     v = pq.read_table(out / m["shards"][0]["views"])
     assert v.column_names == ["object_id", "label", "view", "ring", "azimuth", "depth", "entropy"]
     assert pq.ParquetFile(out / m["shards"][0]["views"]).metadata.row_group(0).column(0).compression == "ZSTD"

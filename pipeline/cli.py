@@ -129,6 +129,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
     from .dataset import scan
 
     cfg = _config(params_path)
+    rp = cfg.render
+    jobs = jobs if jobs is not None else rp.jobs
     try:
         spec = cfg.data
         if projection:
@@ -142,12 +144,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             classes, entries = prepared["classes"], prepared["entries"]
         else:
             root_dir = _resolve_root(root, cfg, params_path)
-            rp = cfg.render
-            classes, entries = scan(root_dir, split.value, jobs=(jobs if jobs is not None else rp.jobs) or -1,
-                                    progress=not quiet)
+            classes, entries = scan(root_dir, split.value, jobs=jobs or -1, progress=not quiet)
         entries = entries[:limit] if limit else entries
-        rp = cfg.render
-        jobs = jobs if jobs is not None else rp.jobs
         backend = backend or rp.backend
         if backend not in ("local", "dask"):
             raise ValueError(f"unknown backend {backend!r}; choose local or dask")

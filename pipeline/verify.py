@@ -50,12 +50,13 @@ def verify_split(path: str | Path, deep: bool = True, jobs: int = 1) -> list[str
     from joblib import Parallel, delayed
 
     try:
-        tasks = [delayed(_check_unit)(path, "objects", u) for u in reader.units("objects")]
+        object_units = reader.units("objects")
+        tasks = [delayed(_check_unit)(path, "objects", u) for u in object_units]
         tasks += [delayed(_check_unit)(path, "views", u) for u in reader.units("views")]
         results = Parallel(n_jobs=jobs or -1)(tasks)
     except Exception as e:  # a shard that decodes badly despite a matching checksum
         return [f"{path}: cannot read shards: {type(e).__name__}: {e}"]
-    n_units = len(reader.units("objects"))
+    n_units = len(object_units)
     ids = [i for keys, _ in results[:n_units] for i in keys]
     n_views = reader.n_views
     expected = {i: iter(range(n_views)) for i in ids}

@@ -94,6 +94,8 @@ stages:
       - pipeline/config.py
       - pipeline/fileio.py
       - pipeline/models.py
+      - pipeline/sparseconv.py
+      - pipeline/augment.py
       - pipeline/train.py
       - pipeline/torchdata.py
       - pipeline/shards.py
@@ -114,6 +116,7 @@ stages:
       - train_entropy.pool
       - train_entropy.val_fraction
       - train_entropy.seed
+      - train_entropy.precision
     outs:
       - data/models/entropy/model.pt
       - data/models/entropy/card.json:
@@ -132,6 +135,8 @@ stages:
       - pipeline/config.py
       - pipeline/fileio.py
       - pipeline/models.py
+      - pipeline/sparseconv.py
+      - pipeline/augment.py
       - pipeline/train.py
       - pipeline/torchdata.py
       - pipeline/shards.py
@@ -155,6 +160,12 @@ stages:
       - train_classifier.patience
       - train_classifier.val_fraction
       - train_classifier.seed
+      - train_classifier.precision
+      - train_classifier.label_smoothing
+      - train_classifier.aug_scale
+      - train_classifier.aug_shift
+      - train_classifier.aug_depth
+      - train_classifier.aug_erase
       - train_classifier.train_fraction
     outs:
       - data/models/classifier/model.pt
@@ -178,6 +189,8 @@ stages:
         - pipeline/config.py
         - pipeline/fileio.py
         - pipeline/models.py
+        - pipeline/sparseconv.py
+        - pipeline/augment.py
         - pipeline/train.py
         - pipeline/torchdata.py
         - pipeline/shards.py
@@ -201,6 +214,12 @@ stages:
         - train_classifier.patience
         - train_classifier.val_fraction
         - train_classifier.seed
+        - train_classifier.precision
+        - train_classifier.label_smoothing
+        - train_classifier.aug_scale
+        - train_classifier.aug_shift
+        - train_classifier.aug_depth
+        - train_classifier.aug_erase
         - fractions.${key}
       outs:
         - data/models/classifier-f${key}/model.pt
@@ -227,6 +246,9 @@ stages:
       - pipeline/selection.py
       - pipeline/viewcache.py
       - pipeline/models.py
+      - pipeline/sparseconv.py
+      - pipeline/augment.py
+      - pipeline/dataset.py
       - pipeline/train.py
       - pipeline/shards.py
       - pipeline/show.py

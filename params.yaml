@@ -60,6 +60,8 @@ train_entropy:
   val_fraction: 0.1
   seed: 0
   workers: 0        # DataLoader worker processes (the objects are small)
+  precision: auto   # auto: bf16 autocast on a CPU with native bf16 (AVX-512 BF16/AMX), fp16 on a GPU,
+                    # else fp32; or fp32, bf16 (README "Training")
 
 train_classifier:
   backbone: mobilenet_v2   # mobilenet_v2 or vgg16 (the paper's), or convnet (small, for CPUs)
@@ -79,6 +81,12 @@ train_classifier:
   val_fraction: 0.1
   seed: 0
   threads: 0        # torch CPU threads (0: one per core); never changes the model
+  precision: auto   # as train_entropy.precision
+  label_smoothing: 0.0     # of both heads' cross-entropy
+  aug_scale: 0.0    # augmentation of training views (pipeline/augment.py): zoom by 1 + U(-s, s),
+  aug_shift: 0.0    #   shift by U(-s, s) of the view width,
+  aug_depth: 0.0    #   foreground depth codes stretched by 1 + U(-s, s),
+  aug_erase: 0.0    #   one rectangle erased with this probability (all 0: none, the paper)
 
 fractions:          # extra classifiers trained on a fraction of the training objects (Table 3)
   third: 0.3333
@@ -89,6 +97,7 @@ select:             # how `predict` and `evaluate` choose the views to classify 
   strategy: spread  # spread (chosen on validation objects) or peaks (local maxima of the map, the paper)
   k: 12             # views to use; 0 = as many as the map has peaks
   min_distance: 1   # spread: rig steps (ring or azimuth) between chosen views
+  vote: majority    # class from the chosen views: majority (the paper) or logprob (summed log-probabilities)
 
 evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z

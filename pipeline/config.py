@@ -25,6 +25,8 @@ DEFAULT_PARAMS = Path("params.yaml")
 NORMALIZE_MODES = ("cube", "yaw")
 SCHEDULES = ("plateau", "onecycle")
 STRATEGIES = ("peaks", "spread")
+VOTES = ("majority", "logprob")
+PRECISIONS = ("auto", "fp32", "bf16")   # pipeline.models.autocast_dtype
 
 
 def _choice(owner: str, name: str, value, allowed) -> None:
@@ -156,9 +158,11 @@ class EntropyConfig:
     val_fraction: float = 0.1
     seed: int = 0
     workers: int = 2
+    precision: str = "auto"     # auto: bf16 autocast on a CPU with native bf16, fp16 on a GPU; fp32; bf16
 
     def __post_init__(self):
         _choice("train_entropy", "schedule", self.schedule, SCHEDULES)
+        _choice("train_entropy", "precision", self.precision, PRECISIONS)
 
 
 @dataclass
@@ -182,9 +186,22 @@ class ClassifierConfig:
     val_fraction: float = 0.1
     seed: int = 0
     threads: int = 0                 # torch CPU threads (0: torch's default, one per core)
+    precision: str = "auto"          # as train_entropy.precision
+    label_smoothing: float = 0.0     # of the class and the viewpoint cross-entropy
+    aug_scale: float = 0.0           # training views zoomed by 1 + U(-s, s) (pipeline.augment)
+    aug_shift: float = 0.0           # ... and shifted by U(-s, s) of the view's width
+    aug_depth: float = 0.0           # foreground depth codes stretched by 1 + U(-s, s)
+    aug_erase: float = 0.0           # probability of erasing one rectangle of the view
 
     def __post_init__(self):
         _choice("train_classifier", "schedule", self.schedule, SCHEDULES)
+        _choice("train_classifier", "precision", self.precision, PRECISIONS)
+
+    @property
+    def augment(self):
+        from .augment import Augment
+
+        return Augment(self.aug_scale, self.aug_shift, self.aug_depth, self.aug_erase)
         if not 0 < self.train_fraction <= 1:
             raise ValueError(f"train_classifier.train_fraction must be in (0, 1], not {self.train_fraction}")
 
@@ -198,9 +215,11 @@ class SelectConfig:
     strategy: str = "spread"
     k: int = 12                # views to use; 0 = the number of peaks of the predicted map
     min_distance: int = 1      # spread only: rig steps between chosen views
+    vote: str = "majority"     # class from the views: majority (the paper) or logprob (summed log-probabilities)
 
     def __post_init__(self):
         _choice("select", "strategy", self.strategy, STRATEGIES)
+        _choice("select", "vote", self.vote, VOTES)
         if self.k < 0 or self.min_distance < 0:
             raise ValueError("select.k and select.min_distance must be >= 0")
 

@@ -36,7 +36,7 @@ from .infer import NetworkPredictor, Predictor, vote_class
 from .meshio import load_mesh
 from .pose import ring_agreement, rotate_z, step_of, vote_yaw, yaw_error
 from .selection import choose_views, random_views, top_views
-from .config import STRATEGIES, EvalConfig, SelectConfig
+from .config import STRATEGIES, VOTES, EvalConfig, SelectConfig
 from .fileio import write_csv, write_json
 from .shards import SplitReader
 from .show import confusion_png, selection_curve_png, views_per_class_png
@@ -76,33 +76,47 @@ def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_mean: f
 
 
 def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str], limit: int | None = None,
-                   keep: set | None = None, log=print) -> list[ObjectRecord]:
-    """Classify all views of each object (``keep``: only these ids) and predict its entropy map."""
-    n_r, n_a = pred.rig.n_rings, pred.rig.n_azimuths
+                   keep: set | None = None, log=print, batch: int = 32) -> list[ObjectRecord]:
+    """Classify all views of each object (``keep``: only these ids) and predict its entropy map;
+    the networks run on ``batch`` objects at a time."""
+    n_r, n_a, n_v = pred.rig.n_rings, pred.rig.n_azimuths, reader.n_views
     from .depth import png_decode
 
-    out = []
+    out: list[ObjectRecord] = []
+    pending: list[tuple[dict, np.ndarray]] = []
+
+    def flush():
+        if not pending:
+            return
+        cp, vp = pred.classify(np.concatenate([d for _, d in pending]))
+        emaps = pred.entropy_maps(np.stack([np.asarray(o["voxels"]) for o, _ in pending]))
+        for j, (o, depth) in enumerate(pending):
+            views = slice(j * n_v, (j + 1) * n_v)
+            out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]),
+                                    sources.get(o["object_id"], ""), np.asarray(o["entropy"]), emaps[j],
+                                    cp[views], vp[views], symmetry_steps(depth, n_r, n_a)))
+        pending.clear()
+        log(f"evaluate: {len(out)} objects classified")
+
     views = reader.views(decode=False)   # PNGs decoded only for the objects kept
     for o in reader.objects():
-        imgs = [next(views) for _ in range(reader.n_views)]
+        imgs = [next(views) for _ in range(n_v)]
         assert all(v["object_id"] == o["object_id"] for v in imgs), "views out of step with objects"
         if keep is not None and o["object_id"] not in keep:
             continue
-        if limit is not None and len(out) >= limit:
+        if limit is not None and len(out) + len(pending) >= limit:
             break
-        depth = np.stack([png_decode(v["depth"]) if isinstance(v["depth"], bytes) else v["depth"] for v in imgs])
-        cp, vp = pred.classify(depth)
-        out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]), sources.get(o["object_id"], ""),
-                                np.asarray(o["entropy"]), pred.entropy_maps(o["voxels"][None])[0], cp, vp,
-                                symmetry_steps(depth, n_r, n_a)))
-        if len(out) % 50 == 0:
-            log(f"evaluate: {len(out)} objects classified")
+        pending.append((o, np.stack([png_decode(v["depth"]) if isinstance(v["depth"], bytes) else v["depth"]
+                                     for v in imgs])))
+        if len(pending) == batch:
+            flush()
+    flush()
     return out
 
 
-def _vote(rec: ObjectRecord, views: list[int], n_a: int) -> tuple[int, int]:
+def _vote(rec: ObjectRecord, views: list[int], n_a: int, vote: str = "majority") -> tuple[int, int]:
     """(class right, yaw right) of one object's vote over ``views``, in its canonical pose."""
-    c, _, _ = vote_class(rec.class_probs[views])
+    c, _, _ = vote_class(rec.class_probs[views], vote)
     step, _, _ = vote_yaw(views, rec.view_probs[views], n_a)
     return int(c == rec.label), int(step in rec.symmetric)
 
@@ -119,10 +133,10 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
 
     Returns ``(table, confusion pairs of the chosen views' vote, views used per class)``.
     """
-    n_a, n_v = pred.rig.n_azimuths, pred.rig.n_views
+    n_a, n_v, vote = pred.rig.n_azimuths, pred.rig.n_views, pred.selection.vote
     rng = np.random.default_rng(seed)
     strategies = ("best", "all", "random_k", "true_top_k")
-    hits = {s: np.zeros(3) for s in strategies}
+    hits = {s: np.zeros(5) for s in strategies}
     confusion, per_class = [], {}
     for r in records:
         best = pred.best_views(r.emap)
@@ -130,12 +144,14 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
         choice = {"best": best, "all": list(range(n_v)), "random_k": random_views(n_v, k, rng),
                   "true_top_k": top_views(r.entropy, k)}
         for s, views in choice.items():
-            c_ok, y_ok = _vote(r, views, n_a)
-            hits[s] += (c_ok, y_ok, ring_agreement(views, r.view_probs[views], n_a))
-        confusion.append((r.class_name, pred.classes[vote_class(r.class_probs[best])[0]]))
+            c_ok, y_ok = _vote(r, views, n_a, vote)
+            by = [_vote(r, views, n_a, v)[0] for v in VOTES]
+            hits[s] += (c_ok, y_ok, ring_agreement(views, r.view_probs[views], n_a), *by)
+        confusion.append((r.class_name, pred.classes[vote_class(r.class_probs[best], vote)[0]]))
         per_class.setdefault(r.class_name, []).append(k)
     n = len(records)
-    table = {s: {"class_acc": h[0] / n, "pose_acc": h[1] / n, "ring_agreement": h[2] / n} for s, h in hits.items()}
+    table = {s: {"class_acc": h[0] / n, "pose_acc": h[1] / n, "ring_agreement": h[2] / n,
+                 **{f"class_acc_{v}": h[3 + i] / n for i, v in enumerate(VOTES)}} for s, h in hits.items()}
     return table, confusion, per_class
 
 
@@ -154,7 +170,7 @@ CURVE_STRATEGIES = ("peaks", "spread", "random", "true_top")
 
 
 def selection_curve(records: list[ObjectRecord], n_azimuths: int, ks: list[int], seed: int = 0,
-                    min_distance: int = 2) -> list[dict]:
+                    min_distance: int = 2, vote: str = "majority") -> list[dict]:
     """Class and pose accuracy against the number of views, per strategy; rows
     ``{k, <strategy>_class, <strategy>_pose, ...}`` and a last row ``k = n_views`` (all views)."""
     n_v = len(records[0].entropy)
@@ -163,7 +179,8 @@ def selection_curve(records: list[ObjectRecord], n_azimuths: int, ks: list[int],
         row = {"k": k}
         for s in CURVE_STRATEGIES:
             rng = np.random.default_rng([seed, k])
-            hits = np.array([_vote(r, curve_views(s, r, k, n_v, rng, min_distance), n_azimuths) for r in records])
+            hits = np.array([_vote(r, curve_views(s, r, k, n_v, rng, min_distance), n_azimuths, vote)
+                             for r in records])
             row[f"{s}_class"], row[f"{s}_pose"] = float(hits[:, 0].mean()), float(hits[:, 1].mean())
         rows.append(row)
     return rows
@@ -181,25 +198,28 @@ def mesh_variants(index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[st
 
 
 def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg: EvalConfig,
-                     log=print) -> list[list[tuple[str, float, dict]]]:
+                     log=print, batch: int = 4) -> list[list[tuple[str, float, dict]]]:
     """Per record, ``(kind, value, prediction)`` for each of :func:`mesh_variants`, the mesh
-    normalized, changed and predicted end to end (one batch per object)."""
+    normalized, changed and predicted end to end (the variants of ``batch`` objects in one
+    :meth:`Predictor.predict_many`)."""
     from .normalize import normalize
 
     out = []
-    for i, rec in enumerate(records):
-        v, f = load_mesh(safe_join(root, rec.source))
-        v, _ = normalize(v, f, pred.spec.frame.normalize)
-        todo = mesh_variants(i, cfg, pred.rig.n_azimuths)
-        meshes = []
-        for j, (kind, x) in enumerate(todo):
-            if kind == "noise":
-                meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
-            else:
-                meshes.append((rotate_z(v, x), f))
-        out.append([(k, x, r) for (k, x), r in zip(todo, pred.predict_many(meshes) if meshes else [])])
-        if (i + 1) % 50 == 0:
-            log(f"evaluate: {i + 1} objects turned and noised")
+    for b0 in range(0, len(records), batch):
+        todo, meshes = [], []
+        for i in range(b0, min(b0 + batch, len(records))):
+            v, f = load_mesh(safe_join(root, records[i].source))
+            v, _ = normalize(v, f, pred.spec.frame.normalize)
+            todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
+            for j, (kind, x) in enumerate(todo[-1]):
+                if kind == "noise":
+                    meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
+                else:
+                    meshes.append((rotate_z(v, x), f))
+        results = iter(pred.predict_many(meshes))
+        out += [[(k, x, next(results)) for k, x in t] for t in todo]
+        if len(out) % 100 < batch:
+            log(f"evaluate: {len(out)} objects turned and noised")
     return out
 
 
@@ -304,14 +324,15 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     if not records:
         raise DatasetError(f"{test_dir}: no test objects")
     mv, confusion, per_class = multi_view(records, pred, cfg.seed)
-    curve = selection_curve(records, n_a, cfg.curve_k, cfg.seed, pred.selection.min_distance)
+    curve = selection_curve(records, n_a, cfg.curve_k, cfg.seed, pred.selection.min_distance, pred.selection.vote)
     variants = predict_variants(records, root, pred, cfg, log=log)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
                  for r in records if len(r.symmetric) > 1]
     metrics = {
         "objects": len(records), "symmetric_objects": len(symmetric),
         "selection": {"strategy": pred.selection.strategy, "k": pred.selection.k,
-                      "min_distance": pred.selection.min_distance, "renderer": pred.renderer_name},
+                      "min_distance": pred.selection.min_distance, "vote": pred.selection.vote,
+                      "renderer": pred.renderer_name},
         "single_view": single_view(records),
         "multi_view": mv,
         "views_used": {"mean": float(np.mean([k for ks in per_class.values() for k in ks]))},

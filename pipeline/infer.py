@@ -18,18 +18,42 @@ from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distrib
 from .selection import choose_views
 
 
-def vote_class(probs: np.ndarray) -> tuple[int, float, int]:
+LOG_FLOOR = 1e-6   # logprob vote: a view's probability is floored here, so one view cannot veto a class
+
+
+def vote_class(probs: np.ndarray, method: str = "majority") -> tuple[int, float, int]:
     """(n_views, n_classes) softmax -> ``(label, confidence, votes)``.
 
-    Majority of the per-view argmax; ties by summed probability of the tied
-    classes. Confidence = summed probability of the winner / n_views.
+    ``majority`` (the paper): the class most views predict; ties by summed probability of
+    the tied classes. ``logprob``: the class of highest summed log-probability over the
+    views (each probability floored at :data:`LOG_FLOOR`), i.e. the views taken as
+    independent witnesses; ties to the lower index. Confidence = summed probability of the
+    winner / n_views; votes = views whose argmax is the winner.
     """
     probs = np.asarray(probs, dtype=np.float64)
     pred = probs.argmax(1)
     votes = np.bincount(pred, minlength=probs.shape[1])
     score = probs.sum(0)
-    best = max(range(probs.shape[1]), key=lambda c: (votes[c], score[c], -c))
+    if method == "majority":
+        best = max(range(probs.shape[1]), key=lambda c: (votes[c], score[c], -c))
+    elif method == "logprob":
+        best = int(np.argmax(np.log(np.maximum(probs, LOG_FLOOR)).sum(0)))
+    else:
+        raise ValueError(f"unknown vote {method!r}; choose majority or logprob")
     return int(best), float(score[best] / len(probs)), int(votes[best])
+
+
+def _threaded(fn, items) -> list:
+    """``[fn(x) for x in items]`` on one thread per core: the voxelizer and the raster
+    renderer are compiled loops that release the GIL, so meshes run side by side."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    items = list(items)
+    if len(items) < 2 or (os.cpu_count() or 1) < 2:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(max_workers=min(os.cpu_count() or 1, len(items))) as pool:
+        return list(pool.map(fn, items))
 
 
 class Predictor:
@@ -89,11 +113,16 @@ class Predictor:
         from .depth import encode_depth_counts
         from .process import prepare_mesh
 
-        prepared = [prepare_mesh(v, f, self.spec) for v, f in meshes]
+        if not meshes:
+            return []
+        prepared = _threaded(lambda m: prepare_mesh(m[0], m[1], self.spec), meshes)
         norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
         emaps = self.entropy_maps(np.stack([p[1] for p in prepared]))
         views = [self.best_views(e) for e in emaps]
-        depth = [encode_depth_counts(self.renderer(v, f, views=vs))[0] for (v, f), vs in zip(norm, views)]
+        render = lambda j: encode_depth_counts(self.renderer(*norm[j], views=views[j]))[0]  # noqa: E731
+        # raster: a GIL-free compiled loop; the OpenGL and Embree backends keep state of their own
+        depth = (_threaded(render, range(len(norm))) if self.renderer_name == "raster"
+                 else [render(j) for j in range(len(norm))])
         cp, vp = self.classify(np.concatenate(depth))
         out, start = [], 0
         for i, (vs, e) in enumerate(zip(views, emaps)):
@@ -106,7 +135,7 @@ class Predictor:
     def decide(self, views, class_probs, view_probs, emap=None, source="", depth=None) -> dict:
         """Votes over the chosen views -> the JSON-ready result."""
         n_a = self.rig.n_azimuths
-        label, conf, votes = vote_class(class_probs)
+        label, conf, votes = vote_class(class_probs, self.selection.vote)
         vote_step, vconf, pvotes = vote_yaw(views, view_probs, n_a)
         dist = yaw_distribution(views, view_probs, n_a)
         yaw = continuous_yaw(dist)
@@ -153,10 +182,13 @@ class NetworkPredictor(Predictor):
         self._torch = torch
 
     def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
+        """In the precision the model was trained in (its card's ``precision``, fp32 for older cards)."""
+        from .models import autocast
+
         torch = self._torch
-        with torch.no_grad():
+        with torch.no_grad(), autocast("cpu", self.entropy_card["params"].get("precision", "fp32")):
             x = torch.from_numpy(np.asarray(voxels, np.float32)[:, None])
-            e = self.entropy_model(x).numpy()
+            e = self.entropy_model(x).float().numpy()
         return e.reshape(len(e), self.rig.n_rings, self.rig.n_azimuths)
 
     def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -165,6 +197,7 @@ class NetworkPredictor(Predictor):
         from .models import classify_views
         from .viewcache import resize_views
 
-        lc, lv = classify_views(self.classifier, resize_views(depth_u8, self.card["input_size"]))
+        lc, lv = classify_views(self.classifier, resize_views(depth_u8, self.card["input_size"]),
+                                precision=self.card["params"].get("precision", "fp32"))
         torch = self._torch
         return torch.softmax(lc, 1).numpy(), torch.softmax(lv, 1).numpy()

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .config import PRECISIONS
 from .errors import DatasetError
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -33,8 +34,8 @@ class EntropyNet(nn.Module):
         super().__init__()
 
         def branch(k):
-            return nn.Sequential(nn.Conv3d(1, filters, k), nn.ReLU(), nn.AvgPool3d(pool), nn.BatchNorm3d(filters),
-                                 nn.Dropout(conv_dropout), nn.Flatten())
+            return nn.Sequential(nn.Conv3d(1, filters, k), nn.ReLU(), nn.AvgPool3d(pool),
+                                 nn.BatchNorm3d(filters), nn.Dropout(conv_dropout), nn.Flatten())
 
         self.b3, self.b5 = branch(3), branch(5)
         n = filters * ((grid - 2) // pool) ** 3 + filters * ((grid - 4) // pool) ** 3
@@ -48,8 +49,20 @@ class EntropyNet(nn.Module):
             out.bias.copy_(torch.as_tensor(mean_entropy, dtype=out.bias.dtype))
             out.weight.mul_(0.01)
 
+    #: on a CPU, each branch's Conv3d -> ReLU -> AvgPool3d runs as one sparse kernel
+    #: (:mod:`pipeline.sparseconv`: same parameters and sums); False: PyTorch's layers
+    fused = True
+
+    def _branch(self, seq: nn.Sequential, x):
+        if self.fused and x.device.type == "cpu":
+            from .sparseconv import ConvReluPool
+
+            conv, pool = seq[0], seq[2]
+            return seq[3:](ConvReluPool.apply(x, conv.weight, conv.bias, pool.kernel_size))
+        return seq(x)
+
     def forward(self, x):
-        return self.head(torch.cat([self.b3(x), self.b5(x)], dim=1))
+        return self.head(torch.cat([self._branch(self.b3, x), self._branch(self.b5, x)], dim=1))
 
 
 BACKBONES = ("convnet", "mobilenet_v2", "vgg16")
@@ -146,6 +159,35 @@ class ViewClassifier(nn.Module):
         return len(take)
 
 
+def bf16_supported() -> bool:
+    """Whether this CPU runs bf16 matmuls and convolutions natively (AVX-512 BF16 / AMX, oneDNN)."""
+    try:
+        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def autocast_dtype(device_type: str, precision: str = "auto") -> torch.dtype | None:
+    """The mixed-precision dtype of ``precision`` on a device, or None for fp32.
+
+    ``auto``: float16 on a GPU, bfloat16 on a CPU with native bf16, else fp32; ``bf16``:
+    bfloat16 where native (fp32 elsewhere: emulated bf16 is slower than fp32); ``fp32``: none.
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
+    if precision == "fp32":
+        return None
+    if device_type == "cuda":
+        return torch.float16 if precision == "auto" else torch.bfloat16
+    return torch.bfloat16 if bf16_supported() else None
+
+
+def autocast(device_type: str, precision: str = "auto"):
+    """``torch.autocast`` for :func:`autocast_dtype` (a no-op context for fp32)."""
+    dtype = autocast_dtype(device_type, precision)
+    return torch.autocast(device_type, dtype=dtype or torch.float32, enabled=dtype is not None)
+
+
 def preprocess_views(views_u8) -> torch.Tensor:
     """(N, S, S) uint8 views at the classifier's input size (numpy or tensor) -> (N, 1, S, S)
     float in [0, 1], channels-last in memory (faster convolutions on a CPU)."""
@@ -176,13 +218,17 @@ def load_model(path: str | Path, expect_classes: list[str] | None = None):
 
 
 @torch.no_grad()
-def classify_views(model: nn.Module, views_u8: np.ndarray, batch: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
-    """(N, S, S) uint8 views at the model's input size -> (class logits, viewpoint logits), float32 on the CPU."""
+def classify_views(model: nn.Module, views_u8: np.ndarray, batch: int = 256,
+                   precision: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+    """(N, S, S) uint8 views at the model's input size -> (class logits, viewpoint logits), float32 on the CPU.
+
+    ``precision`` as in :func:`autocast_dtype` (``auto``: bf16 on a CPU that has it)."""
     model.eval()
     dev = next(model.parameters()).device
     cs, vs = [], []
     for b in range(0, len(views_u8), batch):
-        lc, lv = model(preprocess_views(np.ascontiguousarray(views_u8[b:b + batch])).to(dev))
+        with autocast(dev.type, precision):
+            lc, lv = model(preprocess_views(np.ascontiguousarray(views_u8[b:b + batch])).to(dev))
         cs.append(lc.float().cpu())
         vs.append(lv.float().cpu())
     if not cs:

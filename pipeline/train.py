@@ -27,7 +27,8 @@ from torch import nn
 from .config import ClassifierConfig, EntropyConfig
 from .errors import DatasetError
 from .fileio import atomic_write, write_csv, write_json
-from .models import EntropyNet, ViewClassifier, classify_views, preprocess_views
+from .augment import augment_views
+from .models import EntropyNet, ViewClassifier, autocast, autocast_dtype, classify_views, preprocess_views
 from .shards import SplitReader
 from .torchdata import ShardStream, loader
 
@@ -81,8 +82,11 @@ def make_optimizer(model: nn.Module, cfg, steps_per_epoch: int):
     Returns ``(optimizer, scheduler)``.
     """
     wd = getattr(cfg, "weight_decay", 0.0)
-    opt = (torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=wd) if wd
-           else torch.optim.Adam(model.parameters(), lr=cfg.lr))
+    # the fused kernel: one pass over the parameters instead of one per arithmetic step
+    # (the entropy model's 18 M-weight dense layer made Adam a tenth of its step time)
+    fused = {"fused": True} if next(model.parameters()).device.type in ("cpu", "cuda") else {}
+    opt = (torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=wd, **fused) if wd
+           else torch.optim.Adam(model.parameters(), lr=cfg.lr, **fused))
     if cfg.schedule == "onecycle":
         sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(1, cfg.epochs *
                                                                                         steps_per_epoch))
@@ -171,7 +175,8 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
     dev = device()
     model = task.model
     opt, sched = make_optimizer(model, cfg, task.steps_per_epoch)
-    scaler = torch.amp.GradScaler("cuda", enabled=dev.type == "cuda")
+    amp = autocast_dtype(dev.type, cfg.precision)
+    scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
     history, start = [], 0
     state = load_checkpoint(checkpoint, config_hash)
     best = BestModel(state and state.get("best"))
@@ -188,7 +193,7 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
         model.train()
         tot, n = 0.0, 0
         for x, y in task.batches(epoch):
-            with torch.autocast(dev.type, dtype=torch.float16, enabled=dev.type == "cuda"):
+            with autocast(dev.type, cfg.precision):
                 loss = task.loss(model(x), y)
             opt.zero_grad(set_to_none=True)
             scaler.scale(loss).backward()
@@ -316,7 +321,8 @@ def _eval_entropy(model, ds, cfg, dev, baseline=None) -> dict:
     ae = se = bae = bse = 0.0
     n = 0
     for x, y in loader(ds, cfg.batch, 0):
-        p = model(x.to(dev)).float().cpu()
+        with autocast(dev.type, cfg.precision):
+            p = model(x.to(dev)).float().cpu()
         ae += (p - y).abs().mean(1).sum().item()
         se += ((p - y) ** 2).mean(1).sum().item()
         if baseline is not None:
@@ -369,26 +375,31 @@ class ClassifierTask(Task):
         obj, view = epoch_views(len(self.train_idx), self.n_views, cfg.views_per_object,
                                 np.random.default_rng([cfg.seed, epoch]))
         obj = self.train_idx[obj]
+        aug, gen = cfg.augment, torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
         for b in range(0, len(obj), cfg.batch):
             o, v = obj[b:b + cfg.batch], view[b:b + cfg.batch]
-            x = preprocess_views(self.images[o, v]).to(self.dev, non_blocking=True)
-            yield x, (self.labels[o].to(self.dev), torch.from_numpy(v).to(self.dev))
+            x = preprocess_views(self.images[o, v])
+            if aug:
+                x = augment_views(x, aug, gen)
+            yield x.to(self.dev, non_blocking=True), (self.labels[o].to(self.dev), torch.from_numpy(v).to(self.dev))
 
     def loss(self, output, targets):
         (lc, lv), (label, view) = output, targets
-        return nn.functional.cross_entropy(lc.float(), label) + nn.functional.cross_entropy(lv.float(), view)
+        ls = self.cfg.label_smoothing
+        return (nn.functional.cross_entropy(lc.float(), label, label_smoothing=ls) +
+                nn.functional.cross_entropy(lv.float(), view, label_smoothing=ls))
 
     def validate(self):
         if not len(self.val_labels):
             return None
-        v = _eval_classifier(self.model, self.val_images, self.val_labels, self.dev)
+        v = _eval_classifier(self.model, self.val_images, self.val_labels, self.dev, self.cfg.precision)
         return {"score": v["loss"], "val_class_acc": v["class_acc"], "val_view_acc": v["view_acc"]}
 
     def test(self):
         from .viewcache import load_view_cache
 
         cache = load_view_cache(self.splits.test_dir, self.cfg.input_size, self.cache_dir, log=self.log)
-        t = _eval_classifier(self.model, cache.images, cache.labels, self.dev)
+        t = _eval_classifier(self.model, cache.images, cache.labels, self.dev, self.cfg.precision)
         classes = self.splits.train.classes
         self.out.mkdir(parents=True, exist_ok=True)
         write_csv(self.out / "confusion.csv", ["actual", "predicted"],
@@ -423,11 +434,11 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)
 
 
-def _eval_classifier(model, images: np.ndarray, labels: np.ndarray, dev) -> dict:
+def _eval_classifier(model, images: np.ndarray, labels: np.ndarray, dev, precision: str = "auto") -> dict:
     """Every view of (n_objects, n_views, S, S) ``images`` -> loss (class + viewpoint
     cross-entropy, mean per view), accuracies and (actual, predicted) class pairs."""
     n_obj, n_views = images.shape[:2]
-    lc, lv = classify_views(model, images.reshape(n_obj * n_views, *images.shape[2:]))
+    lc, lv = classify_views(model, images.reshape(n_obj * n_views, *images.shape[2:]), precision=precision)
     label = torch.from_numpy(np.repeat(np.asarray(labels, np.int64), n_views))
     view = torch.arange(n_views).repeat(n_obj)
     n = max(len(label), 1)

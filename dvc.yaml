@@ -159,6 +159,7 @@ stages:
       - train_classifier.lr_min
       - train_classifier.patience
       - train_classifier.val_fraction
+      - train_classifier.val_views
       - train_classifier.seed
       - train_classifier.precision
       - train_classifier.label_smoothing
@@ -213,6 +214,7 @@ stages:
         - train_classifier.lr_min
         - train_classifier.patience
         - train_classifier.val_fraction
+        - train_classifier.val_views
         - train_classifier.seed
         - train_classifier.precision
         - train_classifier.label_smoothing

@@ -79,6 +79,7 @@ train_classifier:
   patience: 2
   train_fraction: 1.0      # 1, 1/3, 1/10, 1/20 of the training objects (Table 3)
   val_fraction: 0.1
+  val_views: 0      # views validated per held-out object each epoch, drawn once (0: all 60)
   seed: 0
   threads: 0        # torch CPU threads (0: one per core); never changes the model
   precision: auto   # as train_entropy.precision
@@ -97,7 +98,8 @@ select:             # how `predict` and `evaluate` choose the views to classify 
   strategy: spread  # spread (chosen on validation objects) or peaks (local maxima of the map, the paper)
   k: 12             # views to use; 0 = as many as the map has peaks
   min_distance: 1   # spread: rig steps (ring or azimuth) between chosen views
-  vote: majority    # class from the chosen views: majority (the paper) or logprob (summed log-probabilities)
+  vote: logprob     # class from the chosen views: logprob (summed log-probabilities; chosen on validation)
+                    # or majority (the paper)
 
 evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z

@@ -184,6 +184,7 @@ class ClassifierConfig:
     patience: int = 2
     train_fraction: float = 1.0
     val_fraction: float = 0.1
+    val_views: int = 0               # views validated per held-out object, drawn once (0: all of them)
     seed: int = 0
     threads: int = 0                 # torch CPU threads (0: torch's default, one per core)
     precision: str = "auto"          # as train_entropy.precision
@@ -215,7 +216,7 @@ class SelectConfig:
     strategy: str = "spread"
     k: int = 12                # views to use; 0 = the number of peaks of the predicted map
     min_distance: int = 1      # spread only: rig steps between chosen views
-    vote: str = "majority"     # class from the views: majority (the paper) or logprob (summed log-probabilities)
+    vote: str = "logprob"      # class from the views: logprob (summed log-probabilities) or majority (the paper)
 
     def __post_init__(self):
         _choice("select", "strategy", self.strategy, STRATEGIES)

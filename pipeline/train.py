@@ -368,7 +368,9 @@ class ClassifierTask(Task):
         k = cfg.views_per_object if 0 < cfg.views_per_object < tr.n_views else tr.n_views
         self.steps_per_epoch = math.ceil(len(self.train_idx) * k / cfg.batch)
         self.images, self.labels = cache.images, torch.from_numpy(cache.labels)
-        self.val_images, self.val_labels = cache.images[val_idx], cache.labels[val_idx]   # gathered once
+        self.val_labels = cache.labels[val_idx]
+        self.val_views = _validation_views(len(val_idx), self.n_views, cfg.val_views, cfg.seed)
+        self.val_images = cache.images[val_idx[:, None], self.val_views]   # gathered once
 
     def batches(self, epoch):
         cfg = self.cfg
@@ -392,7 +394,8 @@ class ClassifierTask(Task):
     def validate(self):
         if not len(self.val_labels):
             return None
-        v = _eval_classifier(self.model, self.val_images, self.val_labels, self.dev, self.cfg.precision)
+        v = _eval_classifier(self.model, self.val_images, self.val_labels, self.dev, self.cfg.precision,
+                             self.val_views)
         return {"score": v["loss"], "val_class_acc": v["class_acc"], "val_view_acc": v["view_acc"]}
 
     def test(self):
@@ -434,13 +437,25 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)
 
 
-def _eval_classifier(model, images: np.ndarray, labels: np.ndarray, dev, precision: str = "auto") -> dict:
-    """Every view of (n_objects, n_views, S, S) ``images`` -> loss (class + viewpoint
-    cross-entropy, mean per view), accuracies and (actual, predicted) class pairs."""
+def _validation_views(n_objects: int, n_views: int, k: int, seed: int) -> np.ndarray:
+    """(n_objects, k) view indices validated per object: ``k`` distinct views drawn once
+    (seeded, sorted), or every view when ``k`` is 0 or >= ``n_views``."""
+    if k <= 0 or k >= n_views:
+        return np.tile(np.arange(n_views), (n_objects, 1))
+    rng = np.random.default_rng([seed, 1])
+    return np.sort(np.argsort(rng.random((n_objects, n_views)), axis=1)[:, :k], axis=1)
+
+
+def _eval_classifier(model, images: np.ndarray, labels: np.ndarray, dev, precision: str = "auto",
+                     views: np.ndarray | None = None) -> dict:
+    """Every view of (n_objects, k, S, S) ``images`` -> loss (class + viewpoint
+    cross-entropy, mean per view), accuracies and (actual, predicted) class pairs.
+    ``views`` (n_objects, k): which viewpoint each image is (default: all, in order)."""
     n_obj, n_views = images.shape[:2]
     lc, lv = classify_views(model, images.reshape(n_obj * n_views, *images.shape[2:]), precision=precision)
     label = torch.from_numpy(np.repeat(np.asarray(labels, np.int64), n_views))
-    view = torch.arange(n_views).repeat(n_obj)
+    view = (torch.arange(n_views).repeat(n_obj) if views is None
+            else torch.from_numpy(np.asarray(views, np.int64).ravel()))
     n = max(len(label), 1)
     loss = (nn.functional.cross_entropy(lc, label, reduction="sum") +
             nn.functional.cross_entropy(lv, view, reduction="sum")).item()

@@ -1,5 +1,6 @@
 # The real-data profile: a full ModelNet10 (or any ModelNet-style folder) on a 2-core CPU,
-# the whole DAG in under an hour (README "Real ModelNet10"). Run from the repository root:
+# the whole DAG, fraction classifiers included, in under an hour (README "Real ModelNet10").
+# Run from the repository root:
 #
 #     more-data experiment /path/to/ModelNet10
 #
@@ -7,24 +8,32 @@
 # params.yaml's; anything not named here keeps its params.yaml value. Chosen on a
 # validation part (10%) of the train split only.
 
-train_entropy:          # ~150 s per epoch over 3,500 objects on 2 cores
+train_entropy:          # the sparse first layers + fused Adam: ~2x the objects/s of plain layers
   epochs: 4
   batch: 16
   lr: 0.0005
   schedule: onecycle
   workers: 0
+  precision: auto       # bf16 autocast where the CPU has it
 
 train_classifier:
-  backbone: convnet     # 44 M multiply-adds per 56x56 view; ~650 training views/s here
+  backbone: convnet     # 44 M multiply-adds per 56x56 view
   width: 32
   input_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
-  epochs: 8
+  epochs: 16
   batch: 64
   views_per_object: 20  # of 60, drawn anew each epoch
+  val_views: 12         # of 60 per held-out object, drawn once: validation stays a fixed cost
   lr: 0.003
   schedule: onecycle
   weight_decay: 0.0
+  precision: auto       # bf16 autocast + channels-last where the CPU has it (~2x fp32)
+  label_smoothing: 0.1
+  aug_scale: 0.1        # zoom 0.9-1.1
+  aug_shift: 0.05       # shift up to 5% of the view
+  aug_depth: 0.1        # depth codes stretched 0.9-1.1
+  aug_erase: 0.3        # a rectangle erased in 30% of the views
 
-evaluate:               # ~13 end-to-end predictions per test object instead of 19: ~14 min for 899
+evaluate:               # 4 discrete + 4 continuous turns and 5 noise levels per test mesh
   rotations: [0, 3, 6, 9]   # the turns of the paper's rig that keep the cube's scale
   continuous_turns: 4       # + 4 random (seeded) turns in [0, 360) per test mesh

@@ -60,8 +60,9 @@ train_entropy:
   val_fraction: 0.1
   seed: 0
   workers: 0        # DataLoader worker processes (the objects are small)
-  precision: auto   # auto: bf16 autocast on a CPU with native bf16 (AVX-512 BF16/AMX), fp16 on a GPU,
-                    # else fp32; or fp32, bf16 (README "Training")
+  precision: fp32   # fp32, or auto: bf16 autocast on a CPU with native bf16 (AVX-512 BF16/AMX), fp16
+                    # on a GPU, else fp32; or bf16. With the sparse first layers bf16 is slower on a
+                    # CPU (README "Training"), so fp32 here
 
 train_classifier:
   backbone: mobilenet_v2   # mobilenet_v2 or vgg16 (the paper's), or convnet (small, for CPUs)
@@ -82,7 +83,7 @@ train_classifier:
   val_views: 0      # views validated per held-out object each epoch, drawn once (0: all 60)
   seed: 0
   threads: 0        # torch CPU threads (0: one per core); never changes the model
-  precision: auto   # as train_entropy.precision
+  precision: auto   # as train_entropy.precision; the classifier is ~2x faster in bf16 on such a CPU
   label_smoothing: 0.0     # of both heads' cross-entropy
   aug_scale: 0.0    # augmentation of training views (pipeline/augment.py): zoom by 1 + U(-s, s),
   aug_shift: 0.0    #   shift by U(-s, s) of the view width,

@@ -158,7 +158,8 @@ class EntropyConfig:
     val_fraction: float = 0.1
     seed: int = 0
     workers: int = 2
-    precision: str = "auto"     # auto: bf16 autocast on a CPU with native bf16, fp16 on a GPU; fp32; bf16
+    precision: str = "fp32"     # or auto: bf16 autocast on a CPU with native bf16, fp16 on a GPU; or bf16.
+                                # fp32: with the sparse first layers, bf16 is slower here (README "Training")
 
     def __post_init__(self):
         _choice("train_entropy", "schedule", self.schedule, SCHEDULES)
@@ -197,14 +198,14 @@ class ClassifierConfig:
     def __post_init__(self):
         _choice("train_classifier", "schedule", self.schedule, SCHEDULES)
         _choice("train_classifier", "precision", self.precision, PRECISIONS)
+        if not 0 < self.train_fraction <= 1:
+            raise ValueError(f"train_classifier.train_fraction must be in (0, 1], not {self.train_fraction}")
 
     @property
     def augment(self):
         from .augment import Augment
 
         return Augment(self.aug_scale, self.aug_shift, self.aug_depth, self.aug_erase)
-        if not 0 < self.train_fraction <= 1:
-            raise ValueError(f"train_classifier.train_fraction must be in (0, 1], not {self.train_fraction}")
 
 
 # ---------------------------------------------------------------- inference and evaluation

@@ -144,9 +144,9 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
         choice = {"best": best, "all": list(range(n_v)), "random_k": random_views(n_v, k, rng),
                   "true_top_k": top_views(r.entropy, k)}
         for s, views in choice.items():
-            c_ok, y_ok = _vote(r, views, n_a, vote)
-            by = [_vote(r, views, n_a, v)[0] for v in VOTES]
-            hits[s] += (c_ok, y_ok, ring_agreement(views, r.view_probs[views], n_a), *by)
+            by = [int(vote_class(r.class_probs[views], v)[0] == r.label) for v in VOTES]
+            y_ok = int(vote_yaw(views, r.view_probs[views], n_a)[0] in r.symmetric)
+            hits[s] += (by[VOTES.index(vote)], y_ok, ring_agreement(views, r.view_probs[views], n_a), *by)
         confusion.append((r.class_name, pred.classes[vote_class(r.class_probs[best], vote)[0]]))
         per_class.setdefault(r.class_name, []).append(k)
     n = len(records)

@@ -2,7 +2,8 @@
 
 One loop, :func:`fit`, trains either model: seeded, resumable (a checkpoint after every
 epoch; a rerun with the same config continues), with the optimizer and schedule of the
-config (:func:`make_optimizer`), mixed precision on a GPU, and the weights of the best
+config (:func:`make_optimizer`), mixed precision (``precision``: bf16 on a CPU with native bf16,
+fp16 on a GPU; :func:`pipeline.models.autocast_dtype`), and the weights of the best
 validation epoch kept (:class:`BestModel`; what ``model.pt`` holds and what the test
 figures are computed on). What differs between the two models is a :class:`Task`:
 :class:`EntropyTask` streams voxel grids from the shards (:mod:`pipeline.torchdata`);

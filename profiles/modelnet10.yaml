@@ -8,31 +8,28 @@
 # params.yaml's; anything not named here keeps its params.yaml value. Chosen on a
 # validation part (10%) of the train split only.
 
-train_entropy:          # the sparse first layers + fused Adam: ~2x the objects/s of plain layers
+train_entropy:          # the sparse first layers + fused Adam: ~3x the objects/s of plain layers
   epochs: 4
   batch: 16
   lr: 0.0005
   schedule: onecycle
   workers: 0
-  precision: auto       # bf16 autocast where the CPU has it
+  precision: fp32       # bf16 is slower for this network (benchmarks/train_throughput.py)
 
 train_classifier:
   backbone: convnet     # 44 M multiply-adds per 56x56 view
   width: 32
   input_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
-  epochs: 16
+  epochs: 20            # what the bf16 speed-up bought (8 before)
   batch: 64
   views_per_object: 20  # of 60, drawn anew each epoch
   val_views: 12         # of 60 per held-out object, drawn once: validation stays a fixed cost
   lr: 0.003
   schedule: onecycle
-  weight_decay: 0.0
+  weight_decay: 0.0     # validation: 0.05 (AdamW) 0.922, 0 0.924 (README "Real ModelNet10")
   precision: auto       # bf16 autocast + channels-last where the CPU has it (~2x fp32)
-  label_smoothing: 0.1
-  aug_scale: 0.1        # zoom 0.9-1.1
-  aug_shift: 0.05       # shift up to 5% of the view
-  aug_depth: 0.1        # depth codes stretched 0.9-1.1
-  aug_erase: 0.3        # a rectangle erased in 30% of the views
+  # augmentation and label smoothing lost on validation (mild 0.913, strong 0.901, none 0.924):
+  # left at params.yaml's 0
 
 evaluate:               # 4 discrete + 4 continuous turns and 5 noise levels per test mesh
   rotations: [0, 3, 6, 9]   # the turns of the paper's rig that keep the cube's scale

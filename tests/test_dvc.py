@@ -175,7 +175,9 @@ def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
     card = json.loads((project / "data" / "models" / "classifier" / "card.json").read_text())
     assert card["backbone"] == "convnet" and card["params"]["width"] == 4
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
-    assert set(ev["multi_view"]["best"]) == {"class_acc", "pose_acc", "ring_agreement"}
+    assert set(ev["multi_view"]["best"]) == {"class_acc", "pose_acc", "ring_agreement", "class_acc_majority",
+                                             "class_acc_logprob"}
+    assert ev["multi_view"]["best"]["class_acc"] == ev["multi_view"]["best"]["class_acc_logprob"]  # the default
     assert set(ev["continuous_yaw"]) >= {"median_yaw_error_deg", "within_15", "within_30"}
     shown = json.loads(sh("dvc", "exp", "show", "--json", cwd=project))
     assert "tiny-cnn" in json.dumps(shown)

@@ -243,3 +243,30 @@ def csv_rows(path):
 
     with open(path, newline="") as f:
         yield from csv.DictReader(f)
+
+
+def test_validation_views_are_the_views_the_images_show():
+    """A stub classifier that reads the viewpoint off the image: with a subset of views per
+    object, every image must be scored against its own viewpoint (view accuracy 1.0)."""
+    from torch import nn
+
+    from pipeline.train import _eval_classifier, _validation_views
+
+    views = _validation_views(6, 60, 12, seed=0)
+    assert views.shape == (6, 12) and all(len(set(r)) == 12 and list(r) == sorted(r) for r in views)
+    assert np.array_equal(views, _validation_views(6, 60, 12, seed=0))
+    assert np.array_equal(_validation_views(2, 60, 0, seed=0), np.tile(np.arange(60), (2, 1)))
+    images = np.broadcast_to(views[:, :, None, None].astype(np.uint8), (6, 12, 8, 8)).copy()
+
+    class ReadsView(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.dummy = nn.Parameter(torch.zeros(1))
+
+        def forward(self, x):
+            v = torch.round(x[:, 0, 0, 0] * 255).long()
+            return torch.zeros(len(x), 3), nn.functional.one_hot(v, 60).float() * 10
+
+    m = _eval_classifier(ReadsView(), images, np.zeros(6, np.int64), "cpu", "fp32", views)
+    assert m["view_acc"] == 1.0 and m["n"] == 72
+    assert _eval_classifier(ReadsView(), images, np.zeros(6, np.int64), "cpu", "fp32")["view_acc"] < 0.2

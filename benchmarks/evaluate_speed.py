@@ -1,0 +1,79 @@
+"""The end-to-end part of ``evaluate`` on the first N test objects: one object at a time
+beside the batched path, in one run (prints seconds per test object).
+
+    python benchmarks/evaluate_speed.py [--objects 40] [--models data/models]
+
+* per object: the networks run on one object at a time (its 60 canonical views, its
+  entropy map; then its turned and noisy meshes, one ``predict_many`` each), meshes
+  prepared and rendered one after the other;
+* batched (what ``evaluate`` runs): 32 objects' views and maps per network call, the
+  variants of 4 objects per ``predict_many``, meshes voxelized and rendered on every core.
+
+The variants are the real-data profile's (4 discrete + 4 continuous turns, 5 noise
+levels). Both paths give the same predictions (checked here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipeline import infer  # noqa: E402
+from pipeline.config import EvalConfig, load_config  # noqa: E402
+from pipeline.evaluate import object_records, predict_variants, split_sources  # noqa: E402
+from pipeline.infer import NetworkPredictor  # noqa: E402
+from pipeline.shards import SplitReader  # noqa: E402
+
+
+def run(reader, pred, sources, root, cfg, n, batched: bool):
+    serial = infer._threaded
+    if not batched:
+        infer._threaded = lambda fn, items: [fn(x) for x in items]
+    try:
+        t0 = time.perf_counter()
+        recs = object_records(reader, pred, sources, n, log=lambda m: None, batch=32 if batched else 1)
+        t1 = time.perf_counter()
+        var = predict_variants(recs, root, pred, cfg, log=lambda m: None, batch=4 if batched else 1)
+        t2 = time.perf_counter()
+    finally:
+        infer._threaded = serial
+    return recs, var, t1 - t0, t2 - t1
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--objects", type=int, default=40)
+    ap.add_argument("--models", type=Path, default=Path("data/models"))
+    ap.add_argument("--test", type=Path, default=Path("data/shards/test"))
+    ap.add_argument("--manifest", type=Path, default=Path("data/manifest/test.json"))
+    a = ap.parse_args()
+    cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")),
+               platform.processor()) if os.path.exists("/proc/cpuinfo") else platform.processor()
+    print(f"machine: {cpu}, {os.cpu_count()} cores")
+    reader = SplitReader(a.test)
+    pred = NetworkPredictor(a.models, renderer=reader.manifest["params"]["renderer"], selection=load_config().select)
+    root, sources = split_sources(a.manifest)
+    cfg = EvalConfig(rotations=[0, 3, 6, 9], continuous_turns=4)
+    rows = {}
+    for batched in (False, True):
+        recs, var, t_rec, t_var = run(reader, pred, sources, root, cfg, a.objects, batched)
+        rows[batched] = (recs, var, t_rec, t_var)
+        n = len(recs)
+        print(f"  {'batched   ' if batched else 'per object'}: canonical views {t_rec / n:.3f} s/object, "
+              f"{len(var[0])} variants {t_var / n:.3f} s/object, total {(t_rec + t_var) / n:.3f} s/object "
+              f"(x {len(reader)} test objects: {(t_rec + t_var) / n * len(reader) / 60:.1f} min)", flush=True)
+    same = all(x[2]["class"] == y[2]["class"] and x[2]["views_used"] == y[2]["views_used"]
+               for va, vb in zip(rows[False][1], rows[True][1]) for x, y in zip(va, vb))
+    print(f"same classes and views on both paths: {same}")
+    old, new = (sum(rows[b][2:]) for b in (False, True))
+    print(f"speed-up: {old / new:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -235,6 +235,91 @@ stages:
         - data/models/classifier-f${key}/metrics.json:
             cache: false
 
+  utility_labels:
+    cmd: python stages/utility_labels.py
+    deps:
+      - stages/utility_labels.py
+      - pipeline/config.py
+      - pipeline/fileio.py
+      - pipeline/models.py
+      - pipeline/sparseconv.py
+      - pipeline/augment.py
+      - pipeline/train.py
+      - pipeline/crossfit.py
+      - pipeline/torchdata.py
+      - pipeline/shards.py
+      - pipeline/depth.py
+      - pipeline/viewcache.py
+      - pipeline/pose.py
+      - pipeline/utility.py
+      - data/shards/train
+    params:   # the fold classifiers: train_classifier's config but epochs and train_fraction
+      - utility_labels
+      - train_classifier.backbone
+      - train_classifier.width
+      - train_classifier.weights
+      - train_classifier.input_size
+      - train_classifier.batch
+      - train_classifier.views_per_object
+      - train_classifier.lr
+      - train_classifier.schedule
+      - train_classifier.weight_decay
+      - train_classifier.lr_factor
+      - train_classifier.lr_min
+      - train_classifier.patience
+      - train_classifier.val_fraction
+      - train_classifier.val_views
+      - train_classifier.seed
+      - train_classifier.precision
+      - train_classifier.label_smoothing
+      - train_classifier.aug_scale
+      - train_classifier.aug_shift
+      - train_classifier.aug_depth
+      - train_classifier.aug_erase
+    outs:
+      - data/utility
+
+  train_utility:
+    cmd: python stages/train_utility.py
+    deps:
+      - stages/train_utility.py
+      - pipeline/config.py
+      - pipeline/fileio.py
+      - pipeline/models.py
+      - pipeline/sparseconv.py
+      - pipeline/train.py
+      - pipeline/crossfit.py
+      - pipeline/torchdata.py
+      - pipeline/shards.py
+      - data/shards/train
+      - data/utility/labels.parquet
+    params:   # all but workers, which never changes the model
+      - train_utility.epochs
+      - train_utility.batch
+      - train_utility.lr
+      - train_utility.schedule
+      - train_utility.lr_factor
+      - train_utility.lr_min
+      - train_utility.patience
+      - train_utility.filters
+      - train_utility.hidden
+      - train_utility.conv_dropout
+      - train_utility.fc_dropout
+      - train_utility.pool
+      - train_utility.val_fraction
+      - train_utility.seed
+      - train_utility.precision
+    outs:
+      - data/models/utility/model.pt
+      - data/models/utility/card.json:
+          cache: false
+    metrics:
+      - data/models/utility/metrics.json:
+          cache: false
+    plots:
+      - data/models/utility/history.csv:
+          cache: false
+
   evaluate:
     cmd: python stages/evaluate.py
     deps:
@@ -263,12 +348,15 @@ stages:
       - pipeline/rig.py
       - pipeline/voxelize.py
       - pipeline/jit.py
+      - pipeline/utility.py
+      - pipeline/evalconfig.py
       - ${dataset.root}
       - data/manifest/test.json
       - data/shards/test
       - data/models/entropy/model.pt
       - data/models/classifier/model.pt
       - data/models/classifier/metrics.json
+      - data/models/utility/model.pt
       - data/models/classifier-fthird/metrics.json
       - data/models/classifier-ftenth/metrics.json
       - data/models/classifier-ftwentieth/metrics.json
@@ -333,11 +421,13 @@ plots:
   - view selection, class accuracy:
       x: k
       y:
-        data/eval/selection_curve.csv: [peaks_class, spread_class, random_class, true_top_class]
+        data/eval/selection_curve.csv: [peaks_class, spread_class, utility_class, fixed_class, coverage_class,
+                                        random_class, true_top_class, true_utility_class]
   - view selection, pose accuracy:
       x: k
       y:
-        data/eval/selection_curve.csv: [peaks_pose, spread_pose, random_pose, true_top_pose]
+        data/eval/selection_curve.csv: [peaks_pose, spread_pose, utility_pose, fixed_pose, coverage_pose,
+                                        random_pose, true_top_pose, true_utility_pose]
   - data/eval/selection_curve.png
   - data/eval/views_per_class.png
   - data/eval/confusion.png
@@ -355,6 +445,10 @@ artifacts:
     path: data/models/entropy/model.pt
     type: model
     desc: MORE entropy-map 3D CNN (voxels 56^3 -> 60 view entropies)
+  utility-model:
+    path: data/models/utility/model.pt
+    type: model
+    desc: MORE view-utility 3D CNN (voxels 56^3 -> 60 view utilities under the view classifier)
   view-classifier:
     path: data/models/classifier/model.pt
     type: model

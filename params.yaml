@@ -95,6 +95,30 @@ fractions:          # extra classifiers trained on a fraction of the training ob
   tenth: 0.1
   twentieth: 0.05
 
+utility_labels:     # stage: utility_labels (README "View selection"): out-of-sample view utilities
+  folds: 2          # cross-fitting: one classifier per fold, trained on the other folds' objects
+  epochs: 8         # of each fold's classifier (the rest of its config: train_classifier's)
+  yaw_weight: 0.5   # utility = (1 - w) P(true class) + w P(right yaw), per view
+  seed: 0
+
+train_utility:      # stage: train_utility: the entropy 3D CNN trained on the utility labels
+  epochs: 8
+  batch: 16
+  lr: 0.0005
+  schedule: plateau
+  lr_factor: 0.3
+  lr_min: 3.0e-07
+  patience: 3
+  filters: 8
+  hidden: 512
+  conv_dropout: 0.25
+  fc_dropout: 0.5
+  pool: 4
+  val_fraction: 0.1 # and seed: the classifier's, so both hold out the same objects
+  seed: 0
+  workers: 0
+  precision: fp32
+
 select:             # how `predict` and `evaluate` choose the views to classify (README "View selection")
   strategy: spread  # spread (chosen on validation objects) or peaks (local maxima of the map, the paper)
   k: 12             # views to use; 0 = as many as the map has peaks
@@ -107,5 +131,7 @@ evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   continuous_turns: 2                                # + random (seeded) turns in [0, 360) per object
   curve_k: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]   # view counts of the selection curve
   noise: [0.02, 0.04, 0.06, 0.08, 0.10]              # sigma of vertex noise, normalized units
+  random_baseline: true                              # the turned and noisy meshes: also vote over as
+                                                     # many random views of each (the baseline)
   max_objects: null # evaluate only the first N test objects (null: all)
   seed: 0

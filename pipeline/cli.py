@@ -9,6 +9,7 @@ from typing import Optional
 
 import typer
 
+from .config import STRATEGIES
 from .errors import DatasetError, MeshError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -27,9 +28,7 @@ class Renderer(str, Enum):
     pyrender = "pyrender"
 
 
-class Strategy(str, Enum):
-    peaks = "peaks"
-    spread = "spread"
+Strategy = Enum("Strategy", {s: s for s in STRATEGIES}, type=str)   # select.strategy's choices
 
 
 class Format(str, Enum):
@@ -328,13 +327,17 @@ def _mesh_paths(items: list[Path]) -> list[Path]:
 @app.command()
 def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ, PLY, STL, GLB...), folders "
                                                          "(every mesh below) or quoted globs."),
-            models: Path = typer.Option(Path("data/models"), help="Folder with entropy/model.pt and "
-                                                                  "classifier/model.pt (from `dvc repro`)."),
+            models: Path = typer.Option(Path("data/models"), help="Folder with entropy/model.pt, "
+                                                                  "classifier/model.pt and utility/model.pt "
+                                                                  "(from `dvc repro`)."),
             renderer: Optional[Renderer] = typer.Option(None, help="Depth backend for the selected views "
                                                                    "(default: the one the training data used)."),
-            strategy: Optional[Strategy] = typer.Option(None, help="How views are chosen from the predicted "
-                                                                   "entropy map: peaks (the paper) or spread "
-                                                                   "(default: params.yaml `select`)."),
+            strategy: Optional[Strategy] = typer.Option(None, help="How views are chosen: peaks (of the "
+                                                                   "predicted entropy map, the paper), spread "
+                                                                   "(entropy, kept apart), utility (the predicted "
+                                                                   "utility map, kept apart), fixed (the training "
+                                                                   "objects' mean utility), coverage (spread over "
+                                                                   "the sphere) (default: params.yaml `select`)."),
             views: Optional[int] = typer.Option(None, min=0, help="Views to use (0: as many as the map has "
                                                                   "peaks; default: params.yaml `select.k`)."),
             png: Optional[Path] = typer.Option(None, help="Also write a PNG of the views used and their "

@@ -18,20 +18,14 @@ from pathlib import Path
 
 from .errors import DatasetError
 from .rig import Rig
+from .evalconfig import STRATEGIES, VOTES, EvalConfig, SelectConfig, _choice  # noqa: F401 (re-exported)
 from .shards import FORMATS, default_shard_size
 from .voxelize import GRID, PAD
 
 DEFAULT_PARAMS = Path("params.yaml")
 NORMALIZE_MODES = ("cube", "yaw")
 SCHEDULES = ("plateau", "onecycle")
-STRATEGIES = ("peaks", "spread")
-VOTES = ("majority", "logprob")
 PRECISIONS = ("auto", "fp32", "bf16")   # pipeline.models.autocast_dtype
-
-
-def _choice(owner: str, name: str, value, allowed) -> None:
-    if value not in allowed:
-        raise ValueError(f"{owner}.{name} must be one of {', '.join(map(str, allowed))}, not {value!r}")
 
 
 # ---------------------------------------------------------------- data
@@ -208,34 +202,27 @@ class ClassifierConfig:
         return Augment(self.aug_scale, self.aug_shift, self.aug_depth, self.aug_erase)
 
 
-# ---------------------------------------------------------------- inference and evaluation
-@dataclass(frozen=True)
-class SelectConfig:
-    """``select``: how ``predict`` and ``evaluate`` choose the views to classify
-    (:mod:`pipeline.selection`); the default won on validation objects (README)."""
+@dataclass
+class UtilityLabelConfig:
+    """``utility_labels``: out-of-sample view utilities of the training objects
+    (:mod:`pipeline.utility`). ``folds`` classifiers, each with ``train_classifier``'s
+    config but ``epochs``, each trained on the other folds' objects (never on the
+    validation objects) and labelling its own fold."""
 
-    strategy: str = "spread"
-    k: int = 12                # views to use; 0 = the number of peaks of the predicted map
-    min_distance: int = 1      # spread only: rig steps between chosen views
-    vote: str = "logprob"      # class from the views: logprob (summed log-probabilities) or majority (the paper)
+    folds: int = 2
+    epochs: int = 8
+    yaw_weight: float = 0.5     # utility = (1 - w) P(true class) + w P(right yaw)
+    seed: int = 0
 
     def __post_init__(self):
-        _choice("select", "strategy", self.strategy, STRATEGIES)
-        _choice("select", "vote", self.vote, VOTES)
-        if self.k < 0 or self.min_distance < 0:
-            raise ValueError("select.k and select.min_distance must be >= 0")
+        if self.folds < 2 or self.epochs < 1 or not 0 <= self.yaw_weight <= 1:
+            raise ValueError("utility_labels: folds >= 2, epochs >= 1 and yaw_weight in [0, 1]")
 
 
 @dataclass
-class EvalConfig:
-    """``evaluate``: the test-split experiments (:mod:`pipeline.evaluate`)."""
-
-    rotations: list[int] = field(default_factory=lambda: list(range(12)))  # turns in rig steps
-    continuous_turns: int = 2          # random (seeded) continuous turns per test mesh
-    noise: list[float] = field(default_factory=lambda: [0.02, 0.04, 0.06, 0.08, 0.10])
-    curve_k: list[int] = field(default_factory=lambda: list(range(1, 13)))   # selection curve
-    max_objects: int | None = None
-    seed: int = 0
+class UtilityModelConfig(EntropyConfig):
+    """``train_utility``: the utility model, the paper's entropy 3D CNN (:class:`EntropyConfig`'s
+    fields) trained on the utility labels instead of the entropies."""
 
 
 @dataclass
@@ -263,6 +250,8 @@ class Config:
     train_entropy: EntropyConfig = field(default_factory=EntropyConfig)
     train_classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
     fractions: dict = field(default_factory=dict)     # name -> training fraction (Table 3)
+    utility_labels: UtilityLabelConfig = field(default_factory=UtilityLabelConfig)
+    train_utility: UtilityModelConfig = field(default_factory=UtilityModelConfig)
     select: SelectConfig = field(default_factory=SelectConfig)
     evaluate: EvalConfig = field(default_factory=EvalConfig)
 

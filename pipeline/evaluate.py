@@ -34,8 +34,9 @@ import numpy as np
 from .dataset import safe_join
 from .infer import NetworkPredictor, Predictor, vote_class
 from .meshio import load_mesh
-from .pose import ring_agreement, rotate_z, step_of, vote_yaw, yaw_error
-from .selection import choose_views, random_views, top_views
+from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, vote_yaw, yaw_error
+from .selection import SCORE_MAP, choose_views, random_views, top_views
+from .utility import map_agreement, view_utility
 from .config import STRATEGIES, VOTES, EvalConfig, SelectConfig
 from .fileio import write_csv, write_json
 from .shards import SplitReader
@@ -55,24 +56,8 @@ class ObjectRecord:
     class_probs: np.ndarray     # (n_views, n_classes)
     view_probs: np.ndarray      # (n_views, n_views)
     symmetric: set              # azimuth turns (steps) under which the object matches itself
-
-
-def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_mean: float = 0.98,
-                   iou_min: float = 0.95, diff_max: float = 3.0) -> set[int]:
-    """Azimuth turns (in steps) under which an object's (n_views, H, W) uint8 views match themselves."""
-    d = depth.reshape(n_rings, n_azimuths, *depth.shape[1:]).astype(np.int16)
-    hit = d > 0
-    out = {0}
-    for s in range(1, n_azimuths):
-        he = np.roll(hit, s, axis=1)
-        both = hit & he
-        iou = both.sum(axis=(2, 3)) / np.maximum((hit | he).sum(axis=(2, 3)), 1)
-        if iou.mean() < iou_mean or iou.min() < iou_min:
-            continue   # the silhouettes differ: no need to compare depths
-        diff = np.abs(d - np.roll(d, s, axis=1))[both].mean() if both.any() else 255.0
-        if diff <= diff_max:
-            out.add(s)
-    return out
+    umap: np.ndarray | None = None      # (rings, azimuths) predicted utility map (None: no utility model)
+    utility: np.ndarray | None = None   # (n_views,) true utilities under this classifier (pipeline.utility)
 
 
 def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str], limit: int | None = None,
@@ -89,12 +74,19 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
         if not pending:
             return
         cp, vp = pred.classify(np.concatenate([d for _, d in pending]))
-        emaps = pred.entropy_maps(np.stack([np.asarray(o["voxels"]) for o, _ in pending]))
+        vox = np.stack([np.asarray(o["voxels"]) for o, _ in pending])
+        emaps = pred.entropy_maps(vox)
+        try:
+            umaps = pred.utility_maps(vox)
+        except NotImplementedError:
+            umaps = [None] * len(pending)
         for j, (o, depth) in enumerate(pending):
             views = slice(j * n_v, (j + 1) * n_v)
+            sym = symmetry_steps(depth, n_r, n_a)
             out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]),
                                     sources.get(o["object_id"], ""), np.asarray(o["entropy"]), emaps[j],
-                                    cp[views], vp[views], symmetry_steps(depth, n_r, n_a)))
+                                    cp[views], vp[views], sym, umaps[j],
+                                    view_utility(cp[views], vp[views], int(o["label"]), sym, n_a, pred.yaw_weight)))
         pending.clear()
         log(f"evaluate: {len(out)} objects classified")
 
@@ -128,6 +120,22 @@ def single_view(records: list[ObjectRecord]) -> dict:
     return {"class_acc": float(cls.mean()), "view_acc": float(vp.mean())}
 
 
+def record_scores(rec: ObjectRecord, strategy: str, mean_utility=None) -> np.ndarray:
+    """The (rings, azimuths) map ``strategy`` ranks one record's views by (:data:`SCORE_MAP`)."""
+    kind = SCORE_MAP[strategy]
+    if kind == "entropy":
+        return rec.emap
+    if kind == "utility":
+        if rec.umap is None:
+            raise NotImplementedError("no utility model")
+        return rec.umap
+    if kind == "mean_utility":
+        if mean_utility is None:
+            raise NotImplementedError("no mean utility map")
+        return np.reshape(mean_utility, np.shape(rec.emap))
+    return np.zeros(np.shape(rec.emap))
+
+
 def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> tuple[dict, list, dict]:
     """Table 4: votes over the chosen views and the baselines with as many views.
 
@@ -135,14 +143,17 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
     """
     n_a, n_v, vote = pred.rig.n_azimuths, pred.rig.n_views, pred.selection.vote
     rng = np.random.default_rng(seed)
-    strategies = ("best", "all", "random_k", "true_top_k")
+    strategies = ("best", "all", "random_k", "true_top_k") + (("true_utility_k",) if records[0].utility is not None
+                                                                else ())
     hits = {s: np.zeros(5) for s in strategies}
     confusion, per_class = [], {}
     for r in records:
-        best = pred.best_views(r.emap)
+        best = pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility))
         k = len(best)
         choice = {"best": best, "all": list(range(n_v)), "random_k": random_views(n_v, k, rng),
                   "true_top_k": top_views(r.entropy, k)}
+        if "true_utility_k" in hits:
+            choice["true_utility_k"] = top_views(r.utility, k)
         for s, views in choice.items():
             by = [int(vote_class(r.class_probs[views], v)[0] == r.label) for v in VOTES]
             y_ok = int(vote_yaw(views, r.view_probs[views], n_a)[0] in r.symmetric)
@@ -155,35 +166,73 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
     return table, confusion, per_class
 
 
-def curve_views(strategy: str, rec: ObjectRecord, k: int, n_views: int, rng, min_distance: int = 2) -> list[int]:
+RANDOM_DRAWS = 10   # the random baseline of the curve: the mean over this many draws per object and k
+
+
+def curve_views(strategy: str, rec: ObjectRecord, k: int, rng, sel: SelectConfig, rig, mean_utility=None
+                ) -> list[int]:
     """The k views of one selection strategy (``peaks`` may give fewer: the map's peaks)."""
     if strategy in STRATEGIES:   # the predictor's own strategies, as predict runs them
-        return choose_views(rec.emap, SelectConfig(strategy, k, min_distance))
+        return choose_views(record_scores(rec, strategy, mean_utility),
+                            SelectConfig(strategy, k, sel.min_distance, sel.vote), rig)
     if strategy == "random":
-        return random_views(n_views, k, rng)
+        return random_views(rig.n_views, k, rng)
     if strategy == "true_top":
         return top_views(rec.entropy, k)
+    if strategy == "true_utility":
+        return top_views(rec.utility, k)
     raise ValueError(f"unknown strategy {strategy!r}")
 
 
-CURVE_STRATEGIES = ("peaks", "spread", "random", "true_top")
+CURVE_STRATEGIES = ("peaks", "spread", "utility", "fixed", "coverage", "random", "true_top", "true_utility")
 
 
-def selection_curve(records: list[ObjectRecord], n_azimuths: int, ks: list[int], seed: int = 0,
-                    min_distance: int = 2, vote: str = "majority") -> list[dict]:
-    """Class and pose accuracy against the number of views, per strategy; rows
-    ``{k, <strategy>_class, <strategy>_pose, ...}`` and a last row ``k = n_views`` (all views)."""
+def curve_strategies(records: list[ObjectRecord], mean_utility=None) -> list[str]:
+    """The strategies of :data:`CURVE_STRATEGIES` the records and models allow (the utility
+    ones need a utility model)."""
+    has_u = records[0].umap is not None
+    skip = {"utility"} if not has_u else set()
+    skip |= {"fixed"} if mean_utility is None else set()
+    skip |= {"true_utility"} if records[0].utility is None else set()
+    return [s for s in CURVE_STRATEGIES if s not in skip]
+
+
+def selection_curve(records: list[ObjectRecord], rig, ks: list[int], sel: SelectConfig, seed: int = 0,
+                    mean_utility=None) -> list[dict]:
+    """Class and pose accuracy against the number of views, per strategy (``sel``: its
+    ``min_distance`` and ``vote``); rows ``{k, <strategy>_class, <strategy>_pose, ...}`` and a
+    last row ``k = n_views`` (all views). ``random``: the mean over :data:`RANDOM_DRAWS` draws."""
     n_v = len(records[0].entropy)
     rows = []
     for k in list(ks) + [n_v]:
         row = {"k": k}
-        for s in CURVE_STRATEGIES:
+        for s in curve_strategies(records, mean_utility):
             rng = np.random.default_rng([seed, k])
-            hits = np.array([_vote(r, curve_views(s, r, k, n_v, rng, min_distance), n_azimuths, vote)
-                             for r in records])
+            draws = RANDOM_DRAWS if s == "random" and k < n_v else 1
+            hits = np.array([_vote(r, curve_views(s, r, k, rng, sel, rig, mean_utility), rig.n_azimuths, sel.vote)
+                             for _ in range(draws) for r in records])
             row[f"{s}_class"], row[f"{s}_pose"] = float(hits[:, 0].mean()), float(hits[:, 1].mean())
         rows.append(row)
     return rows
+
+
+def curve_margins(curve: list[dict], strategy: str) -> dict:
+    """Per k: ``strategy``'s class and pose accuracy minus those of the random views."""
+    return {str(r["k"]): {"class": r[f"{strategy}_class"] - r["random_class"],
+                          "pose": r[f"{strategy}_pose"] - r["random_pose"]} for r in curve[:-1]
+            if f"{strategy}_class" in r}
+
+
+def utility_model_fit(records: list[ObjectRecord], mean_utility=None) -> dict:
+    """The utility model's predicted maps (and the mean map) against the true utilities under
+    the evaluated classifier: MAE and mean per-object rank correlation."""
+    if records[0].umap is None or records[0].utility is None:
+        return {}
+    true = np.stack([r.utility for r in records])
+    out = {"model": map_agreement(np.stack([r.umap.ravel() for r in records]), true)}
+    if mean_utility is not None:
+        out["mean_map"] = map_agreement(np.asarray(mean_utility), true)
+    return out
 
 
 # ------------------------------------------------------------ end to end from the mesh
@@ -201,34 +250,43 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
                      log=print, batch: int = 4) -> list[list[tuple[str, float, dict]]]:
     """Per record, ``(kind, value, prediction)`` for each of :func:`mesh_variants`, the mesh
     normalized, changed and predicted end to end (the variants of ``batch`` objects in one
-    :meth:`Predictor.predict_many`)."""
+    :meth:`Predictor.predict_many`). With ``cfg.random_baseline`` each prediction holds, as
+    ``"extra"``, the vote over as many random views of the same changed mesh (seeded)."""
     from .normalize import normalize
 
     out = []
     for b0 in range(0, len(records), batch):
-        todo, meshes = [], []
+        todo, meshes, extra = [], [], []
         for i in range(b0, min(b0 + batch, len(records))):
             v, f = load_mesh(safe_join(root, records[i].source))
             v, _ = normalize(v, f, pred.spec.frame.normalize)
             todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
+            k = len(pred.best_views(record_scores(records[i], pred.selection.strategy, pred.mean_utility)))
             for j, (kind, x) in enumerate(todo[-1]):
                 if kind == "noise":
                     meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
                 else:
                     meshes.append((rotate_z(v, x), f))
-        results = iter(pred.predict_many(meshes))
+                extra.append(random_views(pred.rig.n_views, k, np.random.default_rng([cfg.seed, i, j, 1])))
+        results = iter(pred.predict_many(meshes, extra_views=extra if cfg.random_baseline else None))
         out += [[(k, x, next(results)) for k, x in t] for t in todo]
         if len(out) % 100 < batch:
             log(f"evaluate: {len(out)} objects turned and noised")
     return out
 
 
-def turned(records, variants, n_azimuths: int) -> dict:
-    """Discrete turns (multiples of the rig step): class and vote accuracy, per turn."""
+def _pick(r: dict, baseline: bool) -> dict | None:
+    return r.get("extra") if baseline else r
+
+
+def turned(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
+    """Discrete turns (multiples of the rig step): class and vote accuracy, per turn
+    (``baseline``: of the random views beside the chosen ones)."""
     per: dict[float, list] = {}
     for rec, vs in zip(records, variants):
         for kind, deg, r in vs:
-            if kind == "turn":
+            r = _pick(r, baseline)
+            if kind == "turn" and r is not None:
                 ok = (r["pose"]["vote_step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
                 per.setdefault(deg, []).append((r["label"] == rec.label, ok))
     if not per:
@@ -238,12 +296,13 @@ def turned(records, variants, n_azimuths: int) -> dict:
             "per_rotation_pose_acc": {f"{d:g}": float(np.mean([x[1] for x in v])) for d, v in sorted(per.items())}}
 
 
-def continuous(records, variants, n_azimuths: int) -> dict:
+def continuous(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
     """Random continuous turns: yaw error of the continuous reading and of the vote."""
     err, verr, cls = [], [], []
     for rec, vs in zip(records, variants):
         for kind, deg, r in vs:
-            if kind == "yaw":
+            r = _pick(r, baseline)
+            if kind == "yaw" and r is not None:
                 err.append(yaw_error(r["pose"]["yaw_deg"], deg, rec.symmetric, n_azimuths))
                 verr.append(yaw_error(r["pose"]["vote_deg"], deg, rec.symmetric, n_azimuths))
                 cls.append(r["label"] == rec.label)
@@ -257,12 +316,13 @@ def continuous(records, variants, n_azimuths: int) -> dict:
                      "within_30": float((verr <= 30).mean())}}
 
 
-def noisy(records, variants) -> dict:
+def noisy(records, variants, baseline: bool = False) -> dict:
     """Table 5: class accuracy per noise sigma."""
     per: dict[float, list] = {}
     for rec, vs in zip(records, variants):
         for kind, sigma, r in vs:
-            if kind == "noise":
+            r = _pick(r, baseline)
+            if kind == "noise" and r is not None:
                 per.setdefault(sigma, []).append(r["label"] == rec.label)
     return {f"{s:g}": float(np.mean(v)) for s, v in per.items()}
 
@@ -287,14 +347,17 @@ def split_sources(manifest: str | Path) -> tuple[Path, dict[str, str]]:
 
 
 def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=print) -> list[ObjectRecord]:
-    """Records of the training objects that both models held out for validation (their cards'
-    ``val_fraction`` and ``seed``): the data to choose a view selection on without the test split."""
+    """Records of the training objects that every model held out for validation (their cards'
+    ``val_fraction`` and ``seed``): the data to choose a view selection on without the test split.
+    (The fold classifiers of the utility labels never train on them either.)"""
     from .train import choose_objects
 
     reader = SplitReader(train_dir)
     ids = [o["object_id"] for o in reader.objects(columns=["object_id"])]
     held_out = None
-    for card in (pred.card, pred.entropy_card):
+    for card in (pred.card, pred.entropy_card, pred.utility_card):
+        if card is None:
+            continue
         _, val = choose_objects(ids, 1.0, card["params"]["val_fraction"], card["params"]["seed"])
         held_out = val if held_out is None else held_out & val
     return object_records(reader, pred, {}, keep=held_out, log=log)
@@ -324,7 +387,7 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     if not records:
         raise DatasetError(f"{test_dir}: no test objects")
     mv, confusion, per_class = multi_view(records, pred, cfg.seed)
-    curve = selection_curve(records, n_a, cfg.curve_k, cfg.seed, pred.selection.min_distance, pred.selection.vote)
+    curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
     variants = predict_variants(records, root, pred, cfg, log=log)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
                  for r in records if len(r.symmetric) > 1]
@@ -336,9 +399,14 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         "single_view": single_view(records),
         "multi_view": mv,
         "views_used": {"mean": float(np.mean([k for ks in per_class.values() for k in ks]))},
+        "curve_margins": curve_margins(curve, pred.selection.strategy),
+        "utility_model": utility_model_fit(records, pred.mean_utility),
         "rotated": turned(records, variants, n_a),
         "continuous_yaw": continuous(records, variants, n_a),
         "noise": noisy(records, variants),
+        "end_to_end_random_views": ({"rotated": turned(records, variants, n_a, True),
+                                     "continuous_yaw": continuous(records, variants, n_a, True),
+                                     "noise": noisy(records, variants, True)} if cfg.random_baseline else {}),
         "train_fraction": train_fraction(Path(models), fraction_models),
     }
     write_json(out / "metrics.json", metrics)
@@ -350,7 +418,7 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
                [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
     write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])
-    selection_curve_png(curve, out / "selection_curve.png")
+    selection_curve_png(curve, out / "selection_curve.png", "test split")
     views_per_class_png(per_class, out / "views_per_class.png")
     confusion_png(confusion, reader.classes, out / "confusion.png")
     return metrics

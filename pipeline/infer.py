@@ -1,8 +1,9 @@
-"""Inference: chosen views -> majority vote for the class, yaw for the pose.
+"""Inference: chosen views -> a vote for the class, yaw for the pose.
 
-The views are chosen from the predicted entropy map (:mod:`pipeline.selection`); the
-class is the majority of the per-view predictions, ties broken by summed class
-probability; the pose is the yaw about +Z (:mod:`pipeline.pose`): the paper's
+The views are chosen from the map the selection strategy ranks by (:mod:`pipeline.selection`:
+the predicted entropy map, the predicted utility map, the mean utility map, or none); the
+class is the vote of the per-view predictions (``select.vote``: summed log-probabilities, or
+the paper's majority, ties broken by summed class probability); the pose is the yaw about +Z (:mod:`pipeline.pose`): the paper's
 majority vote over the views' azimuth offsets (``vote_step``) and a continuous yaw
 read from the views' combined viewpoint probabilities (``yaw_deg``).
 """
@@ -15,7 +16,7 @@ import numpy as np
 
 from .config import DataSpec, SelectConfig
 from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distribution
-from .selection import choose_views
+from .selection import SCORE_MAP, choose_views
 
 
 LOG_FLOOR = 1e-6   # logprob vote: a view's probability is floored here, so one view cannot veto a class
@@ -61,9 +62,13 @@ class Predictor:
 
     ``data_params``: the flat params of the data the models were trained on (manifest /
     model card): rig, voxel grid, normalization and renderer. ``renderer`` overrides the
-    recorded one. Subclasses give :meth:`entropy_maps` and :meth:`classify`;
+    recorded one. Subclasses give :meth:`entropy_maps` and :meth:`classify` (and, for the
+    ``utility`` and ``fixed`` strategies, :meth:`utility_maps` and :attr:`mean_utility`);
     :class:`NetworkPredictor` loads the trained models.
     """
+
+    mean_utility: np.ndarray | None = None   # (n_views,) mean utility of the training objects
+    yaw_weight: float = 0.5                  # of the utilities the utility model learnt (pipeline.utility)
 
     def __init__(self, classes: list[str], data_params: dict, renderer: str | None = None,
                  selection: SelectConfig | None = None):
@@ -85,9 +90,27 @@ class Predictor:
         """(N, H, W) uint8 views -> (class softmax (N, C), viewpoint softmax (N, n_views))."""
         raise NotImplementedError
 
-    def best_views(self, emap: np.ndarray) -> list[int]:
-        """View indices chosen from a (rings, azimuths) map by :attr:`selection`, best first."""
-        return choose_views(emap, self.selection)
+    def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
+        """(N, 56, 56, 56) bool -> (N, rings, azimuths) predicted utility maps."""
+        raise NotImplementedError(f"{type(self).__name__} has no utility model")
+
+    def selection_maps(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray]:
+        """``(name, (N, rings, azimuths) maps)`` the strategy ranks views by
+        (:data:`pipeline.selection.SCORE_MAP`; ``coverage``: zeros, named None)."""
+        kind, shape = SCORE_MAP[self.selection.strategy], (len(voxels), self.rig.n_rings, self.rig.n_azimuths)
+        if kind == "entropy":
+            return "entropy_map", self.entropy_maps(voxels)
+        if kind == "utility":
+            return "utility_map", self.utility_maps(voxels)
+        if kind == "mean_utility":
+            if self.mean_utility is None:
+                raise NotImplementedError(f"{type(self).__name__} has no mean utility map (select.strategy fixed)")
+            return "mean_utility_map", np.broadcast_to(np.reshape(self.mean_utility, shape[1:]), shape)
+        return None, np.zeros(shape)
+
+    def best_views(self, scores: np.ndarray) -> list[int]:
+        """View indices chosen from a (rings, azimuths) map of scores by :attr:`selection`, best first."""
+        return choose_views(scores, self.selection, self.rig)
 
     # -- the whole path
     def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> dict:
@@ -102,14 +125,19 @@ class Predictor:
 
         p, _ = normalize_points(points, self.spec.frame.normalize)
         vox = voxelize_points(p, grid=self.spec.voxels.grid, pad=self.spec.voxels.pad)
-        emap = self.entropy_maps(vox[None])[0]
-        views = self.best_views(emap)
+        name, maps = self.selection_maps(vox[None])
+        views = self.best_views(maps[0])
         depth, _ = encode_depth_counts(render_points(p, self.rig, views=views))
-        return self.decide(views, *self.classify(depth), emap=emap, source=source, depth=depth)
+        return self.decide(views, *self.classify(depth), maps={name: maps[0]} if name else None, source=source,
+                           depth=depth)
 
     def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]], sources: list[str] | None = None,
-                     keep_depth: bool = False) -> list[dict]:
-        """:meth:`predict` for several meshes, each network run once on the whole batch."""
+                     keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[dict]:
+        """:meth:`predict` for several meshes, each network run once on the whole batch.
+
+        ``extra_views`` (one list per mesh): views rendered and classified beside the chosen
+        ones and voted over on their own, as the result's ``"extra"`` (a baseline: e.g.
+        random views of the same mesh, at the cost of their renders only)."""
         from .depth import encode_depth_counts
         from .process import prepare_mesh
 
@@ -117,23 +145,29 @@ class Predictor:
             return []
         prepared = _threaded(lambda m: prepare_mesh(m[0], m[1], self.spec), meshes)
         norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
-        emaps = self.entropy_maps(np.stack([p[1] for p in prepared]))
-        views = [self.best_views(e) for e in emaps]
-        render = lambda j: encode_depth_counts(self.renderer(*norm[j], views=views[j]))[0]  # noqa: E731
+        name, maps = self.selection_maps(np.stack([p[1] for p in prepared]))
+        views = [self.best_views(e) for e in maps]
+        extra = extra_views or [[] for _ in meshes]
+        shown = [vs + [v for v in x if v not in vs] for vs, x in zip(views, extra)]   # chosen first
+        render = lambda j: encode_depth_counts(self.renderer(*norm[j], views=shown[j]))[0]  # noqa: E731
         # raster: a GIL-free compiled loop; the OpenGL and Embree backends keep state of their own
         depth = (_threaded(render, range(len(norm))) if self.renderer_name == "raster"
                  else [render(j) for j in range(len(norm))])
         cp, vp = self.classify(np.concatenate(depth))
         out, start = [], 0
-        for i, (vs, e) in enumerate(zip(views, emaps)):
-            k = len(vs)
-            out.append(self.decide(vs, cp[start:start + k], vp[start:start + k], emap=e,
-                                   source=sources[i] if sources else "", depth=depth[i] if keep_depth else None))
-            start += k
+        for i, (vs, e) in enumerate(zip(views, maps)):
+            k, at = len(vs), {v: start + j for j, v in enumerate(shown[i])}
+            out.append(self.decide(vs, cp[start:start + k], vp[start:start + k], maps={name: e} if name else None,
+                                   source=sources[i] if sources else "", depth=depth[i][:k] if keep_depth else None))
+            if extra_views is not None:
+                idx = [at[v] for v in extra[i]]
+                out[-1]["extra"] = self.decide(extra[i], cp[idx], vp[idx])
+            start += len(shown[i])
         return out
 
-    def decide(self, views, class_probs, view_probs, emap=None, source="", depth=None) -> dict:
-        """Votes over the chosen views -> the JSON-ready result."""
+    def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="", depth=None) -> dict:
+        """Votes over the chosen views -> the JSON-ready result (``maps``: {name: (rings, azimuths)
+        map} reported beside it, e.g. the entropy map the views were chosen from)."""
         n_a = self.rig.n_azimuths
         label, conf, votes = vote_class(class_probs, self.selection.vote)
         vote_step, vconf, pvotes = vote_yaw(views, view_probs, n_a)
@@ -153,8 +187,8 @@ class Predictor:
                         "confidence": round(vconf, 4), "yaw_distribution": np.round(dist, 4).tolist(),
                         "ring_agreement": round(ring_agreement(views, view_probs, n_a), 4)},
                "views_used": [int(v) for v in views], "per_view": per_view}
-        if emap is not None:
-            out["entropy_map"] = np.round(emap, 4).tolist()
+        for name, m in (maps or {}).items():
+            out[name] = np.round(m, 4).tolist()
         if depth is not None:
             out["_depth"] = depth
         return out
@@ -180,15 +214,33 @@ class NetworkPredictor(Predictor):
             raise DatasetError(f"{models}: the two models were trained on data made with different params")
         super().__init__(self.card["classes"], p, renderer=renderer, selection=selection)
         self._torch = torch
+        self.utility_model = self.utility_card = None
+        if (models / "utility" / "model.pt").is_file():
+            self.utility_model, self.utility_card = load_model(models / "utility" / "model.pt")
+            if self.utility_card.get("data_params") != p:
+                raise DatasetError(f"{models}: the utility model was trained on data made with other params")
+            self.mean_utility = np.asarray(self.utility_card["train_mean_utility"])
+            self.yaw_weight = self.utility_card["yaw_weight"]
+        elif SCORE_MAP[self.selection.strategy] in ("utility", "mean_utility"):
+            raise DatasetError(f"{models / 'utility' / 'model.pt'}: no utility model for select.strategy "
+                               f"{self.selection.strategy} (run the utility_labels and train_utility stages)")
+
+    def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
+        if self.utility_model is None:
+            return super().utility_maps(voxels)
+        return self._maps(self.utility_model, self.utility_card, voxels)
 
     def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
         """In the precision the model was trained in (its card's ``precision``, fp32 for older cards)."""
+        return self._maps(self.entropy_model, self.entropy_card, voxels)
+
+    def _maps(self, model, card: dict, voxels: np.ndarray) -> np.ndarray:
         from .models import autocast
 
         torch = self._torch
-        with torch.no_grad(), autocast("cpu", self.entropy_card["params"].get("precision", "fp32")):
+        with torch.no_grad(), autocast("cpu", card["params"].get("precision", "fp32")):
             x = torch.from_numpy(np.asarray(voxels, np.float32)[:, None])
-            e = self.entropy_model(x).float().numpy()
+            e = model(x).float().numpy()
         return e.reshape(len(e), self.rig.n_rings, self.rig.n_azimuths)
 
     def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

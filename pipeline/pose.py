@@ -17,6 +17,10 @@ Two readings of the same predictions:
   the 12 turns; the views' distributions are summed, and the yaw is the circular
   mean of the mode and its two neighbours weighted by their mass, so a turn between
   two rig steps is answered between them.
+
+Symmetric objects (:func:`symmetry_steps`): an object is symmetric under a turn of d
+azimuth steps when its own 60 canonical views, shifted by d in azimuth, match themselves;
+a yaw counts as correct when it differs from the true turn by such a d (d = 0 always).
 """
 
 from __future__ import annotations
@@ -101,3 +105,21 @@ def yaw_error(predicted_deg: float, true_deg: float, symmetric_steps=(0,), n_azi
 def step_of(yaw_deg: float, n_azimuths: int = 12) -> int:
     """The rig step a yaw rounds to."""
     return int(round(yaw_deg / (360.0 / n_azimuths))) % n_azimuths
+
+
+def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_mean: float = 0.98,
+                   iou_min: float = 0.95, diff_max: float = 3.0) -> set[int]:
+    """Azimuth turns (in steps) under which an object's (n_views, H, W) uint8 views match themselves."""
+    d = depth.reshape(n_rings, n_azimuths, *depth.shape[1:]).astype(np.int16)
+    hit = d > 0
+    out = {0}
+    for s in range(1, n_azimuths):
+        he = np.roll(hit, s, axis=1)
+        both = hit & he
+        iou = both.sum(axis=(2, 3)) / np.maximum((hit | he).sum(axis=(2, 3)), 1)
+        if iou.mean() < iou_mean or iou.min() < iou_min:
+            continue   # the silhouettes differ: no need to compare depths
+        diff = np.abs(d - np.roll(d, s, axis=1))[both].mean() if both.any() else 255.0
+        if diff <= diff_max:
+            out.add(s)
+    return out

@@ -126,21 +126,23 @@ def overview_png(points: np.ndarray, result: dict, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def selection_curve_png(rows: list[dict], path: str | Path) -> Path:
+def selection_curve_png(rows: list[dict], path: str | Path, objects: str = "test split") -> Path:
     """Class and pose accuracy against the number of views, one line per strategy (rows of
-    :func:`pipeline.evaluate.selection_curve`), the all-views vote dashed."""
+    :func:`pipeline.evaluate.selection_curve`), the all-views vote dashed; ``objects`` names
+    the objects on the y axis."""
     plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     ks = [r["k"] for r in rows[:-1]]
     for ax, what in zip(axes, ("class", "pose")):
         for s in [c.removesuffix("_class") for c in rows[0] if c.endswith("_class")]:
-            ax.plot(ks, [r[f"{s}_{what}"] for r in rows[:-1]], marker="o", ms=3, label=s)
+            style = {"ls": ":"} if s.startswith("true_") else {"color": "0.5"} if s == "random" else {}
+            ax.plot(ks, [r[f"{s}_{what}"] for r in rows[:-1]], marker="o", ms=3, label=s, **style)
         ax.axhline(rows[-1][f"random_{what}"], color="0.4", ls="--", label=f"all {rows[-1]['k']} views")
         ax.set_xlabel("views used (k)")
         ax.set_title(f"{what} accuracy" + (" (yaw, vote)" if what == "pose" else ""))
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("accuracy (test split)")
+    axes[0].set_ylabel(f"accuracy ({objects})")
     axes[1].legend(fontsize=8)
     return save_figure(fig, path)
 

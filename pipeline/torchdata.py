@@ -27,16 +27,17 @@ class ShardStream(IterableDataset):
     """Rows of one split's ``objects`` or ``views`` shards.
 
     ``keep``: object ids to yield (None: all). ``shuffle``: buffer size (0: file order).
-    Objects yield ``(voxels (1, G, G, G) float32, entropy (n_views,) float32)``; views yield
-    ``(depth (H, W) uint8, label, view)``.
+    Objects yield ``(voxels (1, G, G, G) float32, entropy (n_views,) float32)``, or the
+    object's row of ``targets`` ({object_id: (n_views,) array}) instead of its entropy;
+    views yield ``(depth (H, W) uint8, label, view)``.
     """
 
     def __init__(self, path: str | Path, kind: str, keep: set | None = None, shuffle: int = 0, seed: int = 0,
-                 columns: list[str] | None = None):
+                 columns: list[str] | None = None, targets: dict | None = None):
         if kind not in ("objects", "views"):
             raise ValueError(f"kind must be 'objects' or 'views', not {kind!r}")
         self.path, self.kind, self.keep, self.shuffle, self.seed = Path(path), kind, keep, shuffle, seed
-        self.columns = columns
+        self.columns, self.targets = columns, targets
         self.epoch = 0
         self.reader = SplitReader(path)
         self.units = self.reader.units(kind)
@@ -70,7 +71,8 @@ class ShardStream(IterableDataset):
     def _row(self, r):
         if self.kind == "objects":
             vox = self.reader.unpack_voxels(r["voxels"]).astype(np.float32)[None]
-            return torch.from_numpy(vox), torch.from_numpy(np.array(r["entropy"], np.float32))
+            y = r["entropy"] if self.targets is None else self.targets[r["object_id"]]
+            return torch.from_numpy(vox), torch.from_numpy(np.array(y, np.float32))
         from .depth import png_decode
 
         d = r["depth"]

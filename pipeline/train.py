@@ -237,18 +237,27 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
 class Splits:
     """The train and test splits of a run, checked against each other, and the held-out objects."""
 
-    def __init__(self, train_dir, test_dir, fraction: float, val_fraction: float, seed: int):
+    def __init__(self, train_dir, test_dir, fraction: float, val_fraction: float, seed: int,
+                 exclude: set | None = None):
+        """``exclude``: objects neither trained nor validated on (another fold's, for cross-fitting)."""
         self.train_dir, self.test_dir = Path(train_dir), Path(test_dir)
         self.train, self.test = SplitReader(train_dir), SplitReader(test_dir)
         if self.train.classes != self.test.classes:
             raise DatasetError(f"train and test splits have different class lists "
                                f"({self.train.classes} vs {self.test.classes})")
         self.train_ids, self.val_ids = choose_objects(object_ids(self.train), fraction, val_fraction, seed)
+        self.train_ids -= set(exclude or ())
         self.data = data_hash(train_dir, test_dir)
 
     def card(self) -> dict:
         return {"data": self.data, "data_params": self.train.manifest["params"], "classes": self.train.classes,
-                "n_views": self.train.n_views, "train_objects": len(self.train_ids), "val_objects": len(self.val_ids)}
+                "n_views": self.train.n_views, "train_objects": len(self.train_ids), "val_objects": len(self.val_ids),
+                "train_ids_sha256": ids_digest(self.train_ids)}
+
+
+def ids_digest(ids) -> str:
+    """SHA-256 of the sorted object ids, one per line: which objects a model trained on."""
+    return hashlib.sha256("\n".join(sorted(ids)).encode()).hexdigest()
 
 
 # ---------------------------------------------------------------- entropy model
@@ -256,17 +265,25 @@ OBJECT_COLUMNS = ["object_id", "voxels", "entropy"]
 
 
 class EntropyTask(Task):
+    """The entropy model; with ``targets`` ({object_id: (n_views,) utilities}, made with
+    ``yaw_weight``) the utility model: the same network and loss on another per-view target,
+    tested on the validation objects (the test split has no utility labels)."""
+
     name, metric = "entropy", "mae"
 
-    def __init__(self, splits: Splits, cfg: EntropyConfig, dev):
-        self.splits, self.cfg, self.dev = splits, cfg, dev
+    def __init__(self, splits: Splits, cfg: EntropyConfig, dev, targets: dict | None = None,
+                 yaw_weight: float | None = None):
+        self.splits, self.cfg, self.dev, self.targets, self.yaw_weight = splits, cfg, dev, targets, yaw_weight
+        if targets is not None:
+            self.name = "utility"
         tr = splits.train
         self.model = EntropyNet(tr.grid_size, tr.n_views, cfg.filters, cfg.hidden, cfg.conv_dropout,
                                 cfg.fc_dropout, cfg.pool).to(dev)
         self.steps_per_epoch = math.ceil(len(splits.train_ids) / cfg.batch)
         self.train_ds = ShardStream(splits.train_dir, "objects", keep=splits.train_ids, shuffle=256, seed=cfg.seed,
-                                    columns=OBJECT_COLUMNS)
-        self.val_ds = ShardStream(splits.train_dir, "objects", keep=splits.val_ids, columns=OBJECT_COLUMNS)
+                                    columns=OBJECT_COLUMNS, targets=targets)
+        self.val_ds = ShardStream(splits.train_dir, "objects", keep=splits.val_ids, columns=OBJECT_COLUMNS,
+                                  targets=targets)
         self.mean = _mean_target(self.train_ds)
 
     def start(self):
@@ -286,12 +303,20 @@ class EntropyTask(Task):
         return {"score": _eval_entropy(self.model, self.val_ds, self.cfg, self.dev)["mae"]}
 
     def test(self):
+        if self.targets is not None:
+            m = _eval_entropy(self.model, self.val_ds, self.cfg, self.dev, baseline=self.mean)
+            return {"val_mae": m["mae"], "val_rank_corr": m["rank_corr"], "baseline_mae": m["base_mae"],
+                    "baseline_rank_corr": m["base_rank_corr"], "val_objects": m["n"]}
         test_ds = ShardStream(self.splits.test_dir, "objects", columns=OBJECT_COLUMNS)
         m = _eval_entropy(self.model, test_ds, self.cfg, self.dev, baseline=self.mean)
-        return {"test_mae": m["mae"], "test_mse": m["mse"], "baseline_mae": m["base_mae"],
-                "baseline_mse": m["base_mse"], "test_objects": m["n"]}
+        return {"test_mae": m["mae"], "test_mse": m["mse"], "test_rank_corr": m["rank_corr"],
+                "baseline_mae": m["base_mae"], "baseline_mse": m["base_mse"], "baseline_rank_corr": m["base_rank_corr"],
+                "test_objects": m["n"]}
 
     def card(self):
+        if self.targets is not None:
+            return {"model": "EntropyNet", "target": "utility", "grid": self.splits.train.grid_size,
+                    **self.splits.card(), "train_mean_utility": self.mean.tolist(), "yaw_weight": self.yaw_weight}
         return {"model": "EntropyNet", "grid": self.splits.train.grid_size, **self.splits.card(),
                 "train_mean_entropy": self.mean.tolist()}
 
@@ -311,28 +336,40 @@ def train_entropy(train_dir: str | Path, test_dir: str | Path, out: str | Path, 
 
 
 def _mean_target(ds: ShardStream) -> np.ndarray:
-    ds = ShardStream(ds.path, ds.kind, keep=ds.keep, columns=["object_id", "entropy", "voxels"])
+    ds = ShardStream(ds.path, ds.kind, keep=ds.keep, columns=["object_id", "entropy", "voxels"], targets=ds.targets)
     ys = [y.numpy() for _, y in ds]
     return np.mean(ys, axis=0).astype(np.float32)
 
 
 @torch.no_grad()
 def _eval_entropy(model, ds, cfg, dev, baseline=None) -> dict:
+    """MAE, MSE and mean per-object rank correlation of the model (and of the constant
+    ``baseline`` map) against the stream's targets."""
     model.eval()
-    ae = se = bae = bse = 0.0
+    ae = se = bae = bse = rc = brc = 0.0
     n = 0
     for x, y in loader(ds, cfg.batch, 0):
         with autocast(dev.type, cfg.precision):
             p = model(x.to(dev)).float().cpu()
         ae += (p - y).abs().mean(1).sum().item()
         se += ((p - y) ** 2).mean(1).sum().item()
+        rc += sum(_spearman(a, b) for a, b in zip(p.numpy(), y.numpy()))
         if baseline is not None:
             b = torch.from_numpy(baseline).float()
             bae += (b - y).abs().mean(1).sum().item()
             bse += ((b - y) ** 2).mean(1).sum().item()
+            brc += sum(_spearman(baseline, t) for t in y.numpy())
         n += len(y)
     n = max(n, 1)
-    return {"mae": ae / n, "mse": se / n, "base_mae": bae / n, "base_mse": bse / n, "n": n}
+    return {"mae": ae / n, "mse": se / n, "base_mae": bae / n, "base_mse": bse / n, "rank_corr": rc / n,
+            "base_rank_corr": brc / n, "n": n}
+
+
+def _spearman(a, b) -> float:
+    """Spearman rank correlation (0 where either side is constant)."""
+    from scipy.stats import spearmanr
+
+    return float(np.nan_to_num(spearmanr(a, b).statistic))
 
 
 # ---------------------------------------------------------------- classifier
@@ -351,10 +388,12 @@ def epoch_views(n_objects: int, n_views: int, k: int, rng: np.random.Generator) 
 class ClassifierTask(Task):
     name, metric, rate = "classifier", "loss", "views_per_s"
 
-    def __init__(self, splits: Splits, cfg: ClassifierConfig, dev, cache_dir: Path, out: Path, log=print):
+    def __init__(self, splits: Splits, cfg: ClassifierConfig, dev, cache_dir: Path, out: Path, log=print,
+                 run_test: bool = True):
         from .viewcache import load_view_cache
 
         self.splits, self.cfg, self.dev, self.cache_dir, self.out, self.log = splits, cfg, dev, cache_dir, out, log
+        self.run_test = run_test
         tr = splits.train
         self.n_views = tr.n_views
         self.model = ViewClassifier(len(tr.classes), tr.n_views, cfg.backbone, width=cfg.width)
@@ -402,6 +441,8 @@ class ClassifierTask(Task):
     def test(self):
         from .viewcache import load_view_cache
 
+        if not self.run_test:
+            return {"train_fraction": self.cfg.train_fraction}
         cache = load_view_cache(self.splits.test_dir, self.cfg.input_size, self.cache_dir, log=self.log)
         t = _eval_classifier(self.model, cache.images, cache.labels, self.dev, self.cfg.precision)
         classes = self.splits.train.classes
@@ -418,7 +459,8 @@ class ClassifierTask(Task):
 
 
 def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Path, cfg: ClassifierConfig,
-                     checkpoint: str | Path | None = None, cache_dir: str | Path | None = None, log=print) -> dict:
+                     checkpoint: str | Path | None = None, cache_dir: str | Path | None = None, log=print,
+                     exclude: set | None = None) -> dict:
     """Train :class:`ViewClassifier`; write ``out/model.pt``, ``card.json``, ``metrics.json``,
     ``history.csv`` and ``confusion.csv`` (test views: actual, predicted class).
 
@@ -426,15 +468,17 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     in ``cache_dir``, default ``out/cache``; built on first use). Each epoch draws
     ``cfg.views_per_object`` views of every training object; validation and test use all views.
     ``model.pt`` and the test figures are those of the epoch with the lowest validation loss.
+    ``exclude``: objects left out of training (cross-fitting); ``test_dir`` None: no test pass.
     """
     torch.manual_seed(cfg.seed)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     out = Path(out)
-    splits = Splits(train_dir, test_dir, cfg.train_fraction, cfg.val_fraction, cfg.seed)
+    splits = Splits(train_dir, test_dir or train_dir, cfg.train_fraction, cfg.val_fraction, cfg.seed, exclude)
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "cache"
-    task = ClassifierTask(splits, cfg, device(), cache_dir, out, log)
-    h = _hash({"cfg": _resumable(cfg), "data": splits.data, "model": "classifier"})
+    task = ClassifierTask(splits, cfg, device(), cache_dir, out, log, run_test=test_dir is not None)
+    h = _hash({"cfg": _resumable(cfg), "data": splits.data, "model": "classifier",
+               "exclude": ids_digest(exclude or ())})
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)
 
 

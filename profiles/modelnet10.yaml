@@ -31,6 +31,18 @@ train_classifier:
   # augmentation and label smoothing lost on validation (mild 0.913, strong 0.901, none 0.924):
   # left at params.yaml's 0
 
+utility_labels:         # 2 fold classifiers of 8 epochs each: utilities of every training object
+  folds: 2
+  epochs: 8
+
+train_utility:          # as train_entropy: the same network on the utility labels
+  epochs: 4
+  batch: 16
+  lr: 0.0005
+  schedule: onecycle
+  workers: 0
+  precision: fp32
+
 evaluate:               # 4 discrete + 4 continuous turns and 5 noise levels per test mesh
   rotations: [0, 3, 6, 9]   # the turns of the paper's rig that keep the cube's scale
   continuous_turns: 4       # + 4 random (seeded) turns in [0, 360) per test mesh

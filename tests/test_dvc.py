@@ -45,7 +45,8 @@ def project(tmp_path_factory):
     sh("dvc", "init", "-q", cwd=repo)
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
                render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
-               train_classifier__epochs=1, train_classifier__input_size=32,
+               train_classifier__epochs=1, train_classifier__input_size=32, utility_labels__epochs=1,
+               train_utility__epochs=1, train_utility__batch=4,
                evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05],
                evaluate__continuous_turns=1, evaluate__curve_k=[1, 2])
     sh("dvc", "repro", cwd=repo)
@@ -94,10 +95,20 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, train_classifier__train_fraction=0.5)
     assert changed_stages(project) == {"train_classifier"}
     set_params(project, train_classifier__train_fraction=1.0)
-    set_params(project, train_classifier__lr=0.002)  # shared by the fraction models
+    set_params(project, train_classifier__lr=0.002)  # shared by the fraction and the fold models
+    assert changed_stages(project) == {"train_classifier", "utility_labels"} | {f"train_fraction@{k}" for k in
+                                                                                ("third", "tenth", "twentieth")}
+    set_params(project, train_classifier__lr=0.001)
+    set_params(project, train_classifier__epochs=2)  # the fold models have epochs of their own
     assert changed_stages(project) == {"train_classifier"} | {f"train_fraction@{k}" for k in
                                                                ("third", "tenth", "twentieth")}
-    set_params(project, train_classifier__lr=0.001)
+    set_params(project, train_classifier__epochs=1)
+    set_params(project, utility_labels__yaw_weight=0.25)
+    assert changed_stages(project) == {"utility_labels"}
+    set_params(project, utility_labels__yaw_weight=0.5)
+    set_params(project, train_utility__lr=0.001)
+    assert changed_stages(project) == {"train_utility"}
+    set_params(project, train_utility__lr=0.0005)
     set_params(project, train_classifier__train_fraction=1.0)
     set_params(project, synthetic__seed=1)
     assert "synthesize" in changed_stages(project) and "render@test" not in changed_stages(project)

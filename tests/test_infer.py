@@ -8,7 +8,9 @@ import pytest
 
 from pipeline.config import EvalConfig, SelectConfig
 from pipeline.evaluate import evaluate, mesh_variants, symmetry_steps
+from pipeline.depth import encode_depth_counts
 from pipeline.infer import vote_class
+from pipeline.process import prepare_mesh
 from pipeline.pose import (angle_diff, azimuth_offsets, continuous_yaw, rotate_z, step_of, vote_yaw,
                            yaw_distribution, yaw_error)
 from pipeline.selection import random_views, spread_views, top_views, view_distance
@@ -140,6 +142,15 @@ def test_predict_many_equals_predict(oracle_data, oracle):
         one = oracle.predict(v, f)
         one.pop("_depth")
         assert one == m
+    # extra views: rendered beside the chosen ones and voted over on their own
+    extra = [[0, 17, 45], [3], [59, 1]]
+    with_extra = oracle.predict_many(batch, extra_views=extra)
+    for (v, f), m, x, w in zip(batch, many, extra, with_extra):
+        e = w.pop("extra")
+        assert w == m and e["views_used"] == x
+        norm, _, _ = prepare_mesh(v, f, oracle.spec)
+        cp, _ = oracle.classify(encode_depth_counts(oracle.renderer(norm, f, views=x))[0])
+        assert [p["class_prob"] for p in e["per_view"]] == [round(float(c.max()), 4) for c in cp]
 
 
 def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, oracle, tmp_path):
@@ -157,6 +168,9 @@ def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, ora
     assert c["turns"] == 9 and c["class_acc"] == 1.0 and c["within_30"] == 1.0 and c["median_yaw_error_deg"] < 8
     assert c["median_yaw_error_deg"] < c["vote"]["median_yaw_error_deg"]   # reading between steps helps
     assert m["noise"] == {"0.005": 1.0}
+    e2e = m["end_to_end_random_views"]   # as many random views of each turned / noisy mesh
+    assert e2e["rotated"]["class_acc"] == e2e["rotated"]["pose_acc"] == 1.0 and e2e["noise"] == {"0.005": 1.0}
+    assert e2e["continuous_yaw"]["turns"] == 9 and e2e["continuous_yaw"]["within_30"] == 1.0
     rows = (tmp_path / "selection_curve.csv").read_text().splitlines()
     assert rows[0].split(",")[:3] == ["k", "peaks_class", "peaks_pose"] and [r.split(",")[0] for r in rows[1:]] == ["1", "3", "60"]
     assert all(float(x) == 1.0 for r in rows[1:] for x in r.split(",")[1:])

@@ -20,7 +20,7 @@ train_classifier:
   backbone: convnet     # 44 M multiply-adds per 56x56 view
   width: 32
   input_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
-  epochs: 20            # what the bf16 speed-up bought (8 before)
+  epochs: 12            # 20 where the CPU has native bf16 (2x the views/s); 12 to fit a CPU without it
   batch: 64
   views_per_object: 20  # of 60, drawn anew each epoch
   val_views: 12         # of 60 per held-out object, drawn once: validation stays a fixed cost
@@ -31,9 +31,9 @@ train_classifier:
   # augmentation and label smoothing lost on validation (mild 0.913, strong 0.901, none 0.924):
   # left at params.yaml's 0
 
-utility_labels:         # 2 fold classifiers of 8 epochs each: utilities of every training object
+utility_labels:         # 2 fold classifiers of 6 epochs each: utilities of every training object
   folds: 2
-  epochs: 8
+  epochs: 6
 
 train_utility:          # as train_entropy: the same network on the utility labels
   epochs: 4

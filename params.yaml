@@ -97,7 +97,7 @@ fractions:          # extra classifiers trained on a fraction of the training ob
 
 utility_labels:     # stage: utility_labels (README "View selection"): out-of-sample view utilities
   folds: 2          # cross-fitting: one classifier per fold, trained on the other folds' objects
-  epochs: 8         # of each fold's classifier (the rest of its config: train_classifier's)
+  epochs: 3         # of each fold's classifier (the rest of its config: train_classifier's)
   yaw_weight: 0.5   # utility = (1 - w) P(true class) + w P(right yaw), per view
   seed: 0
 
@@ -120,9 +120,10 @@ train_utility:      # stage: train_utility: the entropy 3D CNN trained on the ut
   precision: fp32
 
 select:             # how `predict` and `evaluate` choose the views to classify (README "View selection")
-  strategy: spread  # spread (chosen on validation objects) or peaks (local maxima of the map, the paper)
+  strategy: utility # utility (the predicted utility map; chosen on validation objects), peaks (local
+                    # maxima of the entropy map, the paper), spread (entropy), fixed (mean utility), coverage
   k: 12             # views to use; 0 = as many as the map has peaks
-  min_distance: 1   # spread: rig steps (ring or azimuth) between chosen views
+  min_distance: 2   # spread, utility, fixed: rig steps (ring or azimuth) between chosen views
   vote: logprob     # class from the chosen views: logprob (summed log-probabilities; chosen on validation)
                     # or majority (the paper)
 

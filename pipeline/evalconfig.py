@@ -23,9 +23,9 @@ class SelectConfig:
     """``select``: how ``predict`` and ``evaluate`` choose the views to classify
     (:mod:`pipeline.selection`); the default won on validation objects (README)."""
 
-    strategy: str = "spread"
+    strategy: str = "utility"  # won on validation objects of real ModelNet10 (README "View selection")
     k: int = 12                # views to use; 0 = the number of peaks of the predicted map
-    min_distance: int = 1      # spread only: rig steps between chosen views
+    min_distance: int = 2      # spread, utility, fixed: rig steps between chosen views
     vote: str = "logprob"      # class from the views: logprob (summed log-probabilities) or majority (the paper)
 
     def __post_init__(self):

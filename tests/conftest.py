@@ -60,8 +60,9 @@ def box_mesh(extents=(1.0, 0.6, 0.4), centre=(0.0, 0.0, 0.0)):
 
 @pytest.fixture(scope="session")
 def trained_models(tmp_path_factory):
-    """Both models trained for one epoch on a tiny synthetic dataset (3 classes), with its shards
-    and manifests: ``BASE/{shards,manifest,models}``."""
+    """The three models (entropy, classifier, utility: its labels cross-fitted) trained for one
+    epoch on a tiny synthetic dataset (3 classes), with its shards and manifests:
+    ``BASE/{shards,manifest,models,utility}``."""
     pytest.importorskip("torch", reason="the train extra is not installed")
     from pipeline import Rig
     from pipeline.build import render_split
@@ -69,7 +70,8 @@ def trained_models(tmp_path_factory):
     from pipeline.dataset import scan
     from pipeline.fileio import write_json
     from pipeline.synthetic import write_dataset
-    from pipeline.config import ClassifierConfig, EntropyConfig
+    from pipeline.config import ClassifierConfig, EntropyConfig, UtilityLabelConfig, UtilityModelConfig
+    from pipeline.crossfit import train_utility, utility_labels
     from pipeline.train import train_classifier, train_entropy
 
     base = tmp_path_factory.mktemp("e2e")
@@ -85,8 +87,11 @@ def trained_models(tmp_path_factory):
     quiet = lambda *_: None  # noqa: E731
     train_entropy(base / "shards/train", base / "shards/test", base / "models/entropy",
                   EntropyConfig(epochs=1, batch=4, workers=0), log=quiet)
-    train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier",
-                     ClassifierConfig(epochs=1, input_size=32, batch=16, lr=1e-3), log=quiet)
+    cls_cfg = ClassifierConfig(epochs=1, input_size=32, batch=16, lr=1e-3)
+    train_classifier(base / "shards/train", base / "shards/test", base / "models/classifier", cls_cfg, log=quiet)
+    utility_labels(base / "shards/train", base / "utility", cls_cfg, UtilityLabelConfig(folds=2, epochs=1), log=quiet)
+    train_utility(base / "shards/train", base / "utility/labels.parquet", base / "models/utility",
+                  UtilityModelConfig(epochs=1, batch=4, workers=0), log=quiet)
     return base
 
 

@@ -4,8 +4,10 @@
 among their 60 canonical renders (mean absolute 8-bit difference at 32x32), so it names
 the true class and viewpoint of any canonical view; its probabilities fall off with the
 distance, so a view between two viewpoints shares its mass between them. Its entropy map
-of a voxel grid is the true map of the canonical object with the most similar grid.
-``ConstantPredictor`` always says class 0, viewpoint 0, and predicts a flat map.
+of a voxel grid is the true map of the canonical object with the most similar grid, and
+so is its utility map (the utility of its own answers on that object's canonical views,
+:func:`pipeline.utility.view_utility`). ``ConstantPredictor`` always says class 0,
+viewpoint 0, and predicts flat maps.
 """
 
 import numpy as np
@@ -14,6 +16,7 @@ from pipeline.depth import encode_depth_counts
 from pipeline.entropy import entropy_from_counts
 from pipeline.infer import Predictor
 from pipeline.process import prepare_mesh
+from pipeline.utility import view_utility
 from pipeline.viewcache import resize_views
 
 SIZE = 32
@@ -33,16 +36,32 @@ class OraclePredictor(Predictor):
             maps.append(entropy_from_counts(counts).reshape(self.rig.n_rings, self.rig.n_azimuths))
         self.gallery = np.stack(gallery)              # (C, n_views, SIZE*SIZE)
         self.grids, self.maps = np.stack(grids), np.stack(maps)
+        # its utility maps: what its own answers on each canonical object's views are worth
+        umaps = []
+        for c, g in enumerate(self.gallery):
+            cp, vp = self._classify_flat(g)
+            umaps.append(view_utility(cp, vp, c, {0}, self.rig.n_azimuths).reshape(self.rig.n_rings, -1))
+        self.umaps = np.stack(umaps)
+        self.mean_utility = self.umaps.mean(0).ravel()
 
-    def entropy_maps(self, voxels):
+    def _nearest(self, voxels) -> list[int]:
         out = []
         for g in np.asarray(voxels, bool):
             iou = (g & self.grids).sum((1, 2, 3)) / np.maximum((g | self.grids).sum((1, 2, 3)), 1)
-            out.append(self.maps[int(iou.argmax())])
-        return np.stack(out)
+            out.append(int(iou.argmax()))
+        return out
+
+    def entropy_maps(self, voxels):
+        return self.maps[self._nearest(voxels)]
+
+    def utility_maps(self, voxels):
+        return self.umaps[self._nearest(voxels)]
 
     def classify(self, depth_u8):
-        x = resize_views(depth_u8, SIZE).reshape(len(depth_u8), 1, 1, -1).astype(np.float32)
+        return self._classify_flat(resize_views(depth_u8, SIZE).reshape(len(depth_u8), -1))
+
+    def _classify_flat(self, views):
+        x = np.asarray(views, np.float32).reshape(len(views), 1, 1, -1)
         d = np.abs(x - self.gallery[None]).mean(-1)   # (N, C, n_views)
         cls = _softmax(-d.min(2) / self.temperature)
         best = d.min(2).argmin(1)
@@ -53,6 +72,8 @@ class OraclePredictor(Predictor):
 class ConstantPredictor(Predictor):
     def entropy_maps(self, voxels):
         return np.zeros((len(voxels), self.rig.n_rings, self.rig.n_azimuths))
+
+    utility_maps = entropy_maps
 
     def classify(self, depth_u8):
         n = len(depth_u8)

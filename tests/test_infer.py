@@ -225,8 +225,9 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     direct = pred.predict(*mesh, source=str(tmp_path / "chair.off"))
     direct.pop("_depth")
     assert out == json.loads(json.dumps(direct))
-    emap = pred.entropy_maps(prepare_mesh(*mesh, pred.spec)[1][None])[0]
-    assert out["views_used"] == spread_views(emap, 12, 1)   # the default selection
+    umap = pred.utility_maps(prepare_mesh(*mesh, pred.spec)[1][None])[0]
+    assert out["views_used"] == spread_views(umap, 12, 2)   # the default selection: utility, 2 steps apart
+    assert np.allclose(out["utility_map"], umap, atol=1e-4)
     assert (tmp_path / "p.png").stat().st_size > 1000
     r = CliRunner().invoke(app, args[:-4] + ["--strategy", "peaks", "--views", "0", "-o", str(tmp_path / "s.json")])
     assert r.exit_code == 0, r.output

@@ -205,9 +205,12 @@ def test_a_utility_model_fed_one_ring_selects_that_ring(fitted, tmp_path):
     assert "utility_map" in r or "mean_utility_map" in r
 
 
-def test_utility_strategies_need_a_utility_model(trained_models):
+def test_utility_strategies_need_a_utility_model(trained_models, tmp_path):
     from pipeline.errors import DatasetError
     from pipeline.infer import NetworkPredictor
 
-    with pytest.raises(DatasetError, match="no utility model"):
-        NetworkPredictor(trained_models / "models", selection=SelectConfig("utility"))
+    shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("utility"))
+    for s in ("utility", "fixed"):
+        with pytest.raises(DatasetError, match="no utility model"):
+            NetworkPredictor(tmp_path / "models", selection=SelectConfig(s))
+    assert NetworkPredictor(tmp_path / "models", selection=SelectConfig("spread")).utility_model is None

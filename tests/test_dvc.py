@@ -88,7 +88,7 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, evaluate__noise=[0.05])
     set_params(project, select__strategy="peaks")    # view selection: evaluation only
     assert changed_stages(project) == {"evaluate"}
-    set_params(project, select__strategy="spread")
+    set_params(project, select__strategy="utility")
     set_params(project, frame__normalize="yaw")      # the frame shapes the data
     assert changed_stages(project) == {"render@train", "render@test"}
     set_params(project, frame__normalize="cube")

@@ -91,6 +91,7 @@ stages:
     cmd: python stages/train_entropy.py
     deps:
       - stages/train_entropy.py
+      - pipeline/utility.py   # the rank correlation of its metrics
       - pipeline/config.py
       - pipeline/fileio.py
       - pipeline/models.py
@@ -291,6 +292,7 @@ stages:
       - pipeline/crossfit.py
       - pipeline/torchdata.py
       - pipeline/shards.py
+      - pipeline/utility.py
       - data/shards/train
       - data/utility/labels.parquet
     params:   # all but workers, which never changes the model

@@ -345,6 +345,8 @@ def _mean_target(ds: ShardStream) -> np.ndarray:
 def _eval_entropy(model, ds, cfg, dev, baseline=None) -> dict:
     """MAE, MSE and mean per-object rank correlation of the model (and of the constant
     ``baseline`` map) against the stream's targets."""
+    from .utility import rank_correlation
+
     model.eval()
     ae = se = bae = bse = rc = brc = 0.0
     n = 0
@@ -353,23 +355,16 @@ def _eval_entropy(model, ds, cfg, dev, baseline=None) -> dict:
             p = model(x.to(dev)).float().cpu()
         ae += (p - y).abs().mean(1).sum().item()
         se += ((p - y) ** 2).mean(1).sum().item()
-        rc += sum(_spearman(a, b) for a, b in zip(p.numpy(), y.numpy()))
+        rc += sum(rank_correlation(a, b) for a, b in zip(p.numpy(), y.numpy()))
         if baseline is not None:
             b = torch.from_numpy(baseline).float()
             bae += (b - y).abs().mean(1).sum().item()
             bse += ((b - y) ** 2).mean(1).sum().item()
-            brc += sum(_spearman(baseline, t) for t in y.numpy())
+            brc += sum(rank_correlation(baseline, t) for t in y.numpy())
         n += len(y)
     n = max(n, 1)
     return {"mae": ae / n, "mse": se / n, "base_mae": bae / n, "base_mse": bse / n, "rank_corr": rc / n,
             "base_rank_corr": brc / n, "n": n}
-
-
-def _spearman(a, b) -> float:
-    """Spearman rank correlation (0 where either side is constant)."""
-    from scipy.stats import spearmanr
-
-    return float(np.nan_to_num(spearmanr(a, b).statistic))
 
 
 # ---------------------------------------------------------------- classifier

@@ -1,27 +1,53 @@
-# The data-versioned DAG. One stage = one script; params sections as in params.yaml.
+# The data-versioned DAG. One stage = one module (stages/NAME.py, run as python -m stages.NAME
+# from the repository root), given its paths here; params sections as in params.yaml. The code
+# deps (stages/, pipeline/) are generated from each script's imports: python scripts/stage_deps.py.
+# Checkpoints and the decoded-view cache live in .cache/ (not outputs: never versioned).
 stages:
   synthesize:
-    cmd: python stages/synthesize.py
+    cmd: python -m stages.synthesize --out data/synthetic
     deps:
       - stages/synthesize.py
-      - pipeline/config.py
-      - pipeline/synthetic.py
-      - pipeline/meshio.py
-      - pipeline/fileio.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/synthetic.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - stages/__init__.py
     params:
       - synthetic
     outs:
       - data/synthetic
 
   prepare:
-    cmd: python stages/prepare.py
+    cmd: python -m stages.prepare --root ${dataset.root} --out data/manifest
     deps:
       - stages/prepare.py
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/fileio.py
-      - pipeline/dataset.py
-      - pipeline/meshio.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - stages/__init__.py
       - ${dataset.root}
     params:
       - dataset
@@ -33,27 +59,34 @@ stages:
       - train
       - test
     do:
-      cmd: python stages/render.py --split ${item}
+      cmd: python -m stages.render --manifest data/manifest/${item}.json --out data/shards/${item}
       deps:
         - stages/render.py
-        - pipeline/cli.py      # the stage runs `more-data render`
-        - pipeline/config.py
-        - pipeline/fileio.py
+        - pipeline/__init__.py
+        - pipeline/config/__init__.py
+        - pipeline/config/evaluation.py
+        - pipeline/core/__init__.py
+        - pipeline/core/errors.py
+        - pipeline/core/fileio.py
+        - pipeline/core/jit.py
+        - pipeline/data/__init__.py
+        - pipeline/data/build.py
+        - pipeline/data/card.py
+        - pipeline/data/dataset.py
+        - pipeline/data/lock.py
+        - pipeline/data/process.py
+        - pipeline/data/shards.py
+        - pipeline/geometry/__init__.py
+        - pipeline/geometry/depth.py
+        - pipeline/geometry/entropy.py
+        - pipeline/geometry/meshio.py
+        - pipeline/geometry/normalize.py
+        - pipeline/geometry/raster.py
+        - pipeline/geometry/render.py
+        - pipeline/geometry/rig.py
+        - pipeline/geometry/voxelize.py
+        - stages/__init__.py
         - data/manifest/${item}.json
-        - pipeline/build.py
-        - pipeline/card.py     # the split's README.md (not part of the shards' config hash)
-        - pipeline/dataset.py
-        - pipeline/depth.py
-        - pipeline/entropy.py
-        - pipeline/jit.py
-        - pipeline/meshio.py
-        - pipeline/normalize.py
-        - pipeline/process.py
-        - pipeline/raster.py
-        - pipeline/render.py
-        - pipeline/rig.py
-        - pipeline/shards.py
-        - pipeline/voxelize.py
       params:
         - frame
         - voxels
@@ -66,10 +99,28 @@ stages:
             persist: true   # finished shards survive an interrupted run; render resumes
 
   card:
-    cmd: python stages/card.py
+    cmd: python -m stages.card data/shards
     deps:
       - stages/card.py
-      - pipeline/card.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/card.py
+      - pipeline/data/dataset.py
+      - pipeline/data/shards.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - stages/__init__.py
       - data/shards/train
       - data/shards/test
     outs:
@@ -77,10 +128,29 @@ stages:
           cache: false
 
   verify:
-    cmd: python stages/verify.py
+    cmd: python -m stages.verify data/shards/train data/shards/test --metrics data/metrics/dataset.json
     deps:
       - stages/verify.py
-      - pipeline/verify.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/shards.py
+      - pipeline/data/verify.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/entropy.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - stages/__init__.py
       - data/shards/train
       - data/shards/test
     metrics:
@@ -88,18 +158,38 @@ stages:
           cache: false
 
   train_entropy:
-    cmd: python stages/train_entropy.py
+    cmd: >-
+      python -m stages.train_entropy --train data/shards/train --test data/shards/test
+      --out data/models/entropy --checkpoint .cache/checkpoints/entropy.pt
     deps:
       - stages/train_entropy.py
-      - pipeline/utility.py   # the rank correlation of its metrics
-      - pipeline/config.py
-      - pipeline/fileio.py
-      - pipeline/models.py
-      - pipeline/sparseconv.py
-      - pipeline/augment.py
-      - pipeline/train.py
-      - pipeline/torchdata.py
-      - pipeline/shards.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/shards.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/augment.py
+      - pipeline/learn/models.py
+      - pipeline/learn/pose.py
+      - pipeline/learn/sparseconv.py
+      - pipeline/learn/torchdata.py
+      - pipeline/learn/train.py
+      - pipeline/learn/utility.py
+      - pipeline/learn/viewcache.py
+      - stages/__init__.py
       - data/shards/train
       - data/shards/test
     params:   # all but workers, which never changes the model
@@ -130,19 +220,38 @@ stages:
           cache: false
 
   train_classifier:
-    cmd: python stages/train_classifier.py
+    cmd: >-
+      python -m stages.train_classifier --train data/shards/train --test data/shards/test
+      --out data/models/classifier --checkpoint .cache/checkpoints/classifier.pt --view-cache .cache/views
     deps:
       - stages/train_classifier.py
-      - pipeline/config.py
-      - pipeline/fileio.py
-      - pipeline/models.py
-      - pipeline/sparseconv.py
-      - pipeline/augment.py
-      - pipeline/train.py
-      - pipeline/torchdata.py
-      - pipeline/shards.py
-      - pipeline/depth.py
-      - pipeline/viewcache.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/shards.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/augment.py
+      - pipeline/learn/models.py
+      - pipeline/learn/pose.py
+      - pipeline/learn/sparseconv.py
+      - pipeline/learn/torchdata.py
+      - pipeline/learn/train.py
+      - pipeline/learn/utility.py
+      - pipeline/learn/viewcache.py
+      - stages/__init__.py
       - data/shards/train
       - data/shards/test
     params:   # all but threads, which never changes the model
@@ -185,19 +294,39 @@ stages:
   train_fraction:
     foreach: ${fractions}
     do:
-      cmd: python stages/train_classifier.py --fraction ${item} --out data/models/classifier-f${key}
+      cmd: >-
+        python -m stages.train_classifier --train data/shards/train --test data/shards/test
+        --out data/models/classifier-f${key} --checkpoint .cache/checkpoints/classifier-f${key}.pt
+        --view-cache .cache/views --fraction ${item}
       deps:
         - stages/train_classifier.py
-        - pipeline/config.py
-        - pipeline/fileio.py
-        - pipeline/models.py
-        - pipeline/sparseconv.py
-        - pipeline/augment.py
-        - pipeline/train.py
-        - pipeline/torchdata.py
-        - pipeline/shards.py
-        - pipeline/depth.py
-        - pipeline/viewcache.py
+        - pipeline/__init__.py
+        - pipeline/config/__init__.py
+        - pipeline/config/evaluation.py
+        - pipeline/core/__init__.py
+        - pipeline/core/errors.py
+        - pipeline/core/fileio.py
+        - pipeline/core/jit.py
+        - pipeline/data/__init__.py
+        - pipeline/data/dataset.py
+        - pipeline/data/shards.py
+        - pipeline/geometry/__init__.py
+        - pipeline/geometry/depth.py
+        - pipeline/geometry/meshio.py
+        - pipeline/geometry/raster.py
+        - pipeline/geometry/render.py
+        - pipeline/geometry/rig.py
+        - pipeline/geometry/voxelize.py
+        - pipeline/learn/__init__.py
+        - pipeline/learn/augment.py
+        - pipeline/learn/models.py
+        - pipeline/learn/pose.py
+        - pipeline/learn/sparseconv.py
+        - pipeline/learn/torchdata.py
+        - pipeline/learn/train.py
+        - pipeline/learn/utility.py
+        - pipeline/learn/viewcache.py
+        - stages/__init__.py
         - data/shards/train
         - data/shards/test
       params:   # train_classifier's, but train_fraction (replaced by ${item}) and threads
@@ -237,22 +366,39 @@ stages:
             cache: false
 
   utility_labels:
-    cmd: python stages/utility_labels.py
+    cmd: >-
+      python -m stages.utility_labels --train data/shards/train --out data/utility
+      --checkpoints .cache/checkpoints --view-cache .cache/views
     deps:
       - stages/utility_labels.py
-      - pipeline/config.py
-      - pipeline/fileio.py
-      - pipeline/models.py
-      - pipeline/sparseconv.py
-      - pipeline/augment.py
-      - pipeline/train.py
-      - pipeline/crossfit.py
-      - pipeline/torchdata.py
-      - pipeline/shards.py
-      - pipeline/depth.py
-      - pipeline/viewcache.py
-      - pipeline/pose.py
-      - pipeline/utility.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/shards.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/augment.py
+      - pipeline/learn/crossfit.py
+      - pipeline/learn/models.py
+      - pipeline/learn/pose.py
+      - pipeline/learn/sparseconv.py
+      - pipeline/learn/torchdata.py
+      - pipeline/learn/train.py
+      - pipeline/learn/utility.py
+      - pipeline/learn/viewcache.py
+      - stages/__init__.py
       - data/shards/train
     params:   # the fold classifiers: train_classifier's config but epochs and train_fraction
       - utility_labels
@@ -281,18 +427,39 @@ stages:
       - data/utility
 
   train_utility:
-    cmd: python stages/train_utility.py
+    cmd: >-
+      python -m stages.train_utility --train data/shards/train --labels data/utility/labels.parquet
+      --out data/models/utility --checkpoint .cache/checkpoints/utility.pt
     deps:
       - stages/train_utility.py
-      - pipeline/config.py
-      - pipeline/fileio.py
-      - pipeline/models.py
-      - pipeline/sparseconv.py
-      - pipeline/train.py
-      - pipeline/crossfit.py
-      - pipeline/torchdata.py
-      - pipeline/shards.py
-      - pipeline/utility.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/shards.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/augment.py
+      - pipeline/learn/crossfit.py
+      - pipeline/learn/models.py
+      - pipeline/learn/pose.py
+      - pipeline/learn/sparseconv.py
+      - pipeline/learn/torchdata.py
+      - pipeline/learn/train.py
+      - pipeline/learn/utility.py
+      - pipeline/learn/viewcache.py
+      - stages/__init__.py
       - data/shards/train
       - data/utility/labels.parquet
     params:   # all but workers, which never changes the model
@@ -323,35 +490,49 @@ stages:
           cache: false
 
   evaluate:
-    cmd: python stages/evaluate.py
+    cmd: >-
+      python -m stages.evaluate --test data/shards/test --manifest data/manifest/test.json --models data/models
+      --fraction-model third=data/models/classifier-fthird --fraction-model tenth=data/models/classifier-ftenth
+      --fraction-model twentieth=data/models/classifier-ftwentieth --out data/eval
     deps:
       - stages/evaluate.py
-      - pipeline/config.py
-      - pipeline/fileio.py
-      - pipeline/process.py
-      - pipeline/evaluate.py
-      - pipeline/infer.py
-      - pipeline/pose.py
-      - pipeline/selection.py
-      - pipeline/viewcache.py
-      - pipeline/models.py
-      - pipeline/sparseconv.py
-      - pipeline/augment.py
-      - pipeline/dataset.py
-      - pipeline/train.py
-      - pipeline/shards.py
-      - pipeline/show.py
-      - pipeline/depth.py
-      - pipeline/meshio.py
-      - pipeline/normalize.py
-      - pipeline/peaks.py
-      - pipeline/raster.py
-      - pipeline/render.py
-      - pipeline/rig.py
-      - pipeline/voxelize.py
-      - pipeline/jit.py
-      - pipeline/utility.py
-      - pipeline/evalconfig.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/figures.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/process.py
+      - pipeline/data/shards.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/entropy.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/normalize.py
+      - pipeline/geometry/peaks.py
+      - pipeline/geometry/points.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/augment.py
+      - pipeline/learn/evaluate.py
+      - pipeline/learn/infer.py
+      - pipeline/learn/models.py
+      - pipeline/learn/plots.py
+      - pipeline/learn/pose.py
+      - pipeline/learn/selection.py
+      - pipeline/learn/sparseconv.py
+      - pipeline/learn/torchdata.py
+      - pipeline/learn/train.py
+      - pipeline/learn/utility.py
+      - pipeline/learn/viewcache.py
+      - stages/__init__.py
       - ${dataset.root}
       - data/manifest/test.json
       - data/shards/test

@@ -42,7 +42,7 @@ render:             # stage: render
   solo_faces: 250000  # meshes with more triangles run one at a time, alone (README "Heavy input")
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
-# (pipeline/config.py); the values here are the embedded default's, chosen to train on
+# (pipeline/config/__init__.py); the values here are the embedded default's, chosen to train on
 # 2 CPU cores in minutes. README "Training" gives the paper settings as one override.
 train_entropy:
   epochs: 8
@@ -85,7 +85,7 @@ train_classifier:
   threads: 0        # torch CPU threads (0: one per core); never changes the model
   precision: auto   # as train_entropy.precision; the classifier is ~2x faster in bf16 on such a CPU
   label_smoothing: 0.0     # of both heads' cross-entropy
-  aug_scale: 0.0    # augmentation of training views (pipeline/augment.py): zoom by 1 + U(-s, s),
+  aug_scale: 0.0    # augmentation of training views (pipeline/learn/augment.py): zoom by 1 + U(-s, s),
   aug_shift: 0.0    #   shift by U(-s, s) of the view width,
   aug_depth: 0.0    #   foreground depth codes stretched by 1 + U(-s, s),
   aug_erase: 0.0    #   one rectangle erased with this probability (all 0: none, the paper)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.shards import SplitReader  # noqa: E402
+from pipeline.data.shards import SplitReader  # noqa: E402
 
 MB = 1e6
 
@@ -83,7 +83,7 @@ def readers(split: Path, wds_dir: Path | None) -> None:
             break
     print(f"  datasets streaming with PNG decode: {k / (time.perf_counter() - t):.0f} rows/s")
 
-    from pipeline.export import export_wds
+    from pipeline.data.export import export_wds
 
     out = wds_dir or Path(tempfile.mkdtemp())
     m = timed(f"more-data export --format wds -> {out}", lambda: export_wds(split, out, progress=False)["samples"])
@@ -97,7 +97,7 @@ def readers(split: Path, wds_dir: Path | None) -> None:
     print(f"  webdataset read + decode: {k} samples in {dt:.1f} s ({k * r.n_views / dt:.0f} views/s)")
     del m
 
-    from pipeline.torchdata import ShardStream, loader
+    from pipeline.learn.torchdata import ShardStream, loader
 
     t = time.perf_counter()
     k = sum(len(b[1]) for b in loader(ShardStream(split, "views", shuffle=2048), batch=256, workers=2))

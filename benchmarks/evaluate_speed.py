@@ -26,9 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline import infer  # noqa: E402
 from pipeline.config import EvalConfig, load_config  # noqa: E402
-from pipeline.evaluate import object_records, predict_variants, split_sources  # noqa: E402
-from pipeline.infer import NetworkPredictor  # noqa: E402
-from pipeline.shards import SplitReader  # noqa: E402
+from pipeline.data.dataset import read_prepared  # noqa: E402
+from pipeline.learn.evaluate import object_records, predict_variants  # noqa: E402
+from pipeline.learn.infer import NetworkPredictor  # noqa: E402
+from pipeline.data.shards import SplitReader  # noqa: E402
 
 
 def run(reader, pred, sources, root, cfg, n, batched: bool):
@@ -58,7 +59,8 @@ def main():
     print(f"machine: {cpu}, {os.cpu_count()} cores")
     reader = SplitReader(a.test)
     pred = NetworkPredictor(a.models, renderer=reader.manifest["params"]["renderer"], selection=load_config().select)
-    root, sources = split_sources(a.manifest)
+    prepared = read_prepared(a.manifest)
+    root, sources = prepared.root, prepared.sources()
     cfg = EvalConfig(rotations=[0, 3, 6, 9], continuous_turns=4)
     rows = {}
     for batched in (False, True):

@@ -12,7 +12,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader ||
 python - <<'PY'
 import time, glob, numpy as np
 from pipeline import Rig, load_mesh, make_renderer
-from pipeline.normalize import normalize
+from pipeline.geometry.normalize import normalize
 files = sorted(glob.glob("../shared/modelnet-sample/ModelNet10/*/test/*.off")) or sorted(glob.glob("data/synthetic/*/test/*.off"))
 meshes = []
 for p in files:
@@ -29,7 +29,7 @@ for name in ("pyrender", "raster"):
 PY
 python - <<'PY'
 import time, torch
-from pipeline.models import EntropyNet, ViewClassifier
+from pipeline.learn.models import EntropyNet, ViewClassifier
 assert torch.cuda.is_available(), "no CUDA device"
 dev = torch.device("cuda")
 print("device:", torch.cuda.get_device_name(0))

@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from pipeline.bench import machine  # noqa: E402
-from pipeline.infer import NetworkPredictor  # noqa: E402
-from pipeline.meshio import load_mesh  # noqa: E402
+from pipeline.learn.infer import NetworkPredictor  # noqa: E402
+from pipeline.geometry.meshio import load_mesh  # noqa: E402
 
 
 def main():

@@ -16,7 +16,7 @@
 Then the entropy network (``--entropy-batch`` objects of the split per step, 30 s each):
 
 * old: PyTorch's Conv3d -> ReLU -> AvgPool3d layers, fp32, Adam (foreach);
-* new: the sparse kernel (:mod:`pipeline.sparseconv`), fused Adam, fp32 and bf16 autocast.
+* new: the sparse kernel (:mod:`pipeline.learn.sparseconv`), fused Adam, fp32 and bf16 autocast.
 
 Each path trains for ``--seconds`` after a few warm-up steps; views/s counts training
 views (forward, backward, optimizer step). The view cache is built first if needed
@@ -39,11 +39,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
-from pipeline.models import EntropyNet, ViewClassifier, autocast, bf16_supported, preprocess_views  # noqa: E402
-from pipeline.shards import SplitReader  # noqa: E402
-from pipeline.torchdata import ShardStream, loader  # noqa: E402
-from pipeline.train import epoch_views  # noqa: E402
-from pipeline.viewcache import load_view_cache  # noqa: E402
+from pipeline.learn.models import EntropyNet, ViewClassifier, autocast, bf16_supported, preprocess_views  # noqa: E402
+from pipeline.data.shards import SplitReader  # noqa: E402
+from pipeline.learn.torchdata import ShardStream, loader  # noqa: E402
+from pipeline.learn.train import epoch_views  # noqa: E402
+from pipeline.learn.viewcache import load_view_cache  # noqa: E402
 
 
 def _step(model, opt, x, label, view, precision="fp32"):

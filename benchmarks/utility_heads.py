@@ -29,12 +29,12 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from pipeline.config import load_config  # noqa: E402
-from pipeline.crossfit import read_utility_labels  # noqa: E402
-from pipeline.models import EntropyNet, autocast  # noqa: E402
-from pipeline.shards import SplitReader  # noqa: E402
-from pipeline.torchdata import loader  # noqa: E402
-from pipeline.train import EntropyTask, Splits, device, fit  # noqa: E402
-from pipeline.utility import rank_correlation  # noqa: E402
+from pipeline.learn.crossfit import read_utility_labels  # noqa: E402
+from pipeline.learn.models import EntropyNet, autocast  # noqa: E402
+from pipeline.data.shards import SplitReader  # noqa: E402
+from pipeline.learn.torchdata import loader  # noqa: E402
+from pipeline.learn.train import EntropyTask, Splits, device, fit  # noqa: E402
+from pipeline.learn.utility import rank_correlation  # noqa: E402
 
 ENTROPY_SCALE = 8.0  # bits: the largest entropy of an 8-bit image
 

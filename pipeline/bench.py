@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .depth import encode_depth, encode_depth_counts, png_bytes
-from .entropy import entropy_from_counts, view_entropies
-from .meshio import load_mesh
-from .normalize import normalize
-from .render import make_renderer
-from .rig import Rig
-from .voxelize import voxelize
+from .geometry.depth import encode_depth, encode_depth_counts, png_bytes
+from .geometry.entropy import entropy_from_counts, view_entropies
+from .geometry.meshio import load_mesh
+from .geometry.normalize import normalize
+from .geometry.render import make_renderer
+from .geometry.rig import Rig
+from .geometry.voxelize import voxelize
 
 STEPS = ("load", "normalize", "voxelize", "render", "encode+entropy", "png", "total")
 
@@ -47,7 +47,7 @@ class _BaselineRenderer:
     """The straightforward way: one Open3D ray cast of all 224x224 rays per view."""
 
     def __init__(self, rig: Rig):
-        from .render import Open3DRenderer
+        from .geometry.render import Open3DRenderer
 
         self._full = Open3DRenderer(rig, threads=1, crop=False)
 
@@ -138,9 +138,9 @@ def end_to_end(root: Path, split: str, jobs: int, renderer: str = "raster", limi
     from joblib import Parallel, delayed
     from joblib.externals.loky import get_reusable_executor
 
-    from .build import render_split
     from .config import DataSpec
-    from .dataset import scan
+    from .data.build import render_split
+    from .data.dataset import scan
 
     classes, entries = scan(root, split)
     entries = entries[:limit] if limit else entries

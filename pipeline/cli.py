@@ -9,31 +9,24 @@ from typing import Optional
 
 import typer
 
-from .config import STRATEGIES
-from .errors import DatasetError, MeshError
+from .config import BACKENDS, FORMATS, RENDERERS, SPLITS, STRATEGIES
+from .core.errors import DatasetError, MeshError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Build MORE multi-view depth datasets: voxel grids, 60 depth views and entropy maps "
                        "from ModelNet-style meshes, as sharded Parquet/NPZ.")
 
 
-class Split(str, Enum):
-    train = "train"
-    test = "test"
+def _choices(name: str, values) -> type[Enum]:
+    """A command-line choice list built from the config's tuple of names."""
+    return Enum(name, {v: v for v in values}, type=str)
 
 
-class Renderer(str, Enum):
-    raster = "raster"
-    open3d = "open3d"
-    pyrender = "pyrender"
-
-
-Strategy = Enum("Strategy", {s: s for s in STRATEGIES}, type=str)   # select.strategy's choices
-
-
-class Format(str, Enum):
-    parquet = "parquet"
-    npz = "npz"
+Split = _choices("Split", SPLITS)
+Renderer = _choices("Renderer", RENDERERS)
+Strategy = _choices("Strategy", STRATEGIES)
+Format = _choices("Format", FORMATS)
+Backend = _choices("Backend", BACKENDS)
 
 
 class ExportFormat(str, Enum):
@@ -75,7 +68,7 @@ def synth(out: Path = typer.Argument(Path("data/synthetic"), help="Folder to wri
                                                         "(default: synthetic.test_per_class)."),
           params_path: Path = PARAMS_OPT):
     """Generate the embedded synthetic ModelNet-style dataset (10 furniture classes)."""
-    from .synthetic import write_dataset
+    from .data.synthetic import write_dataset
 
     p = _config(params_path).synthetic
     paths = write_dataset(out, seed=p.seed if seed is None else seed,
@@ -99,8 +92,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
            projection: Optional[str] = typer.Option(None, help="perspective or orthographic "
                                                                "(default: views.projection)."),
            strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
-           backend: Optional[str] = typer.Option(None, help="local (joblib processes here) or dask "
-                                                            "(default: render.backend)."),
+           backend: Optional[Backend] = typer.Option(None, help="local (joblib processes here) or dask "
+                                                                "(default: render.backend)."),
            scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address tcp://HOST:PORT for "
                                                               "--backend dask (default: render.scheduler)."),
            ship_meshes: Optional[bool] = typer.Option(None, "--ship-meshes/--shared-root",
@@ -124,52 +117,38 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
     """
     from dataclasses import replace
 
-    from .build import render_split
-    from .dataset import scan
+    from .data.build import build_split, build_summary
+    from .data.dataset import Prepared, read_prepared, scan
 
     cfg = _config(params_path)
-    rp = cfg.render
-    jobs = jobs if jobs is not None else rp.jobs
     try:
         spec = cfg.data
         if projection:
             spec = replace(spec, rig=replace(spec.rig, projection=projection))
         spec = replace(spec, **{k: v.value for k, v in (("renderer", renderer), ("format", fmt)) if v})
+        given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
+                 "ship_meshes": ship_meshes}
+        run = replace(cfg.render, **{k: v for k, v in given.items() if v is not None})
         if manifest is not None:
-            prepared = json.loads(manifest.read_text())
-            root_dir = Path(prepared["root"]) if root is None else root
-            if not root_dir.is_absolute():
-                root_dir = manifest.resolve().parent / root_dir
-            classes, entries = prepared["classes"], prepared["entries"]
+            prepared = read_prepared(manifest)
+            prepared.root = root or prepared.root
         else:
             root_dir = _resolve_root(root, cfg, params_path)
-            classes, entries = scan(root_dir, split.value, jobs=jobs or -1, progress=not quiet)
-        entries = entries[:limit] if limit else entries
-        backend = backend or rp.backend
-        if backend not in ("local", "dask"):
-            raise ValueError(f"unknown backend {backend!r}; choose local or dask")
-        scheduler = scheduler or rp.scheduler
-        if backend == "dask" and not scheduler:
-            raise ValueError("--backend dask needs --scheduler tcp://HOST:PORT (or render.scheduler)")
-        ship = ship_meshes if ship_meshes is not None else rp.ship_meshes
-        m = render_split(root_dir, entries, classes, out / split.value, split.value, spec, jobs=jobs,
-                         progress=not quiet, scheduler=scheduler if backend == "dask" else None, ship_meshes=ship,
-                         solo_faces=rp.solo_faces, wait=wait, log=lambda msg: typer.echo(msg, err=True))
+            prepared = Prepared(root_dir, split.value, *scan(root_dir, split.value, jobs=run.jobs or -1,
+                                                             progress=not quiet))
+        m = build_split(prepared, out / split.value, spec, run, limit=limit, progress=not quiet, wait=wait,
+                        log=lambda msg: typer.echo(msg, err=True))
     except (DatasetError, MeshError, ValueError, OSError) as e:
         _fail(str(e))
-    c = m["counts"]
-    typer.echo(f"{split.value}: {c['objects']} objects, {c['views']} views in {len(m['shards'])} shard(s) "
-               f"under {out / split.value}")
+    typer.echo(build_summary(m, out / split.value))
     if card:
-        from .card import write_root_card
+        from .data.card import write_root_card
 
         try:
             typer.echo(f"dataset card: {write_root_card(out)}")
         except DatasetError as e:   # e.g. the other split was built with other params: say so, keep the split
             typer.secho(f"warning: no root dataset card: {e}", err=True, fg=typer.colors.YELLOW)
-    if c["rejected"]:
-        typer.secho(f"warning: {c['rejected']} input(s) rejected (reasons in {out / split.value / 'manifest.json'})",
-                    err=True, fg=typer.colors.YELLOW)
+    if m["counts"]["rejected"]:
         for r in m["rejects"][:10]:
             typer.echo(f"  {r['source']}: {r['reason']}", err=True)
         if strict:
@@ -182,29 +161,13 @@ def prepare(root: Optional[Path] = typer.Option(None, help="Dataset root (defaul
             jobs: int = typer.Option(0, min=0, help="Worker processes for hashing and checking (0: all cores)."),
             params_path: Path = PARAMS_OPT):
     """List every mesh of each split with class, label, sha256 and counts (or why it is unusable)."""
-    from .dataset import SPLITS, scan
-    from .fileio import write_json
+    from .data.dataset import prepare as prepare_splits
 
-    root_dir = _resolve_root(root, _config(params_path), params_path)
-    out.mkdir(parents=True, exist_ok=True)
     try:
-        for split in SPLITS:
-            mpath = out / f"{split}.json"
-            previous = json.loads(mpath.read_text())["entries"] if mpath.is_file() else None
-            classes, entries = scan(root_dir, split, jobs=jobs or -1, previous=previous, progress=True)
-            bad = sum(1 for e in entries if e.error)
-            rel_root = Path(_relpath(root_dir.resolve(), out.resolve()))
-            write_json(mpath, {"root": rel_root.as_posix(), "split": split, "classes": classes,
-                               "entries": [e.to_dict() for e in entries]})
-            typer.echo(f"{split}: {len(entries)} files, {bad} unusable, {len(classes)} classes -> {mpath}")
+        prepare_splits(_resolve_root(root, _config(params_path), params_path), out, jobs=jobs,
+                       log=typer.echo)
     except DatasetError as e:
         _fail(str(e))
-
-
-def _relpath(target: Path, start: Path) -> str:
-    import os
-
-    return os.path.relpath(target, start)
 
 
 @app.command()
@@ -213,7 +176,7 @@ def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) o
                                                   "skip decoding every image."),
            jobs: int = typer.Option(0, min=0, help="Worker processes decoding row groups in parallel (0: all cores).")):
     """Check a dataset: schema, counts, checksums, PNGs, 60 views per object, voxel padding, entropies."""
-    from .verify import verify_split
+    from .data.verify import verify_split
 
     splits = [path] if (path / "manifest.json").exists() else sorted(
         p for p in path.iterdir() if p.is_dir() and (p / "manifest.json").exists()) if path.is_dir() else []
@@ -239,7 +202,7 @@ def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) o
 def card(out: Path = typer.Argument(Path("data/shards"), help="Dataset folder OUT (with <split>/ folders).")):
     """Write OUT/README.md: a Hugging Face dataset card of every finished split (configs `views` and
     `objects`, features, counts, params, conventions), so `datasets.load_dataset(OUT, "views")` works."""
-    from .card import write_root_card
+    from .data.card import write_root_card
 
     try:
         typer.echo(f"wrote {write_root_card(out)}")
@@ -257,7 +220,7 @@ def export(split_dir: Path = typer.Argument(..., help="A finished split folder (
                                                                          "Parquet shards) or plain .tar."),
            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
     """Export a built split for other loaders: WebDataset tars for streaming from object storage."""
-    from .export import export_wds
+    from .data.export import export_wds
 
     try:
         m = export_wds(split_dir, out, compress=compress, progress=not quiet)
@@ -275,7 +238,7 @@ def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's s
     """Write a PNG of an object's 60 views as a 5x12 contact sheet beside its entropy map, best views marked."""
     import numpy as np
 
-    from .shards import SplitReader
+    from .data.shards import SplitReader
     from .show import contact_sheet
 
     splits = [data / split.value] if split else sorted(p for p in data.iterdir() if (p / "manifest.json").exists())
@@ -353,8 +316,8 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
     """
     import time
 
-    from .infer import NetworkPredictor
-    from .meshio import load_mesh
+    from .geometry.meshio import load_mesh
+    from .learn.infer import NetworkPredictor
     from .show import prediction_png
 
     t0 = time.perf_counter()
@@ -385,7 +348,7 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
             typer.echo(json.dumps(r))
     t2 = time.perf_counter()
     if output:
-        from .fileio import write_json
+        from .core.fileio import write_json
 
         write_json(output, results[0] if len(paths) == 1 else results)
     elif len(paths) == 1:
@@ -411,9 +374,9 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
                                                                              "(default: standard output)."),
           params: Path = PARAMS_OPT):
     """Find the objects on a table in a scene and recognize each: label, confidence, pose, oriented box."""
-    from .infer import NetworkPredictor
     from .config import SceneConfig
-    from .scene import load_points, recognize
+    from .learn.infer import NetworkPredictor
+    from .learn.scene import load_points, recognize
     from .show import overview_png
 
     p = SceneConfig(plane_distance=plane_distance, cluster_eps=cluster_eps, min_points=min_points)
@@ -428,7 +391,7 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
     if png:
         overview_png(pts, result, png)
     if output:
-        from .fileio import write_json
+        from .core.fileio import write_json
 
         write_json(output, result)
     else:
@@ -449,7 +412,7 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
     """Print ms per object for each step of each depth path (and a straightforward per-view baseline), then
     end-to-end objects/s and memory per worker, all measured in the same run."""
     from .bench import report
-    from .dataset import list_split
+    from .data.dataset import list_split
 
     try:
         files = list_split(root, split.value)

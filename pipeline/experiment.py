@@ -16,7 +16,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from .errors import DatasetError
+from .core.errors import DatasetError
 
 STAGE_LINE = re.compile(r"^(?:Running stage|Stage) '([^']+)'")
 

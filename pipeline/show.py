@@ -1,5 +1,6 @@
 """Pictures, written as PNGs (matplotlib, Agg backend): an object's 60 views beside its
-entropy map, a prediction's views, a scene from above, and the evaluation's plots."""
+entropy map, a prediction's views, a scene from above (the evaluation's charts:
+:mod:`pipeline.learn.plots`)."""
 
 from __future__ import annotations
 
@@ -7,18 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .entropy import entropy_map
-from .peaks import find_peaks
-
-
-def pyplot():
-    """matplotlib.pyplot on the file-only Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from .core.figures import pyplot, save_figure
+from .geometry.entropy import entropy_map
+from .geometry.peaks import find_peaks
 
 
 def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, title: str = "",
@@ -61,17 +53,6 @@ def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, titl
     return save_figure(fig, path, dpi=80)
 
 
-def save_figure(fig, path: str | Path, dpi: int = 90) -> Path:
-    """Lay out, write atomically as PNG (:func:`pipeline.fileio.atomic_write`) and close a matplotlib figure."""
-    from .fileio import atomic_write
-
-    fig.tight_layout()
-    try:
-        return atomic_write(path, lambda f: fig.savefig(f, dpi=dpi, format="png"))
-    finally:
-        pyplot().close(fig)
-
-
 def prediction_png(result: dict, path: str | Path, n_azimuths: int = 12) -> Path:
     """A picture of the views used, each with its predicted class and viewpoint."""
     plt = pyplot()
@@ -96,7 +77,7 @@ def prediction_png(result: dict, path: str | Path, n_azimuths: int = 12) -> Path
 
 def overview_png(points: np.ndarray, result: dict, path: str | Path) -> Path:
     """The scene seen from above the plane: points (candidates coloured) with boxes and labels."""
-    from .scene import plane_frame
+    from .learn.scene import plane_frame
 
     plt = pyplot()
 
@@ -123,60 +104,4 @@ def overview_png(points: np.ndarray, result: dict, path: str | Path) -> Path:
     ax.set_aspect("equal")
     ax.set_title(f"{Path(result['source']).name}: {len(result['candidates'])} object(s) on the plane "
                  f"(view from above; line = front)")
-    return save_figure(fig, path)
-
-
-def selection_curve_png(rows: list[dict], path: str | Path, objects: str = "test split") -> Path:
-    """Class and pose accuracy against the number of views, one line per strategy (rows of
-    :func:`pipeline.evaluate.selection_curve`), the all-views vote dashed; ``objects`` names
-    the objects on the y axis."""
-    plt = pyplot()
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    ks = [r["k"] for r in rows[:-1]]
-    for ax, what in zip(axes, ("class", "pose")):
-        for s in [c.removesuffix("_class") for c in rows[0] if c.endswith("_class")]:
-            style = {"ls": ":"} if s.startswith("true_") else {"color": "0.5"} if s == "random" else {}
-            ax.plot(ks, [r[f"{s}_{what}"] for r in rows[:-1]], marker="o", ms=3, label=s, **style)
-        ax.axhline(rows[-1][f"random_{what}"], color="0.4", ls="--", label=f"all {rows[-1]['k']} views")
-        ax.set_xlabel("views used (k)")
-        ax.set_title(f"{what} accuracy" + (" (yaw, vote)" if what == "pose" else ""))
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel(f"accuracy ({objects})")
-    axes[1].legend(fontsize=8)
-    return save_figure(fig, path)
-
-
-def views_per_class_png(views_per_class: dict, path: str | Path) -> Path:
-    """Violin plot of the number of views used per object, per class (Fig. 8)."""
-    plt = pyplot()
-
-    names = [c for c, ks in views_per_class.items() if ks]
-    fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(names)), 4))
-    data = [views_per_class[c] for c in names]
-    ax.violinplot(data, showmedians=True)
-    ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
-    ax.set_ylabel("best views used")
-    ax.set_title("views chosen per class (test split)")
-    return save_figure(fig, path)
-
-
-def confusion_png(pairs, classes, path: str | Path) -> Path:
-    """The confusion matrix of ``(actual, predicted)`` class-name pairs, counts written in."""
-    plt = pyplot()
-
-    m = np.zeros((len(classes), len(classes)), int)
-    for a, p in pairs:
-        m[classes.index(a), classes.index(p)] += 1
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    ax.imshow(m, cmap="Blues")
-    for i in range(len(classes)):
-        for j in range(len(classes)):
-            if m[i, j]:
-                ax.text(j, i, m[i, j], ha="center", va="center", fontsize=8,
-                        color="white" if m[i, j] > m.max() / 2 else "black")
-    ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right", fontsize=8)
-    ax.set_yticks(range(len(classes)), classes, fontsize=8)
-    ax.set_xlabel("predicted (majority vote over the chosen views)")
-    ax.set_ylabel("actual")
     return save_figure(fig, path)

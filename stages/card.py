@@ -1,11 +1,16 @@
-"""Stage `card`: data/shards/{train,test} -> data/shards/README.md, the dataset card of both splits."""
+"""Stage `card`: OUT/README.md, the dataset card of the finished splits under OUT."""
 
-import sys
-from pathlib import Path
+import argparse
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.data.card import write_root_card
 
-from pipeline.cli import app  # noqa: E402
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("out", help="the dataset folder (with <split>/ folders)")
+    a = ap.parse_args(argv)
+    print(f"card: {write_root_card(a.out)}")
+
 
 if __name__ == "__main__":
-    app(["card", "data/shards"])
+    main()

@@ -1,16 +1,34 @@
-"""Stage `evaluate`: the paper's experiments on the test split -> data/eval/ (metrics.json + plots)."""
+"""Stage `evaluate`: the paper's experiments on the test split (params: evaluate, select) ->
+OUT/metrics.json, the CSVs and the charts."""
 
-import sys
+import argparse
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.config import load_config
+from pipeline.learn.evaluate import evaluate
 
-from pipeline.config import load_config  # noqa: E402
-from pipeline.evaluate import evaluate  # noqa: E402
+
+def fraction_model(text: str) -> tuple[str, Path]:
+    name, sep, path = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=FOLDER")
+    return name, Path(path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--test", required=True, help="test split's shard folder")
+    ap.add_argument("--manifest", required=True, help="test split's input manifest (the meshes to turn and noise)")
+    ap.add_argument("--models", required=True, help="folder of the entropy/, classifier/ and utility/ models")
+    ap.add_argument("--fraction-model", type=fraction_model, action="append", default=[], metavar="NAME=FOLDER",
+                    help="a classifier trained on the fraction fractions.NAME of the training objects")
+    ap.add_argument("--out", required=True, help="folder for metrics.json, the CSVs and the charts")
+    a = ap.parse_args(argv)
+    cfg = load_config()
+    fractions = {cfg.fractions[name]: path for name, path in a.fraction_model}
+    m = evaluate(a.test, a.manifest, a.models, a.out, cfg.evaluate, fraction_models=fractions, selection=cfg.select)
+    print("evaluate:", {k: m[k] for k in ("single_view", "multi_view", "rotated", "continuous_yaw")})
+
 
 if __name__ == "__main__":
-    cfg = load_config()
-    fractions = {f: Path(f"data/models/classifier-f{name}") for name, f in cfg.fractions.items()}
-    m = evaluate("data/shards/test", "data/manifest/test.json", "data/models", "data/eval", cfg.evaluate,
-                 fraction_models=fractions, selection=cfg.select)
-    print("evaluate:", {k: m[k] for k in ("single_view", "multi_view", "rotated", "continuous_yaw")})
+    main()

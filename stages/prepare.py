@@ -1,11 +1,17 @@
-"""Stage `prepare`: list the meshes of dataset.root per split -> data/manifest/<split>.json."""
+"""Stage `prepare`: the meshes under ROOT -> one input manifest per split, OUT/<split>.json."""
 
-import sys
-from pathlib import Path
+import argparse
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.data.dataset import prepare
 
-from pipeline.cli import app  # noqa: E402
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--root", required=True, help="dataset root ROOT/<class>/<split>/<mesh> (params: dataset.root)")
+    ap.add_argument("--out", required=True, help="folder for the <split>.json manifests")
+    a = ap.parse_args(argv)
+    prepare(a.root, a.out, progress=False)
+
 
 if __name__ == "__main__":
-    app(["prepare", "--out", "data/manifest"])
+    main()

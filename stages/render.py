@@ -1,16 +1,21 @@
-"""Stage `render@<split>`: data/manifest/<split>.json -> data/shards/<split>/ (shards + manifest.json)."""
+"""Stage `render@<split>`: a split's input manifest -> its shards and manifest.json in OUT."""
 
 import argparse
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.config import load_config
+from pipeline.data.build import build_split, build_summary
+from pipeline.data.dataset import read_prepared
 
-from pipeline.cli import app  # noqa: E402
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--manifest", required=True, help="the split's input manifest (stage prepare)")
+    ap.add_argument("--out", required=True, help="the split's shard folder")
+    a = ap.parse_args(argv)
+    cfg = load_config()
+    m = build_split(read_prepared(a.manifest), a.out, cfg.data, cfg.render, progress=False, log=print)
+    print("render:", build_summary(m, a.out))
+
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--split", required=True, choices=["train", "test"])
-    args = ap.parse_args()
-    app(["render", "--split", args.split, "--manifest", f"data/manifest/{args.split}.json", "--out", "data/shards",
-         "--no-card"])   # the root card is the `card` stage's output
+    main()

@@ -1,25 +1,30 @@
-"""Stage `train_classifier` (and `train_fraction@*` with --fraction/--out): shards -> data/models/<name>/."""
+"""Stage `train_classifier` (and `train_fraction@*`, with --fraction): the shards -> the
+two-head view classifier (params: train_classifier) in OUT."""
 
-import sys
+import argparse
 from dataclasses import replace
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.config import load_config
+from pipeline.learn.train import train_classifier
 
-from pipeline.config import load_config  # noqa: E402
-from pipeline.train import train_classifier  # noqa: E402
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--train", required=True, help="training split's shard folder")
+    ap.add_argument("--test", required=True, help="test split's shard folder (the test metrics)")
+    ap.add_argument("--out", required=True, help="model folder: model.pt, card.json, metrics.json, history.csv")
+    ap.add_argument("--checkpoint", required=True, help="resumable checkpoint file (outside the outputs)")
+    ap.add_argument("--view-cache", required=True, help="folder of decoded training views, shared by the "
+                                                        "classifier stages (outside the outputs)")
+    ap.add_argument("--fraction", type=float, default=None, help="train on this fraction of the training "
+                                                                 "objects (instead of train_classifier.train_fraction)")
+    a = ap.parse_args(argv)
+    cfg = load_config().train_classifier
+    if a.fraction is not None:
+        cfg = replace(cfg, train_fraction=a.fraction)
+    m = train_classifier(a.train, a.test, a.out, cfg, checkpoint=a.checkpoint, cache_dir=a.view_cache)
+    print(f"train_classifier ({a.out}):", m)
+
 
 if __name__ == "__main__":
-    import argparse
-
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--fraction", type=float, default=None, help="override train_classifier.train_fraction")
-    ap.add_argument("--out", default="data/models/classifier")
-    args = ap.parse_args()
-    cfg = load_config().train_classifier
-    if args.fraction is not None:
-        cfg = replace(cfg, train_fraction=args.fraction)
-    name = Path(args.out).name
-    m = train_classifier("data/shards/train", "data/shards/test", args.out, cfg,
-                         checkpoint=f"data/checkpoints/{name}.pt", cache_dir="data/cache")
-    print(f"train_classifier ({name}):", m)
+    main()

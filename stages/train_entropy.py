@@ -1,14 +1,21 @@
-"""Stage `train_entropy`: shards -> data/models/entropy/ (model.pt, card.json, metrics.json, history.csv)."""
+"""Stage `train_entropy`: the shards -> the entropy 3D CNN (params: train_entropy) in OUT."""
 
-import sys
-from pathlib import Path
+import argparse
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.config import load_config
+from pipeline.learn.train import train_entropy
 
-from pipeline.config import load_config  # noqa: E402
-from pipeline.train import train_entropy  # noqa: E402
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--train", required=True, help="training split's shard folder")
+    ap.add_argument("--test", required=True, help="test split's shard folder (the test metrics)")
+    ap.add_argument("--out", required=True, help="model folder: model.pt, card.json, metrics.json, history.csv")
+    ap.add_argument("--checkpoint", required=True, help="resumable checkpoint file (outside the outputs)")
+    a = ap.parse_args(argv)
+    m = train_entropy(a.train, a.test, a.out, load_config().train_entropy, checkpoint=a.checkpoint)
+    print("train_entropy:", m)
+
 
 if __name__ == "__main__":
-    m = train_entropy("data/shards/train", "data/shards/test", "data/models/entropy", load_config().train_entropy,
-                      checkpoint="data/checkpoints/entropy.pt")
-    print("train_entropy:", m)
+    main()

@@ -1,15 +1,25 @@
-"""Stage `utility_labels`: out-of-sample view utilities of the training objects -> data/utility/."""
+"""Stage `utility_labels`: out-of-sample view utilities of the training objects (params:
+utility_labels, and train_classifier for the fold classifiers) -> OUT/labels.parquet."""
 
-import sys
-from pathlib import Path
+import argparse
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.config import load_config
+from pipeline.learn.crossfit import utility_labels
 
-from pipeline.config import load_config  # noqa: E402
-from pipeline.crossfit import utility_labels  # noqa: E402
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--train", required=True, help="training split's shard folder")
+    ap.add_argument("--out", required=True, help="folder: labels.parquet, folds.json, metrics.json")
+    ap.add_argument("--checkpoints", required=True, help="folder of the fold classifiers' checkpoints "
+                                                         "(outside the outputs)")
+    ap.add_argument("--view-cache", required=True, help="folder of decoded training views (as train_classifier)")
+    a = ap.parse_args(argv)
+    cfg = load_config()
+    m = utility_labels(a.train, a.out, cfg.train_classifier, cfg.utility_labels, checkpoints=a.checkpoints,
+                       cache_dir=a.view_cache)
+    print("utility_labels:", m)
+
 
 if __name__ == "__main__":
-    cfg = load_config()
-    m = utility_labels("data/shards/train", "data/utility", cfg.train_classifier, cfg.utility_labels,
-                       checkpoints="data/checkpoints", cache_dir="data/cache")
-    print("utility_labels:", m)
+    main()

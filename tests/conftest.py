@@ -65,14 +65,14 @@ def trained_models(tmp_path_factory):
     ``BASE/{shards,manifest,models,utility}``."""
     pytest.importorskip("torch", reason="the train extra is not installed")
     from pipeline import Rig
-    from pipeline.build import render_split
+    from pipeline.data.build import render_split
     from pipeline.config import DataSpec
-    from pipeline.dataset import scan
-    from pipeline.fileio import write_json
-    from pipeline.synthetic import write_dataset
+    from pipeline.data.dataset import scan
+    from pipeline.core.fileio import write_json
+    from pipeline.data.synthetic import write_dataset
     from pipeline.config import ClassifierConfig, EntropyConfig, UtilityLabelConfig, UtilityModelConfig
-    from pipeline.crossfit import train_utility, utility_labels
-    from pipeline.train import train_classifier, train_entropy
+    from pipeline.learn.crossfit import train_utility, utility_labels
+    from pipeline.learn.train import train_classifier, train_entropy
 
     base = tmp_path_factory.mktemp("e2e")
     root = base / "root"
@@ -101,12 +101,12 @@ def oracle_data(tmp_path_factory):
     ``normalize: yaw``: ``(base, meshes {class: (v, f)}, data params)``; ``base`` holds
     ``shards/test`` and ``manifest/test.json`` as the DVC stages write them."""
     from pipeline import Rig
-    from pipeline.build import render_split
+    from pipeline.data.build import render_split
     from pipeline.config import DataSpec, FrameConfig
-    from pipeline.dataset import scan
-    from pipeline.meshio import load_mesh
-    from pipeline.fileio import write_json
-    from pipeline.synthetic import write_dataset
+    from pipeline.data.dataset import scan
+    from pipeline.geometry.meshio import load_mesh
+    from pipeline.core.fileio import write_json
+    from pipeline.data.synthetic import write_dataset
 
     base = tmp_path_factory.mktemp("oracle")
     root = base / "root"

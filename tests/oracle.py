@@ -6,18 +6,18 @@ the true class and viewpoint of any canonical view; its probabilities fall off w
 distance, so a view between two viewpoints shares its mass between them. Its entropy map
 of a voxel grid is the true map of the canonical object with the most similar grid, and
 so is its utility map (the utility of its own answers on that object's canonical views,
-:func:`pipeline.utility.view_utility`). ``ConstantPredictor`` always says class 0,
+:func:`pipeline.learn.utility.view_utility`). ``ConstantPredictor`` always says class 0,
 viewpoint 0, and predicts flat maps.
 """
 
 import numpy as np
 
-from pipeline.depth import encode_depth_counts
-from pipeline.entropy import entropy_from_counts
-from pipeline.infer import Predictor
-from pipeline.process import prepare_mesh
-from pipeline.utility import view_utility
-from pipeline.viewcache import resize_views
+from pipeline.geometry.depth import encode_depth_counts
+from pipeline.geometry.entropy import entropy_from_counts
+from pipeline.learn.infer import Predictor
+from pipeline.data.process import prepare_mesh
+from pipeline.learn.utility import view_utility
+from pipeline.learn.viewcache import resize_views
 
 SIZE = 32
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 from pipeline import normalize
-from pipeline.synthetic import make_shape
+from pipeline.data.synthetic import make_shape
 
 
 def look_at(eye, target=(0, 0, 0)):
@@ -20,7 +20,7 @@ def make_scene(objects, eye=(1.6, -1.3, 1.5), size=(640, 480), fov_deg=60, noise
     and with ``depth`` also the camera's (H, W) z-depth image and its intrinsics (fx, fy, cx, cy)."""
     import open3d as o3d
 
-    from pipeline.pose import rotate_z
+    from pipeline.learn.pose import rotate_z
 
     rng = np.random.default_rng(seed)
     scene = o3d.t.geometry.RaycastingScene()

@@ -3,8 +3,8 @@
 import numpy as np
 import torch
 
-from pipeline.augment import Augment, augment_views, depth_jitter, erase, frame_jitter
-from pipeline.infer import vote_class
+from pipeline.learn.augment import Augment, augment_views, depth_jitter, erase, frame_jitter
+from pipeline.learn.infer import vote_class
 
 
 def _square(n=4, size=32):

@@ -11,11 +11,11 @@ import pytest
 import yaml
 
 from pipeline import DatasetError, Rig
-from pipeline.build import render_split
-from pipeline.card import write_root_card
+from pipeline.data.build import render_split
+from pipeline.data.card import write_root_card
 from pipeline.config import DataSpec
-from pipeline.dataset import scan
-from pipeline.shards import ROW_GROUP_OBJECTS, SplitReader
+from pipeline.data.dataset import scan
+from pipeline.data.shards import ROW_GROUP_OBJECTS, SplitReader
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,7 @@ def test_shard_size_auto():
 
 def test_webdataset_export_round_trips_and_is_deterministic(real, tmp_path):
     wds = pytest.importorskip("webdataset")
-    from pipeline.export import export_wds
+    from pipeline.data.export import export_wds
 
     m = export_wds(real / "test", tmp_path / "a", progress=False)
     assert [s["name"] for s in m["shards"]] == [f"test-{k:05d}-of-00003.tar.gz" for k in range(3)]
@@ -157,7 +157,7 @@ def test_duckdb_reads_the_views_shards(real):
 
 def test_torch_dataset_workers_read_each_view_once(real):
     torch = pytest.importorskip("torch")
-    from pipeline.torchdata import ShardStream, loader
+    from pipeline.learn.torchdata import ShardStream, loader
 
     def key(depth, label, view):
         return int(label), int(view), sha256(np.ascontiguousarray(depth).tobytes()).hexdigest()

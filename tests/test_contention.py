@@ -12,15 +12,15 @@ import time
 import numpy as np
 import pytest
 
-from pipeline.build import render_split, solo_entries
+from pipeline.data.build import render_split, solo_entries
 from pipeline.config import DataSpec
-from pipeline.dataset import scan
-from pipeline.errors import DiskFullError
-from pipeline.lock import LOCK_NAME, SplitLocked, split_lock
-from pipeline.rig import Rig
-from pipeline.shards import read_shard_meta
-from pipeline.synthetic import write_dataset
-from pipeline.verify import verify_split
+from pipeline.data.dataset import scan
+from pipeline.core.errors import DiskFullError
+from pipeline.data.lock import LOCK_NAME, SplitLocked, split_lock
+from pipeline.geometry.rig import Rig
+from pipeline.data.shards import read_shard_meta
+from pipeline.data.synthetic import write_dataset
+from pipeline.data.verify import verify_split
 
 from .conftest import sample_files
 
@@ -115,7 +115,7 @@ def test_lock_of_a_killed_render_is_taken_over(root, clean, tmp_path):
 
 # ---------------------------------------------------------------- a full disk
 def test_disk_full_stops_with_a_clear_error_keeps_what_is_done_and_resumes(root, clean, tmp_path, monkeypatch):
-    import pipeline.fileio as fileio
+    import pipeline.core.fileio as fileio
 
     classes, entries = scan(root, "test")
     out = tmp_path / "test"
@@ -185,7 +185,7 @@ def test_large_meshes_run_alone_and_the_bytes_do_not_change(root, clean, tmp_pat
 
 
 def test_fast_off_path_equals_the_general_parser(monkeypatch):
-    import pipeline.meshio as meshio
+    import pipeline.geometry.meshio as meshio
 
     files = sample_files("*/*/*.off")
     if not files:

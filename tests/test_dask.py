@@ -5,10 +5,10 @@ import pytest
 distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
 
 from pipeline import Rig  # noqa: E402
-from pipeline.build import render_split  # noqa: E402
+from pipeline.data.build import render_split  # noqa: E402
 from pipeline.config import DataSpec  # noqa: E402
-from pipeline.dataset import scan  # noqa: E402
-from pipeline.synthetic import write_dataset  # noqa: E402
+from pipeline.data.dataset import scan  # noqa: E402
+from pipeline.data.synthetic import write_dataset  # noqa: E402
 
 
 def files(d):

@@ -4,7 +4,7 @@ import scipy.stats
 from skimage.measure import shannon_entropy
 
 from pipeline import encode_depth, entropy_map, find_peaks, image_entropy, view_entropies
-from pipeline.depth import png_bytes, png_decode
+from pipeline.geometry.depth import png_bytes, png_decode
 
 
 # ---------------------------------------------------------------- 8-bit encoding

@@ -4,10 +4,10 @@ import numpy as np
 from PIL import Image
 
 from pipeline import Rig, encode_depth, load_mesh, normalize, view_entropies
-from pipeline.depth import encode_depth_counts, png_bytes
-from pipeline.entropy import entropy_from_counts
-from pipeline.render import Open3DRenderer
-from pipeline.voxelize import surface_voxels
+from pipeline.geometry.depth import encode_depth_counts, png_bytes
+from pipeline.geometry.entropy import entropy_from_counts
+from pipeline.geometry.render import Open3DRenderer
+from pipeline.geometry.voxelize import surface_voxels
 
 from .conftest import box_mesh, sample_files
 

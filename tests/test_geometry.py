@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from pipeline import Rig, load_mesh, normalize, view_index, voxelize
-from pipeline.rig import ring_azimuth
-from pipeline.voxelize import surface_voxels, triangle_box_overlap
+from pipeline.geometry.rig import ring_azimuth
+from pipeline.geometry.voxelize import surface_voxels, triangle_box_overlap
 
 from .conftest import box_mesh, sample_files
 
@@ -42,7 +42,7 @@ def test_normalize_is_idempotent_on_real_meshes(modelnet10):
 def test_enclosing_circle_is_the_smallest_that_holds_every_point():
     from itertools import combinations
 
-    from pipeline.normalize import enclosing_circle
+    from pipeline.geometry.normalize import enclosing_circle
 
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 7, 40):
@@ -70,7 +70,7 @@ def test_enclosing_circle_is_the_smallest_that_holds_every_point():
 def test_yaw_normalization_commutes_with_turns_about_z(modelnet10):
     """normalize(turn(mesh)) == turn(normalize(mesh)) for any angle: the scale under rotation
     stays; the cube mode changes it unless the turn is a multiple of 90 degrees."""
-    from pipeline.pose import rotate_z
+    from pipeline.learn.pose import rotate_z
 
     for p in sample_files(every=9):
         v, f = load_mesh(p)

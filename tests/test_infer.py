@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from pipeline.config import EvalConfig, SelectConfig
-from pipeline.evaluate import evaluate, mesh_variants, symmetry_steps
-from pipeline.depth import encode_depth_counts
-from pipeline.infer import vote_class
-from pipeline.process import prepare_mesh
-from pipeline.pose import (angle_diff, azimuth_offsets, continuous_yaw, rotate_z, step_of, vote_yaw,
+from pipeline.learn.evaluate import evaluate, mesh_variants, symmetry_steps
+from pipeline.geometry.depth import encode_depth_counts
+from pipeline.learn.infer import vote_class
+from pipeline.data.process import prepare_mesh
+from pipeline.learn.pose import (angle_diff, azimuth_offsets, continuous_yaw, rotate_z, step_of, vote_yaw,
                            yaw_distribution, yaw_error)
-from pipeline.selection import random_views, spread_views, top_views, view_distance
+from pipeline.learn.selection import random_views, spread_views, top_views, view_distance
 
 from .oracle import ConstantPredictor, OraclePredictor
 
@@ -204,9 +204,9 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     from typer.testing import CliRunner
 
     from pipeline.cli import app
-    from pipeline.infer import NetworkPredictor
-    from pipeline.meshio import write_off
-    from pipeline.synthetic import make_shape
+    from pipeline.learn.infer import NetworkPredictor
+    from pipeline.geometry.meshio import write_off
+    from pipeline.data.synthetic import make_shape
 
     v, f = make_shape("chair", np.random.default_rng(42))
     write_off(tmp_path / "chair.off", rotate_z(v, 120), f)
@@ -215,10 +215,10 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     out = json.loads((tmp_path / "p.json").read_text())
-    from pipeline.meshio import load_mesh
+    from pipeline.geometry.meshio import load_mesh
 
-    from pipeline.peaks import find_peaks
-    from pipeline.process import prepare_mesh
+    from pipeline.geometry.peaks import find_peaks
+    from pipeline.data.process import prepare_mesh
 
     pred = NetworkPredictor(trained_models / "models")
     mesh = load_mesh(tmp_path / "chair.off")

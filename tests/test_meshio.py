@@ -3,7 +3,7 @@ import pytest
 import trimesh
 
 from pipeline import MeshError, load_mesh, parse_off
-from pipeline.meshio import write_off
+from pipeline.geometry.meshio import write_off
 
 from .conftest import box_mesh
 

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from pipeline import DatasetError, Rig, load_mesh, make_renderer, process_mesh
-from pipeline.build import render_split
+from pipeline.data.build import render_split
 from pipeline.config import DataSpec
-from pipeline.dataset import scan
-from pipeline.shards import SplitReader
-from pipeline.synthetic import write_dataset
-from pipeline.verify import verify_split
+from pipeline.data.dataset import scan
+from pipeline.data.shards import SplitReader
+from pipeline.data.synthetic import write_dataset
+from pipeline.data.verify import verify_split
 
 SETTINGS = DataSpec(shard_size=3, rig=Rig(image_size=96))
 
@@ -50,7 +50,7 @@ def test_manifest_and_layout(built):
 
     assert m["versions"]["numpy"] == numpy.__version__ and m["versions"]["numba"] == numba.__version__
     assert "open3d" not in m["versions"]          # the raster backend does not use it
-    from pipeline.build import library_versions
+    from pipeline.data.build import library_versions
     import open3d
 
     assert library_versions("open3d")["open3d"] == open3d.__version__
@@ -146,7 +146,7 @@ def test_resume_keeps_finished_shards_and_ends_identical(root, built, tmp_path, 
     (work / m["shards"][1]["objects"]).unlink()
     (work / "manifest.json").unlink()
     (work / ".views-00002-of-00003.parquet.tmp").write_bytes(b"half")
-    import pipeline.build as build
+    import pipeline.data.build as build
 
     seen = []
     real = build.process_entry
@@ -163,7 +163,7 @@ def test_resume_keeps_finished_shards_and_ends_identical(root, built, tmp_path, 
 
 def test_finished_objects_of_an_unfinished_shard_are_not_redone(root, built, tmp_path, monkeypatch):
     out, m, classes, entries = built
-    import pipeline.build as build
+    import pipeline.data.build as build
 
     real = build.process_entry
     calls = []
@@ -238,8 +238,8 @@ def test_verify_detects_damage(built, tmp_path):
     assert any("missing" in p for p in damaged(lambda w: (w / shard).unlink()))
 
     def foreign(w):  # a shard of another run, with its checksum patched into the manifest
-        from pipeline.fileio import sha256_file
-        from pipeline.shards import write_shard
+        from pipeline.core.fileio import sha256_file
+        from pipeline.data.shards import write_shard
 
         rows = []
         man = json.loads((w / "manifest.json").read_text())
@@ -265,7 +265,7 @@ def test_reader_refuses_other_schema_versions(built, tmp_path):
 
 
 def test_code_fingerprint_ignores_prose_but_not_code():
-    from pipeline.build import source_fingerprint
+    from pipeline.data.build import source_fingerprint
 
     a = 'def f(x):\n    """Doc."""\n    return x + 1  # one\n'
     b = 'def f(x):\n    """Another doc,\n    longer."""\n\n    return x + 1\n'

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from pipeline import Rig, load_mesh, make_renderer
-from pipeline.depth import encode_depth_counts
-from pipeline.entropy import entropy_from_counts
-from pipeline.normalize import normalize
-from pipeline.raster import rasterize
+from pipeline.geometry.depth import encode_depth_counts
+from pipeline.geometry.entropy import entropy_from_counts
+from pipeline.geometry.normalize import normalize
+from pipeline.geometry.raster import rasterize
 
 from .conftest import MN10, MN40
 

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline import MeshError, find_peaks, image_entropy, parse_off
-from pipeline.synthetic import write_dataset
+from pipeline.data.synthetic import write_dataset
 
 
 TRI = b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
@@ -100,8 +100,8 @@ def test_sigkill_at_any_moment_then_rerun_gives_the_uninterrupted_bytes(tmp_path
         proc.wait()
         if split.exists() and not (split / "manifest.json").exists():
             # nothing a reader could take for a finished split
-            from pipeline.errors import DatasetError
-            from pipeline.shards import SplitReader
+            from pipeline.core.errors import DatasetError
+            from pipeline.data.shards import SplitReader
 
             with pytest.raises(DatasetError):
                 SplitReader(split)
@@ -128,7 +128,7 @@ off_line = st.lists(st.one_of(st.integers(-5, 10 ** 20).map(str), st.floats(allo
 @settings(max_examples=300, deadline=None)
 @given(st.lists(off_line, max_size=12))
 def test_off_parser_raises_only_mesh_error_on_token_soup(lines):
-    from pipeline.meshio import validate
+    from pipeline.geometry.meshio import validate
 
     try:
         v, f = parse_off(("OFF\n" + "\n".join(lines)).encode())

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from pipeline import Rig, make_renderer, normalize
-from pipeline.points import normalize_points, render_points, voxelize_points
+from pipeline.geometry.points import normalize_points, render_points, voxelize_points
 from pipeline.config import SceneConfig, SelectConfig
-from pipeline.scene import plane_frame, segment
+from pipeline.learn.scene import plane_frame, segment
 
 from .scenes import make_scene
 
@@ -36,7 +36,7 @@ def test_segmentation_finds_each_object(scene):
 def test_a_depth_image_with_intrinsics_is_a_scene_too(tmp_path):
     from PIL import Image
 
-    from pipeline.scene import load_points
+    from pipeline.learn.scene import load_points
 
     _, _, z, intr = make_scene(OBJECTS, depth=True)
     Image.fromarray(np.round(z * 1000).astype(np.uint16)).save(tmp_path / "depth.png")
@@ -84,9 +84,9 @@ def test_an_oracle_recognizes_every_object_of_the_scene_with_its_yaw(scene):
     """Known answers: a classifier that knows the canonical meshes (tests/oracle.py) names each
     candidate's class and yaw, and its box sits on the object."""
     from pipeline.config import DataSpec
-    from pipeline.pose import angle_diff
-    from pipeline.scene import recognize
-    from pipeline.synthetic import make_shape
+    from pipeline.learn.pose import angle_diff
+    from pipeline.learn.scene import recognize
+    from pipeline.data.synthetic import make_shape
 
     from .oracle import OraclePredictor
 

@@ -5,8 +5,8 @@ import pytest
 import torch
 from torch import nn
 
-from pipeline.models import EntropyNet
-from pipeline.sparseconv import ConvReluPool
+from pipeline.learn.models import EntropyNet
+from pipeline.learn.sparseconv import ConvReluPool
 
 
 @pytest.mark.parametrize("k", [3, 5])

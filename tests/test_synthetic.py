@@ -1,7 +1,7 @@
 import numpy as np
 
 from pipeline import load_mesh, normalize, voxelize
-from pipeline.synthetic import CLASSES, write_dataset
+from pipeline.data.synthetic import CLASSES, write_dataset
 
 
 def test_same_seed_same_bytes_other_seed_other_shapes(tmp_path):

@@ -9,14 +9,14 @@ import pytest
 torch = pytest.importorskip("torch", reason="the train extra (torch, torchvision) is not installed")
 
 from pipeline import DatasetError, Rig  # noqa: E402
-from pipeline.build import render_split  # noqa: E402
+from pipeline.data.build import render_split  # noqa: E402
 from pipeline.config import DataSpec  # noqa: E402
-from pipeline.dataset import scan  # noqa: E402
+from pipeline.data.dataset import scan  # noqa: E402
 from pipeline.config import ClassifierConfig, EntropyConfig  # noqa: E402
-from pipeline.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
-from pipeline.synthetic import write_dataset  # noqa: E402
-from pipeline.torchdata import ShardStream  # noqa: E402
-from pipeline.train import choose_objects, train_classifier, train_entropy  # noqa: E402
+from pipeline.learn.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
+from pipeline.data.synthetic import write_dataset  # noqa: E402
+from pipeline.learn.torchdata import ShardStream  # noqa: E402
+from pipeline.learn.train import choose_objects, train_classifier, train_entropy  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -186,7 +186,7 @@ def test_convnet_backbone_has_two_heads_and_learns():
 
 
 def test_epoch_views_draws_k_distinct_views_of_every_object():
-    from pipeline.train import epoch_views
+    from pipeline.learn.train import epoch_views
 
     obj, view = epoch_views(7, 60, 5, np.random.default_rng(0))
     assert len(obj) == 35 and np.array_equal(np.bincount(obj), [5] * 7)
@@ -201,7 +201,7 @@ def test_epoch_views_draws_k_distinct_views_of_every_object():
 
 
 def test_best_model_keeps_the_lowest_validation_score():
-    from pipeline.train import BestModel
+    from pipeline.learn.train import BestModel
 
     net = torch.nn.Linear(2, 1)
     best = BestModel()
@@ -216,8 +216,8 @@ def test_best_model_keeps_the_lowest_validation_score():
 
 def test_the_best_validation_epoch_is_the_model_kept(shards, tmp_path):
     """model.pt holds the epoch of lowest validation loss, and the test figures are its own."""
-    from pipeline.train import _eval_classifier
-    from pipeline.viewcache import load_view_cache
+    from pipeline.learn.train import _eval_classifier
+    from pipeline.learn.viewcache import load_view_cache
 
     # a learning rate this high makes validation loss jump around, so the last epoch is rarely the best
     cfg = ClassifierConfig(backbone="convnet", width=8, epochs=4, input_size=32, batch=8, lr=0.05, val_fraction=0.3)
@@ -250,7 +250,7 @@ def test_validation_views_are_the_views_the_images_show():
     object, every image must be scored against its own viewpoint (view accuracy 1.0)."""
     from torch import nn
 
-    from pipeline.train import _eval_classifier, _validation_views
+    from pipeline.learn.train import _eval_classifier, _validation_views
 
     views = _validation_views(6, 60, 12, seed=0)
     assert views.shape == (6, 12) and all(len(set(r)) == 12 and list(r) == sorted(r) for r in views)

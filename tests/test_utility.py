@@ -1,5 +1,5 @@
 """View utility: labels of a stub classifier, cross-fitting out of sample, the utility model and
-the selection strategies built on it (pipeline.utility, pipeline.selection, pipeline.evaluate)."""
+the selection strategies built on it (pipeline.learn.utility, pipeline.learn.selection, pipeline.learn.evaluate)."""
 
 import json
 import shutil
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from pipeline.config import STRATEGIES, ClassifierConfig, SelectConfig, UtilityLabelConfig, UtilityModelConfig
-from pipeline.evaluate import ObjectRecord, curve_margins, selection_curve
-from pipeline.rig import Rig
-from pipeline.selection import SCORE_MAP, choose_views, coverage_views
-from pipeline.utility import assign_folds, object_utilities, rank_correlation, view_utility
+from pipeline.learn.evaluate import ObjectRecord, curve_margins, selection_curve
+from pipeline.geometry.rig import Rig
+from pipeline.learn.selection import SCORE_MAP, choose_views, coverage_views
+from pipeline.learn.utility import assign_folds, object_utilities, rank_correlation, view_utility
 
 N_R, N_A, N_V, N_C = 5, 12, 60, 3
 GOOD_RING = 2
@@ -144,9 +144,9 @@ def test_the_curve_of_a_stub_classifier_equals_the_values_computed_here():
 def fitted(trained_models, tmp_path_factory):
     """Cross-fitted utility labels of the tiny synthetic train split, and the models folder
     with a utility model trained on the ring-2 pattern."""
-    from pipeline.crossfit import _write_labels, train_utility, utility_labels
-    from pipeline.train import object_ids
-    from pipeline.shards import SplitReader
+    from pipeline.learn.crossfit import _write_labels, train_utility, utility_labels
+    from pipeline.learn.train import object_ids
+    from pipeline.data.shards import SplitReader
 
     base = trained_models
     out = tmp_path_factory.mktemp("utility")
@@ -170,9 +170,9 @@ def test_cross_fitted_labels_never_come_from_a_model_that_trained_on_the_object(
     the fold deal and the held-out objects, they never include an object it labelled."""
     import pyarrow.parquet as pq
 
-    from pipeline.models import load_model
-    from pipeline.shards import SplitReader
-    from pipeline.train import choose_objects, ids_digest, object_ids
+    from pipeline.learn.models import load_model
+    from pipeline.data.shards import SplitReader
+    from pipeline.learn.train import choose_objects, ids_digest, object_ids
 
     base, out, metrics, cls_cfg = fitted
     ids = object_ids(SplitReader(base / "shards/train"))
@@ -193,8 +193,8 @@ def test_cross_fitted_labels_never_come_from_a_model_that_trained_on_the_object(
 
 
 def test_a_utility_model_fed_one_ring_selects_that_ring(fitted, tmp_path):
-    from pipeline.infer import NetworkPredictor
-    from pipeline.meshio import load_mesh
+    from pipeline.learn.infer import NetworkPredictor
+    from pipeline.geometry.meshio import load_mesh
 
     base, out, _, _ = fitted
     mesh = load_mesh(next((base / "root").rglob("*.off")))
@@ -206,8 +206,8 @@ def test_a_utility_model_fed_one_ring_selects_that_ring(fitted, tmp_path):
 
 
 def test_utility_strategies_need_a_utility_model(trained_models, tmp_path):
-    from pipeline.errors import DatasetError
-    from pipeline.infer import NetworkPredictor
+    from pipeline.core.errors import DatasetError
+    from pipeline.learn.infer import NetworkPredictor
 
     shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("utility"))
     for s in ("utility", "fixed"):

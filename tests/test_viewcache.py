@@ -7,13 +7,13 @@ import pytest
 from PIL import Image
 
 from pipeline import Rig
-from pipeline.build import render_split
+from pipeline.data.build import render_split
 from pipeline.config import DataSpec
-from pipeline.dataset import scan
-from pipeline.errors import DatasetError
-from pipeline.shards import SplitReader
-from pipeline.synthetic import write_dataset
-from pipeline.viewcache import cache_key, load_view_cache, resize_views
+from pipeline.data.dataset import scan
+from pipeline.core.errors import DatasetError
+from pipeline.data.shards import SplitReader
+from pipeline.data.synthetic import write_dataset
+from pipeline.learn.viewcache import cache_key, load_view_cache, resize_views
 
 
 @pytest.fixture(scope="module")

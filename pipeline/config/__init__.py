@@ -1,0 +1,313 @@
+"""Every setting of the pipeline: one dataclass per ``params.yaml`` section.
+
+The section's keys are the dataclass's field names and the dataclass is the only place
+a default lives (``params.yaml`` states the values a run uses). :func:`load_config`
+reads the whole file (``yaml.safe_load``, never evaluated) into a :class:`Config`;
+:func:`section` builds one dataclass from one section and names unknown keys. The
+camera rig (section ``views``) is :class:`pipeline.geometry.rig.Rig`, the convention's home.
+
+:class:`DataSpec` is what shapes a split's bytes (frame, voxels, rig, depth backend,
+storage): its flat :meth:`DataSpec.params` record is stored in every manifest and model
+card, and :meth:`DataSpec.from_params` reads one back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from ..core.errors import DatasetError
+from ..geometry.render import RENDERERS
+from ..geometry.rig import Rig
+from ..geometry.voxelize import GRID, PAD
+from .evaluation import STRATEGIES, VOTES, EvalConfig, SelectConfig, _choice  # noqa: F401 (re-exported)
+
+DEFAULT_PARAMS = Path("params.yaml")
+NORMALIZE_MODES = ("cube", "yaw")
+SCHEDULES = ("plateau", "onecycle")
+PRECISIONS = ("auto", "fp32", "bf16")   # pipeline.learn.models.autocast_dtype
+FORMATS = ("parquet", "npz")            # shard formats (pipeline.data.shards)
+BACKENDS = ("local", "dask")            # where render's work runs (pipeline.data.build)
+SPLITS = ("train", "test")
+
+# Objects per shard when render.shard_size is 0 (auto): a Parquet shard holds
+# PARQUET_SHARD_OBJECTS objects (about 200 MB of views on ModelNet10 at 224 px); an NPZ
+# shard is read whole, so it holds as many objects as fit NPZ_SHARD_BYTES of decoded views.
+PARQUET_SHARD_OBJECTS = 2048
+NPZ_SHARD_BYTES = 256 * 2 ** 20
+
+
+def default_shard_size(fmt: str, n_views: int, image_size: int) -> int:
+    """Objects per shard when ``render.shard_size`` is 0 (auto)."""
+    if fmt == "npz":
+        return max(1, min(PARQUET_SHARD_OBJECTS, NPZ_SHARD_BYTES // (n_views * image_size ** 2)))
+    return PARQUET_SHARD_OBJECTS
+
+
+# ---------------------------------------------------------------- data
+@dataclass(frozen=True)
+class DatasetConfig:
+    """``dataset``: the ModelNet-style folder ``ROOT/<class>/<split>/*.off`` (relative to params.yaml)."""
+
+    root: str = "data/synthetic"
+
+
+@dataclass(frozen=True)
+class SyntheticConfig:
+    """``synthetic``: the embedded default dataset."""
+
+    seed: int = 0
+    train_per_class: int = 30
+    test_per_class: int = 10
+
+
+@dataclass(frozen=True)
+class FrameConfig:
+    """``frame``: how a mesh is put into the unit cube (:func:`pipeline.geometry.normalize.normalize`)."""
+
+    normalize: str = "cube"
+
+    def __post_init__(self):
+        _choice("frame", "normalize", self.normalize, NORMALIZE_MODES)
+
+
+@dataclass(frozen=True)
+class VoxelConfig:
+    """``voxels``: ``grid`` voxels per side over the unit cube, ``pad`` empty voxels per side."""
+
+    grid: int = GRID
+    pad: int = PAD
+    fill: bool = False
+
+    def __post_init__(self):
+        if self.grid < 1 or self.pad < 0:
+            raise ValueError("voxels.grid must be positive and voxels.pad non-negative")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """``render``: the depth backend, the storage, and how the work is spread (``jobs``,
+    ``backend``, ``scheduler``, ``ship_meshes``, ``solo_faces`` never change the bytes)."""
+
+    renderer: str = "raster"
+    shard_size: int = 0        # objects per shard; 0: auto (default_shard_size)
+    format: str = "parquet"
+    jobs: int = 0
+    backend: str = "local"
+    scheduler: str | None = None
+    ship_meshes: bool = True
+    solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
+
+    def __post_init__(self):
+        _choice("render", "renderer", self.renderer, RENDERERS)
+        _choice("render", "format", self.format, FORMATS)
+        _choice("render", "backend", self.backend, BACKENDS)
+        if self.shard_size < 0:
+            raise ValueError("render.shard_size must be 0 (auto) or a positive number of objects")
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """Every knob that shapes the data of a split: frame, voxels, rig, depth backend, storage.
+
+    ``shard_size`` 0 means auto: :attr:`objects_per_shard` is then
+    :func:`default_shard_size` of the format and rig; manifests record the
+    number used."""
+
+    frame: FrameConfig = field(default_factory=FrameConfig)
+    voxels: VoxelConfig = field(default_factory=VoxelConfig)
+    rig: Rig = field(default_factory=Rig)
+    renderer: str = RenderConfig.renderer
+    shard_size: int = RenderConfig.shard_size
+    format: str = RenderConfig.format
+
+    def __post_init__(self):
+        RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format)  # validates
+
+    @property
+    def objects_per_shard(self) -> int:
+        return self.shard_size or default_shard_size(self.format, self.rig.n_views, self.rig.image_size)
+
+    def params(self) -> dict:
+        """The flat record stored in manifests, shard metadata and model cards."""
+        return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
+                "shard_size": self.objects_per_shard, "format": self.format}
+
+    @classmethod
+    def from_params(cls, p: dict) -> "DataSpec":
+        """The spec of a flat record (data made before ``normalize`` existed: ``cube``)."""
+        pick = lambda c: c(**{f.name: p[f.name] for f in fields(c) if f.name in p})  # noqa: E731
+        return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=pick(Rig),
+                   **{k: p[k] for k in ("renderer", "shard_size", "format") if k in p})
+
+    @classmethod
+    def from_config(cls, cfg: "Config") -> "DataSpec":
+        return cls(frame=cfg.frame, voxels=cfg.voxels, rig=cfg.views, renderer=cfg.render.renderer,
+                   shard_size=cfg.render.shard_size, format=cfg.render.format)
+
+
+# ---------------------------------------------------------------- training
+@dataclass
+class EntropyConfig:
+    """``train_entropy``; the defaults are the paper's."""
+
+    epochs: int = 30
+    batch: int = 16
+    lr: float = 5e-5
+    schedule: str = "plateau"   # plateau: ReduceLROnPlateau on the validation MAE (the paper); onecycle
+    lr_factor: float = 0.3
+    lr_min: float = 3e-7
+    patience: int = 3
+    filters: int = 8
+    hidden: int = 512
+    conv_dropout: float = 0.25
+    fc_dropout: float = 0.5
+    pool: int = 4
+    val_fraction: float = 0.1
+    seed: int = 0
+    workers: int = 2
+    precision: str = "fp32"     # or auto: bf16 autocast on a CPU with native bf16, fp16 on a GPU; or bf16.
+                                # fp32: with the sparse first layers, bf16 is slower here (README "Training")
+
+    def __post_init__(self):
+        _choice("train_entropy", "schedule", self.schedule, SCHEDULES)
+        _choice("train_entropy", "precision", self.precision, PRECISIONS)
+
+
+@dataclass
+class ClassifierConfig:
+    """``train_classifier``; the defaults are the paper's."""
+
+    backbone: str = "mobilenet_v2"   # mobilenet_v2, vgg16 (the paper's) or convnet (small, for CPUs)
+    width: int = 32                  # convnet: channels of its first stage
+    weights: str | None = None
+    input_size: int = 224            # the classifier's input size (views are resized once, viewcache)
+    epochs: int = 10
+    batch: int = 32
+    views_per_object: int = 0        # views drawn per training object each epoch (0: all of them)
+    lr: float = 1e-4
+    schedule: str = "plateau"        # plateau: ReduceLROnPlateau on the validation loss (the paper); onecycle
+    weight_decay: float = 0.0
+    lr_factor: float = 0.5
+    lr_min: float = 1e-8
+    patience: int = 2
+    train_fraction: float = 1.0
+    val_fraction: float = 0.1
+    val_views: int = 0               # views validated per held-out object, drawn once (0: all of them)
+    seed: int = 0
+    threads: int = 0                 # torch CPU threads (0: torch's default, one per core)
+    precision: str = "auto"          # as train_entropy.precision
+    label_smoothing: float = 0.0     # of the class and the viewpoint cross-entropy
+    aug_scale: float = 0.0           # training views zoomed by 1 + U(-s, s) (pipeline.learn.augment)
+    aug_shift: float = 0.0           # ... and shifted by U(-s, s) of the view's width
+    aug_depth: float = 0.0           # foreground depth codes stretched by 1 + U(-s, s)
+    aug_erase: float = 0.0           # probability of erasing one rectangle of the view
+
+    def __post_init__(self):
+        _choice("train_classifier", "schedule", self.schedule, SCHEDULES)
+        _choice("train_classifier", "precision", self.precision, PRECISIONS)
+        if not 0 < self.train_fraction <= 1:
+            raise ValueError(f"train_classifier.train_fraction must be in (0, 1], not {self.train_fraction}")
+
+
+@dataclass
+class UtilityLabelConfig:
+    """``utility_labels``: out-of-sample view utilities of the training objects
+    (:mod:`pipeline.learn.utility`). ``folds`` classifiers, each with ``train_classifier``'s
+    config but ``epochs``, each trained on the other folds' objects (never on the
+    validation objects) and labelling its own fold."""
+
+    folds: int = 2
+    epochs: int = 8
+    yaw_weight: float = 0.5     # utility = (1 - w) P(true class) + w P(right yaw)
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.folds < 2 or self.epochs < 1 or not 0 <= self.yaw_weight <= 1:
+            raise ValueError("utility_labels: folds >= 2, epochs >= 1 and yaw_weight in [0, 1]")
+
+
+@dataclass
+class UtilityModelConfig(EntropyConfig):
+    """``train_utility``: the utility model, the paper's entropy 3D CNN (:class:`EntropyConfig`'s
+    fields) trained on the utility labels instead of the entropies."""
+
+
+@dataclass
+class SceneConfig:
+    """``more-data scene``: plane and cluster finding (command-line options, not in params.yaml)."""
+
+    plane_distance: float = 0.01   # RANSAC inlier distance, scene units
+    cluster_eps: float = 0.03      # DBSCAN neighbourhood radius, scene units
+    min_points: int = 100          # smallest cluster kept as a candidate
+    ransac_iterations: int = 1000
+    seed: int = 0
+
+
+# ---------------------------------------------------------------- the file
+@dataclass
+class Config:
+    """The whole ``params.yaml``."""
+
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
+    frame: FrameConfig = field(default_factory=FrameConfig)
+    voxels: VoxelConfig = field(default_factory=VoxelConfig)
+    views: Rig = field(default_factory=Rig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    train_entropy: EntropyConfig = field(default_factory=EntropyConfig)
+    train_classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
+    fractions: dict = field(default_factory=dict)     # name -> training fraction (Table 3)
+    utility_labels: UtilityLabelConfig = field(default_factory=UtilityLabelConfig)
+    train_utility: UtilityModelConfig = field(default_factory=UtilityModelConfig)
+    select: SelectConfig = field(default_factory=SelectConfig)
+    evaluate: EvalConfig = field(default_factory=EvalConfig)
+
+    @property
+    def data(self) -> DataSpec:
+        return DataSpec.from_config(self)
+
+
+def section(cls, values: dict | None, name: str | None = None):
+    """One dataclass from one params section; unknown keys and bad values are a :class:`DatasetError`."""
+    name = name or cls.__name__
+    values = dict(values or {})
+    unknown = set(values) - {f.name for f in fields(cls)}
+    if unknown:
+        raise DatasetError(f"params section {name!r}: unknown keys {', '.join(sorted(unknown))}")
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:
+        raise DatasetError(f"params section {name!r}: {e}") from None
+
+
+def read_params(path: str | Path = DEFAULT_PARAMS) -> dict:
+    """The params file as a dict ({} if it does not exist)."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        return {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise DatasetError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise DatasetError(f"{path}: top level must be a mapping")
+    return data
+
+
+def load_config(path: str | Path = DEFAULT_PARAMS) -> Config:
+    """``params.yaml`` as a :class:`Config` (a missing file or section: the defaults)."""
+    raw = read_params(path)
+    unknown = set(raw) - {f.name for f in fields(Config)}
+    if unknown:
+        raise DatasetError(f"{path}: unknown params sections {', '.join(sorted(unknown))}")
+    kw = {}
+    for f in fields(Config):
+        if f.name == "fractions":
+            kw[f.name] = {str(k): float(v) for k, v in (raw.get(f.name) or {}).items()}
+        elif f.name in raw:
+            cls = f.default_factory().__class__
+            kw[f.name] = section(cls, raw[f.name], f.name)
+    return Config(**kw)

@@ -1,0 +1,48 @@
+"""The settings of view selection and evaluation: sections ``select`` and ``evaluate``.
+
+Apart from :mod:`pipeline.config` (which re-exports them) so that the training stages,
+which never read them, do not depend on them: changing how views are chosen reruns only
+``evaluate``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+STRATEGIES = ("peaks", "spread", "utility", "fixed", "coverage")   # pipeline.learn.selection.SCORE_MAP
+VOTES = ("majority", "logprob")
+
+
+def _choice(owner: str, name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise ValueError(f"{owner}.{name} must be one of {', '.join(map(str, allowed))}, not {value!r}")
+
+
+@dataclass(frozen=True)
+class SelectConfig:
+    """``select``: how ``predict`` and ``evaluate`` choose the views to classify
+    (:mod:`pipeline.learn.selection`); the default won on validation objects (README)."""
+
+    strategy: str = "utility"  # won on validation objects of real ModelNet10 (README "View selection")
+    k: int = 12                # views to use; 0 = the number of peaks of the predicted map
+    min_distance: int = 2      # spread, utility, fixed: rig steps between chosen views
+    vote: str = "logprob"      # class from the views: logprob (summed log-probabilities) or majority (the paper)
+
+    def __post_init__(self):
+        _choice("select", "strategy", self.strategy, STRATEGIES)
+        _choice("select", "vote", self.vote, VOTES)
+        if self.k < 0 or self.min_distance < 0:
+            raise ValueError("select.k and select.min_distance must be >= 0")
+
+
+@dataclass
+class EvalConfig:
+    """``evaluate``: the test-split experiments (:mod:`pipeline.learn.evaluate`)."""
+
+    rotations: list[int] = field(default_factory=lambda: list(range(12)))  # turns in rig steps
+    continuous_turns: int = 2          # random (seeded) continuous turns per test mesh
+    noise: list[float] = field(default_factory=lambda: [0.02, 0.04, 0.06, 0.08, 0.10])
+    curve_k: list[int] = field(default_factory=lambda: list(range(1, 13)))   # selection curve
+    random_baseline: bool = True       # the turned and noisy meshes: also vote over as many random views
+    max_objects: int | None = None
+    seed: int = 0

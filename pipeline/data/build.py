@@ -1,0 +1,462 @@
+"""Building one split's shards: parallel, resumable, deterministic.
+
+:func:`render_split` runs the per-object path over a split's manifest entries
+with joblib (workers stay alive across objects and keep their renderer),
+writes shard ``k`` as soon as its objects are done, and writes
+``manifest.json`` last. A rerun keeps every finished shard written with the
+same settings, code and inputs (its metadata says so) and redoes the rest, so
+an interrupted build resumes where it stopped. Finished objects of unfinished
+shards are kept too (``OUT/<split>/.partial-<config>/``, removed when the split
+is done), so no finished object is redone. Results are gathered in input order, so the bytes
+written do not depend on the number of jobs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..config import DataSpec, RenderConfig
+from ..core.errors import DatasetError, DiskFullError, MeshError
+from ..core.fileio import atomic_write, write_json
+from ..geometry.depth import png_bytes
+from .card import write_split_card
+from .dataset import Entry, Prepared, safe_join
+from .lock import LOCK_NAME, split_lock
+from .shards import SCHEMA_VERSION, ShardWriter, read_shard_meta, shard_names, shard_record
+
+# The modules whose code shapes the shards: their hash is part of the config,
+# and dvc.yaml's render stage lists the same files as deps.
+RENDER_CODE = ("data/build.py", "data/dataset.py", "data/process.py", "data/shards.py", "core/jit.py",
+               "geometry/depth.py", "geometry/entropy.py", "geometry/meshio.py", "geometry/normalize.py",
+               "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/voxelize.py")
+
+
+def code_fingerprint() -> str:
+    """Hash of the code that shapes the shards, blind to comments, docstrings and layout
+    (the syntax tree), so that editing prose does not invalidate finished shards."""
+    here = Path(__file__).resolve().parents[1]   # pipeline/
+    h = hashlib.sha256()
+    for name in RENDER_CODE:
+        h.update(name.encode() + b"\0" + source_fingerprint((here / name).read_text()).encode())
+    return h.hexdigest()[:16]
+
+
+def source_fingerprint(source: str) -> str:
+    """The syntax tree of Python source, docstrings removed, as text."""
+    import ast
+
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and \
+                isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, annotate_fields=False)
+
+
+def library_versions(renderer: str) -> dict[str, str]:
+    """Versions of what shapes the bytes of a build: Python, numpy, numba, trimesh, scipy,
+    Pillow and zlib (PNG), pyarrow, and the depth backend's (raster: numba, listed already;
+    open3d; or pyrender, PyOpenGL and the Mesa drivers' Debian package). Recorded in the
+    manifest, not part of the config hash."""
+    import platform
+    import subprocess
+    import zlib
+    from importlib import metadata
+
+    def version(dist):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    names = ["numpy", "numba", "trimesh", "scipy", "pillow", "pyarrow"]
+    names += {"open3d": ["open3d"], "pyrender": ["pyrender", "PyOpenGL"]}.get(renderer, [])
+    out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION,
+           **{n.lower(): version(n) for n in names}}
+    if renderer == "pyrender":
+        try:
+            out["mesa"] = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "libgl1-mesa-dri"],
+                                         capture_output=True, text=True, timeout=10).stdout.strip() or "unknown"
+        except (OSError, subprocess.SubprocessError):
+            out["mesa"] = "unknown"
+    return out
+
+
+def config_hash(spec: DataSpec, classes: list[str]) -> str:
+    blob = json.dumps({"schema": SCHEMA_VERSION, "params": spec.params(), "classes": classes,
+                       "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------- worker side
+_RENDERERS: dict = {}
+
+
+def _renderer(spec: DataSpec, threads: int):
+    from ..geometry.render import make_renderer
+
+    key = (spec.renderer, spec.rig, threads)
+    if key not in _RENDERERS:
+        _keep_worker_alive()
+        kw = {"threads": threads} if spec.renderer == "open3d" else {}
+        _RENDERERS[key] = make_renderer(spec.renderer, spec.rig, **kw)
+    return _RENDERERS[key]
+
+
+def _keep_worker_alive() -> None:
+    """Stop joblib's loky from recycling this worker as a "memory leak".
+
+    loky restarts a worker whose memory grew 300 MB past its size after its
+    first task; a worker holding a renderer (precomputed rays, a GL context)
+    and compiled kernels grows that much by design, and restarting it would
+    redo all that set-up every few objects.
+    """
+    try:
+        from joblib.externals.loky import process_executor
+
+        process_executor._MAX_MEMORY_LEAK_SIZE = max(process_executor._MAX_MEMORY_LEAK_SIZE, 8 << 30)
+    except (ImportError, AttributeError):  # another joblib: nothing to adjust
+        pass
+
+
+def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
+                  data: bytes | None = None) -> dict:
+    """Worker task: one manifest entry -> an object row (with PNGs) or a reject.
+
+    ``data``: the mesh file's bytes, shipped with the task (remote workers that
+    cannot read the dataset root); otherwise the worker reads ``root/path``.
+    """
+    import hashlib
+
+    from ..geometry.meshio import load_mesh, read_bytes
+    from .process import process_mesh
+
+    ident = {"object_id": entry["object_id"], "source": entry["path"]}
+    if entry.get("error"):
+        return {**ident, "reject": entry["error"]}
+    try:
+        path = safe_join(root, entry["path"])
+        if data is None:
+            data = read_bytes(path)
+        if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+            return {**ident, "reject": "file changed since the manifest was made (sha256 differs)"}
+        v, f = load_mesh(path, data=data)
+        obj = process_mesh(v, f, _renderer(spec, threads), spec)
+    except MeshError as e:
+        return {**ident, "reject": e.reason}
+    except (OSError, DatasetError) as e:
+        return {**ident, "reject": f"cannot read file: {e}"}
+    except Exception as e:  # a bug or a backend failure on this mesh: keep going, say what happened
+        return {**ident, "reject": f"unexpected {type(e).__name__}: {e}"}
+    return {
+        **ident,
+        "class_name": entry["class_name"], "label": int(entry["label"]), "split": entry["split"],
+        "source_sha256": entry["sha256"],
+        "voxels": np.packbits(obj.voxels.ravel()).tobytes(),
+        "entropy": obj.entropy.astype(np.float32),
+        "png": [png_bytes(img) for img in obj.depth],
+    }
+
+
+# ---------------------------------------------------------------- driver side
+@dataclass
+class RenderPlan:
+    """One split's build: its entries cut into shards, what a previous run already finished,
+    and where everything goes."""
+
+    out: Path
+    split: str
+    spec: DataSpec
+    classes: list[str]
+    entries: list[dict]
+    config: str                     # config hash: params + classes + shaping code
+    chunks: list[list[dict]]        # shard k's entries
+    done: dict = field(default_factory=dict)     # k -> metadata of a finished shard
+    cached: dict = field(default_factory=dict)   # (k, i) -> finished object of an unfinished shard
+
+    @property
+    def count(self) -> int:
+        return len(self.chunks)
+
+    @property
+    def partial(self) -> Path:
+        """Finished objects of unfinished shards, one file each."""
+        return self.out / f".partial-{self.config}"
+
+    @property
+    def todo(self) -> list[int]:
+        return [k for k in range(self.count) if k not in self.done]
+
+    def chunk_meta(self, k: int) -> dict:
+        grid_n = self.spec.voxels.grid + 2 * self.spec.voxels.pad
+        return {"config": self.config, "split": self.split, "n_azimuths": self.spec.rig.n_azimuths,
+                "image_size": self.spec.rig.image_size, "voxel_bytes": (grid_n ** 3 + 7) // 8,
+                "inputs": [[e["object_id"], e["sha256"]] for e in self.chunks[k]]}
+
+    def missing(self) -> list[tuple[int, int, dict]]:
+        """``(shard, index, entry)`` of every object still to compute, in order."""
+        return [(k, i, e) for k in self.todo for i, e in enumerate(self.chunks[k]) if (k, i) not in self.cached]
+
+
+def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, spec: DataSpec) -> RenderPlan:
+    """The plan of a build into ``out``: finished shards of this very config are kept (and
+    their finished objects), everything else this package wrote there is removed."""
+    size = spec.objects_per_shard
+    count = (len(entries) + size - 1) // size
+    plan = RenderPlan(out, split, spec, list(classes), entries, config_hash(spec, classes),
+                      [entries[k * size:(k + 1) * size] for k in range(count)])
+    keep = set()
+    for k in range(count):
+        names = shard_names(k, count, spec.format)
+        metas = [read_shard_meta(out / n) if (out / n).is_file() else None for n in names]
+        want = plan.chunk_meta(k)
+        if all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas):
+            plan.done[k] = metas[1]
+            keep.update(names)
+    for p in out.iterdir():
+        ours = p.name.startswith((".", "objects-", "views-")) or p.name == "manifest.json"
+        if p.is_file() and p.name not in keep and p.name != LOCK_NAME and ours:
+            p.unlink()
+        elif p.is_dir() and p.name.startswith(".partial-") and p != plan.partial:
+            shutil.rmtree(p, ignore_errors=True)
+    plan.partial.mkdir(exist_ok=True)
+    for k in plan.todo:
+        for i, e in enumerate(plan.chunks[k]):
+            r = _load_partial(plan.partial / f"{k:05d}-{i:05d}.npz", e)
+            if r is not None:
+                plan.cached[k, i] = r
+    return plan
+
+
+def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
+                 spec: DataSpec, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
+                 ship_meshes: bool = True, solo_faces: int = RenderConfig.solo_faces, wait: bool = False,
+                 log: Callable[[str], None] = lambda _: None) -> dict:
+    """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
+
+    ``jobs``: worker processes (0 = all cores, 1 = in this process). ``solo_faces``: with
+    more than one job, meshes of more triangles than this (by the manifest's ``n_faces``)
+    are done first, one at a time in a single worker process with nothing else running
+    (:func:`solo_entries`), so the peak memory is that of one large mesh or of ``jobs``
+    ordinary ones, never of several large ones together. ``scheduler``:
+    the address of a Dask distributed scheduler (``tcp://host:port``): the
+    per-object work then runs on that cluster through joblib's dask backend, with
+    the mesh bytes shipped in each task (``ship_meshes``) or read by the workers
+    from ``root`` (a path they share). Shards are written here either way, in the
+    same order, so the output is byte-identical to a local build.
+
+    One writer at a time: the split's lock (:func:`pipeline.data.lock.split_lock`) is held
+    throughout; if another process holds it, :class:`~pipeline.data.lock.SplitLocked` at once,
+    or with ``wait`` after it is done (``log`` says so).
+    """
+    entries = [e.to_dict() if isinstance(e, Entry) else dict(e) for e in entries]
+    if not entries:
+        raise DatasetError(f"split {split!r} has no input files")
+    import contextlib
+
+    from joblib import Parallel, delayed, parallel_config
+
+    out = Path(out)
+    with split_lock(out, wait=wait, log=log):
+        jobs = jobs or os.cpu_count() or 1
+        threads = max(1, (os.cpu_count() or 1) // jobs)
+        plan = plan_split(entries, classes, out, split, spec)
+        if jobs > 1 and not scheduler:
+            _render_solo(plan, solo_entries(plan.missing(), solo_faces), str(root), progress)
+        missing = plan.missing()
+        ctx = contextlib.ExitStack()
+        if scheduler:
+            client = _dask_client(scheduler)
+            ctx.callback(client.close)
+            ctx.enter_context(parallel_config(backend="dask", wait_for_workers_timeout=60))
+            jobs, threads = -1, 1
+
+        def read(e):
+            if not (scheduler and ship_meshes) or e.get("error"):
+                return None
+            from ..geometry.meshio import read_bytes
+
+            try:
+                return read_bytes(safe_join(root, e["path"]))
+            except (MeshError, DatasetError):
+                return None  # the worker tries the path and reports why it cannot
+
+        tasks = (delayed(process_entry)(str(root), e, spec, threads, read(e)) for _, _, e in missing)
+        with ctx:
+            results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if missing else iter(())
+            try:
+                m = _collect(plan, results, progress)
+            except DiskFullError as e:
+                raise e.needing(space_needed(plan), plan.out) from None
+        shutil.rmtree(plan.partial, ignore_errors=True)
+        return m
+
+
+def build_split(prepared: Prepared, out: str | Path, spec: DataSpec, run: RenderConfig, limit: int | None = None,
+                progress: bool = True, wait: bool = False, log: Callable[[str], None] = lambda _: None) -> dict:
+    """:func:`render_split` of a split's input manifest (the first ``limit`` entries), the
+    work spread as ``run`` says (``jobs``, ``backend``, ``scheduler``, ``ship_meshes``,
+    ``solo_faces``); return the split's manifest."""
+    if run.backend == "dask" and not run.scheduler:
+        raise ValueError("render.backend dask needs a scheduler address tcp://HOST:PORT (render.scheduler)")
+    entries = prepared.entries[:limit] if limit else prepared.entries
+    return render_split(prepared.root, entries, prepared.classes, out, prepared.split, spec, jobs=run.jobs,
+                        progress=progress, scheduler=run.scheduler if run.backend == "dask" else None,
+                        ship_meshes=run.ship_meshes, solo_faces=run.solo_faces, wait=wait, log=log)
+
+
+def build_summary(m: dict, out: str | Path) -> str:
+    """One line on a finished split: objects, views, shards, rejects."""
+    c = m["counts"]
+    line = f"{m['split']}: {c['objects']} objects, {c['views']} views in {len(m['shards'])} shard(s) under {out}"
+    return line + (f"; {c['rejected']} input(s) rejected (reasons in {Path(out) / 'manifest.json'})"
+                   if c["rejected"] else "")
+
+
+def space_needed(plan: RenderPlan) -> int:
+    """Bytes the unfinished shards of ``plan`` still need, estimated from what is on disk:
+    the mean size of an object in finished shards and partial objects, times the objects of
+    unfinished shards, twice (partial object and shard exist together until the shard lands)."""
+    done = [plan.out / n for k in plan.done for n in shard_names(k, plan.count, plan.spec.format)]
+    partial = list(plan.partial.glob("*.npz"))
+    n_done = sum(plan.done[k]["rows"] for k in plan.done) + len(partial)
+    size = sum(p.stat().st_size for p in done + partial if p.exists())
+    per_object = size / n_done if n_done else 0
+    left = sum(len(plan.chunks[k]) for k in range(plan.count) if k not in plan.done)
+    return int(2 * per_object * left - sum(p.stat().st_size for p in partial))
+
+
+def solo_entries(missing: list[tuple[int, int, dict]], solo_faces: int) -> list[tuple[int, int, dict]]:
+    """The entries of ``missing`` too large to run beside others: more than ``solo_faces``
+    triangles (entries without a count, or already rejected, are not)."""
+    return [m for m in missing if not m[2].get("error") and (m[2].get("n_faces") or 0) > solo_faces]
+
+
+def _render_solo(plan: RenderPlan, solo: list[tuple[int, int, dict]], root: str, progress: bool) -> None:
+    """Compute ``solo`` one at a time in one fresh worker process (so this process does not
+    keep the large meshes' memory), saving each as a finished partial object."""
+    if not solo:
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm.auto import tqdm
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for k, i, e in tqdm(solo, desc=f"render {plan.split}: large meshes, one at a time", unit="obj",
+                            disable=not progress or None, dynamic_ncols=True):
+            r = pool.submit(process_entry, root, e, plan.spec, os.cpu_count() or 1).result()
+            _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
+            plan.cached[k, i] = r
+
+
+def _save_partial(path: Path, r: dict) -> None:
+    """One finished object of an unfinished shard, so that a rerun need not redo it."""
+    meta = {k: v for k, v in r.items() if k not in ("voxels", "entropy", "png")}
+    arrays = {"meta": np.array(json.dumps(meta))}
+    if "png" in r:
+        arrays.update(voxels=np.frombuffer(r["voxels"], np.uint8), entropy=r["entropy"],
+                      png=np.frombuffer(b"".join(r["png"]), np.uint8),
+                      png_sizes=np.array([len(p) for p in r["png"]], np.int64))
+    atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
+
+
+def _load_partial(path: Path, entry: dict) -> dict | None:
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            r = json.loads(str(z["meta"]))
+            if r.get("object_id") != entry["object_id"] or r.get("source_sha256", entry["sha256"]) != entry["sha256"]:
+                return None
+            if "reject" not in r:
+                ends = np.cumsum(z["png_sizes"])
+                buf = z["png"].tobytes()
+                r.update(voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
+                         png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
+            return r
+    except Exception:  # a damaged leftover: just redo that object
+        return None
+
+
+def _dask_client(address: str):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DatasetError("the dask backend needs dask.distributed: pip install 'more-data[dask]'") from None
+    try:
+        return Client(address, timeout="10s")
+    except OSError as e:
+        raise DatasetError(f"cannot reach the Dask scheduler at {address}: {e}") from None
+
+
+def _collect(plan: RenderPlan, results, progress: bool) -> dict:
+    """Write each unfinished shard as its objects arrive (in input order, one row group at a
+    time), then the manifest."""
+    from tqdm.auto import tqdm
+
+    spec, out = plan.spec, plan.out
+    pending = sum(len(plan.chunks[k]) for k in plan.todo)
+    bar = tqdm(total=len(plan.entries), initial=len(plan.entries) - pending, desc=f"render {plan.split}",
+               unit="obj", disable=not progress or None, dynamic_ncols=True)
+    try:
+        for k in plan.todo:
+            writer = ShardWriter(out, k, plan.count, spec.format, spec.rig.n_views, spec.rig.n_azimuths)
+            try:
+                rows, rejects = 0, []
+                for i in range(len(plan.chunks[k])):
+                    r = plan.cached.pop((k, i), None)
+                    if r is None:
+                        r = next(results)
+                        _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
+                    if "reject" in r:
+                        rejects.append(r)
+                    else:
+                        writer.add(r)
+                        rows += 1
+                    bar.update(1)
+                meta = {**plan.chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
+                                                          for r in rejects], "rows": rows}
+                writer.close(meta)
+            except BaseException:
+                writer.abort()
+                raise
+            plan.done[k] = meta
+            for p in plan.partial.glob(f"{k:05d}-*.npz"):
+                p.unlink()
+    finally:
+        bar.close()
+        if hasattr(results, "close"):
+            results.close()
+
+    shards, rejects, n_obj = [], [], 0
+    for k in range(plan.count):
+        shards.append({**shard_record(out, k, plan.count, spec.format), "rows": plan.done[k]["rows"]})
+        rejects += [{"object_id": r["object_id"], "source": r["source"], "reason": r["reject"]}
+                    for r in plan.done[k]["rejects"]]
+        n_obj += plan.done[k]["rows"]
+    manifest = {
+        "schema_version": SCHEMA_VERSION,
+        "format": spec.format,
+        "split": plan.split,
+        "config": plan.config,
+        "params": spec.params(),
+        "versions": library_versions(spec.renderer),
+        "classes": list(plan.classes),
+        "counts": {"inputs": len(plan.entries), "objects": n_obj, "views": n_obj * spec.rig.n_views,
+                   "rejected": len(rejects)},
+        "shards": shards,
+        "rejects": rejects,
+    }
+    write_split_card(out, manifest)
+    write_json(out / "manifest.json", manifest)
+    return manifest

@@ -1,0 +1,182 @@
+"""Finding the objects of a ModelNet-style folder: ``ROOT/<class>/<split>/<name>.<ext>``.
+
+A manifest entry per object records its id (the file stem), class name, class
+index (position in the sorted class names), split, path relative to ROOT,
+sha256 and vertex/face counts, or the reason the mesh cannot be used.
+
+A split's input manifest (``data/manifest/<split>.json``, the ``prepare`` stage's output) is a
+:class:`Prepared`: :func:`write_prepared` and :func:`read_prepared` are its only writer and reader.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..config import SPLITS
+from ..core.errors import DatasetError, MeshError
+from ..core.fileio import sha256_file
+from ..geometry.meshio import load_mesh
+
+MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
+
+
+@dataclass
+class Entry:
+    object_id: str
+    class_name: str
+    label: int
+    split: str
+    path: str  # relative to the dataset root, with forward slashes
+    sha256: str
+    n_vertices: int | None = None
+    n_faces: int | None = None
+    error: str | None = None  # why the mesh cannot be used, if it cannot
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Prepared:
+    """One split's input: the dataset root (absolute), its class names and its entries."""
+
+    root: Path
+    split: str
+    classes: list[str]
+    entries: list[Entry]
+
+    def sources(self) -> dict[str, str]:
+        """{object_id: mesh path relative to the root}."""
+        return {e.object_id: e.path for e in self.entries}
+
+
+def write_prepared(path: str | Path, prepared: Prepared) -> Path:
+    """Write a split's input manifest (JSON; the root relative to the file's folder)."""
+    from ..core.fileio import write_json
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    root = os.path.relpath(Path(prepared.root).resolve(), path.resolve().parent)
+    write_json(path, {"root": Path(root).as_posix(), "split": prepared.split, "classes": prepared.classes,
+                      "entries": [e.to_dict() for e in prepared.entries]})
+    return path
+
+
+def read_prepared(path: str | Path) -> Prepared:
+    """A split's input manifest; a missing file or a malformed one is a :class:`DatasetError`."""
+    import json
+
+    path = Path(path)
+    try:
+        m = json.loads(path.read_text())
+        root = Path(m["root"])
+        entries = [Entry(**e) for e in m["entries"]]
+        return Prepared(root if root.is_absolute() else path.resolve().parent / root, m["split"], m["classes"],
+                        entries)
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: no input manifest (run `more-data prepare` or the prepare stage)") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise DatasetError(f"{path}: not an input manifest ({type(e).__name__}: {e})") from None
+
+
+def prepare(root: str | Path, out: str | Path, jobs: int = 0, progress: bool = True, log=print) -> list[Path]:
+    """Scan every split of ``root`` and write ``out/<split>.json``; entries of an earlier
+    manifest whose file is unchanged (same path and sha256) are reused, not re-read."""
+    paths = []
+    for split in SPLITS:
+        mpath = Path(out) / f"{split}.json"
+        previous = [e.to_dict() for e in read_prepared(mpath).entries] if mpath.is_file() else None
+        classes, entries = scan(root, split, jobs=jobs or -1, previous=previous, progress=progress)
+        paths.append(write_prepared(mpath, Prepared(Path(root), split, classes, entries)))
+        bad = sum(1 for e in entries if e.error)
+        log(f"{split}: {len(entries)} files, {bad} unusable, {len(classes)} classes -> {mpath}")
+    return paths
+
+
+def find_classes(root: str | Path) -> list[str]:
+    """Sorted class folder names of a dataset root (folders holding a split folder)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: dataset root is not a folder")
+    classes = sorted(d.name for d in root.iterdir()
+                     if d.is_dir() and any((d / s).is_dir() for s in SPLITS))
+    if not classes:
+        raise DatasetError(f"{root}: no <class>/<train|test>/ folders found (ModelNet layout expected)")
+    return classes
+
+
+def list_split(root: str | Path, split: str, classes: list[str] | None = None) -> list[Path]:
+    """Mesh files of one split, sorted by class then file name."""
+    root = Path(root)
+    if split not in SPLITS:
+        raise DatasetError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+    classes = classes if classes is not None else find_classes(root)
+    files = []
+    for c in classes:
+        d = root / c / split
+        if d.is_dir():
+            files += sorted((p for p in d.iterdir() if p.suffix.lower() in MESH_EXTENSIONS),
+                            key=lambda p: p.name)
+    return files
+
+
+def describe(root: Path, path: Path, classes: list[str], split: str, previous: dict | None = None) -> Entry:
+    """Manifest entry of one file; a previous entry with the same sha256 is reused."""
+    rel = path.relative_to(root).as_posix()
+    cls = path.parent.parent.name
+    base = dict(object_id=path.stem, class_name=cls, label=classes.index(cls), split=split, path=rel)
+    try:
+        rel.encode("utf-8")
+    except UnicodeEncodeError:
+        safe = rel.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+        base.update(object_id=Path(safe).stem, path=safe)
+        return Entry(**base, sha256="", error="file name is not valid UTF-8")
+    try:
+        digest = sha256_file(path)
+    except OSError as e:
+        return Entry(**base, sha256="", error=f"cannot read file: {e.strerror or e}")
+    except Exception as e:  # never let one file stop a scan of thousands
+        return Entry(**base, sha256="", error=f"cannot read file: {type(e).__name__}: {e}")
+    if previous and previous.get("sha256") == digest and previous.get("path") == rel:
+        keep = {k: previous.get(k) for k in ("n_vertices", "n_faces", "error")}
+        return Entry(**base, sha256=digest, **keep)
+    try:
+        v, f = load_mesh(path)
+        return Entry(**base, sha256=digest, n_vertices=len(v), n_faces=len(f))
+    except MeshError as e:
+        return Entry(**base, sha256=digest, error=e.reason)
+
+
+def scan(root: str | Path, split: str, jobs: int = 1, previous: list[dict] | None = None,
+         progress: bool = False) -> tuple[list[str], list[Entry]]:
+    """``(classes, entries)`` of one split; unusable meshes carry ``error``.
+
+    Duplicate object ids within a split are an error of the dataset (ids must
+    be unique), reported on the later entry.
+    """
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    root = Path(root)
+    classes = find_classes(root)
+    files = list_split(root, split, classes)
+    prev = {e["path"]: e for e in (previous or [])}
+    it = Parallel(n_jobs=jobs, return_as="generator")(
+        delayed(describe)(root, p, classes, split, prev.get(p.relative_to(root).as_posix())) for p in files)
+    entries = list(tqdm(it, total=len(files), desc=f"scan {split}", unit="file", disable=not progress or None))
+    seen: dict[str, str] = {}
+    for e in entries:
+        if e.object_id in seen:
+            e.error = e.error or f"duplicate object id {e.object_id!r} (also {seen[e.object_id]})"
+        else:
+            seen[e.object_id] = e.path
+    return classes, entries
+
+
+def safe_join(root: str | Path, rel: str) -> Path:
+    """``root / rel`` for a manifest path, refusing absolute paths and ``..`` escapes."""
+    if os.path.isabs(rel) or any(part == ".." for part in Path(rel).parts):
+        raise DatasetError(f"manifest path {rel!r} is not relative to the dataset root")
+    return Path(root) / rel

@@ -1,0 +1,215 @@
+"""Reading meshes: ModelNet OFF (glued headers and all) and anything trimesh reads.
+
+A mesh here is a pair ``(vertices, faces)``: float64 (V, 3) and int64 (F, 3)
+triangles. Polygons with more than three corners are fan-triangulated.
+Every failure is a :class:`~pipeline.core.errors.MeshError` naming file and reason.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import MeshError
+from ..core.fileio import atomic_write_bytes
+
+# The largest OFF file we accept; ModelNet's biggest is ~40 MB.
+MAX_FILE_BYTES = 512 * 1024 * 1024
+_HEADER = re.compile(rb"^\s*(?:ST)?C?N?4?n?OFF")
+
+
+def read_bytes(path: Path) -> bytes:
+    """A mesh file's bytes; a :class:`MeshError` naming the file when it is too big or unreadable."""
+    try:
+        size = os.stat(path).st_size
+        if size > MAX_FILE_BYTES:
+            raise MeshError(path, f"file is {size} bytes, over the {MAX_FILE_BYTES}-byte limit")
+        with open(path, "rb") as f:
+            return f.read()
+    except MeshError:
+        raise
+    except OSError as e:
+        raise MeshError(path, f"cannot read file: {e.strerror or e}") from None
+
+
+def parse_off(data: bytes, path: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Parse OFF text into ``(vertices (V,3) float64, faces (F,3) int64)``.
+
+    Accepts ModelNet's glued header (``OFF3514 3546 0``), comments, blank lines,
+    scientific notation, trailing spaces, per-vertex/per-face colours (ignored)
+    and polygons (fan-triangulated). Header counts are checked against the file
+    before anything is allocated.
+    """
+    if b"\0" in data[:4096]:
+        raise MeshError(path, "binary data, not an OFF text file")
+    try:
+        text = data.decode("ascii")
+    except UnicodeDecodeError as e:
+        raise MeshError(path, f"not an ASCII OFF file (byte {e.start} is 0x{data[e.start]:02x})") from None
+    if not _HEADER.match(data):
+        raise MeshError(path, "missing OFF header")
+    if "#" in text:
+        text = re.sub(r"#[^\n]*", "", text)
+    fast = _parse_plain_off(text)
+    if fast is not None:
+        return fast
+    lines = [ln for ln in (s.strip() for s in text.splitlines()) if ln]
+    head = lines[0]
+    rest_of_head = head[head.index("OFF") + 3:].split()
+    body = lines[1:]
+    if rest_of_head:
+        counts_tok = rest_of_head
+    else:
+        if not body:
+            raise MeshError(path, "missing vertex/face counts after the OFF header")
+        counts_tok, body = body[0].split(), body[1:]
+    try:
+        nv, nf = int(counts_tok[0]), int(counts_tok[1])
+    except (ValueError, IndexError, OverflowError):
+        raise MeshError(path, f"bad counts line {' '.join(counts_tok)[:60]!r}") from None
+    if nv < 0 or nf < 0:
+        raise MeshError(path, f"negative counts ({nv} vertices, {nf} faces)")
+    if nv == 0 or nf == 0:
+        raise MeshError(path, f"empty mesh ({nv} vertices, {nf} faces)")
+    if nv + nf > len(body):
+        raise MeshError(path, f"truncated: header promises {nv} vertices and {nf} faces "
+                              f"but the file has only {len(body)} data lines")
+    try:
+        vtok = " ".join(body[:nv]).split()
+        if len(vtok) == 3 * nv:
+            vertices = np.array(vtok, dtype=np.float64).reshape(nv, 3)
+        else:  # colours or other per-vertex extras: take the first three numbers per line
+            vertices = np.array([ln.split()[:3] for ln in body[:nv]], dtype=np.float64)
+            if vertices.shape != (nv, 3):
+                raise ValueError
+    except (ValueError, OverflowError):
+        raise MeshError(path, "vertex lines must hold three numbers each") from None
+    faces = _parse_faces(body[nv:nv + nf], path)
+    return vertices, faces
+
+
+_PLAIN_HEAD = re.compile(r"\s*OFF[ \t]*(?:\r?\n\s*)?(\d+)[ \t]+(\d+)(?:[ \t]+\d+)?[ \t]*\r?\n")
+
+
+def _parse_plain_off(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The fast path of :func:`parse_off`: a plain ``OFF`` file of exactly ``nv`` vertex
+    triples and ``nf`` triangles, read in one pass of numpy's C number parser (no Python
+    object per line; a 1.3M-triangle file in about half a second). Anything else (glued or
+    coloured headers, polygons, colours, extra tokens, bad numbers) returns None, and the
+    general line-by-line parser decides, with its error messages."""
+    m = _PLAIN_HEAD.match(text)
+    if not m:
+        return None
+    nv, nf = int(m.group(1)), int(m.group(2))
+    if nv == 0 or nf == 0 or 3 * nv + 4 * nf > len(text) - m.end():   # cannot hold them: let the parser say
+        return None
+    try:
+        nums = np.fromstring(text[m.end():], sep=" ")  # whitespace-separated; newlines are whitespace
+    except ValueError:   # a token that is not a number
+        return None
+    if len(nums) != 3 * nv + 4 * nf:
+        return None
+    f = nums[3 * nv:].reshape(nf, 4)
+    if not np.all(f[:, 0] == 3) or not np.all((f[:, 1:] == np.floor(f[:, 1:])) & (np.abs(f[:, 1:]) < 2 ** 53)):
+        return None
+    return nums[:3 * nv].reshape(nv, 3), f[:, 1:].astype(np.int64)
+
+
+def used_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(V,) bool: the vertices that some face uses (a mask; faster than ``np.unique``)."""
+    used = np.zeros(n_vertices, bool)
+    used[np.asarray(faces).ravel()] = True
+    return used
+
+
+def _parse_faces(lines: list[str], path) -> np.ndarray:
+    ftok = " ".join(lines).split()
+    try:
+        if len(ftok) == 4 * len(lines):
+            arr = np.array(ftok, dtype=np.int64).reshape(-1, 4)
+            if np.all(arr[:, 0] == 3):
+                return arr[:, 1:].copy()
+        tris = []
+        for ln in lines:
+            tok = ln.split()
+            n = int(tok[0])
+            if n < 3 or len(tok) < n + 1:
+                raise MeshError(path, f"bad face line {ln[:60]!r}")
+            idx = [int(t) for t in tok[1:n + 1]]
+            tris.extend((idx[0], idx[i], idx[i + 1]) for i in range(1, n - 1))
+        return np.array(tris, dtype=np.int64).reshape(-1, 3)
+    except (ValueError, OverflowError):
+        raise MeshError(path, "face lines must hold integer vertex indices (in range)") from None
+
+
+def validate(vertices: np.ndarray, faces: np.ndarray, path=None) -> tuple[np.ndarray, np.ndarray]:
+    """Check a mesh and return it as float64/int64 arrays; raise MeshError if unusable.
+
+    Rejects: no faces, non-finite coordinates, face indices out of range, and
+    meshes whose surface area is zero (every triangle degenerate, or a point).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise MeshError(path, f"no vertices (vertex array shape {v.shape})")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise MeshError(path, f"no triangles (face array shape {f.shape})")
+    f = f.astype(np.int64, copy=False)
+    if f.min() < 0 or f.max() >= len(v):
+        raise MeshError(path, f"face index out of range (indices {f.min()}..{f.max()}, {len(v)} vertices)")
+    used = v[used_vertices(f, len(v))]
+    if not np.all(np.isfinite(used)):
+        raise MeshError(path, "non-finite vertex coordinates (NaN or inf)")
+    extent = used.max(0) - used.min(0)
+    if extent.max() <= 0:
+        raise MeshError(path, "zero extent: every vertex the faces use is the same point")
+    # some triangle with area; in chunks, so a huge mesh needs neither time nor memory for it
+    for start in range(0, len(f), 65536):
+        tri = v[f[start:start + 65536]]
+        area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        if np.any(area2 > 1e-12 * extent.max() ** 2):
+            return v, f
+    raise MeshError(path, "zero surface area: every triangle is degenerate")
+
+
+def load_mesh(path: str | Path, data: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Load and validate a mesh file: ``(vertices (V,3) float64, faces (F,3) int64)``.
+
+    ``.off`` goes through :func:`parse_off`; other formats (OBJ, PLY, STL, GLB...)
+    through trimesh, with scenes concatenated into one mesh. With ``data`` the
+    file's bytes are given (``path`` then only names it and gives its format).
+    """
+    path = Path(path)
+    data = read_bytes(path) if data is None else data
+    if path.suffix.lower() == ".off":
+        v, f = parse_off(data, path)
+    else:
+        v, f = _load_trimesh(data, path)
+    return validate(v, f, path)
+
+
+def _load_trimesh(data: bytes, path: Path):
+    import io
+
+    import trimesh
+
+    try:
+        mesh = trimesh.load(io.BytesIO(data), file_type=path.suffix.lower().lstrip("."), force="mesh",
+                            process=False)
+    except Exception as e:  # trimesh raises many kinds; all mean "unreadable"
+        raise MeshError(path, f"trimesh cannot read it: {type(e).__name__}: {e}") from None
+    if not hasattr(mesh, "faces") or mesh.faces is None or len(mesh.faces) == 0:
+        raise MeshError(path, "no triangles in file")
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def write_off(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
+    """Write a triangle mesh as OFF text (atomically: temp file then rename)."""
+    path = Path(path)
+    lines = ["OFF", f"{len(vertices)} {len(faces)} 0"]
+    lines += [f"{x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
+    lines += [f"3 {a} {b} {c}" for a, b, c in faces]
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())

@@ -1,0 +1,417 @@
+"""The paper's experiments on the test split (Tables 3-5, Fig. 8), as metrics and plots.
+
+Each experiment is one function returning its table:
+
+* :func:`single_view`: class and viewpoint accuracy over every test view (Table 3, "Full");
+* :func:`multi_view`: class and pose (yaw) accuracy voting over the chosen views, beside
+  all 60 views, k random views and the k views of highest true entropy (k = the number
+  of views the predictor chose for that object) (Table 4);
+* :func:`selection_curve`: the same votes against the number of views k for each view
+  selection strategy (:mod:`pipeline.learn.selection`);
+* :func:`turned`: every test mesh turned about +Z by each multiple of 30 degrees,
+  re-normalized, re-voxelized, re-rendered and predicted end to end (discrete pose:
+  the paper's vote);
+* :func:`continuous`: every test mesh turned by random (seeded) angles: median yaw
+  error and accuracy within 15 and 30 degrees, of the continuous yaw and of the vote;
+* :func:`noisy`: Gaussian noise of sigma on the normalized mesh's vertices (Table 5);
+* :func:`train_fraction`: accuracy against the training fraction (Table 3);
+* views chosen per class (Fig. 8), the confusion matrix, the objects called symmetric.
+
+Symmetric objects: an object is symmetric under a turn of d azimuth steps when its own
+60 canonical views, shifted by d in azimuth, match themselves: silhouette IoU >= 0.98 on
+average and >= 0.95 in every view, and mean 8-bit depth difference <= 3 where both hit.
+A yaw counts as correct when it differs from the true turn by such a d (d = 0 always).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..config import STRATEGIES, VOTES, EvalConfig, SelectConfig
+from ..core.fileio import write_csv, write_json
+from ..data.dataset import read_prepared, safe_join
+from ..data.shards import SplitReader
+from ..geometry.meshio import load_mesh
+from .infer import NetworkPredictor, Predictor, vote_class
+from .plots import confusion_png, selection_curve_png, views_per_class_png
+from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, vote_yaw, yaw_error
+from .selection import SCORE_MAP, choose_views, random_views, top_views
+from .utility import map_agreement, view_utility
+
+
+@dataclass
+class ObjectRecord:
+    """One test object in its canonical pose, with the predictions on all its views."""
+
+    object_id: str
+    class_name: str
+    label: int
+    source: str                 # mesh path relative to the dataset root
+    entropy: np.ndarray         # (n_views,) true entropies
+    emap: np.ndarray            # (rings, azimuths) predicted entropy map
+    class_probs: np.ndarray     # (n_views, n_classes)
+    view_probs: np.ndarray      # (n_views, n_views)
+    symmetric: set              # azimuth turns (steps) under which the object matches itself
+    umap: np.ndarray | None = None      # (rings, azimuths) predicted utility map (None: no utility model)
+    utility: np.ndarray | None = None   # (n_views,) true utilities under this classifier (pipeline.learn.utility)
+
+
+def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str], limit: int | None = None,
+                   keep: set | None = None, log=print, batch: int = 32) -> list[ObjectRecord]:
+    """Classify all views of each object (``keep``: only these ids) and predict its entropy map;
+    the networks run on ``batch`` objects at a time."""
+    n_r, n_a, n_v = pred.rig.n_rings, pred.rig.n_azimuths, reader.n_views
+    from ..geometry.depth import png_decode
+
+    out: list[ObjectRecord] = []
+    pending: list[tuple[dict, np.ndarray]] = []
+
+    def flush():
+        if not pending:
+            return
+        cp, vp = pred.classify(np.concatenate([d for _, d in pending]))
+        vox = np.stack([np.asarray(o["voxels"]) for o, _ in pending])
+        emaps = pred.entropy_maps(vox)
+        try:
+            umaps = pred.utility_maps(vox)
+        except NotImplementedError:
+            umaps = [None] * len(pending)
+        for j, (o, depth) in enumerate(pending):
+            views = slice(j * n_v, (j + 1) * n_v)
+            sym = symmetry_steps(depth, n_r, n_a)
+            out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]),
+                                    sources.get(o["object_id"], ""), np.asarray(o["entropy"]), emaps[j],
+                                    cp[views], vp[views], sym, umaps[j],
+                                    view_utility(cp[views], vp[views], int(o["label"]), sym, n_a, pred.yaw_weight)))
+        pending.clear()
+        log(f"evaluate: {len(out)} objects classified")
+
+    views = reader.views(decode=False)   # PNGs decoded only for the objects kept
+    for o in reader.objects():
+        imgs = [next(views) for _ in range(n_v)]
+        assert all(v["object_id"] == o["object_id"] for v in imgs), "views out of step with objects"
+        if keep is not None and o["object_id"] not in keep:
+            continue
+        if limit is not None and len(out) + len(pending) >= limit:
+            break
+        pending.append((o, np.stack([png_decode(v["depth"]) if isinstance(v["depth"], bytes) else v["depth"]
+                                     for v in imgs])))
+        if len(pending) == batch:
+            flush()
+    flush()
+    return out
+
+
+def _vote(rec: ObjectRecord, views: list[int], n_a: int, vote: str = "majority") -> tuple[int, int]:
+    """(class right, yaw right) of one object's vote over ``views``, in its canonical pose."""
+    c, _, _ = vote_class(rec.class_probs[views], vote)
+    step, _, _ = vote_yaw(views, rec.view_probs[views], n_a)
+    return int(c == rec.label), int(step in rec.symmetric)
+
+
+def single_view(records: list[ObjectRecord]) -> dict:
+    """Table 3 "Full": per-view class and viewpoint accuracy."""
+    cls = np.concatenate([r.class_probs.argmax(1) == r.label for r in records])
+    vp = np.concatenate([r.view_probs.argmax(1) == np.arange(len(r.view_probs)) for r in records])
+    return {"class_acc": float(cls.mean()), "view_acc": float(vp.mean())}
+
+
+def record_scores(rec: ObjectRecord, strategy: str, mean_utility=None) -> np.ndarray:
+    """The (rings, azimuths) map ``strategy`` ranks one record's views by (:data:`SCORE_MAP`)."""
+    kind = SCORE_MAP[strategy]
+    if kind == "entropy":
+        return rec.emap
+    if kind == "utility":
+        if rec.umap is None:
+            raise NotImplementedError("no utility model")
+        return rec.umap
+    if kind == "mean_utility":
+        if mean_utility is None:
+            raise NotImplementedError("no mean utility map")
+        return np.reshape(mean_utility, np.shape(rec.emap))
+    return np.zeros(np.shape(rec.emap))
+
+
+def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> tuple[dict, list, dict]:
+    """Table 4: votes over the chosen views and the baselines with as many views.
+
+    Returns ``(table, confusion pairs of the chosen views' vote, views used per class)``.
+    """
+    n_a, n_v, vote = pred.rig.n_azimuths, pred.rig.n_views, pred.selection.vote
+    rng = np.random.default_rng(seed)
+    strategies = ("best", "all", "random_k", "true_top_k") + (("true_utility_k",) if records[0].utility is not None
+                                                                else ())
+    hits = {s: np.zeros(5) for s in strategies}
+    confusion, per_class = [], {}
+    for r in records:
+        best = pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility))
+        k = len(best)
+        choice = {"best": best, "all": list(range(n_v)), "random_k": random_views(n_v, k, rng),
+                  "true_top_k": top_views(r.entropy, k)}
+        if "true_utility_k" in hits:
+            choice["true_utility_k"] = top_views(r.utility, k)
+        for s, views in choice.items():
+            by = [int(vote_class(r.class_probs[views], v)[0] == r.label) for v in VOTES]
+            y_ok = int(vote_yaw(views, r.view_probs[views], n_a)[0] in r.symmetric)
+            hits[s] += (by[VOTES.index(vote)], y_ok, ring_agreement(views, r.view_probs[views], n_a), *by)
+        confusion.append((r.class_name, pred.classes[vote_class(r.class_probs[best], vote)[0]]))
+        per_class.setdefault(r.class_name, []).append(k)
+    n = len(records)
+    table = {s: {"class_acc": h[0] / n, "pose_acc": h[1] / n, "ring_agreement": h[2] / n,
+                 **{f"class_acc_{v}": h[3 + i] / n for i, v in enumerate(VOTES)}} for s, h in hits.items()}
+    return table, confusion, per_class
+
+
+RANDOM_DRAWS = 10   # the random baseline of the curve: the mean over this many draws per object and k
+
+
+def curve_views(strategy: str, rec: ObjectRecord, k: int, rng, sel: SelectConfig, rig, mean_utility=None
+                ) -> list[int]:
+    """The k views of one selection strategy (``peaks`` may give fewer: the map's peaks)."""
+    if strategy in STRATEGIES:   # the predictor's own strategies, as predict runs them
+        return choose_views(record_scores(rec, strategy, mean_utility),
+                            SelectConfig(strategy, k, sel.min_distance, sel.vote), rig)
+    if strategy == "random":
+        return random_views(rig.n_views, k, rng)
+    if strategy == "true_top":
+        return top_views(rec.entropy, k)
+    if strategy == "true_utility":
+        return top_views(rec.utility, k)
+    raise ValueError(f"unknown strategy {strategy!r}")
+
+
+CURVE_STRATEGIES = ("peaks", "spread", "utility", "fixed", "coverage", "random", "true_top", "true_utility")
+
+
+def curve_strategies(records: list[ObjectRecord], mean_utility=None) -> list[str]:
+    """The strategies of :data:`CURVE_STRATEGIES` the records and models allow (the utility
+    ones need a utility model)."""
+    has_u = records[0].umap is not None
+    skip = {"utility"} if not has_u else set()
+    skip |= {"fixed"} if mean_utility is None else set()
+    skip |= {"true_utility"} if records[0].utility is None else set()
+    return [s for s in CURVE_STRATEGIES if s not in skip]
+
+
+def selection_curve(records: list[ObjectRecord], rig, ks: list[int], sel: SelectConfig, seed: int = 0,
+                    mean_utility=None) -> list[dict]:
+    """Class and pose accuracy against the number of views, per strategy (``sel``: its
+    ``min_distance`` and ``vote``); rows ``{k, <strategy>_class, <strategy>_pose, ...}`` and a
+    last row ``k = n_views`` (all views). ``random``: the mean over :data:`RANDOM_DRAWS` draws."""
+    n_v = len(records[0].entropy)
+    rows = []
+    for k in list(ks) + [n_v]:
+        row = {"k": k}
+        for s in curve_strategies(records, mean_utility):
+            rng = np.random.default_rng([seed, k])
+            draws = RANDOM_DRAWS if s == "random" and k < n_v else 1
+            hits = np.array([_vote(r, curve_views(s, r, k, rng, sel, rig, mean_utility), rig.n_azimuths, sel.vote)
+                             for _ in range(draws) for r in records])
+            row[f"{s}_class"], row[f"{s}_pose"] = float(hits[:, 0].mean()), float(hits[:, 1].mean())
+        rows.append(row)
+    return rows
+
+
+def curve_margins(curve: list[dict], strategy: str) -> dict:
+    """Per k: ``strategy``'s class and pose accuracy minus those of the random views."""
+    return {str(r["k"]): {"class": r[f"{strategy}_class"] - r["random_class"],
+                          "pose": r[f"{strategy}_pose"] - r["random_pose"]} for r in curve[:-1]
+            if f"{strategy}_class" in r}
+
+
+def utility_model_fit(records: list[ObjectRecord], mean_utility=None) -> dict:
+    """The utility model's predicted maps (and the mean map) against the true utilities under
+    the evaluated classifier: MAE and mean per-object rank correlation."""
+    if records[0].umap is None or records[0].utility is None:
+        return {}
+    true = np.stack([r.utility for r in records])
+    out = {"model": map_agreement(np.stack([r.umap.ravel() for r in records]), true)}
+    if mean_utility is not None:
+        out["mean_map"] = map_agreement(np.asarray(mean_utility), true)
+    return out
+
+
+# ------------------------------------------------------------ end to end from the mesh
+def mesh_variants(index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[str, float]]:
+    """What to do to test mesh number ``index``: ``("turn", degrees)`` for each discrete and continuous turn,
+    ``("noise", sigma)`` for each noise level; seeded by ``(cfg.seed, index)``."""
+    step = 360.0 / n_azimuths
+    rng = np.random.default_rng([cfg.seed, index])
+    out = [("turn", step * s) for s in cfg.rotations]
+    out += [("yaw", float(a)) for a in rng.uniform(0.0, 360.0, cfg.continuous_turns)]
+    return out + [("noise", float(s)) for s in cfg.noise]
+
+
+def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg: EvalConfig,
+                     log=print, batch: int = 4) -> list[list[tuple[str, float, dict]]]:
+    """Per record, ``(kind, value, prediction)`` for each of :func:`mesh_variants`, the mesh
+    normalized, changed and predicted end to end (the variants of ``batch`` objects in one
+    :meth:`Predictor.predict_many`). With ``cfg.random_baseline`` each prediction holds, as
+    ``"extra"``, the vote over as many random views of the same changed mesh (seeded)."""
+    from ..geometry.normalize import normalize
+
+    out = []
+    for b0 in range(0, len(records), batch):
+        todo, meshes, extra = [], [], []
+        for i in range(b0, min(b0 + batch, len(records))):
+            v, f = load_mesh(safe_join(root, records[i].source))
+            v, _ = normalize(v, f, pred.spec.frame.normalize)
+            todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
+            k = len(pred.best_views(record_scores(records[i], pred.selection.strategy, pred.mean_utility)))
+            for j, (kind, x) in enumerate(todo[-1]):
+                if kind == "noise":
+                    meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
+                else:
+                    meshes.append((rotate_z(v, x), f))
+                extra.append(random_views(pred.rig.n_views, k, np.random.default_rng([cfg.seed, i, j, 1])))
+        results = iter(pred.predict_many(meshes, extra_views=extra if cfg.random_baseline else None))
+        out += [[(k, x, next(results)) for k, x in t] for t in todo]
+        if len(out) % 100 < batch:
+            log(f"evaluate: {len(out)} objects turned and noised")
+    return out
+
+
+def _pick(r: dict, baseline: bool) -> dict | None:
+    return r.get("extra") if baseline else r
+
+
+def turned(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
+    """Discrete turns (multiples of the rig step): class and vote accuracy, per turn
+    (``baseline``: of the random views beside the chosen ones)."""
+    per: dict[float, list] = {}
+    for rec, vs in zip(records, variants):
+        for kind, deg, r in vs:
+            r = _pick(r, baseline)
+            if kind == "turn" and r is not None:
+                ok = (r["pose"]["vote_step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
+                per.setdefault(deg, []).append((r["label"] == rec.label, ok))
+    if not per:
+        return {}
+    allv = np.array([x for v in per.values() for x in v], float)
+    return {"class_acc": float(allv[:, 0].mean()), "pose_acc": float(allv[:, 1].mean()),
+            "per_rotation_pose_acc": {f"{d:g}": float(np.mean([x[1] for x in v])) for d, v in sorted(per.items())}}
+
+
+def continuous(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
+    """Random continuous turns: yaw error of the continuous reading and of the vote."""
+    err, verr, cls = [], [], []
+    for rec, vs in zip(records, variants):
+        for kind, deg, r in vs:
+            r = _pick(r, baseline)
+            if kind == "yaw" and r is not None:
+                err.append(yaw_error(r["pose"]["yaw_deg"], deg, rec.symmetric, n_azimuths))
+                verr.append(yaw_error(r["pose"]["vote_deg"], deg, rec.symmetric, n_azimuths))
+                cls.append(r["label"] == rec.label)
+    if not err:
+        return {}
+    err, verr = np.array(err), np.array(verr)
+    return {"turns": len(err), "class_acc": float(np.mean(cls)),
+            "median_yaw_error_deg": float(np.median(err)), "within_15": float((err <= 15).mean()),
+            "within_30": float((err <= 30).mean()),
+            "vote": {"median_yaw_error_deg": float(np.median(verr)), "within_15": float((verr <= 15).mean()),
+                     "within_30": float((verr <= 30).mean())}}
+
+
+def noisy(records, variants, baseline: bool = False) -> dict:
+    """Table 5: class accuracy per noise sigma."""
+    per: dict[float, list] = {}
+    for rec, vs in zip(records, variants):
+        for kind, sigma, r in vs:
+            r = _pick(r, baseline)
+            if kind == "noise" and r is not None:
+                per.setdefault(sigma, []).append(r["label"] == rec.label)
+    return {f"{s:g}": float(np.mean(v)) for s, v in per.items()}
+
+
+def train_fraction(models: Path, fraction_models: dict[float, Path] | None) -> dict:
+    """Table 3: test accuracy of the classifiers trained on fractions of the training objects
+    (those whose ``metrics.json`` exists)."""
+    found = {}
+    for frac, d in [(1.0, Path(models) / "classifier")] + sorted((fraction_models or {}).items(), reverse=True):
+        mpath = Path(d) / "metrics.json"
+        if mpath.is_file():
+            found[f"{frac:g}"] = json.loads(mpath.read_text())
+    return {f: {"class_acc": m["test_class_acc"], "view_acc": m["test_view_acc"]} for f, m in found.items()}
+
+
+def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=print) -> list[ObjectRecord]:
+    """Records of the training objects that every model held out for validation (their cards'
+    ``val_fraction`` and ``seed``): the data to choose a view selection on without the test split.
+    (The fold classifiers of the utility labels never train on them either.)"""
+    from .train import choose_objects
+
+    reader = SplitReader(train_dir)
+    ids = [o["object_id"] for o in reader.objects(columns=["object_id"])]
+    held_out = None
+    for card in (pred.card, pred.entropy_card, pred.utility_card):
+        if card is None:
+            continue
+        _, val = choose_objects(ids, 1.0, card["params"]["val_fraction"], card["params"]["seed"])
+        held_out = val if held_out is None else held_out & val
+    return object_records(reader, pred, {}, keep=held_out, log=log)
+
+
+def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out: str | Path, cfg: EvalConfig,
+             fraction_models: dict[float, Path] | None = None, predictor: Predictor | None = None,
+             selection=None, log=print) -> dict:
+    """Run every experiment; write ``out/metrics.json`` and the plots; return the metrics.
+
+    ``predictor``: default the trained models under ``models``, rendering with the
+    renderer recorded in the test shards' manifest; ``selection`` its view selection.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    reader = SplitReader(test_dir)
+    if predictor is None:
+        predictor = NetworkPredictor(models, renderer=reader.manifest["params"]["renderer"], selection=selection)
+    pred = predictor
+    from ..core.errors import DatasetError
+
+    if pred.classes != reader.classes:
+        raise DatasetError(f"models were trained on classes {pred.classes}, the test split has {reader.classes}")
+    n_a = pred.rig.n_azimuths
+    prepared = read_prepared(manifest)
+    root, sources = prepared.root, prepared.sources()
+    records = object_records(reader, pred, sources, cfg.max_objects, log=log)
+    if not records:
+        raise DatasetError(f"{test_dir}: no test objects")
+    mv, confusion, per_class = multi_view(records, pred, cfg.seed)
+    curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
+    variants = predict_variants(records, root, pred, cfg, log=log)
+    symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
+                 for r in records if len(r.symmetric) > 1]
+    metrics = {
+        "objects": len(records), "symmetric_objects": len(symmetric),
+        "selection": {"strategy": pred.selection.strategy, "k": pred.selection.k,
+                      "min_distance": pred.selection.min_distance, "vote": pred.selection.vote,
+                      "renderer": pred.renderer_name},
+        "single_view": single_view(records),
+        "multi_view": mv,
+        "views_used": {"mean": float(np.mean([k for ks in per_class.values() for k in ks]))},
+        "curve_margins": curve_margins(curve, pred.selection.strategy),
+        "utility_model": utility_model_fit(records, pred.mean_utility),
+        "rotated": turned(records, variants, n_a),
+        "continuous_yaw": continuous(records, variants, n_a),
+        "noise": noisy(records, variants),
+        "end_to_end_random_views": ({"rotated": turned(records, variants, n_a, True),
+                                     "continuous_yaw": continuous(records, variants, n_a, True),
+                                     "noise": noisy(records, variants, True)} if cfg.random_baseline else {}),
+        "train_fraction": train_fraction(Path(models), fraction_models),
+    }
+    write_json(out / "metrics.json", metrics)
+    write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
+    write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
+    write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
+    write_csv(out / "train_fraction.csv", ["fraction", "class_acc", "view_acc"],
+               [(f, m["class_acc"], m["view_acc"]) for f, m in metrics["train_fraction"].items()])
+    write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
+               [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
+    write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])
+    selection_curve_png(curve, out / "selection_curve.png", "test split")
+    views_per_class_png(per_class, out / "views_per_class.png")
+    confusion_png(confusion, reader.classes, out / "confusion.png")
+    return metrics

@@ -1,0 +1,254 @@
+"""Inference: chosen views -> a vote for the class, yaw for the pose.
+
+The views are chosen from the map the selection strategy ranks by (:mod:`pipeline.learn.selection`:
+the predicted entropy map, the predicted utility map, the mean utility map, or none); the
+class is the vote of the per-view predictions (``select.vote``: summed log-probabilities, or
+the paper's majority, ties broken by summed class probability); the pose is the yaw about +Z (:mod:`pipeline.learn.pose`): the paper's
+majority vote over the views' azimuth offsets (``vote_step``) and a continuous yaw
+read from the views' combined viewpoint probabilities (``yaw_deg``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..config import DataSpec, SelectConfig
+from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distribution
+from .selection import SCORE_MAP, choose_views
+
+LOG_FLOOR = 1e-6   # logprob vote: a view's probability is floored here, so one view cannot veto a class
+
+
+def vote_class(probs: np.ndarray, method: str = "majority") -> tuple[int, float, int]:
+    """(n_views, n_classes) softmax -> ``(label, confidence, votes)``.
+
+    ``majority`` (the paper): the class most views predict; ties by summed probability of
+    the tied classes. ``logprob``: the class of highest summed log-probability over the
+    views (each probability floored at :data:`LOG_FLOOR`), i.e. the views taken as
+    independent witnesses; ties to the lower index. Confidence = summed probability of the
+    winner / n_views; votes = views whose argmax is the winner.
+    """
+    probs = np.asarray(probs, dtype=np.float64)
+    pred = probs.argmax(1)
+    votes = np.bincount(pred, minlength=probs.shape[1])
+    score = probs.sum(0)
+    if method == "majority":
+        best = max(range(probs.shape[1]), key=lambda c: (votes[c], score[c], -c))
+    elif method == "logprob":
+        best = int(np.argmax(np.log(np.maximum(probs, LOG_FLOOR)).sum(0)))
+    else:
+        raise ValueError(f"unknown vote {method!r}; choose majority or logprob")
+    return int(best), float(score[best] / len(probs)), int(votes[best])
+
+
+def _threaded(fn, items) -> list:
+    """``[fn(x) for x in items]`` on one thread per core: the voxelizer and the raster
+    renderer are compiled loops that release the GIL, so meshes run side by side."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    items = list(items)
+    if len(items) < 2 or (os.cpu_count() or 1) < 2:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(max_workers=min(os.cpu_count() or 1, len(items))) as pool:
+        return list(pool.map(fn, items))
+
+
+class Predictor:
+    """Class and pose of meshes (or point sets) from an entropy-map predictor and a view classifier.
+
+    ``data_params``: the flat params of the data the models were trained on (manifest /
+    model card): rig, voxel grid, normalization and renderer. ``renderer`` overrides the
+    recorded one. Subclasses give :meth:`entropy_maps` and :meth:`classify` (and, for the
+    ``utility`` and ``fixed`` strategies, :meth:`utility_maps` and :attr:`mean_utility`);
+    :class:`NetworkPredictor` loads the trained models.
+    """
+
+    mean_utility: np.ndarray | None = None   # (n_views,) mean utility of the training objects
+    yaw_weight: float = 0.5                  # of the utilities the utility model learnt (pipeline.learn.utility)
+
+    def __init__(self, classes: list[str], data_params: dict, renderer: str | None = None,
+                 selection: SelectConfig | None = None):
+        from ..geometry.render import make_renderer
+
+        self.classes = list(classes)
+        self.spec = DataSpec.from_params(data_params)
+        self.rig = self.spec.rig
+        self.renderer_name = renderer or self.spec.renderer
+        self.renderer = make_renderer(self.renderer_name, self.rig)
+        self.selection = selection or SelectConfig()
+
+    # -- the model-specific steps, batched over objects or views
+    def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
+        """(N, 56, 56, 56) bool -> (N, rings, azimuths) predicted entropy maps."""
+        raise NotImplementedError
+
+    def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, H, W) uint8 views -> (class softmax (N, C), viewpoint softmax (N, n_views))."""
+        raise NotImplementedError
+
+    def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
+        """(N, 56, 56, 56) bool -> (N, rings, azimuths) predicted utility maps."""
+        raise NotImplementedError(f"{type(self).__name__} has no utility model")
+
+    def selection_maps(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray]:
+        """``(name, (N, rings, azimuths) maps)`` the strategy ranks views by
+        (:data:`pipeline.learn.selection.SCORE_MAP`; ``coverage``: zeros, named None)."""
+        kind, shape = SCORE_MAP[self.selection.strategy], (len(voxels), self.rig.n_rings, self.rig.n_azimuths)
+        if kind == "entropy":
+            return "entropy_map", self.entropy_maps(voxels)
+        if kind == "utility":
+            return "utility_map", self.utility_maps(voxels)
+        if kind == "mean_utility":
+            if self.mean_utility is None:
+                raise NotImplementedError(f"{type(self).__name__} has no mean utility map (select.strategy fixed)")
+            return "mean_utility_map", np.broadcast_to(np.reshape(self.mean_utility, shape[1:]), shape)
+        return None, np.zeros(shape)
+
+    def best_views(self, scores: np.ndarray) -> list[int]:
+        """View indices chosen from a (rings, azimuths) map of scores by :attr:`selection`, best first."""
+        return choose_views(scores, self.selection, self.rig)
+
+    # -- the whole path
+    def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> dict:
+        """The whole path on one validated mesh; returns the JSON-ready result."""
+        return self.predict_many([(vertices, faces)], sources=[source], keep_depth=True)[0]
+
+    def predict_points(self, points: np.ndarray, source: str = "") -> dict:
+        """The same path for an object given as points (a scene candidate): voxels from the
+        points, best views from the predicted map, splat depth views of the points."""
+        from ..geometry.depth import encode_depth_counts
+        from ..geometry.points import normalize_points, render_points, voxelize_points
+
+        p, _ = normalize_points(points, self.spec.frame.normalize)
+        vox = voxelize_points(p, grid=self.spec.voxels.grid, pad=self.spec.voxels.pad)
+        name, maps = self.selection_maps(vox[None])
+        views = self.best_views(maps[0])
+        depth, _ = encode_depth_counts(render_points(p, self.rig, views=views))
+        return self.decide(views, *self.classify(depth), maps={name: maps[0]} if name else None, source=source,
+                           depth=depth)
+
+    def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]], sources: list[str] | None = None,
+                     keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[dict]:
+        """:meth:`predict` for several meshes, each network run once on the whole batch.
+
+        ``extra_views`` (one list per mesh): views rendered and classified beside the chosen
+        ones and voted over on their own, as the result's ``"extra"`` (a baseline: e.g.
+        random views of the same mesh, at the cost of their renders only)."""
+        from ..data.process import prepare_mesh
+        from ..geometry.depth import encode_depth_counts
+
+        if not meshes:
+            return []
+        prepared = _threaded(lambda m: prepare_mesh(m[0], m[1], self.spec), meshes)
+        norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
+        name, maps = self.selection_maps(np.stack([p[1] for p in prepared]))
+        views = [self.best_views(e) for e in maps]
+        extra = extra_views or [[] for _ in meshes]
+        shown = [vs + [v for v in x if v not in vs] for vs, x in zip(views, extra)]   # chosen first
+        render = lambda j: encode_depth_counts(self.renderer(*norm[j], views=shown[j]))[0]  # noqa: E731
+        # raster: a GIL-free compiled loop; the OpenGL and Embree backends keep state of their own
+        depth = (_threaded(render, range(len(norm))) if self.renderer_name == "raster"
+                 else [render(j) for j in range(len(norm))])
+        cp, vp = self.classify(np.concatenate(depth))
+        out, start = [], 0
+        for i, (vs, e) in enumerate(zip(views, maps)):
+            k, at = len(vs), {v: start + j for j, v in enumerate(shown[i])}
+            out.append(self.decide(vs, cp[start:start + k], vp[start:start + k], maps={name: e} if name else None,
+                                   source=sources[i] if sources else "", depth=depth[i][:k] if keep_depth else None))
+            if extra_views is not None:
+                idx = [at[v] for v in extra[i]]
+                out[-1]["extra"] = self.decide(extra[i], cp[idx], vp[idx])
+            start += len(shown[i])
+        return out
+
+    def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="", depth=None) -> dict:
+        """Votes over the chosen views -> the JSON-ready result (``maps``: {name: (rings, azimuths)
+        map} reported beside it, e.g. the entropy map the views were chosen from)."""
+        n_a = self.rig.n_azimuths
+        label, conf, votes = vote_class(class_probs, self.selection.vote)
+        vote_step, vconf, pvotes = vote_yaw(views, view_probs, n_a)
+        dist = yaw_distribution(views, view_probs, n_a)
+        yaw = continuous_yaw(dist)
+        per_view = []
+        for v, cp, vp in zip(views, class_probs, view_probs):
+            r, a = divmod(int(v), n_a)
+            c, p = int(cp.argmax()), int(vp.argmax())
+            per_view.append({"view": int(v), "ring": r, "azimuth": a, "class": self.classes[c],
+                             "class_prob": round(float(cp[c]), 4), "viewpoint": p,
+                             "viewpoint_prob": round(float(vp[p]), 4)})
+        out = {"source": source, "class": self.classes[label], "label": label, "confidence": round(conf, 4),
+               "class_votes": votes,
+               "pose": {"yaw_deg": round(yaw, 2), "yaw_step": step_of(yaw, n_a),
+                        "vote_step": vote_step, "vote_deg": vote_step * 360.0 / n_a, "votes": pvotes,
+                        "confidence": round(vconf, 4), "yaw_distribution": np.round(dist, 4).tolist(),
+                        "ring_agreement": round(ring_agreement(views, view_probs, n_a), 4)},
+               "views_used": [int(v) for v in views], "per_view": per_view}
+        for name, m in (maps or {}).items():
+            out[name] = np.round(m, 4).tolist()
+        if depth is not None:
+            out["_depth"] = depth
+        return out
+
+
+class NetworkPredictor(Predictor):
+    """The trained models (``MODELS/entropy/model.pt``, ``MODELS/classifier/model.pt``)."""
+
+    def __init__(self, models: str | Path = "data/models", renderer: str | None = None,
+                 selection: SelectConfig | None = None):
+        import torch
+
+        from ..core.errors import DatasetError
+        from .models import load_model
+
+        models = Path(models)
+        self.entropy_model, self.entropy_card = load_model(models / "entropy" / "model.pt")
+        self.classifier, self.card = load_model(models / "classifier" / "model.pt")
+        p = self.card.get("data_params")
+        if p is None or self.entropy_card.get("data_params") is None:
+            raise DatasetError(f"{models}: model cards lack the data params (trained by an older version; retrain)")
+        if self.entropy_card["data_params"] != p:
+            raise DatasetError(f"{models}: the two models were trained on data made with different params")
+        super().__init__(self.card["classes"], p, renderer=renderer, selection=selection)
+        self._torch = torch
+        self.utility_model = self.utility_card = None
+        if (models / "utility" / "model.pt").is_file():
+            self.utility_model, self.utility_card = load_model(models / "utility" / "model.pt")
+            if self.utility_card.get("data_params") != p:
+                raise DatasetError(f"{models}: the utility model was trained on data made with other params")
+            self.mean_utility = np.asarray(self.utility_card["train_mean_utility"])
+            self.yaw_weight = self.utility_card["yaw_weight"]
+        elif SCORE_MAP[self.selection.strategy] in ("utility", "mean_utility"):
+            raise DatasetError(f"{models / 'utility' / 'model.pt'}: no utility model for select.strategy "
+                               f"{self.selection.strategy} (run the utility_labels and train_utility stages)")
+
+    def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
+        if self.utility_model is None:
+            return super().utility_maps(voxels)
+        return self._maps(self.utility_model, self.utility_card, voxels)
+
+    def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
+        """In the precision the model was trained in (its card's ``precision``, fp32 for older cards)."""
+        return self._maps(self.entropy_model, self.entropy_card, voxels)
+
+    def _maps(self, model, card: dict, voxels: np.ndarray) -> np.ndarray:
+        from .models import autocast
+
+        torch = self._torch
+        with torch.no_grad(), autocast("cpu", card["params"].get("precision", "fp32")):
+            x = torch.from_numpy(np.asarray(voxels, np.float32)[:, None])
+            e = model(x).float().numpy()
+        return e.reshape(len(e), self.rig.n_rings, self.rig.n_azimuths)
+
+    def classify(self, depth_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The views are resized to the classifier's input size exactly as its training views were
+        (:func:`pipeline.learn.viewcache.resize_views`)."""
+        from .models import classify_views
+        from .viewcache import resize_views
+
+        lc, lv = classify_views(self.classifier, resize_views(depth_u8, self.card["input_size"]),
+                                precision=self.card["params"].get("precision", "fp32"))
+        torch = self._torch
+        return torch.softmax(lc, 1).numpy(), torch.softmax(lv, 1).numpy()

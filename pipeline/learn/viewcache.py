@@ -1,0 +1,156 @@
+"""The classifier's input views, decoded and resized once per split (derived data).
+
+The shards keep every view as a 224×224 PNG. Training at a small input size
+would decode and resize each of them again at every epoch; instead a split is
+decoded once into one uint8 array ``(n_objects, n_views, size, size)``, in the
+split's object order and view order (view = 12·ring + azimuth), and kept on
+disk beside the key it was made from:
+
+* ``CACHE/<split>-<size>px-<key>.npy``  the array (``np.load(..., mmap_mode="r")``);
+* ``CACHE/<split>-<size>px-<key>.json`` ``object_ids``, ``labels``, ``classes``,
+  the key and what it hashes.
+
+The key hashes the split's ``manifest.json`` (which holds every shard's
+sha256, so any change of the data changes it), the size and
+:data:`RESIZE_VERSION`: a cache is never stale, and a rebuild replaces older
+caches of the same split and size. :func:`resize_views` is the one resize,
+used for the cache and for live renders at prediction time alike.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import DatasetError
+from ..geometry.depth import png_decode
+
+RESIZE_VERSION = 1  # bump when resize_views changes its output
+
+
+def resize_views(depth_u8: np.ndarray, size: int) -> np.ndarray:
+    """(N, H, W) uint8 depth views -> (N, size, size) uint8, each pixel the mean of the
+    source pixels it covers.
+
+    Where ``size`` divides H and W (224 -> 112, 56, 32, 28, ...) that is the exact block
+    mean, rounded half up (``(sum + n // 2) // n`` in integers); otherwise Pillow's BOX
+    filter. Views already at ``size`` are returned unchanged.
+    """
+    depth_u8 = np.asarray(depth_u8)
+    if depth_u8.dtype != np.uint8 or depth_u8.ndim != 3:
+        raise ValueError(f"expected (N, H, W) uint8 views, got {depth_u8.dtype} {depth_u8.shape}")
+    n, h, w = depth_u8.shape
+    if (h, w) == (size, size):
+        return depth_u8
+    if h % size == 0 and w % size == 0:
+        fy, fx = h // size, w // size
+        sums = depth_u8.reshape(n, size, fy, size, fx).sum(axis=(2, 4), dtype=np.uint32)
+        return ((sums + (fy * fx) // 2) // (fy * fx)).astype(np.uint8)
+    from PIL import Image
+
+    out = np.empty((n, size, size), np.uint8)
+    for i, img in enumerate(depth_u8):
+        out[i] = np.asarray(Image.fromarray(img).resize((size, size), Image.Resampling.BOX))
+    return out
+
+
+@dataclass
+class ViewCache:
+    """One split's views at the classifier's input size.
+
+    ``images`` (n_objects, n_views, size, size) uint8; ``labels`` (n_objects,) int64;
+    ``object_ids`` in the split's object order; ``classes`` the split's class names.
+    """
+
+    images: np.ndarray
+    labels: np.ndarray
+    object_ids: list[str]
+    classes: list[str]
+    size: int
+    path: Path
+
+    @property
+    def n_views(self) -> int:
+        return self.images.shape[1]
+
+
+def cache_key(split_dir: str | Path, size: int) -> str:
+    """16 hex digits: sha256 of the split's manifest.json bytes, the size and the resize version."""
+    manifest = Path(split_dir) / "manifest.json"
+    if not manifest.is_file():
+        raise DatasetError(f"{split_dir}: no manifest.json (not a finished more-data split)")
+    h = hashlib.sha256(manifest.read_bytes())
+    h.update(f"|size={int(size)}|resize={RESIZE_VERSION}".encode())
+    return h.hexdigest()[:16]
+
+
+def _shard_views(split_dir: Path, index: int, size: int) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """One shard's views, decoded and resized: ((n_obj, n_views, size, size), ids, labels)."""
+    from ..data.shards import SplitReader
+
+    reader = SplitReader(split_dir)
+    path = reader.files("views")[index]
+    imgs, ids, labels, views = [], [], [], []
+    for unit in (u for u in reader.units("views") if u[0] == path):
+        batch = reader.read_unit(unit, ["object_id", "label", "view", "depth"])
+        depth = batch["depth"]
+        decoded = np.stack([png_decode(d) for d in depth]) if isinstance(depth, list) else np.asarray(depth)
+        imgs.append(resize_views(decoded, size))
+        ids += list(batch["object_id"])
+        labels.append(np.asarray(batch["label"], np.int64))
+        views.append(np.asarray(batch["view"], np.int64))
+    n_views = reader.n_views
+    if not imgs:
+        return np.zeros((0, n_views, size, size), np.uint8), [], np.zeros(0, np.int64)
+    imgs, labels, views = np.concatenate(imgs), np.concatenate(labels), np.concatenate(views)
+    n = len(ids) // n_views
+    if len(ids) % n_views or not np.array_equal(views, np.tile(np.arange(n_views), n)):
+        raise DatasetError(f"{path}: views are not {n_views} per object in view order")
+    return imgs.reshape(n, n_views, size, size), ids[::n_views], labels[::n_views]
+
+
+def load_view_cache(split_dir: str | Path, size: int, cache_dir: str | Path, jobs: int = 0,
+                    log=print) -> ViewCache:
+    """The split's views at ``size`` from ``cache_dir``, built first if absent or stale.
+
+    ``jobs`` decoding processes for a build (0: all cores). The array is read into memory.
+    """
+    from ..core.fileio import atomic_write, write_json
+    from ..data.shards import SplitReader
+
+    split_dir, cache_dir = Path(split_dir), Path(cache_dir)
+    reader = SplitReader(split_dir)
+    key = cache_key(split_dir, size)
+    stem = f"{reader.manifest['split']}-{int(size)}px"
+    npy, meta_path = cache_dir / f"{stem}-{key}.npy", cache_dir / f"{stem}-{key}.json"
+    if not (npy.is_file() and meta_path.is_file()):
+        import time
+
+        from joblib import Parallel, delayed
+
+        t0 = time.time()
+        n_shards = len(reader.manifest["shards"])
+        log(f"view cache: decoding {len(reader)} objects of {split_dir} at {size}x{size} ({n_shards} shards)")
+        parts = Parallel(n_jobs=jobs or -1)(delayed(_shard_views)(split_dir, i, size) for i in range(n_shards))
+        images = np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, reader.n_views, size, size),
+                                                                               np.uint8)
+        ids = [i for p in parts for i in p[1]]
+        labels = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.int64)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        for old in cache_dir.glob(f"{stem}-*"):   # older keys of this split and size
+            old.unlink()
+        atomic_write(npy, lambda f: np.save(f, images, allow_pickle=False))
+        write_json(meta_path, {"key": key, "split_dir": str(split_dir), "size": int(size),
+                               "resize_version": RESIZE_VERSION, "classes": reader.classes,
+                               "object_ids": ids, "labels": labels.tolist()})
+        log(f"view cache: {images.shape[0] * images.shape[1]} views -> {npy} in {time.time() - t0:.1f} s")
+    meta = json.loads(meta_path.read_text())
+    images = np.load(npy, allow_pickle=False)
+    if images.shape[0] != len(meta["object_ids"]) or images.shape[2:] != (size, size):
+        raise DatasetError(f"{npy}: shape {images.shape} does not match its metadata; delete it to rebuild")
+    return ViewCache(images=images, labels=np.asarray(meta["labels"], np.int64), object_ids=meta["object_ids"],
+                     classes=meta["classes"], size=int(size), path=npy)

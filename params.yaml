@@ -68,7 +68,7 @@ train_classifier:
   backbone: mobilenet_v2   # mobilenet_v2 or vgg16 (the paper's), or convnet (small, for CPUs)
   width: 32         # convnet only: channels of its first stage
   weights: null     # path to a torchvision ImageNet state dict; null = from scratch
-  input_size: 64    # classifier input size; paper: 224 (views are resized once into data/cache)
+  input_size: 64    # classifier input size; paper: 224 (views are resized once into .cache/views)
   epochs: 3
   batch: 32
   views_per_object: 0      # views drawn per training object each epoch (0: all 60)

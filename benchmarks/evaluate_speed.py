@@ -70,7 +70,7 @@ def main():
         print(f"  {'batched   ' if batched else 'per object'}: canonical views {t_rec / n:.3f} s/object, "
               f"{len(var[0])} variants {t_var / n:.3f} s/object, total {(t_rec + t_var) / n:.3f} s/object "
               f"(x {len(reader)} test objects: {(t_rec + t_var) / n * len(reader) / 60:.1f} min)", flush=True)
-    same = all(x[2]["class"] == y[2]["class"] and x[2]["views_used"] == y[2]["views_used"]
+    same = all(x[2].class_name == y[2].class_name and x[2].views_used == y[2].views_used
                for va, vb in zip(rows[False][1], rows[True][1]) for x, y in zip(va, vb))
     print(f"same classes and views on both paths: {same}")
     old, new = (sum(rows[b][2:]) for b in (False, True))

@@ -121,7 +121,7 @@ def main():
     ap.add_argument("--size", type=int, default=64, help="classifier input size")
     ap.add_argument("--width", type=int, default=32, help="convnet width")
     ap.add_argument("--batch", type=int, default=64, help="batch size of the cached paths")
-    ap.add_argument("--cache", type=Path, default=Path("data/cache"), help="view cache folder")
+    ap.add_argument("--cache", type=Path, default=Path(".cache/views"), help="view cache folder")
     ap.add_argument("--entropy-batch", type=int, default=16, help="objects per entropy-model step")
     ap.add_argument("--skip-old-loader", action="store_true", help="leave out the pre-cache paths")
     args = ap.parse_args()

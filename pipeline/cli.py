@@ -9,7 +9,7 @@ from typing import Optional
 
 import typer
 
-from .config import BACKENDS, FORMATS, RENDERERS, SPLITS, STRATEGIES
+from .config import BACKENDS, FORMATS, RENDERERS, SPLITS, STRATEGIES, SceneConfig
 from .core.errors import DatasetError, MeshError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -335,14 +335,15 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
     results, failed = [], 0
     for path in paths:
         try:
-            r = pred.predict(*load_mesh(path), source=str(path))
+            pr = pred.predict(*load_mesh(path), source=str(path))
         except (DatasetError, MeshError, ValueError) as e:
             if len(paths) == 1:
                 _fail(str(e))
             r, failed = {"source": str(path), "error": str(e)}, failed + 1
-        if png:
-            prediction_png(r, png, pred.rig.n_azimuths)
-        r.pop("_depth", None)
+        else:
+            if png:
+                prediction_png(pr, png, pred.rig.n_azimuths)
+            r = pr.to_json()
         results.append(r)
         if len(paths) > 1 and not output:
             typer.echo(json.dumps(r))
@@ -366,15 +367,15 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
           models: Path = typer.Option(Path("data/models"), help="Folder with the trained models."),
           intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the depth camera (depth images)."),
           depth_scale: float = typer.Option(1000.0, help="Depth image units per scene unit (1000: mm -> m)."),
-          plane_distance: float = typer.Option(0.01, help="RANSAC inlier distance for the table plane."),
-          cluster_eps: float = typer.Option(0.03, help="Euclidean clustering radius."),
-          min_points: int = typer.Option(100, help="Smallest cluster kept as an object candidate."),
+          plane_distance: float = typer.Option(SceneConfig.plane_distance,
+                                               help="RANSAC inlier distance for the table plane, scene units."),
+          cluster_eps: float = typer.Option(SceneConfig.cluster_eps, help="Euclidean clustering radius, scene units."),
+          min_points: int = typer.Option(SceneConfig.min_points, help="Smallest cluster kept as an object candidate."),
           png: Optional[Path] = typer.Option(None, help="Write a top-down overview PNG with boxes and labels."),
           output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here "
                                                                              "(default: standard output)."),
           params: Path = PARAMS_OPT):
     """Find the objects on a table in a scene and recognize each: label, confidence, pose, oriented box."""
-    from .config import SceneConfig
     from .learn.infer import NetworkPredictor
     from .learn.scene import load_points, recognize
     from .show import overview_png
@@ -403,7 +404,7 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
                                       help="A ModelNet-style folder of meshes."),
           split: Split = typer.Option(Split.test, help="Which split's meshes to time."),
           jobs: int = typer.Option(2, min=1, help="Worker processes for the end-to-end run."),
-          renderer: list[Renderer] = typer.Option(["raster", "open3d", "pyrender"], "--renderer",
+          renderer: list[Renderer] = typer.Option(list(RENDERERS), "--renderer",
                                                   help="Depth backends to time side by side, the first against the "
                                                        "others (repeat the option; pyrender uses the GPU through "
                                                        "EGL where one is present)."),

@@ -53,24 +53,25 @@ def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, titl
     return save_figure(fig, path, dpi=80)
 
 
-def prediction_png(result: dict, path: str | Path, n_azimuths: int = 12) -> Path:
-    """A picture of the views used, each with its predicted class and viewpoint."""
+def prediction_png(result, path: str | Path, n_azimuths: int = 12) -> Path:
+    """A picture of the views used (a :class:`pipeline.learn.infer.Prediction` with its depth),
+    each with its predicted class and viewpoint."""
     plt = pyplot()
 
-    depth = result["_depth"]
+    depth = result.depth
     n = len(depth)
     cols = min(n, 6)
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.9 * rows + 0.6), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, img, pv in zip(axes.ravel(), depth, result["per_view"]):
+    for ax, img, pv in zip(axes.ravel(), depth, result.per_view):
         ax.imshow(img, cmap="gray", vmin=0, vmax=255)
-        ok = pv["class"] == result["class"]
+        ok = pv["class"] == result.class_name
         ax.set_title(f"view {pv['view']} (r{pv['ring']}, a{pv['azimuth']})\n{pv['class']} {pv['class_prob']:.2f}"
                      f" | vp {pv['viewpoint']}", fontsize=8, color="black" if ok else "red")
-    pose = result["pose"]
-    fig.suptitle(f"{Path(result['source']).name}: {result['class']} (confidence {result['confidence']:.2f}), "
+    pose = result.pose
+    fig.suptitle(f"{Path(result.source).name}: {result.class_name} (confidence {result.confidence:.2f}), "
                  f"turned {pose['yaw_deg']:.0f}° about +Z (vote: {pose['vote_deg']:g}°)", fontsize=10)
     return save_figure(fig, path)
 

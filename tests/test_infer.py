@@ -120,16 +120,16 @@ def test_oracle_predict_names_class_and_yaw_of_turned_meshes(oracle_data, oracle
     for name, (v, f) in meshes.items():
         for deg in (0, 30, 120, 270):
             r = oracle.predict(rotate_z(v, deg), f)
-            assert r["class"] == name, (name, deg)
-            assert r["pose"]["vote_step"] == deg // 30 and r["pose"]["vote_deg"] == deg, (name, deg, r["pose"])
-            assert angle_diff(r["pose"]["yaw_deg"], deg) < 3, (name, deg, r["pose"])
-            assert r["pose"]["ring_agreement"] == 1.0
+            assert r.class_name == name, (name, deg)
+            assert r.pose["vote_step"] == deg // 30 and r.pose["vote_deg"] == deg, (name, deg, r.pose)
+            assert angle_diff(r.pose["yaw_deg"], deg) < 3, (name, deg, r.pose)
+            assert r.pose["ring_agreement"] == 1.0
         err, vote_err = [], []
         for deg in (15, 45, 75, 195):   # half-way between two rig steps: the continuous yaw answers between them
             r = oracle.predict(rotate_z(v, deg), f)
-            assert r["pose"]["vote_step"] in (deg // 30, deg // 30 + 1)
-            err.append(angle_diff(r["pose"]["yaw_deg"], deg))
-            vote_err.append(angle_diff(r["pose"]["vote_deg"], deg))
+            assert r.pose["vote_step"] in (deg // 30, deg // 30 + 1)
+            err.append(angle_diff(r.pose["yaw_deg"], deg))
+            vote_err.append(angle_diff(r.pose["vote_deg"], deg))
         assert max(err) < 12 and np.mean(err) < np.mean(vote_err) == 15, (name, err)
     oracle.selection = SelectConfig()
 
@@ -140,17 +140,17 @@ def test_predict_many_equals_predict(oracle_data, oracle):
     many = oracle.predict_many(batch)
     for (v, f), m in zip(batch, many):
         one = oracle.predict(v, f)
-        one.pop("_depth")
-        assert one == m
+        assert one.depth is not None and m.depth is None
+        assert one.to_json() == m.to_json()
     # extra views: rendered beside the chosen ones and voted over on their own
     extra = [[0, 17, 45], [3], [59, 1]]
     with_extra = oracle.predict_many(batch, extra_views=extra)
     for (v, f), m, x, w in zip(batch, many, extra, with_extra):
-        e = w.pop("extra")
-        assert w == m and e["views_used"] == x
+        e, w.extra = w.extra, None
+        assert w.to_json() == m.to_json() and e.views_used == x
         norm, _, _ = prepare_mesh(v, f, oracle.spec)
         cp, _ = oracle.classify(encode_depth_counts(oracle.renderer(norm, f, views=x))[0])
-        assert [p["class_prob"] for p in e["per_view"]] == [round(float(c.max()), 4) for c in cp]
+        assert [p["class_prob"] for p in e.per_view] == [round(float(c.max()), 4) for c in cp]
 
 
 def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, oracle, tmp_path):
@@ -223,8 +223,8 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     pred = NetworkPredictor(trained_models / "models")
     mesh = load_mesh(tmp_path / "chair.off")
     direct = pred.predict(*mesh, source=str(tmp_path / "chair.off"))
-    direct.pop("_depth")
-    assert out == json.loads(json.dumps(direct))
+    assert out == json.loads(json.dumps(direct.to_json()))
+    assert "extra" not in out and "depth" not in out and out["class"] == direct.class_name
     umap = pred.utility_maps(prepare_mesh(*mesh, pred.spec)[1][None])[0]
     assert out["views_used"] == spread_views(umap, 12, 2)   # the default selection: utility, 2 steps apart
     assert np.allclose(out["utility_map"], umap, atol=1e-4)

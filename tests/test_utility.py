@@ -201,8 +201,8 @@ def test_a_utility_model_fed_one_ring_selects_that_ring(fitted, tmp_path):
     for strategy in ("utility", "fixed"):
         pred = NetworkPredictor(out / "models", selection=SelectConfig(strategy, 12, 1))
         r = pred.predict(*mesh)
-        assert sorted(r["views_used"]) == RING2, strategy
-    assert "utility_map" in r or "mean_utility_map" in r
+        assert sorted(r.views_used) == RING2, strategy
+        assert {"utility": "utility_map", "fixed": "mean_utility_map"}[strategy] in r.maps
 
 
 def test_utility_strategies_need_a_utility_model(trained_models, tmp_path):

@@ -19,7 +19,7 @@ from pathlib import Path
 from ..core.errors import DatasetError
 from ..geometry.render import RENDERERS
 from ..geometry.rig import Rig
-from ..geometry.voxelize import GRID, PAD
+from ..geometry.voxelize import GRID, PAD, padded_size
 from .evaluation import STRATEGIES, VOTES, EvalConfig, SelectConfig, _choice  # noqa: F401 (re-exported)
 
 DEFAULT_PARAMS = Path("params.yaml")
@@ -82,6 +82,11 @@ class VoxelConfig:
     def __post_init__(self):
         if self.grid < 1 or self.pad < 0:
             raise ValueError("voxels.grid must be positive and voxels.pad non-negative")
+
+    @property
+    def size(self) -> int:
+        """Voxels per side of the padded grid (:func:`pipeline.geometry.voxelize.padded_size`)."""
+        return padded_size(self.grid, self.pad)
 
 
 @dataclass(frozen=True)

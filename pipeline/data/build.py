@@ -18,7 +18,7 @@ import json
 import os
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +30,7 @@ from ..geometry.depth import png_bytes
 from .card import write_split_card
 from .dataset import Entry, Prepared, safe_join
 from .lock import LOCK_NAME, split_lock
-from .shards import SCHEMA_VERSION, ShardWriter, read_shard_meta, shard_names, shard_record
+from .shards import SCHEMA_VERSION, ObjectRow, Reject, ShardWriter, read_shard_meta, shard_names, shard_record
 
 # The modules whose code shapes the shards: their hash is part of the config,
 # and dvc.yaml's render stage lists the same files as deps.
@@ -129,7 +129,7 @@ def _keep_worker_alive() -> None:
 
 
 def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
-                  data: bytes | None = None) -> dict:
+                  data: bytes | None = None) -> ObjectRow | Reject:
     """Worker task: one manifest entry -> an object row (with PNGs) or a reject.
 
     ``data``: the mesh file's bytes, shipped with the task (remote workers that
@@ -140,31 +140,29 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     from ..geometry.meshio import load_mesh, read_bytes
     from .process import process_mesh
 
-    ident = {"object_id": entry["object_id"], "source": entry["path"]}
+    def reject(reason: str) -> Reject:
+        return Reject(entry["object_id"], entry["path"], reason)
+
     if entry.get("error"):
-        return {**ident, "reject": entry["error"]}
+        return reject(entry["error"])
     try:
         path = safe_join(root, entry["path"])
         if data is None:
             data = read_bytes(path)
         if hashlib.sha256(data).hexdigest() != entry["sha256"]:
-            return {**ident, "reject": "file changed since the manifest was made (sha256 differs)"}
+            return reject("file changed since the manifest was made (sha256 differs)")
         v, f = load_mesh(path, data=data)
         obj = process_mesh(v, f, _renderer(spec, threads), spec)
     except MeshError as e:
-        return {**ident, "reject": e.reason}
+        return reject(e.reason)
     except (OSError, DatasetError) as e:
-        return {**ident, "reject": f"cannot read file: {e}"}
+        return reject(f"cannot read file: {e}")
     except Exception as e:  # a bug or a backend failure on this mesh: keep going, say what happened
-        return {**ident, "reject": f"unexpected {type(e).__name__}: {e}"}
-    return {
-        **ident,
-        "class_name": entry["class_name"], "label": int(entry["label"]), "split": entry["split"],
-        "source_sha256": entry["sha256"],
-        "voxels": np.packbits(obj.voxels.ravel()).tobytes(),
-        "entropy": obj.entropy.astype(np.float32),
-        "png": [png_bytes(img) for img in obj.depth],
-    }
+        return reject(f"unexpected {type(e).__name__}: {e}")
+    return ObjectRow(object_id=entry["object_id"], class_name=entry["class_name"], label=int(entry["label"]),
+                     split=entry["split"], source=entry["path"], source_sha256=entry["sha256"],
+                     voxels=np.packbits(obj.voxels.ravel()).tobytes(), entropy=obj.entropy.astype(np.float32),
+                     png=[png_bytes(img) for img in obj.depth])
 
 
 # ---------------------------------------------------------------- driver side
@@ -197,7 +195,7 @@ class RenderPlan:
         return [k for k in range(self.count) if k not in self.done]
 
     def chunk_meta(self, k: int) -> dict:
-        grid_n = self.spec.voxels.grid + 2 * self.spec.voxels.pad
+        grid_n = self.spec.voxels.size
         return {"config": self.config, "split": self.split, "n_azimuths": self.spec.rig.n_azimuths,
                 "image_size": self.spec.rig.image_size, "voxel_bytes": (grid_n ** 3 + 7) // 8,
                 "inputs": [[e["object_id"], e["sha256"]] for e in self.chunks[k]]}
@@ -359,31 +357,36 @@ def _render_solo(plan: RenderPlan, solo: list[tuple[int, int, dict]], root: str,
             plan.cached[k, i] = r
 
 
-def _save_partial(path: Path, r: dict) -> None:
+def _save_partial(path: Path, r: ObjectRow | Reject) -> None:
     """One finished object of an unfinished shard, so that a rerun need not redo it."""
-    meta = {k: v for k, v in r.items() if k not in ("voxels", "entropy", "png")}
-    arrays = {"meta": np.array(json.dumps(meta))}
-    if "png" in r:
-        arrays.update(voxels=np.frombuffer(r["voxels"], np.uint8), entropy=r["entropy"],
-                      png=np.frombuffer(b"".join(r["png"]), np.uint8),
-                      png_sizes=np.array([len(p) for p in r["png"]], np.int64))
+    if isinstance(r, Reject):
+        arrays = {"meta": np.array(json.dumps({"reject": asdict(r)}))}
+    else:
+        meta = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in ("voxels", "entropy", "png")}
+        arrays = {"meta": np.array(json.dumps({"row": meta})), "voxels": np.frombuffer(r.voxels, np.uint8),
+                  "entropy": r.entropy, "png": np.frombuffer(b"".join(r.png), np.uint8),
+                  "png_sizes": np.array([len(p) for p in r.png], np.int64)}
     atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
 
 
-def _load_partial(path: Path, entry: dict) -> dict | None:
+def _load_partial(path: Path, entry: dict) -> ObjectRow | Reject | None:
+    """A finished object saved by :func:`_save_partial` for this entry (None: none, another
+    input, or damaged)."""
     if not path.is_file():
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
-            r = json.loads(str(z["meta"]))
-            if r.get("object_id") != entry["object_id"] or r.get("source_sha256", entry["sha256"]) != entry["sha256"]:
+            meta = json.loads(str(z["meta"]))
+            if "reject" in meta:
+                r = Reject(**meta["reject"])
+                return r if r.object_id == entry["object_id"] else None
+            m = meta["row"]
+            if m["object_id"] != entry["object_id"] or m["source_sha256"] != entry["sha256"]:
                 return None
-            if "reject" not in r:
-                ends = np.cumsum(z["png_sizes"])
-                buf = z["png"].tobytes()
-                r.update(voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
-                         png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
-            return r
+            ends = np.cumsum(z["png_sizes"])
+            buf = z["png"].tobytes()
+            return ObjectRow(**m, voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
+                             png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
     except Exception:  # a damaged leftover: just redo that object
         return None
 
@@ -418,14 +421,14 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
                     if r is None:
                         r = next(results)
                         _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
-                    if "reject" in r:
+                    if isinstance(r, Reject):
                         rejects.append(r)
                     else:
                         writer.add(r)
                         rows += 1
                     bar.update(1)
-                meta = {**plan.chunk_meta(k), "rejects": [{x: r[x] for x in ("object_id", "source", "reject")}
-                                                          for r in rejects], "rows": rows}
+                meta = {**plan.chunk_meta(k), "rejects": [{"object_id": r.object_id, "source": r.source,
+                                                           "reject": r.reason} for r in rejects], "rows": rows}
                 writer.close(meta)
             except BaseException:
                 writer.abort()

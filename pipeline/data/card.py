@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write_bytes
+from ..geometry.voxelize import padded_size
 from .shards import SplitReader
 
 CARD = "README.md"
@@ -68,7 +69,7 @@ def card_text(manifests: dict[str, dict], prefix: dict[str, str], sizes: dict[st
     m = _same(manifests)
     p, classes = m["params"], m["classes"]
     n_rings, n_az = p["n_rings"], p["n_azimuths"]
-    n_views, size, grid = n_rings * n_az, p["image_size"], p["grid"] + 2 * p["pad"]
+    n_views, size, grid = n_rings * n_az, p["image_size"], padded_size(p["grid"], p["pad"])
     front = {
         "pretty_name": f"MORE multi-view depth dataset ({len(classes)} classes)",
         "license": "other",

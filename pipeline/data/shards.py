@@ -1,4 +1,5 @@
-"""The shard format (schema version 1): writing, reading and verifying.
+"""The shard format (schema version 1): writing (:class:`ShardWriter`) and reading
+(:class:`SplitReader`); checking a split is :mod:`pipeline.data.verify`.
 
 Layout of one split, ``OUT/<split>/``::
 
@@ -9,9 +10,8 @@ Layout of one split, ``OUT/<split>/``::
 Shard ``k`` holds the objects of input entries ``k*S .. (k+1)*S-1`` of the
 split's manifest order (``S`` = shard size); rejected inputs leave no rows, so
 shards may be shorter than ``S``. ``--format npz`` writes ``.npz`` shards of the
-same content, with the depth images decoded to uint8 arrays. See the README
-for the column list; :data:`OBJECT_COLUMNS` and :data:`VIEW_COLUMNS` are the
-definition.
+same content, with the depth images decoded to uint8 arrays. The columns are described in
+``docs/shards.md``; :data:`OBJECT_COLUMNS` and :data:`VIEW_COLUMNS` are the definition.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import io
 import json
 import zipfile
 from collections.abc import Iterator
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ from ..core.errors import DatasetError
 from ..core.fileio import AtomicFile, atomic_write, sha256_file
 from ..geometry.depth import png_decode
 from ..geometry.rig import ring_azimuth
+from ..geometry.voxelize import padded_size
 
 SCHEMA_VERSION = 1
 META_KEY = "more_data"
@@ -38,7 +40,34 @@ META_KEY = "more_data"
 # group g of its objects shard). Shard sizes: pipeline.config.default_shard_size.
 ROW_GROUP_OBJECTS = 10
 
-OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source_sha256", "voxels", "entropy")
+
+
+@dataclass
+class ObjectRow:
+    """One accepted object on its way into a shard: its objects columns, in order (the
+    definition of :data:`OBJECT_COLUMNS`), and the PNG bytes of its views (the views rows)."""
+
+    object_id: str
+    class_name: str
+    label: int             # index in the sorted class names
+    split: str
+    source: str            # mesh path relative to the dataset root
+    source_sha256: str
+    voxels: bytes          # np.packbits of the (G, G, G) bool grid, C order
+    entropy: np.ndarray    # (n_views,) float32, bits
+    png: list[bytes]       # n_views 8-bit grayscale PNGs, in view order
+
+
+@dataclass
+class Reject:
+    """An input that gave no rows, and why."""
+
+    object_id: str
+    source: str
+    reason: str
+
+
+OBJECT_COLUMNS = tuple(f.name for f in fields(ObjectRow) if f.name != "png")
 VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy")
 
 
@@ -48,7 +77,7 @@ def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
 
 
 # ---------------------------------------------------------------- writing
-def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[dict], meta: dict,
+def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[ObjectRow], meta: dict,
                 n_views: int) -> dict:
     """Write one shard pair of ``rows`` at once (:class:`ShardWriter`); return its manifest record."""
     w = ShardWriter(out, index, count, fmt, n_views, meta["n_azimuths"])
@@ -64,8 +93,7 @@ def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[dict], m
 class ShardWriter:
     """One shard pair, written as its objects arrive.
 
-    ``add(row)`` takes an accepted object: a dict with the object columns plus ``png`` (list
-    of n_views PNG bytes) in place of the view rows. Parquet shards are written one row group
+    ``add(row)`` takes an accepted object (:class:`ObjectRow`). Parquet shards are written one row group
     (:data:`ROW_GROUP_OBJECTS` objects) at a time into temp files, so memory holds one row
     group, not the shard; ``close(meta)`` adds the shard metadata (known only at the end: rows,
     rejects) to both files and renames them into place, views first, objects last. NPZ shards
@@ -78,7 +106,7 @@ class ShardWriter:
         self.out, self.index, self.count, self.fmt = Path(out), index, count, fmt
         self.n_views, self.n_azimuths = n_views, n_azimuths
         self.obj_name, self.view_name = shard_names(index, count, fmt)
-        self.rows: list[dict] = []
+        self.rows: list[ObjectRow] = []
         self.files, self.writers = {}, {}
         if fmt == "parquet":
             import pyarrow.parquet as pq
@@ -89,7 +117,7 @@ class ShardWriter:
                 self.writers[kind] = af.guard(lambda: pq.ParquetWriter(af.file, schema, compression="zstd",
                                                                        write_statistics=False))
 
-    def add(self, row: dict) -> None:
+    def add(self, row: ObjectRow) -> None:
         self.rows.append(row)
         if self.fmt == "parquet" and len(self.rows) == ROW_GROUP_OBJECTS:
             self._flush()
@@ -98,8 +126,8 @@ class ShardWriter:
         if not self.rows:
             return
         tables = {"views": _views_table(_view_columns(self.rows, self.n_views, self.n_azimuths),
-                                        [p for r in self.rows for p in r["png"]]),
-                  "objects": _objects_table({k: [r[k] for r in self.rows] for k in OBJECT_COLUMNS}, self.n_views)}
+                                        [p for r in self.rows for p in r.png]),
+                  "objects": _objects_table(_object_columns(self.rows), self.n_views)}
         for kind, t in tables.items():
             self.files[kind].guard(lambda: self.writers[kind].write_table(t))
         self.rows = []
@@ -131,11 +159,11 @@ class ShardWriter:
         rows, n_views = self.rows, self.n_views
         view_cols = _view_columns(rows, n_views, self.n_azimuths)
         size = meta["image_size"]
-        pngs = [p for r in rows for p in r["png"]]
+        pngs = [p for r in rows for p in r.png]
         depth = np.stack([png_decode(p) for p in pngs]) if pngs else np.zeros((0, size, size), np.uint8)
         _write_npz(self.out / self.view_name, {**{k: np.asarray(view_cols[k]) for k in view_cols}, "depth": depth},
                    meta)
-        obj_cols = {k: [r[k] for r in rows] for k in OBJECT_COLUMNS}
+        obj_cols = _object_columns(rows)
         arrays = {k: np.asarray(obj_cols[k]) for k in ("object_id", "class_name", "split", "source",
                                                         "source_sha256")}
         arrays["label"] = np.asarray(obj_cols["label"], np.int32)
@@ -146,15 +174,19 @@ class ShardWriter:
         _write_npz(self.out / self.obj_name, arrays, meta)
 
 
-def _view_columns(rows: list[dict], n_views: int, n_azimuths: int) -> dict:
+def _object_columns(rows: list[ObjectRow]) -> dict:
+    return {k: [getattr(r, k) for r in rows] for k in OBJECT_COLUMNS}
+
+
+def _view_columns(rows: list[ObjectRow], n_views: int, n_azimuths: int) -> dict:
     """The views columns of ``rows`` but the depth: object id, label, view, ring, azimuth, entropy."""
     view = np.tile(np.arange(n_views, dtype=np.int16), len(rows))
     ring, az = ring_azimuth(view, n_azimuths)
     return {
-        "object_id": [r["object_id"] for r in rows for _ in range(n_views)],
-        "label": np.repeat(np.array([r["label"] for r in rows], np.int32), n_views),
+        "object_id": [r.object_id for r in rows for _ in range(n_views)],
+        "label": np.repeat(np.array([r.label for r in rows], np.int32), n_views),
         "view": view, "ring": ring.astype(np.int8), "azimuth": az.astype(np.int8),
-        "entropy": np.concatenate([r["entropy"] for r in rows]).astype(np.float32) if rows
+        "entropy": np.concatenate([r.entropy for r in rows]).astype(np.float32) if rows
         else np.zeros(0, np.float32),
     }
 
@@ -258,7 +290,7 @@ class SplitReader:
         self.classes: list[str] = self.manifest["classes"]
         self.format: str = self.manifest["format"]
         p = self.manifest["params"]
-        self.grid_size: int = p["grid"] + 2 * p["pad"]
+        self.grid_size: int = padded_size(p["grid"], p["pad"])
         self.n_views: int = p["n_rings"] * p["n_azimuths"]
 
     def __len__(self) -> int:

@@ -1,14 +1,15 @@
 """Depth rendering of a normalized mesh from every view of a :class:`~pipeline.geometry.rig.Rig`.
 
-Two interchangeable backends return the same thing: float32 z-depth images of
-shape ``(n_views, H, W)``, row ``view = n_azimuths*ring + azimuth``, row 0 of
-each image at the top, 0.0 where the ray hits nothing (see :mod:`pipeline.geometry.rig`).
+Three interchangeable backends (:data:`RENDERERS`; :func:`make_renderer`) return the same
+thing: float32 z-depth images of shape ``(n_views, H, W)``, row ``view = n_azimuths*ring +
+azimuth``, row 0 of each image at the top, 0.0 where the ray hits nothing (see
+:mod:`pipeline.geometry.rig`).
 
+* ``"raster"`` (the default): a z-buffer rasterizer for all views in one compiled pass
+  (:mod:`pipeline.geometry.raster`), sampling the same pixel centres as the ray cast.
 * ``"pyrender"``: OpenGL rasterization, headless through EGL (default) or OSMesa
   (``PYOPENGL_PLATFORM``); triangles are drawn in both windings (no culling).
 * ``"open3d"``: Embree ray casting through Open3D's ``RaycastingScene``.
-* ``"raster"``: a z-buffer rasterizer for all views in one compiled pass
-  (:mod:`pipeline.geometry.raster`), sampling the same pixel centres as the ray cast.
 """
 
 from __future__ import annotations

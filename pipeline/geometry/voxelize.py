@@ -24,6 +24,11 @@ _EPS = 1e-6
 _CHUNK = 1 << 20  # (triangle, voxel) candidate pairs tested per batch
 
 
+def padded_size(grid: int = GRID, pad: int = PAD) -> int:
+    """Voxels per side of a padded grid: ``grid + 2 * pad`` (56 by default)."""
+    return grid + 2 * pad
+
+
 def voxelize(vertices: np.ndarray, faces: np.ndarray, grid: int = GRID, pad: int = PAD,
              fill: bool = False, method: str = "numba") -> np.ndarray:
     """Voxelize a mesh normalized to [-0.5, 0.5]^3.

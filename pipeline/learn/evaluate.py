@@ -36,7 +36,7 @@ from ..core.fileio import write_csv, write_json
 from ..data.dataset import read_prepared, safe_join
 from ..data.shards import SplitReader
 from ..geometry.meshio import load_mesh
-from .infer import NetworkPredictor, Predictor, vote_class
+from .infer import NetworkPredictor, Prediction, Predictor, vote_class
 from .plots import confusion_png, selection_curve_png, views_per_class_png
 from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, vote_yaw, yaw_error
 from .selection import SCORE_MAP, choose_views, random_views, top_views
@@ -184,7 +184,8 @@ def curve_views(strategy: str, rec: ObjectRecord, k: int, rng, sel: SelectConfig
     raise ValueError(f"unknown strategy {strategy!r}")
 
 
-CURVE_STRATEGIES = ("peaks", "spread", "utility", "fixed", "coverage", "random", "true_top", "true_utility")
+#: the curve's strategies: the predictor's own, random views, and two bounds predict cannot use
+CURVE_STRATEGIES = (*STRATEGIES, "random", "true_top", "true_utility")
 
 
 def curve_strategies(records: list[ObjectRecord], mean_utility=None) -> list[str]:
@@ -275,8 +276,8 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     return out
 
 
-def _pick(r: dict, baseline: bool) -> dict | None:
-    return r.get("extra") if baseline else r
+def _pick(r: Prediction, baseline: bool) -> Prediction | None:
+    return r.extra if baseline else r
 
 
 def turned(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
@@ -287,8 +288,8 @@ def turned(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
         for kind, deg, r in vs:
             r = _pick(r, baseline)
             if kind == "turn" and r is not None:
-                ok = (r["pose"]["vote_step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
-                per.setdefault(deg, []).append((r["label"] == rec.label, ok))
+                ok = (r.pose["vote_step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
+                per.setdefault(deg, []).append((r.label == rec.label, ok))
     if not per:
         return {}
     allv = np.array([x for v in per.values() for x in v], float)
@@ -303,9 +304,9 @@ def continuous(records, variants, n_azimuths: int, baseline: bool = False) -> di
         for kind, deg, r in vs:
             r = _pick(r, baseline)
             if kind == "yaw" and r is not None:
-                err.append(yaw_error(r["pose"]["yaw_deg"], deg, rec.symmetric, n_azimuths))
-                verr.append(yaw_error(r["pose"]["vote_deg"], deg, rec.symmetric, n_azimuths))
-                cls.append(r["label"] == rec.label)
+                err.append(yaw_error(r.pose["yaw_deg"], deg, rec.symmetric, n_azimuths))
+                verr.append(yaw_error(r.pose["vote_deg"], deg, rec.symmetric, n_azimuths))
+                cls.append(r.label == rec.label)
     if not err:
         return {}
     err, verr = np.array(err), np.array(verr)
@@ -323,7 +324,7 @@ def noisy(records, variants, baseline: bool = False) -> dict:
         for kind, sigma, r in vs:
             r = _pick(r, baseline)
             if kind == "noise" and r is not None:
-                per.setdefault(sigma, []).append(r["label"] == rec.label)
+                per.setdefault(sigma, []).append(r.label == rec.label)
     return {f"{s:g}": float(np.mean(v)) for s, v in per.items()}
 
 

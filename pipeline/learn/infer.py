@@ -10,6 +10,7 @@ read from the views' combined viewpoint probabilities (``yaw_deg``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,41 @@ from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distrib
 from .selection import SCORE_MAP, choose_views
 
 LOG_FLOOR = 1e-6   # logprob vote: a view's probability is floored here, so one view cannot veto a class
+
+
+@dataclass
+class Prediction:
+    """One object's answer: class, pose and the views it came from.
+
+    ``pose`` holds ``yaw_deg`` (continuous), ``yaw_step``, ``vote_step`` / ``vote_deg`` (the
+    paper's vote), ``votes``, ``confidence``, ``yaw_distribution`` and ``ring_agreement``;
+    ``per_view`` one dict per view used (view, ring, azimuth, class, class_prob, viewpoint,
+    viewpoint_prob); ``maps`` {name: (rings, azimuths) nested list}, e.g. the utility map the
+    views were chosen from. ``depth`` ((k, S, S) uint8, the views used) is for pictures and
+    never in the JSON; ``extra`` is the vote over extra views of the same mesh (a baseline).
+    """
+
+    source: str
+    class_name: str
+    label: int
+    confidence: float
+    class_votes: int
+    pose: dict
+    views_used: list[int]
+    per_view: list[dict]
+    maps: dict = field(default_factory=dict)
+    depth: np.ndarray | None = None
+    extra: "Prediction | None" = None
+
+    def to_json(self) -> dict:
+        """The JSON form ``predict`` prints: ``class`` for :attr:`class_name`, each map under its
+        name, no depth."""
+        out = {"source": self.source, "class": self.class_name, "label": self.label,
+               "confidence": self.confidence, "class_votes": self.class_votes, "pose": self.pose,
+               "views_used": self.views_used, "per_view": self.per_view, **self.maps}
+        if self.extra is not None:
+            out["extra"] = self.extra.to_json()
+        return out
 
 
 def vote_class(probs: np.ndarray, method: str = "majority") -> tuple[int, float, int]:
@@ -112,11 +148,11 @@ class Predictor:
         return choose_views(scores, self.selection, self.rig)
 
     # -- the whole path
-    def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> dict:
-        """The whole path on one validated mesh; returns the JSON-ready result."""
+    def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> Prediction:
+        """The whole path on one validated mesh (the prediction keeps the depth of its views)."""
         return self.predict_many([(vertices, faces)], sources=[source], keep_depth=True)[0]
 
-    def predict_points(self, points: np.ndarray, source: str = "") -> dict:
+    def predict_points(self, points: np.ndarray, source: str = "") -> Prediction:
         """The same path for an object given as points (a scene candidate): voxels from the
         points, best views from the predicted map, splat depth views of the points."""
         from ..geometry.depth import encode_depth_counts
@@ -131,12 +167,12 @@ class Predictor:
                            depth=depth)
 
     def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]], sources: list[str] | None = None,
-                     keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[dict]:
+                     keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[Prediction]:
         """:meth:`predict` for several meshes, each network run once on the whole batch.
 
         ``extra_views`` (one list per mesh): views rendered and classified beside the chosen
         ones and voted over on their own, as the result's ``"extra"`` (a baseline: e.g.
-        random views of the same mesh, at the cost of their renders only)."""
+        random views of the same mesh, at the cost of their renders only), as :attr:`Prediction.extra`."""
         from ..data.process import prepare_mesh
         from ..geometry.depth import encode_depth_counts
 
@@ -160,13 +196,14 @@ class Predictor:
                                    source=sources[i] if sources else "", depth=depth[i][:k] if keep_depth else None))
             if extra_views is not None:
                 idx = [at[v] for v in extra[i]]
-                out[-1]["extra"] = self.decide(extra[i], cp[idx], vp[idx])
+                out[-1].extra = self.decide(extra[i], cp[idx], vp[idx])
             start += len(shown[i])
         return out
 
-    def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="", depth=None) -> dict:
-        """Votes over the chosen views -> the JSON-ready result (``maps``: {name: (rings, azimuths)
-        map} reported beside it, e.g. the entropy map the views were chosen from)."""
+    def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="",
+               depth=None) -> Prediction:
+        """Votes over the chosen views -> the :class:`Prediction` (``maps``: {name: (rings,
+        azimuths) map} reported beside it, e.g. the entropy map the views were chosen from)."""
         n_a = self.rig.n_azimuths
         label, conf, votes = vote_class(class_probs, self.selection.vote)
         vote_step, vconf, pvotes = vote_yaw(views, view_probs, n_a)
@@ -179,18 +216,13 @@ class Predictor:
             per_view.append({"view": int(v), "ring": r, "azimuth": a, "class": self.classes[c],
                              "class_prob": round(float(cp[c]), 4), "viewpoint": p,
                              "viewpoint_prob": round(float(vp[p]), 4)})
-        out = {"source": source, "class": self.classes[label], "label": label, "confidence": round(conf, 4),
-               "class_votes": votes,
-               "pose": {"yaw_deg": round(yaw, 2), "yaw_step": step_of(yaw, n_a),
-                        "vote_step": vote_step, "vote_deg": vote_step * 360.0 / n_a, "votes": pvotes,
-                        "confidence": round(vconf, 4), "yaw_distribution": np.round(dist, 4).tolist(),
-                        "ring_agreement": round(ring_agreement(views, view_probs, n_a), 4)},
-               "views_used": [int(v) for v in views], "per_view": per_view}
-        for name, m in (maps or {}).items():
-            out[name] = np.round(m, 4).tolist()
-        if depth is not None:
-            out["_depth"] = depth
-        return out
+        pose = {"yaw_deg": round(yaw, 2), "yaw_step": step_of(yaw, n_a), "vote_step": vote_step,
+                "vote_deg": vote_step * 360.0 / n_a, "votes": pvotes, "confidence": round(vconf, 4),
+                "yaw_distribution": np.round(dist, 4).tolist(),
+                "ring_agreement": round(ring_agreement(views, view_probs, n_a), 4)}
+        return Prediction(source=source, class_name=self.classes[label], label=label, confidence=round(conf, 4),
+                          class_votes=votes, pose=pose, views_used=[int(v) for v in views], per_view=per_view,
+                          maps={name: np.round(m, 4).tolist() for name, m in (maps or {}).items()}, depth=depth)
 
 
 class NetworkPredictor(Predictor):

@@ -103,9 +103,8 @@ def recognize(points: np.ndarray, predictor, p: SceneConfig, source: str = "") -
     for k, idx in enumerate(clusters):
         obj = (np.asarray(points)[idx]) @ frame.T  # object frame: +Z up from the table
         r = predictor.predict_points(obj, source=f"{source}#{k}")
-        r.pop("_depth", None)
-        box = oriented_box(obj, r["pose"]["yaw_deg"], frame)
-        out["candidates"].append({"id": k, "n_points": int(len(idx)), "class": r["class"],
-                                  "confidence": r["confidence"], "pose": r["pose"], "box": box,
-                                  "views_used": r["views_used"], "per_view": r["per_view"]})
+        box = oriented_box(obj, r.pose["yaw_deg"], frame)
+        out["candidates"].append({"id": k, "n_points": int(len(idx)), "class": r.class_name,
+                                  "confidence": r.confidence, "pose": r.pose, "box": box,
+                                  "views_used": r.views_used, "per_view": r.per_view})
     return out

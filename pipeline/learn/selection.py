@@ -1,4 +1,6 @@
-"""Which views to classify: strategies that pick view indices from a map of view scores.
+"""Which views to classify: the strategies of ``select.strategy``
+(:data:`pipeline.config.STRATEGIES`), each picking view indices from a map of view scores
+(:func:`choose_views`):
 
 * ``peaks`` (the paper): the local maxima of the predicted entropy map (:mod:`pipeline.geometry.peaks`),
   highest first, at most ``k`` (``k = 0``: every peak).
@@ -13,8 +15,9 @@
 * ``coverage``: ``k`` views spread as evenly over the sphere as the rig allows (greedy
   farthest point: each next view maximizes its smallest angle to those taken; the first
   is ring ``n_rings // 2``, azimuth 0); the same for every object.
-* ``random``: ``k`` distinct views drawn uniformly (a baseline).
-* ``true_top``: the ``k`` views of highest *true* score (an oracle baseline, entropy or utility).
+The evaluation's baselines are not strategies of :func:`choose_views`: :func:`random_views`
+(``k`` distinct views drawn uniformly) and :func:`top_views` (the ``k`` views of highest
+*true* score, entropy or utility: a bound that ``predict`` cannot use).
 
 :data:`SCORE_MAP` names the map each strategy ranks by. All return view indices
 ``n_azimuths * ring + azimuth``.
@@ -36,6 +39,8 @@ SCORE_MAP = {"peaks": "entropy", "spread": "entropy", "utility": "utility", "fix
 def choose_views(scores: np.ndarray, cfg: SelectConfig, rig: Rig | None = None) -> list[int]:
     """(rings, azimuths) map of the strategy's scores (:data:`SCORE_MAP`; ignored by
     ``coverage``) -> view indices chosen by ``cfg``, best first."""
+    if cfg.strategy not in SCORE_MAP:
+        raise ValueError(f"unknown view selection strategy {cfg.strategy!r}; choose from {', '.join(SCORE_MAP)}")
     n_r, n_a = np.shape(scores)
     if cfg.strategy == "peaks":
         return peak_views(scores, cfg.k or None)
@@ -58,7 +63,7 @@ def view_distance(u: int, v: int, n_azimuths: int = 12) -> int:
     return max(abs(ru - rv), min(da, n_azimuths - da))
 
 
-def spread_views(emap: np.ndarray, k: int, min_distance: int = 2) -> list[int]:
+def spread_views(emap: np.ndarray, k: int, min_distance: int) -> list[int]:
     """``k`` views, highest predicted entropy first, each ``min_distance`` steps from the others
     while such a view exists (then the distance is relaxed step by step)."""
     m = np.asarray(emap, np.float64)
@@ -82,9 +87,9 @@ def random_views(n_views: int, k: int, rng: np.random.Generator) -> list[int]:
     return sorted(rng.choice(n_views, size=min(k, n_views), replace=False).tolist())
 
 
-def top_views(entropy: np.ndarray, k: int) -> list[int]:
-    """The ``k`` views of highest entropy (ties: lower index first)."""
-    return np.argsort(-np.asarray(entropy, np.float64).ravel(), kind="stable")[:k].tolist()
+def top_views(scores: np.ndarray, k: int) -> list[int]:
+    """The ``k`` views of highest score (ties: lower index first)."""
+    return np.argsort(-np.asarray(scores, np.float64).ravel(), kind="stable")[:k].tolist()
 
 
 def coverage_views(rig: Rig, k: int) -> list[int]:

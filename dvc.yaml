@@ -1,7 +1,8 @@
 # The data-versioned DAG. One stage = one module (stages/NAME.py, run as python -m stages.NAME
 # from the repository root), given its paths here; params sections as in params.yaml. The code
 # deps (stages/, pipeline/) are generated from each script's imports: python scripts/stage_deps.py.
-# Checkpoints and the decoded-view cache live in .cache/ (not outputs: never versioned).
+# Checkpoints, the rendered-object cache and the decoded-view cache live in .cache/ (not
+# outputs: derived, keyed by what made them, never versioned).
 stages:
   synthesize:
     cmd: python -m stages.synthesize --out data/synthetic
@@ -41,6 +42,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -59,7 +61,9 @@ stages:
       - train
       - test
     do:
-      cmd: python -m stages.render --manifest data/manifest/${item}.json --out data/shards/${item}
+      cmd: >-
+        python -m stages.render --manifest data/manifest/${item}.json --out data/shards/${item}
+        --object-cache .cache/objects
       deps:
         - stages/render.py
         - pipeline/__init__.py
@@ -73,6 +77,7 @@ stages:
         - pipeline/data/build.py
         - pipeline/data/card.py
         - pipeline/data/dataset.py
+        - pipeline/data/listing.py
         - pipeline/data/lock.py
         - pipeline/data/process.py
         - pipeline/data/shards.py
@@ -112,6 +117,7 @@ stages:
       - pipeline/data/__init__.py
       - pipeline/data/card.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/depth.py
@@ -140,6 +146,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/data/verify.py
       - pipeline/geometry/__init__.py
@@ -172,6 +179,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/depth.py
@@ -234,6 +242,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/depth.py
@@ -309,6 +318,7 @@ stages:
         - pipeline/core/jit.py
         - pipeline/data/__init__.py
         - pipeline/data/dataset.py
+        - pipeline/data/listing.py
         - pipeline/data/shards.py
         - pipeline/geometry/__init__.py
         - pipeline/geometry/depth.py
@@ -380,6 +390,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/depth.py
@@ -441,6 +452,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/depth.py
@@ -506,6 +518,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/listing.py
       - pipeline/data/process.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py

@@ -5,6 +5,9 @@ dataset:
   # embedded synthetic dataset that the `synthesize` stage makes; point it at a real
   # ModelNet10/40 folder (absolute, or relative to this file) to build that instead.
   root: data/synthetic
+  # Any other layout: a CSV (header path,class,split[,object_id]) or JSON Lines file under
+  # root, its paths relative to root (docs/pipeline.md "Your own meshes"); null: the tree.
+  listing: null
 
 synthetic:          # the embedded default dataset (stage: synthesize)
   seed: 0

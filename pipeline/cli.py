@@ -100,6 +100,9 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                                       help="dask: send each mesh's bytes with its task, or let "
                                                            "workers read the root path they share "
                                                            "(default: render.ship_meshes, else ship)."),
+           object_cache: Optional[Path] = typer.Option(None, help="Folder of objects rendered before, by "
+                                                                  "mesh content and config: only meshes it lacks "
+                                                                  "are rendered (and added to it)."),
            wait: bool = typer.Option(False, "--wait", help="If another render is writing OUT/<split>, wait for "
                                                            "it to finish (then resume from its shards) instead of "
                                                            "stopping at once."),
@@ -119,6 +122,7 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
 
     from .data.build import build_split, build_summary
     from .data.dataset import Prepared, read_prepared, scan
+    from .data.listing import read_listing
 
     cfg = _config(params_path)
     try:
@@ -134,10 +138,11 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             prepared.root = root or prepared.root
         else:
             root_dir = _resolve_root(root, cfg, params_path)
+            listed = read_listing(root_dir, root_dir / cfg.dataset.listing) if cfg.dataset.listing else None
             prepared = Prepared(root_dir, split.value, *scan(root_dir, split.value, jobs=run.jobs or -1,
-                                                             progress=not quiet))
+                                                             progress=not quiet, listed=listed))
         m = build_split(prepared, out / split.value, spec, run, limit=limit, progress=not quiet, wait=wait,
-                        log=lambda msg: typer.echo(msg, err=True))
+                        log=lambda msg: typer.echo(msg, err=True), object_cache=object_cache)
     except (DatasetError, MeshError, ValueError, OSError) as e:
         _fail(str(e))
     typer.echo(build_summary(m, out / split.value))
@@ -157,15 +162,20 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
 
 @app.command()
 def prepare(root: Optional[Path] = typer.Option(None, help="Dataset root (default: dataset.root in params.yaml)."),
+            listing: Optional[Path] = typer.Option(None, help="A CSV or JSON Lines file under the root listing the "
+                                                              "meshes: path, class, split, optionally object_id "
+                                                              "(default: dataset.listing; none: the ModelNet "
+                                                              "layout ROOT/<class>/<split>/)."),
             out: Path = typer.Option(Path("data/manifest"), help="Folder for <split>.json manifests."),
             jobs: int = typer.Option(0, min=0, help="Worker processes for hashing and checking (0: all cores)."),
             params_path: Path = PARAMS_OPT):
     """List every mesh of each split with class, label, sha256 and counts (or why it is unusable)."""
     from .data.dataset import prepare as prepare_splits
 
+    cfg = _config(params_path)
     try:
-        prepare_splits(_resolve_root(root, _config(params_path), params_path), out, jobs=jobs,
-                       log=typer.echo)
+        prepare_splits(_resolve_root(root, cfg, params_path), out, jobs=jobs, log=typer.echo,
+                       listing=listing or cfg.dataset.listing)
     except DatasetError as e:
         _fail(str(e))
 
@@ -413,7 +423,7 @@ def bench(root: Path = typer.Argument(Path("../shared/modelnet-sample/ModelNet10
     """Print ms per object for each step of each depth path (and a straightforward per-view baseline), then
     end-to-end objects/s and memory per worker, all measured in the same run."""
     from .bench import report
-    from .data.dataset import list_split
+    from .data.listing import list_split
 
     try:
         files = list_split(root, split.value)

@@ -1,7 +1,9 @@
-"""Stage `prepare`: the meshes under ROOT -> one input manifest per split, OUT/<split>.json."""
+"""Stage `prepare`: the meshes under ROOT (a ModelNet tree, or the rows of dataset.listing) ->
+one input manifest per split, OUT/<split>.json."""
 
 import argparse
 
+from pipeline.config import load_config
 from pipeline.data.dataset import prepare
 
 
@@ -10,7 +12,7 @@ def main(argv=None):
     ap.add_argument("--root", required=True, help="dataset root ROOT/<class>/<split>/<mesh> (params: dataset.root)")
     ap.add_argument("--out", required=True, help="folder for the <split>.json manifests")
     a = ap.parse_args(argv)
-    prepare(a.root, a.out, progress=False)
+    prepare(a.root, a.out, progress=False, listing=load_config().dataset.listing)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--manifest", required=True, help="the split's input manifest (stage prepare)")
     ap.add_argument("--out", required=True, help="the split's shard folder")
+    ap.add_argument("--object-cache", default=None, help="folder of objects rendered before, by content "
+                                                         "(outside the outputs): only new meshes are rendered")
     a = ap.parse_args(argv)
     cfg = load_config()
-    m = build_split(read_prepared(a.manifest), a.out, cfg.data, cfg.render, progress=False, log=print)
+    m = build_split(read_prepared(a.manifest), a.out, cfg.data, cfg.render, progress=False, log=print,
+                    object_cache=a.object_cache)
     print("render:", build_summary(m, a.out))
 
 

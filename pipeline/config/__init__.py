@@ -47,9 +47,13 @@ def default_shard_size(fmt: str, n_views: int, image_size: int) -> int:
 # ---------------------------------------------------------------- data
 @dataclass(frozen=True)
 class DatasetConfig:
-    """``dataset``: the ModelNet-style folder ``ROOT/<class>/<split>/*.off`` (relative to params.yaml)."""
+    """``dataset``: the meshes. ``root`` (relative to params.yaml): a ModelNet-style folder
+    ``ROOT/<class>/<split>/*.off``, or, with ``listing``, the folder the listing's paths are
+    relative to; ``listing``: a CSV or JSON Lines file under ``root`` (path relative to it)
+    with the columns path, class, split and optionally object_id (:mod:`pipeline.data.listing`)."""
 
     root: str = "data/synthetic"
+    listing: str | None = None
 
 
 @dataclass(frozen=True)

@@ -180,6 +180,20 @@ class RenderPlan:
     chunks: list[list[dict]]        # shard k's entries
     done: dict = field(default_factory=dict)     # k -> metadata of a finished shard
     cached: dict = field(default_factory=dict)   # (k, i) -> finished object of an unfinished shard
+    cache: ObjectCache | None = None             # objects rendered by earlier builds, by content
+    counts: dict = field(default_factory=lambda: {"rendered": 0, "object cache": 0, "partial": 0})
+
+    def finished(self, k: int, i: int, r: ObjectRow | Reject) -> None:
+        """A newly rendered object: saved as a partial object and in the object cache."""
+        _save_partial(self.partial / f"{k:05d}-{i:05d}.npz", r)
+        if self.cache is not None:
+            self.cache.put(r)
+        self.counts["rendered"] += 1
+
+    def report(self) -> str:
+        kept = sum(len(self.chunks[k]) for k in range(self.count)) - sum(self.counts.values())
+        return (f"render {self.split}: {self.counts['rendered']} objects rendered, {self.counts['object cache']} "
+                f"from the object cache, {self.counts['partial']} from an interrupted run, {kept} in shards kept")
 
     @property
     def count(self) -> int:
@@ -205,13 +219,15 @@ class RenderPlan:
         return [(k, i, e) for k in self.todo for i, e in enumerate(self.chunks[k]) if (k, i) not in self.cached]
 
 
-def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, spec: DataSpec) -> RenderPlan:
+def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, spec: DataSpec,
+               cache: ObjectCache | None = None) -> RenderPlan:
     """The plan of a build into ``out``: finished shards of this very config are kept (and
-    their finished objects), everything else this package wrote there is removed."""
+    their finished objects, and those of ``cache``), everything else this package wrote
+    there is removed."""
     size = spec.objects_per_shard
     count = (len(entries) + size - 1) // size
     plan = RenderPlan(out, split, spec, list(classes), entries, config_hash(spec, classes),
-                      [entries[k * size:(k + 1) * size] for k in range(count)])
+                      [entries[k * size:(k + 1) * size] for k in range(count)], cache=cache)
     keep = set()
     for k in range(count):
         names = shard_names(k, count, spec.format)
@@ -230,15 +246,19 @@ def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, s
     for k in plan.todo:
         for i, e in enumerate(plan.chunks[k]):
             r = _load_partial(plan.partial / f"{k:05d}-{i:05d}.npz", e)
+            src = "partial"
+            if r is None and cache is not None:
+                r, src = cache.get(e), "object cache"
             if r is not None:
                 plan.cached[k, i] = r
+                plan.counts[src] += 1
     return plan
 
 
 def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
                  spec: DataSpec, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
                  ship_meshes: bool = True, solo_faces: int = RenderConfig.solo_faces, wait: bool = False,
-                 log: Callable[[str], None] = lambda _: None) -> dict:
+                 log: Callable[[str], None] = lambda _: None, object_cache: str | Path | None = None) -> dict:
     """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
 
     ``jobs``: worker processes (0 = all cores, 1 = in this process). ``solo_faces``: with
@@ -251,6 +271,9 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
     the mesh bytes shipped in each task (``ship_meshes``) or read by the workers
     from ``root`` (a path they share). Shards are written here either way, in the
     same order, so the output is byte-identical to a local build.
+
+    ``object_cache``: a folder of objects rendered before (:class:`ObjectCache`, shared by
+    every build that names it): only meshes it lacks are rendered, and ``log`` says how many.
 
     One writer at a time: the split's lock (:func:`pipeline.data.lock.split_lock`) is held
     throughout; if another process holds it, :class:`~pipeline.data.lock.SplitLocked` at once,
@@ -267,7 +290,8 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
     with split_lock(out, wait=wait, log=log):
         jobs = jobs or os.cpu_count() or 1
         threads = max(1, (os.cpu_count() or 1) // jobs)
-        plan = plan_split(entries, classes, out, split, spec)
+        cache = ObjectCache(object_cache, spec) if object_cache else None
+        plan = plan_split(entries, classes, out, split, spec, cache)
         if jobs > 1 and not scheduler:
             _render_solo(plan, solo_entries(plan.missing(), solo_faces), str(root), progress)
         missing = plan.missing()
@@ -296,20 +320,23 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
             except DiskFullError as e:
                 raise e.needing(space_needed(plan), plan.out) from None
         shutil.rmtree(plan.partial, ignore_errors=True)
+        log(plan.report())
         return m
 
 
 def build_split(prepared: Prepared, out: str | Path, spec: DataSpec, run: RenderConfig, limit: int | None = None,
-                progress: bool = True, wait: bool = False, log: Callable[[str], None] = lambda _: None) -> dict:
+                progress: bool = True, wait: bool = False, log: Callable[[str], None] = lambda _: None,
+                object_cache: str | Path | None = None) -> dict:
     """:func:`render_split` of a split's input manifest (the first ``limit`` entries), the
     work spread as ``run`` says (``jobs``, ``backend``, ``scheduler``, ``ship_meshes``,
-    ``solo_faces``); return the split's manifest."""
+    ``solo_faces``), with an optional :class:`ObjectCache` folder; return the split's manifest."""
     if run.backend == "dask" and not run.scheduler:
         raise ValueError("render.backend dask needs a scheduler address tcp://HOST:PORT (render.scheduler)")
     entries = prepared.entries[:limit] if limit else prepared.entries
     return render_split(prepared.root, entries, prepared.classes, out, prepared.split, spec, jobs=run.jobs,
                         progress=progress, scheduler=run.scheduler if run.backend == "dask" else None,
-                        ship_meshes=run.ship_meshes, solo_faces=run.solo_faces, wait=wait, log=log)
+                        ship_meshes=run.ship_meshes, solo_faces=run.solo_faces, wait=wait, log=log,
+                        object_cache=object_cache)
 
 
 def build_summary(m: dict, out: str | Path) -> str:
@@ -353,8 +380,22 @@ def _render_solo(plan: RenderPlan, solo: list[tuple[int, int, dict]], root: str,
         for k, i, e in tqdm(solo, desc=f"render {plan.split}: large meshes, one at a time", unit="obj",
                             disable=not progress or None, dynamic_ncols=True):
             r = pool.submit(process_entry, root, e, plan.spec, os.cpu_count() or 1).result()
-            _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
+            plan.finished(k, i, r)
             plan.cached[k, i] = r
+
+
+def _pack(r: ObjectRow) -> dict:
+    """The arrays of an object's rendered content (voxels, entropy, PNGs) for ``np.savez``."""
+    return {"voxels": np.frombuffer(r.voxels, np.uint8), "entropy": r.entropy,
+            "png": np.frombuffer(b"".join(r.png), np.uint8), "png_sizes": np.array([len(p) for p in r.png], np.int64)}
+
+
+def _unpack(z, **columns) -> ObjectRow:
+    """An :class:`ObjectRow` from :func:`_pack`'s arrays and the other columns."""
+    ends = np.cumsum(z["png_sizes"])
+    buf = z["png"].tobytes()
+    return ObjectRow(**columns, voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
+                     png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
 
 
 def _save_partial(path: Path, r: ObjectRow | Reject) -> None:
@@ -363,9 +404,7 @@ def _save_partial(path: Path, r: ObjectRow | Reject) -> None:
         arrays = {"meta": np.array(json.dumps({"reject": asdict(r)}))}
     else:
         meta = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in ("voxels", "entropy", "png")}
-        arrays = {"meta": np.array(json.dumps({"row": meta})), "voxels": np.frombuffer(r.voxels, np.uint8),
-                  "entropy": r.entropy, "png": np.frombuffer(b"".join(r.png), np.uint8),
-                  "png_sizes": np.array([len(p) for p in r.png], np.int64)}
+        arrays = {"meta": np.array(json.dumps({"row": meta})), **_pack(r)}
     atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
 
 
@@ -383,12 +422,49 @@ def _load_partial(path: Path, entry: dict) -> ObjectRow | Reject | None:
             m = meta["row"]
             if m["object_id"] != entry["object_id"] or m["source_sha256"] != entry["sha256"]:
                 return None
-            ends = np.cumsum(z["png_sizes"])
-            buf = z["png"].tobytes()
-            return ObjectRow(**m, voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
-                             png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
+            return _unpack(z, **m)
     except Exception:  # a damaged leftover: just redo that object
         return None
+
+
+def object_config(spec: DataSpec) -> str:
+    """Hash of what shapes one object's bytes: frame, voxels, rig, renderer and the shaping
+    code (not the classes, ids, shard size or format)."""
+    params = {k: v for k, v in spec.params().items() if k not in ("shard_size", "format")}
+    blob = json.dumps({"schema": SCHEMA_VERSION, "params": params, "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class ObjectCache:
+    """Rendered objects by content, for every build and split that shares a folder: one file
+    per mesh under ``root/<object_config>/``, named by the mesh file's sha256. A build with a
+    cache renders only the meshes it has not rendered before with this config; an object's
+    other columns (id, class, label, split, path) come from its manifest entry, so the rows,
+    and the shards, are the bytes a build without the cache writes."""
+
+    def __init__(self, root: str | Path, spec: DataSpec):
+        self.dir = Path(root) / object_config(spec)
+
+    def path(self, sha256: str) -> Path:
+        return self.dir / sha256[:2] / f"{sha256}.npz"
+
+    def get(self, entry: dict) -> ObjectRow | None:
+        """The entry's object, if its mesh was rendered before (None: not, or a damaged file)."""
+        if entry.get("error") or not self.path(entry["sha256"]).is_file():
+            return None
+        try:
+            with np.load(self.path(entry["sha256"]), allow_pickle=False) as z:
+                return _unpack(z, object_id=entry["object_id"], class_name=entry["class_name"],
+                               label=int(entry["label"]), split=entry["split"], source=entry["path"],
+                               source_sha256=entry["sha256"])
+        except Exception:  # a damaged file: render it again
+            return None
+
+    def put(self, r: ObjectRow | Reject) -> None:
+        if isinstance(r, ObjectRow):
+            path = self.path(r.source_sha256)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, lambda f: np.savez(f, **_pack(r)), durable=False)   # a damaged one is redone
 
 
 def _dask_client(address: str):
@@ -420,7 +496,7 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
                     r = plan.cached.pop((k, i), None)
                     if r is None:
                         r = next(results)
-                        _save_partial(plan.partial / f"{k:05d}-{i:05d}.npz", r)
+                        plan.finished(k, i, r)
                     if isinstance(r, Reject):
                         rejects.append(r)
                     else:

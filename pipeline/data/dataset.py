@@ -1,8 +1,9 @@
-"""Finding the objects of a ModelNet-style folder: ``ROOT/<class>/<split>/<name>.<ext>``.
+"""A dataset's objects, checked: one manifest entry per mesh of a split.
 
-A manifest entry per object records its id (the file stem), class name, class
-index (position in the sorted class names), split, path relative to ROOT,
-sha256 and vertex/face counts, or the reason the mesh cannot be used.
+The meshes come from a ModelNet-layout tree or a listing file (:mod:`pipeline.data.listing`,
+which also defines the ids). An entry records the object's id, class name, class index
+(position in the sorted class names), split, path relative to ROOT, sha256 and vertex/face
+counts, or the reason the mesh cannot be used.
 
 A split's input manifest (``data/manifest/<split>.json``, the ``prepare`` stage's output) is a
 :class:`Prepared`: :func:`write_prepared` and :func:`read_prepared` are its only writer and reader.
@@ -18,8 +19,7 @@ from ..config import SPLITS
 from ..core.errors import DatasetError, MeshError
 from ..core.fileio import sha256_file
 from ..geometry.meshio import load_mesh
-
-MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
+from .listing import Listed, check_id, derive_id, list_tree, read_listing
 
 
 @dataclass
@@ -73,65 +73,41 @@ def read_prepared(path: str | Path) -> Prepared:
         m = json.loads(path.read_text())
         root = Path(m["root"])
         entries = [Entry(**e) for e in m["entries"]]
-        return Prepared(root if root.is_absolute() else path.resolve().parent / root, m["split"], m["classes"],
-                        entries)
+        root = root if root.is_absolute() else (path.resolve().parent / root).resolve()
+        return Prepared(root, m["split"], m["classes"], entries)
     except FileNotFoundError:
         raise DatasetError(f"{path}: no input manifest (run `more-data prepare` or the prepare stage)") from None
     except (ValueError, KeyError, TypeError) as e:
         raise DatasetError(f"{path}: not an input manifest ({type(e).__name__}: {e})") from None
 
 
-def prepare(root: str | Path, out: str | Path, jobs: int = 0, progress: bool = True, log=print) -> list[Path]:
-    """Scan every split of ``root`` and write ``out/<split>.json``; entries of an earlier
-    manifest whose file is unchanged (same path and sha256) are reused, not re-read."""
+def prepare(root: str | Path, out: str | Path, jobs: int = 0, progress: bool = True, log=print,
+            listing: str | Path | None = None) -> list[Path]:
+    """Scan every split of ``root`` (or of ``listing``, a file under it) and write
+    ``out/<split>.json``; entries of an earlier manifest whose file is unchanged (same path
+    and sha256) are reused, not re-read."""
+    listed = read_listing(root, Path(root) / listing) if listing else None
     paths = []
     for split in SPLITS:
         mpath = Path(out) / f"{split}.json"
         previous = [e.to_dict() for e in read_prepared(mpath).entries] if mpath.is_file() else None
-        classes, entries = scan(root, split, jobs=jobs or -1, previous=previous, progress=progress)
+        classes, entries = scan(root, split, jobs=jobs or -1, previous=previous, progress=progress, listed=listed)
         paths.append(write_prepared(mpath, Prepared(Path(root), split, classes, entries)))
         bad = sum(1 for e in entries if e.error)
         log(f"{split}: {len(entries)} files, {bad} unusable, {len(classes)} classes -> {mpath}")
     return paths
 
 
-def find_classes(root: str | Path) -> list[str]:
-    """Sorted class folder names of a dataset root (folders holding a split folder)."""
-    root = Path(root)
-    if not root.is_dir():
-        raise DatasetError(f"{root}: dataset root is not a folder")
-    classes = sorted(d.name for d in root.iterdir()
-                     if d.is_dir() and any((d / s).is_dir() for s in SPLITS))
-    if not classes:
-        raise DatasetError(f"{root}: no <class>/<train|test>/ folders found (ModelNet layout expected)")
-    return classes
-
-
-def list_split(root: str | Path, split: str, classes: list[str] | None = None) -> list[Path]:
-    """Mesh files of one split, sorted by class then file name."""
-    root = Path(root)
-    if split not in SPLITS:
-        raise DatasetError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
-    classes = classes if classes is not None else find_classes(root)
-    files = []
-    for c in classes:
-        d = root / c / split
-        if d.is_dir():
-            files += sorted((p for p in d.iterdir() if p.suffix.lower() in MESH_EXTENSIONS),
-                            key=lambda p: p.name)
-    return files
-
-
-def describe(root: Path, path: Path, classes: list[str], split: str, previous: dict | None = None) -> Entry:
-    """Manifest entry of one file; a previous entry with the same sha256 is reused."""
-    rel = path.relative_to(root).as_posix()
-    cls = path.parent.parent.name
-    base = dict(object_id=path.stem, class_name=cls, label=classes.index(cls), split=split, path=rel)
+def describe(root: Path, item: Listed, classes: list[str], previous: dict | None = None) -> Entry:
+    """Manifest entry of one mesh; a previous entry with the same path and sha256 is reused."""
+    base = dict(object_id=item.object_id, class_name=item.class_name, label=classes.index(item.class_name),
+                split=item.split, path=item.path)
+    path = root / item.path
     try:
-        rel.encode("utf-8")
+        item.path.encode("utf-8")
     except UnicodeEncodeError:
-        safe = rel.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
-        base.update(object_id=Path(safe).stem, path=safe)
+        safe = item.path.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+        base.update(object_id=derive_id(safe, item.class_name, item.split), path=safe)
         return Entry(**base, sha256="", error="file name is not valid UTF-8")
     try:
         digest = sha256_file(path)
@@ -139,7 +115,7 @@ def describe(root: Path, path: Path, classes: list[str], split: str, previous: d
         return Entry(**base, sha256="", error=f"cannot read file: {e.strerror or e}")
     except Exception as e:  # never let one file stop a scan of thousands
         return Entry(**base, sha256="", error=f"cannot read file: {type(e).__name__}: {e}")
-    if previous and previous.get("sha256") == digest and previous.get("path") == rel:
+    if previous and previous.get("sha256") == digest and previous.get("path") == item.path:
         keep = {k: previous.get(k) for k in ("n_vertices", "n_faces", "error")}
         return Entry(**base, sha256=digest, **keep)
     try:
@@ -149,25 +125,44 @@ def describe(root: Path, path: Path, classes: list[str], split: str, previous: d
         return Entry(**base, sha256=digest, error=e.reason)
 
 
-def scan(root: str | Path, split: str, jobs: int = 1, previous: list[dict] | None = None,
-         progress: bool = False) -> tuple[list[str], list[Entry]]:
-    """``(classes, entries)`` of one split; unusable meshes carry ``error``.
+def tree_items(root: Path, split: str) -> tuple[list[str], list[Listed]]:
+    """``(classes, meshes)`` of a ModelNet-layout split, ids by :func:`derive_id` (the stem).
+    An id that is not safe (:func:`check_id`) makes a listed item whose entry is rejected."""
+    classes, files = list_tree(root, split)
+    items = []
+    for f in files:
+        rel = f.relative_to(root).as_posix()
+        items.append(Listed(rel, f.parent.parent.name, split, derive_id(rel, f.parent.parent.name, split)))
+    return classes, items
 
-    Duplicate object ids within a split are an error of the dataset (ids must
-    be unique), reported on the later entry.
+
+def scan(root: str | Path, split: str, jobs: int = 1, previous: list[dict] | None = None,
+         progress: bool = False, listed: dict[str, list[Listed]] | None = None) -> tuple[list[str], list[Entry]]:
+    """``(classes, entries)`` of one split, from the ModelNet tree under ``root`` or from
+    ``listed`` (:func:`pipeline.data.listing.read_listing`); unusable meshes carry ``error``.
+
+    In a tree, duplicate object ids within a split (or unsafe ones) are an error of the
+    dataset, reported on the entry (a listing refuses them outright).
     """
     from joblib import Parallel, delayed
     from tqdm.auto import tqdm
 
     root = Path(root)
-    classes = find_classes(root)
-    files = list_split(root, split, classes)
+    if listed is None:
+        classes, items = tree_items(root, split)
+    else:
+        classes, items = sorted({m.class_name for ms in listed.values() for m in ms}), listed[split]
     prev = {e["path"]: e for e in (previous or [])}
     it = Parallel(n_jobs=jobs, return_as="generator")(
-        delayed(describe)(root, p, classes, split, prev.get(p.relative_to(root).as_posix())) for p in files)
-    entries = list(tqdm(it, total=len(files), desc=f"scan {split}", unit="file", disable=not progress or None))
+        delayed(describe)(root, m, classes, prev.get(m.path)) for m in items)
+    entries = list(tqdm(it, total=len(items), desc=f"scan {split}", unit="file", disable=not progress or None))
     seen: dict[str, str] = {}
     for e in entries:
+        try:
+            check_id(e.object_id, e.path)
+        except DatasetError as err:
+            e.error = e.error or str(err)
+            continue
         if e.object_id in seen:
             e.error = e.error or f"duplicate object id {e.object_id!r} (also {seen[e.object_id]})"
         else:

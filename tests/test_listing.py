@@ -117,7 +117,8 @@ def test_a_tree_and_its_listing_give_byte_identical_shards(tree, tmp_path):
     for split in ("train", "test"):
         a = build(tree, split, tmp_path / "tree" / split)
         b = build(tree, split, tmp_path / "listing" / split, listed=listed)
-        assert a["counts"]["rejected"] == 0 and files(tmp_path / "tree" / split) == files(tmp_path / "listing" / split)
+        assert a["counts"]["rejected"] == 0 and a == b
+        assert files(tmp_path / "tree" / split) == files(tmp_path / "listing" / split)
     # JSON Lines and explicit ids: the same rows, the listing's ids in the shards
     jl = tree / "listing.jsonl"
     jl.write_text("".join(json.dumps({"path": p, "class": c, "split": s, "object_id": f"obj-{i}"}) + "\n"

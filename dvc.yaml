@@ -81,6 +81,7 @@ stages:
         - pipeline/data/lock.py
         - pipeline/data/process.py
         - pipeline/data/shards.py
+        - pipeline/data/store.py
         - pipeline/geometry/__init__.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
@@ -198,6 +199,7 @@ stages:
       - pipeline/learn/utility.py
       - pipeline/learn/viewcache.py
       - stages/__init__.py
+      - stages/_args.py
       - data/shards/train
       - data/shards/test
     params:   # all but workers, which never changes the model
@@ -261,6 +263,7 @@ stages:
       - pipeline/learn/utility.py
       - pipeline/learn/viewcache.py
       - stages/__init__.py
+      - stages/_args.py
       - data/shards/train
       - data/shards/test
     params:   # all but threads, which never changes the model
@@ -337,6 +340,7 @@ stages:
         - pipeline/learn/utility.py
         - pipeline/learn/viewcache.py
         - stages/__init__.py
+        - stages/_args.py
         - data/shards/train
         - data/shards/test
       params:   # train_classifier's, but train_fraction (replaced by ${item}) and threads
@@ -472,6 +476,7 @@ stages:
       - pipeline/learn/utility.py
       - pipeline/learn/viewcache.py
       - stages/__init__.py
+      - stages/_args.py
       - data/shards/train
       - data/utility/labels.parquet
     params:   # all but workers, which never changes the model

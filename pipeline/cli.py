@@ -51,6 +51,24 @@ def _config(params_path: Path):
         _fail(str(e))
 
 
+def _join(out: str, name: str):
+    """``OUT/name`` for a local folder (a Path) or a store URL (a string)."""
+    from .data.store import is_url
+
+    return f"{out.rstrip('/')}/{name}" if is_url(out) else Path(out) / name
+
+
+def _local(path: str, stack):
+    """A local folder for ``path``: itself, or a temporary copy of a store URL (closed with ``stack``)."""
+    from .data.store import fetch, is_url
+
+    if not is_url(path):
+        return Path(path)
+    import tempfile
+
+    return fetch(path, Path(stack.enter_context(tempfile.TemporaryDirectory())) / "copy")
+
+
 def _resolve_root(root: Optional[Path], cfg, params_path: Path) -> Path:
     if root is not None:
         return root
@@ -81,7 +99,9 @@ def synth(out: Path = typer.Argument(Path("data/synthetic"), help="Folder to wri
 def render(split: Split = typer.Option(..., help="Which split to build."),
            root: Optional[Path] = typer.Option(None, help="Dataset root ROOT/<class>/<split>/<mesh>; "
                                                           "default: dataset.root in params.yaml."),
-           out: Path = typer.Option(Path("data/shards"), help="Output folder; the split goes to OUT/<split>/."),
+           out: str = typer.Option("data/shards", help="Output folder, or a store URL (s3://bucket/prefix, any "
+                                                       "fsspec URL: built in .cache/staging, uploaded shard by "
+                                                       "shard, manifest last); the split goes to OUT/<split>/."),
            manifest: Optional[Path] = typer.Option(None, help="Use this prepared split manifest (from `prepare`) "
                                                               "instead of scanning the root."),
            limit: Optional[int] = typer.Option(None, min=1, help="Only the first N objects of the split."),
@@ -141,16 +161,18 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             listed = read_listing(root_dir, root_dir / cfg.dataset.listing) if cfg.dataset.listing else None
             prepared = Prepared(root_dir, split.value, *scan(root_dir, split.value, jobs=run.jobs or -1,
                                                              progress=not quiet, listed=listed))
-        m = build_split(prepared, out / split.value, spec, run, limit=limit, progress=not quiet, wait=wait,
+        split_out = _join(out, split.value)
+        m = build_split(prepared, split_out, spec, run, limit=limit, progress=not quiet, wait=wait,
                         log=lambda msg: typer.echo(msg, err=True), object_cache=object_cache)
     except (DatasetError, MeshError, ValueError, OSError) as e:
         _fail(str(e))
-    typer.echo(build_summary(m, out / split.value))
+    typer.echo(build_summary(m, split_out))
     if card:
         from .data.card import write_root_card
+        from .data.store import is_url, root_card
 
         try:
-            typer.echo(f"dataset card: {write_root_card(out)}")
+            typer.echo(f"dataset card: {root_card(out) if is_url(out) else write_root_card(out)}")
         except DatasetError as e:   # e.g. the other split was built with other params: say so, keep the split
             typer.secho(f"warning: no root dataset card: {e}", err=True, fg=typer.colors.YELLOW)
     if m["counts"]["rejected"]:
@@ -181,48 +203,62 @@ def prepare(root: Optional[Path] = typer.Option(None, help="Dataset root (defaul
 
 
 @app.command()
-def verify(path: Path = typer.Argument(..., help="A split folder (OUT/<split>) or a folder of splits (OUT)."),
+def verify(where: str = typer.Argument(..., metavar="PATH", help="A split folder (OUT/<split>) or a folder of "
+                                                                  "splits (OUT), or a store URL of either (read "
+                                                                  "from a local copy)."),
            quick: bool = typer.Option(False, help="Only manifest, checksums and shard metadata; "
                                                   "skip decoding every image."),
            jobs: int = typer.Option(0, min=0, help="Worker processes decoding row groups in parallel (0: all cores).")):
     """Check a dataset: schema, counts, checksums, PNGs, 60 views per object, voxel padding, entropies."""
+    import contextlib
+
     from .data.verify import verify_split
 
+    stack = contextlib.ExitStack()
+    try:
+        path = _local(where, stack)
+    except DatasetError as e:
+        _fail(str(e))
+    name = lambda s: where if s == path else _join(where, s.name)  # noqa: E731  (as given, not the copy)
     splits = [path] if (path / "manifest.json").exists() else sorted(
         p for p in path.iterdir() if p.is_dir() and (p / "manifest.json").exists()) if path.is_dir() else []
     if not splits:
-        _fail(f"{path}: no manifest.json here or in its subfolders (not a more-data dataset)")
+        _fail(f"{where}: no manifest.json here or in its subfolders (not a more-data dataset)")
     bad = 0
     for s in splits:
         problems = verify_split(s, deep=not quick, jobs=jobs)
         if problems:
             bad += 1
-            typer.secho(f"{s}: {len(problems)} problem(s)", err=True, fg=typer.colors.RED)
+            typer.secho(f"{name(s)}: {len(problems)} problem(s)", err=True, fg=typer.colors.RED)
             for p in problems[:50]:
                 typer.echo(f"  {p}", err=True)
         else:
             m = json.loads((s / "manifest.json").read_text())
-            typer.echo(f"{s}: ok ({m['counts']['objects']} objects, {m['counts']['views']} views, "
+            typer.echo(f"{name(s)}: ok ({m['counts']['objects']} objects, {m['counts']['views']} views, "
                        f"{len(m['shards'])} shard(s))")
+    stack.close()
     if bad:
         raise typer.Exit(1)
 
 
 @app.command()
-def card(out: Path = typer.Argument(Path("data/shards"), help="Dataset folder OUT (with <split>/ folders).")):
+def card(out: str = typer.Argument("data/shards", help="Dataset folder OUT (with <split>/ folders), or a store "
+                                                         "URL of one.")):
     """Write OUT/README.md: a Hugging Face dataset card of every finished split (configs `views` and
     `objects`, features, counts, params, conventions), so `datasets.load_dataset(OUT, "views")` works."""
     from .data.card import write_root_card
+    from .data.store import is_url, root_card
 
     try:
-        typer.echo(f"wrote {write_root_card(out)}")
+        typer.echo(f"wrote {root_card(out) if is_url(out) else write_root_card(out)}")
     except (DatasetError, OSError) as e:
         _fail(str(e))
 
 
 @app.command()
-def export(split_dir: Path = typer.Argument(..., help="A finished split folder (OUT/<split>)."),
-           out: Path = typer.Option(..., help="Folder to write the export's shards and manifest.json into."),
+def export(split_dir: str = typer.Argument(..., help="A finished split folder (OUT/<split>), or a store URL of one."),
+           out: str = typer.Option(..., help="Folder, or store URL, to write the export's shards and "
+                                             "manifest.json into (the manifest last)."),
            fmt: ExportFormat = typer.Option(ExportFormat.wds, "--format",
                                             help="wds: WebDataset tars, one sample per object (voxels, entropy, "
                                                  "60 depth PNGs, JSON metadata), one tar per shard."),
@@ -230,14 +266,22 @@ def export(split_dir: Path = typer.Argument(..., help="A finished split folder (
                                                                          "Parquet shards) or plain .tar."),
            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
     """Export a built split for other loaders: WebDataset tars for streaming from object storage."""
-    from .data.export import export_wds
+    import contextlib
+    import tempfile
 
-    try:
-        m = export_wds(split_dir, out, compress=compress, progress=not quiet)
-    except (DatasetError, OSError) as e:
-        _fail(str(e))
+    from .data.export import export_wds
+    from .data.store import is_url, put_folder
+
+    with contextlib.ExitStack() as stack:
+        try:
+            local_out = Path(stack.enter_context(tempfile.TemporaryDirectory())) if is_url(out) else Path(out)
+            m = export_wds(_local(split_dir, stack), local_out, compress=compress, progress=not quiet)
+            if is_url(out):
+                put_folder(local_out, out)
+        except (DatasetError, OSError) as e:
+            _fail(str(e))
     typer.echo(f"{m['split']}: {m['samples']} samples in {len(m['shards'])} tar(s) under {out} "
-               f"(urls: {out / m['urls']})")
+               f"(urls: {_join(out, m['urls'])})")
 
 
 @app.command()

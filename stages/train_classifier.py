@@ -1,19 +1,15 @@
 """Stage `train_classifier` (and `train_fraction@*`, with --fraction): the shards -> the
 two-head view classifier (params: train_classifier) in OUT."""
 
-import argparse
 from dataclasses import replace
 
 from pipeline.config import load_config
 from pipeline.learn.train import train_classifier
+from stages._args import training_parser
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--train", required=True, help="training split's shard folder")
-    ap.add_argument("--test", required=True, help="test split's shard folder (the test metrics)")
-    ap.add_argument("--out", required=True, help="model folder: model.pt, card.json, metrics.json, history.csv")
-    ap.add_argument("--checkpoint", required=True, help="resumable checkpoint file (outside the outputs)")
+    ap = training_parser(__doc__)
     ap.add_argument("--view-cache", required=True, help="folder of decoded training views, shared by the "
                                                         "classifier stages (outside the outputs)")
     ap.add_argument("--fraction", type=float, default=None, help="train on this fraction of the training "

@@ -71,8 +71,9 @@ def test_the_readme_python_example_works(modelnet10):
 
     from .conftest import ROOT
 
-    block = re.search(r"## In Python\n\n```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
-    assert len(block.strip().splitlines()) == 3
+    block = re.search(r"In Python, the per-object path[^\n]*\n\n```python\n(.*?)```", (ROOT / "README.md").read_text(),
+                      re.S).group(1)
+    assert len(block.strip().splitlines()) == 4
     import os
 
     cwd = os.getcwd()
@@ -84,3 +85,6 @@ def test_the_readme_python_example_works(modelnet10):
         os.chdir(cwd)
     obj = scope["obj"]
     assert obj.voxels.shape == (56, 56, 56) and obj.depth.shape == (60, 224, 224) and obj.entropy.shape == (60,)
+    from pipeline import entropy_map, find_peaks
+
+    assert find_peaks(entropy_map(obj.entropy))[0] == divmod(int(obj.entropy.argmax()), 12)   # the highest peak

@@ -181,6 +181,7 @@ class RenderPlan:
     done: dict = field(default_factory=dict)     # k -> metadata of a finished shard
     cached: dict = field(default_factory=dict)   # (k, i) -> finished object of an unfinished shard
     cache: ObjectCache | None = None             # objects rendered by earlier builds, by content
+    on_shard: Callable[[tuple[str, str]], None] | None = None   # told each new shard's file names
     counts: dict = field(default_factory=lambda: {"rendered": 0, "object cache": 0, "partial": 0})
 
     def finished(self, k: int, i: int, r: ObjectRow | Reject) -> None:
@@ -258,7 +259,8 @@ def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, s
 def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
                  spec: DataSpec, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
                  ship_meshes: bool = True, solo_faces: int = RenderConfig.solo_faces, wait: bool = False,
-                 log: Callable[[str], None] = lambda _: None, object_cache: str | Path | None = None) -> dict:
+                 log: Callable[[str], None] = lambda _: None, object_cache: str | Path | None = None,
+                 on_shard: Callable[[tuple[str, str]], None] | None = None) -> dict:
     """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
 
     ``jobs``: worker processes (0 = all cores, 1 = in this process). ``solo_faces``: with
@@ -274,6 +276,7 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
 
     ``object_cache``: a folder of objects rendered before (:class:`ObjectCache`, shared by
     every build that names it): only meshes it lacks are rendered, and ``log`` says how many.
+    ``on_shard``: called with the file names of each shard as soon as it is written.
 
     One writer at a time: the split's lock (:func:`pipeline.data.lock.split_lock`) is held
     throughout; if another process holds it, :class:`~pipeline.data.lock.SplitLocked` at once,
@@ -292,6 +295,7 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
         threads = max(1, (os.cpu_count() or 1) // jobs)
         cache = ObjectCache(object_cache, spec) if object_cache else None
         plan = plan_split(entries, classes, out, split, spec, cache)
+        plan.on_shard = on_shard
         if jobs > 1 and not scheduler:
             _render_solo(plan, solo_entries(plan.missing(), solo_faces), str(root), progress)
         missing = plan.missing()
@@ -326,25 +330,37 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
 
 def build_split(prepared: Prepared, out: str | Path, spec: DataSpec, run: RenderConfig, limit: int | None = None,
                 progress: bool = True, wait: bool = False, log: Callable[[str], None] = lambda _: None,
-                object_cache: str | Path | None = None) -> dict:
+                object_cache: str | Path | None = None, staging: str | Path = ".cache/staging") -> dict:
     """:func:`render_split` of a split's input manifest (the first ``limit`` entries), the
     work spread as ``run`` says (``jobs``, ``backend``, ``scheduler``, ``ship_meshes``,
-    ``solo_faces``), with an optional :class:`ObjectCache` folder; return the split's manifest."""
+    ``solo_faces``), with an optional :class:`ObjectCache` folder; return the split's manifest.
+
+    ``out`` may be a store URL (:mod:`pipeline.data.store`): the split is built in a folder
+    under ``staging`` and uploaded shard by shard, its manifest last."""
+    from .store import SplitUpload, is_url, staging_dir
+
     if run.backend == "dask" and not run.scheduler:
-        raise ValueError("render.backend dask needs a scheduler address tcp://HOST:PORT (render.scheduler)")
+        raise ValueError("render.backend dask needs a scheduler address tls://HOST:PORT (render.scheduler)")
     entries = prepared.entries[:limit] if limit else prepared.entries
-    return render_split(prepared.root, entries, prepared.classes, out, prepared.split, spec, jobs=run.jobs,
-                        progress=progress, scheduler=run.scheduler if run.backend == "dask" else None,
-                        ship_meshes=run.ship_meshes, solo_faces=run.solo_faces, wait=wait, log=log,
-                        object_cache=object_cache)
+    upload, local = None, out
+    if is_url(out):
+        upload, local = SplitUpload(str(out)), staging_dir(str(out), staging)
+        log(f"render {prepared.split}: staging in {local}, uploading to {upload.url}")
+    m = render_split(prepared.root, entries, prepared.classes, local, prepared.split, spec, jobs=run.jobs,
+                     progress=progress, scheduler=run.scheduler if run.backend == "dask" else None,
+                     ship_meshes=run.ship_meshes, solo_faces=run.solo_faces, wait=wait, log=log,
+                     object_cache=object_cache,
+                     on_shard=(lambda names: [upload.put(Path(local) / n) for n in names]) if upload else None)
+    if upload is not None:
+        upload.finish(Path(local), m)
+    return m
 
 
 def build_summary(m: dict, out: str | Path) -> str:
     """One line on a finished split: objects, views, shards, rejects."""
     c = m["counts"]
     line = f"{m['split']}: {c['objects']} objects, {c['views']} views in {len(m['shards'])} shard(s) under {out}"
-    return line + (f"; {c['rejected']} input(s) rejected (reasons in {Path(out) / 'manifest.json'})"
-                   if c["rejected"] else "")
+    return line + (f"; {c['rejected']} input(s) rejected (reasons in {out}/manifest.json)" if c["rejected"] else "")
 
 
 def space_needed(plan: RenderPlan) -> int:
@@ -538,6 +554,8 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
                 writer.abort()
                 raise
             plan.done[k] = meta
+            if plan.on_shard is not None:
+                plan.on_shard(shard_names(k, plan.count, spec.format))
             for p in plan.partial.glob(f"{k:05d}-*.npz"):
                 p.unlink()
     finally:

@@ -1,0 +1,150 @@
+"""Output to object storage, against a real S3-compatible server started here (moto's)."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+moto_server = pytest.importorskip("moto.server", reason="moto[server] is not installed")
+pytest.importorskip("s3fs", reason="s3fs is not installed")
+
+from typer.testing import CliRunner  # noqa: E402
+
+from pipeline.cli import app  # noqa: E402
+from pipeline.data.store import fetch, open_store  # noqa: E402
+from pipeline.data.synthetic import write_dataset  # noqa: E402
+
+from .conftest import ROOT  # noqa: E402
+
+
+def files(d):
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def s3():
+    server = moto_server.ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
+    server.start()
+    host, port = server.get_host_and_port()
+    env = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1",
+           "FSSPEC_S3_ENDPOINT_URL": f"http://{host}:{port}", "AWS_ENDPOINT_URL": f"http://{host}:{port}"}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    fs, _ = open_store("s3://more-data")
+    fs.mkdir("more-data")
+    yield {**env, "fs": fs}
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    d = tmp_path_factory.mktemp("store")
+    write_dataset(d / "root", per_split={"train": 0, "test": 3}, classes=["bed", "chair", "table"])
+    (d / "params.yaml").write_text(yaml.safe_dump({"views": {"image_size": 48}, "render": {"shard_size": 2}}))
+    return d
+
+
+def render(data, out, *more):
+    return ["render", "--split", "test", "--root", str(data / "root"), "--out", str(out), "--params",
+            str(data / "params.yaml"), "--jobs", "1", "-q", *more]
+
+
+@pytest.fixture(scope="module")
+def local(data):
+    r = CliRunner().invoke(app, render(data, data / "local"))
+    assert r.exit_code == 0, r.output
+    return data / "local"
+
+
+def test_a_build_to_s3_verifies_and_equals_a_local_build(s3, data, local, monkeypatch):
+    monkeypatch.chdir(data)
+    r = CliRunner().invoke(app, render(data, "s3://more-data/ds"))
+    assert r.exit_code == 0, r.output
+    fs = s3["fs"]
+    assert fs.exists("more-data/ds/test/manifest.json") and fs.exists("more-data/ds/README.md")
+    r = CliRunner().invoke(app, ["verify", "s3://more-data/ds"])
+    assert r.exit_code == 0 and "s3://more-data/ds/test: ok (9 objects" in r.output, r.output
+    copy = fetch("s3://more-data/ds/test", data / "copy")
+    assert files(copy) == files(local / "test")
+    # the export reads from the store and writes to it, manifest last
+    r = CliRunner().invoke(app, ["export", "s3://more-data/ds/test", "--out", "s3://more-data/wds/test", "-q"])
+    assert r.exit_code == 0, r.output
+    assert fs.exists("more-data/wds/test/manifest.json") and fs.exists("more-data/wds/test/test-00000-of-00005.tar.gz")
+
+
+def test_consumers_read_the_store(s3, data, local, monkeypatch):
+    monkeypatch.chdir(data)
+    assert CliRunner().invoke(app, render(data, "s3://more-data/read")).exit_code == 0
+    import datasets
+    import duckdb
+
+    duckdb.register_filesystem(s3["fs"])
+    n = duckdb.sql("SELECT count(*) FROM read_parquet('s3://more-data/read/test/views-*.parquet')").fetchall()[0][0]
+    assert n == 9 * 60
+    views = datasets.load_dataset("parquet", data_files={"test": "s3://more-data/read/test/views-*.parquet"},
+                                  split="test", cache_dir=str(data / "hf"))
+    assert len(views) == 9 * 60 and views[0]["view"] == 0
+
+
+def test_a_killed_build_to_s3_leaves_no_manifest_and_resumes(s3, data, local, tmp_path):
+    fs, url = s3["fs"], "s3://more-data/killed"
+    env = {**os.environ, **{k: v for k, v in s3.items() if k != "fs"}}
+    # slow every object down a little so the kill lands mid-split, after the first shard is up
+    env["PYTHONPATH"] = str(ROOT)
+    p = subprocess.Popen([sys.executable, "-m", "pipeline", *render(data, url)], cwd=tmp_path, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline and not fs.exists("more-data/killed/test/views-00000-of-00005.parquet"):
+        if p.poll() is not None:
+            break
+        time.sleep(0.02)
+    finished = fs.exists("more-data/killed/test/manifest.json")
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    if finished:
+        pytest.skip("the build finished before it could be killed")
+    assert not fs.exists("more-data/killed/test/manifest.json")   # unfinished, and says so
+    r = subprocess.run([sys.executable, "-m", "pipeline", *render(data, url)], cwd=tmp_path, env=env,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    copy = fetch(f"{url}/test", tmp_path / "copy")
+    assert files(copy) == files(local / "test")
+
+
+def test_a_dvc_remote_on_the_store_pushes_and_imports(s3, data, local, tmp_path):
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    pytest.importorskip("dvc_s3", reason="dvc-s3 is not installed")
+    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@t", "DVC_NO_ANALYTICS": "1"}
+
+    def sh(*cmd, cwd):
+        r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+        assert r.returncode == 0, f"{' '.join(cmd)}:\n{r.stdout}\n{r.stderr}"
+
+    producer, consumer = tmp_path / "producer", tmp_path / "consumer"
+    for repo in (producer, consumer):
+        repo.mkdir()
+        sh("git", "init", "-q", cwd=repo)
+        sh("dvc", "init", "-q", cwd=repo)
+    shutil.copytree(local / "test", producer / "shards" / "test")
+    sh("dvc", "add", "shards/test", cwd=producer)
+    sh("dvc", "remote", "add", "-d", "store", "s3://more-data/dvc", cwd=producer)
+    sh("dvc", "remote", "modify", "store", "endpointurl", s3["FSSPEC_S3_ENDPOINT_URL"], cwd=producer)
+    sh("git", "add", "-A", cwd=producer)
+    sh("git", "commit", "-qm", "shards", cwd=producer)
+    sh("dvc", "push", cwd=producer)
+    assert s3["fs"].ls("more-data/dvc")
+    shutil.rmtree(producer / ".dvc" / "cache")          # the import must come from the store
+    sh("dvc", "import", str(producer), "shards/test", "-o", "imported", cwd=consumer)
+    assert files(consumer / "imported") == files(local / "test")

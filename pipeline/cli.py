@@ -285,7 +285,8 @@ def export(split_dir: str = typer.Argument(..., help="A finished split folder (O
 
 
 @app.command()
-def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's stem, e.g. chair_0001)."),
+def show(object_id: str = typer.Argument(..., help="Object id (in a ModelNet tree the mesh file's stem, "
+                                                   "e.g. chair_0001)."),
          data: Path = typer.Option(Path("data/shards"), help="Dataset folder OUT (with <split>/ folders)."),
          split: Optional[Split] = typer.Option(None, help="Only look in this split."),
          output: Optional[Path] = typer.Option(None, "--output", "-o", help="PNG to write (default: OBJECT_ID.png).")):
@@ -308,7 +309,7 @@ def show(object_id: str = typer.Argument(..., help="Object id (the mesh file's s
             depth = np.stack([v["depth"] for v in views])
             ent = np.array([v["entropy"] for v in views])
             p = reader.manifest["params"]
-            path = output or Path(f"{object_id}.png")
+            path = output or Path(object_id.replace("/", "__") + ".png")   # an id may hold folders
             contact_sheet(depth, ent, path, title=f"{object_id} ({obj['class_name']}, {s.name})",
                           n_rings=p["n_rings"], n_azimuths=p["n_azimuths"])
             typer.echo(f"wrote {path}")

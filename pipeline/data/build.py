@@ -32,8 +32,8 @@ from .dataset import Entry, Prepared, safe_join
 from .lock import LOCK_NAME, split_lock
 from .shards import SCHEMA_VERSION, ObjectRow, Reject, ShardWriter, read_shard_meta, shard_names, shard_record
 
-# The modules whose code shapes the shards: their hash is part of the config,
-# and dvc.yaml's render stage lists the same files as deps.
+# The modules whose code shapes the shards' bytes: their hash is part of the config (and of
+# the object cache's key); the render stage's deps in dvc.yaml hold them (tests/test_dvc.py).
 RENDER_CODE = ("data/build.py", "data/dataset.py", "data/process.py", "data/shards.py", "core/jit.py",
                "geometry/depth.py", "geometry/entropy.py", "geometry/meshio.py", "geometry/normalize.py",
                "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/voxelize.py")
@@ -135,8 +135,6 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     ``data``: the mesh file's bytes, shipped with the task (remote workers that
     cannot read the dataset root); otherwise the worker reads ``root/path``.
     """
-    import hashlib
-
     from ..geometry.meshio import load_mesh, read_bytes
     from .process import process_mesh
 

@@ -88,6 +88,11 @@ def test_consumers_read_the_store(s3, data, local, monkeypatch):
     import datasets
     import duckdb
 
+    # the store is the point here: not offline, even if another test imported datasets offline
+    monkeypatch.setenv("HF_HUB_OFFLINE", "0")
+    monkeypatch.setenv("HF_DATASETS_OFFLINE", "0")
+    monkeypatch.setattr(datasets.config, "HF_HUB_OFFLINE", False)
+    monkeypatch.setattr(datasets.config, "HF_DATASETS_OFFLINE", False)
     duckdb.register_filesystem(s3["fs"])
     n = duckdb.sql("SELECT count(*) FROM read_parquet('s3://more-data/read/test/views-*.parquet')").fetchall()[0][0]
     assert n == 9 * 60

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# GPU figures, for a machine with an NVIDIA GPU (run with the device tool, a few minutes):
+# GPU figures, for a machine with an NVIDIA GPU (a few minutes):
 #   bash benchmarks/gpu.sh
 # 1. pyrender's EGL depth path on the GPU (the sample's ModelNet10 test meshes, 60 views each),
 #    beside the CPU raster path in the same run;

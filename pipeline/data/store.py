@@ -84,8 +84,8 @@ def fetch(url: str, local: str | Path) -> Path:
 def put_folder(local: Path, url: str, last: str = "manifest.json") -> None:
     """Upload every file of ``local`` to ``url``, ``last`` after all the others."""
     up = SplitUpload(url)
-    files = sorted(p for p in Path(local).iterdir() if p.is_file() and not p.name.startswith("."))
-    for p in sorted(files, key=lambda p: p.name == last):
+    files = [p for p in Path(local).iterdir() if p.is_file() and not p.name.startswith(".")]
+    for p in sorted(files, key=lambda p: (p.name == last, p.name)):
         up.put(p)
 
 

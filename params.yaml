@@ -40,9 +40,10 @@ render:             # stage: render
   format: parquet   # parquet or npz
   jobs: 0           # worker processes, 0 = all cores (does not change the output)
   backend: local    # local, or dask (the per-object work on a Dask cluster; same bytes)
-  scheduler: null   # tcp://HOST:PORT of the Dask scheduler, for backend: dask
+  scheduler: null   # tls://HOST:PORT of the Dask scheduler, for backend: dask (docs/scale-out.md)
   ship_meshes: true # dask: send mesh bytes with each task (false: workers read dataset.root)
   solo_faces: 250000  # meshes with more triangles run one at a time, alone (README "Heavy input")
+  write_shards: driver  # driver (it writes every shard) or workers (a task writes a whole shard; same bytes)
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/config/__init__.py); the values here are the embedded default's, chosen to train on

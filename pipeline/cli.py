@@ -9,7 +9,7 @@ from typing import Optional
 
 import typer
 
-from .config import BACKENDS, FORMATS, RENDERERS, SPLITS, STRATEGIES, SceneConfig
+from .config import BACKENDS, FORMATS, RENDERERS, SHARD_WRITERS, SPLITS, STRATEGIES, SceneConfig
 from .core.errors import DatasetError, MeshError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -27,6 +27,7 @@ Renderer = _choices("Renderer", RENDERERS)
 Strategy = _choices("Strategy", STRATEGIES)
 Format = _choices("Format", FORMATS)
 Backend = _choices("Backend", BACKENDS)
+ShardWriters = _choices("ShardWriters", SHARD_WRITERS)
 
 
 class ExportFormat(str, Enum):
@@ -114,12 +115,17 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
            strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
            backend: Optional[Backend] = typer.Option(None, help="local (joblib processes here) or dask "
                                                                 "(default: render.backend)."),
-           scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address tcp://HOST:PORT for "
+           scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address tls://HOST:PORT for "
                                                               "--backend dask (default: render.scheduler)."),
            ship_meshes: Optional[bool] = typer.Option(None, "--ship-meshes/--shared-root",
                                                       help="dask: send each mesh's bytes with its task, or let "
                                                            "workers read the root path they share "
                                                            "(default: render.ship_meshes, else ship)."),
+           write_shards: Optional[ShardWriters] = typer.Option(
+               None, help="Who writes the shards: driver (tasks send each object here, this process writes) or "
+                          "workers (a task renders a whole shard and writes it to OUT itself, a store URL or a "
+                          "folder the workers share; this process writes only the manifest). Same bytes "
+                          "(default: render.write_shards)."),
            object_cache: Optional[Path] = typer.Option(None, help="Folder of objects rendered before, by "
                                                                   "mesh content and config: only meshes it lacks "
                                                                   "are rendered (and added to it)."),
@@ -151,7 +157,7 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             spec = replace(spec, rig=replace(spec.rig, projection=projection))
         spec = replace(spec, **{k: v.value for k, v in (("renderer", renderer), ("format", fmt)) if v})
         given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
-                 "ship_meshes": ship_meshes}
+                 "ship_meshes": ship_meshes, "write_shards": write_shards and write_shards.value}
         run = replace(cfg.render, **{k: v for k, v in given.items() if v is not None})
         if manifest is not None:
             prepared = read_prepared(manifest)

@@ -1,5 +1,7 @@
 """The render stage on a Dask cluster (LocalCluster, two worker processes, loopback)."""
 
+from dataclasses import replace
+
 import pytest
 
 distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
@@ -24,13 +26,30 @@ def test_dask_build_is_byte_identical_to_a_local_build(tmp_path):
     local = render_split(root, entries, classes, tmp_path / "local", "test", s, jobs=1, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
-        for ship in (True, False):
-            out = tmp_path / f"dask-{ship}"
+        for ship, writer in ((True, "driver"), (False, "driver"), (True, "workers"), (False, "workers")):
+            out = tmp_path / f"dask-{ship}-{writer}"
             m = render_split(root, entries, classes, out, "test", s, scheduler=cluster.scheduler_address,
-                             ship_meshes=ship, progress=False)
+                             ship_meshes=ship, write_shards=writer, progress=False)
             assert m == local
             assert files(out) == files(tmp_path / "local")
     assert local["counts"]["rejected"] == 1
+
+
+def test_shards_a_worker_wrote_where_the_driver_cannot_see_them_are_a_clear_error(tmp_path, monkeypatch):
+    from pipeline import DatasetError
+    from pipeline.data import build
+
+    root = tmp_path / "root"
+    write_dataset(root, per_split={"train": 0, "test": 1}, classes=["bed", "chair"])
+    classes, entries = scan(root, "test")
+    elsewhere = tmp_path / "worker-disk"
+    elsewhere.mkdir()
+    real = build.render_shard
+    monkeypatch.setattr(build, "render_shard", lambda task: real(replace(task, target=str(elsewhere))))
+    with pytest.raises(DatasetError, match="on its own machine"):
+        render_split(root, entries, classes, tmp_path / "o", "test", DataSpec(rig=Rig(image_size=32)), jobs=1,
+                     write_shards="workers", progress=False)
+    assert not (tmp_path / "o" / "manifest.json").exists()
 
 
 def test_unreachable_scheduler_is_a_clear_error(tmp_path):

@@ -138,6 +138,20 @@ def test_byte_identical_whatever_the_jobs(root, built, tmp_path):
     assert m2 == m
 
 
+def test_byte_identical_when_the_workers_write_the_shards(root, built, tmp_path):
+    out, m, classes, entries = built
+    logs = []
+    for name, cache in (("fresh", None), ("cached", tmp_path / "cache"), ("from-cache", tmp_path / "cache")):
+        work = tmp_path / name / "test"
+        m2 = render_split(root, entries, classes, work, "test", SETTINGS, jobs=2, progress=False,
+                          write_shards="workers", object_cache=cache, log=logs.append)
+        assert files_bytes(out) == files_bytes(work) and m2 == m
+        assert not [p for p in work.iterdir() if p.name.startswith(".")]   # no records, partials or temp files
+    n = m["counts"]["inputs"]
+    assert logs[1].startswith(f"render test: {n} objects rendered")
+    assert logs[2].startswith("render test: 0 objects rendered")    # the workers' shards went into the cache
+
+
 def test_resume_keeps_finished_shards_and_ends_identical(root, built, tmp_path, monkeypatch):
     out, m, classes, entries = built
     work = tmp_path / "test"

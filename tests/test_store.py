@@ -1,6 +1,8 @@
 """Output to object storage, against a real S3-compatible server started here (moto's)."""
 
+import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -16,7 +18,7 @@ pytest.importorskip("s3fs", reason="s3fs is not installed")
 from typer.testing import CliRunner  # noqa: E402
 
 from pipeline.cli import app  # noqa: E402
-from pipeline.data.store import fetch, open_store  # noqa: E402
+from pipeline.data.store import fetch, open_store, staging_dir  # noqa: E402
 from pipeline.data.synthetic import write_dataset  # noqa: E402
 
 from .conftest import ROOT  # noqa: E402
@@ -101,27 +103,72 @@ def test_consumers_read_the_store(s3, data, local, monkeypatch):
     assert len(views) == 9 * 60 and views[0]["view"] == 0
 
 
-def test_a_killed_build_to_s3_leaves_no_manifest_and_resumes(s3, data, local, tmp_path):
-    fs, url = s3["fs"], "s3://more-data/killed"
-    env = {**os.environ, **{k: v for k, v in s3.items() if k != "fs"}}
-    # slow every object down a little so the kill lands mid-split, after the first shard is up
-    env["PYTHONPATH"] = str(ROOT)
-    p = subprocess.Popen([sys.executable, "-m", "pipeline", *render(data, url)], cwd=tmp_path, env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+def test_workers_write_their_shards_straight_to_the_store(s3, data, local, monkeypatch):
+    monkeypatch.chdir(data)
+    url = "s3://more-data/tasks"
+    r = CliRunner().invoke(app, render(data, url, "--write-shards", "workers", "--jobs", "2"))
+    assert r.exit_code == 0, r.output
+    staged = staging_dir(f"{url}/test", data / ".cache" / "staging")
+    assert not list(staged.glob("*.parquet")), "the driver wrote shards: the workers should have"
+    assert len(list((staged / f".shards-{json.loads((staged / 'manifest.json').read_text())['config']}")
+                    .glob("*.json"))) == 5          # a record per shard, from the workers' tasks
+    copy = fetch(f"{url}/test", data / "tasks-copy")
+    assert files(copy) == files(local / "test")
+    r = CliRunner().invoke(app, ["verify", url])
+    assert r.exit_code == 0 and "ok (9 objects" in r.output, r.output
+
+
+def test_a_store_shard_of_another_build_is_not_taken_for_this_one(s3, data, local, monkeypatch):
+    """Same names and sizes, other metadata: uploaded again, not skipped."""
+    monkeypatch.chdir(data)
+    url = "s3://more-data/other"
+    assert CliRunner().invoke(app, render(data, url)).exit_code == 0
+    fs = s3["fs"]
+    name = "views-00000-of-00005.parquet"
+    mine = (local / "test" / name).read_bytes()
+    config = json.loads((local / "test" / "manifest.json").read_text())["config"]
+    other = mine.replace(f'"config": "{config}"'.encode(), f'"config": "{"0" * 16}"'.encode())
+    assert other != mine and len(other) == len(mine)    # the same name and size, another build's metadata
+    with fs.open(f"more-data/other/test/{name}", "wb") as f:
+        f.write(other)
+    from pipeline.data.store import SplitUpload
+
+    up = SplitUpload(f"{url}/test")
+    assert not up.holds(local / "test" / name) and up.holds(local / "test" / "objects-00000-of-00005.parquet")
+    assert CliRunner().invoke(app, render(data, url, "--write-shards", "workers")).exit_code == 0
+    assert files(fetch(f"{url}/test", data / "other-copy")) == files(local / "test")
+
+
+@pytest.mark.parametrize("writer", ["driver", "workers"])
+def test_a_killed_build_to_s3_leaves_no_manifest_and_resumes(s3, data, local, tmp_path, writer):
+    fs, url = s3["fs"], f"s3://more-data/killed-{writer}"
+    env = {**os.environ, **{k: v for k, v in s3.items() if k != "fs"}, "PYTHONPATH": str(ROOT)}
+    # a finished build of other params there first: its manifest must go before any shard is replaced
+    (tmp_path / "other.yaml").write_text(yaml.safe_dump({"views": {"image_size": 32}, "render": {"shard_size": 2}}))
+    other = [str(tmp_path / "other.yaml") if x == str(data / "params.yaml") else x for x in render(data, url)]
+    assert subprocess.run([sys.executable, "-m", "pipeline", *other], cwd=tmp_path, env=env).returncode == 0
+    assert fs.exists(f"{url[5:]}/test/manifest.json")
+    first = f"{url[5:]}/test/views-00000-of-00005.parquet"
+    fs.rm_file(first)
+    cmd = [sys.executable, "-m", "pipeline", *render(data, url, "--write-shards", writer)]
+    p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 120
-    while time.time() < deadline and not fs.exists("more-data/killed/test/views-00000-of-00005.parquet"):
+    while time.time() < deadline and not fs.exists(first):
+        fs.invalidate_cache()
         if p.poll() is not None:
             break
         time.sleep(0.02)
-    finished = fs.exists("more-data/killed/test/manifest.json")
+    fs.invalidate_cache()
+    finished = fs.exists(f"{url[5:]}/test/manifest.json")
     p.send_signal(signal.SIGKILL)
     p.wait()
     if finished:
         pytest.skip("the build finished before it could be killed")
-    assert not fs.exists("more-data/killed/test/manifest.json")   # unfinished, and says so
-    r = subprocess.run([sys.executable, "-m", "pipeline", *render(data, url)], cwd=tmp_path, env=env,
-                       capture_output=True, text=True)
+    assert not fs.exists(f"{url[5:]}/test/manifest.json")   # unfinished, and says so
+    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+    kept = int(re.search(r"(\d+) in shards kept", r.stderr).group(1))
+    assert kept >= 2, r.stderr   # the shard the killed run finished is not redone
     copy = fetch(f"{url}/test", tmp_path / "copy")
     assert files(copy) == files(local / "test")
 

@@ -28,6 +28,7 @@ SCHEDULES = ("plateau", "onecycle")
 PRECISIONS = ("auto", "fp32", "bf16")   # pipeline.learn.models.autocast_dtype
 FORMATS = ("parquet", "npz")            # shard formats (pipeline.data.shards)
 BACKENDS = ("local", "dask")            # where render's work runs (pipeline.data.build)
+SHARD_WRITERS = ("driver", "workers")   # who writes render's shards (pipeline.data.build)
 SPLITS = ("train", "test")
 
 # Objects per shard when render.shard_size is 0 (auto): a Parquet shard holds
@@ -96,7 +97,8 @@ class VoxelConfig:
 @dataclass(frozen=True)
 class RenderConfig:
     """``render``: the depth backend, the storage, and how the work is spread (``jobs``,
-    ``backend``, ``scheduler``, ``ship_meshes``, ``solo_faces`` never change the bytes)."""
+    ``backend``, ``scheduler``, ``ship_meshes``, ``solo_faces``, ``write_shards`` never change
+    the bytes)."""
 
     renderer: str = "raster"
     shard_size: int = 0        # objects per shard; 0: auto (default_shard_size)
@@ -106,11 +108,13 @@ class RenderConfig:
     scheduler: str | None = None
     ship_meshes: bool = True
     solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
+    write_shards: str = "driver"   # driver: tasks return objects, the driver writes; workers: a task per shard
 
     def __post_init__(self):
         _choice("render", "renderer", self.renderer, RENDERERS)
         _choice("render", "format", self.format, FORMATS)
         _choice("render", "backend", self.backend, BACKENDS)
+        _choice("render", "write_shards", self.write_shards, SHARD_WRITERS)
         if self.shard_size < 0:
             raise ValueError("render.shard_size must be 0 (auto) or a positive number of objects")
 

@@ -9,6 +9,12 @@ an interrupted build resumes where it stopped. Finished objects of unfinished
 shards are kept too (``OUT/<split>/.partial-<config>/``, removed when the split
 is done), so no finished object is redone. Results are gathered in input order, so the bytes
 written do not depend on the number of jobs.
+
+With ``write_shards="workers"`` the unit of work is a shard instead of an object: each
+task renders one shard's objects and writes the shard itself, into the split's folder or
+straight to a store (:class:`ShardTask`, :func:`render_shard`), and the driver records each
+finished shard and writes only the manifest, so it no longer carries every object's bytes.
+The shards are the same bytes either way.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import hashlib
 import json
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -31,6 +37,7 @@ from .card import write_split_card
 from .dataset import Entry, Prepared, safe_join
 from .lock import LOCK_NAME, split_lock
 from .shards import SCHEMA_VERSION, ObjectRow, Reject, ShardWriter, read_shard_meta, shard_names, shard_record
+from .store import SplitUpload, is_url
 
 # The modules whose code shapes the shards' bytes: their hash is part of the config (and of
 # the object cache's key); the render stage's deps in dvc.yaml hold them (tests/test_dvc.py).
@@ -179,7 +186,8 @@ class RenderPlan:
     done: dict = field(default_factory=dict)     # k -> metadata of a finished shard
     cached: dict = field(default_factory=dict)   # (k, i) -> finished object of an unfinished shard
     cache: ObjectCache | None = None             # objects rendered by earlier builds, by content
-    on_shard: Callable[[tuple[str, str]], None] | None = None   # told each new shard's file names
+    upload: SplitUpload | None = None            # the store the split goes to (out is its staging)
+    records: dict = field(default_factory=dict)  # k -> manifest record of a finished shard not in out
     counts: dict = field(default_factory=lambda: {"rendered": 0, "object cache": 0, "partial": 0})
 
     def finished(self, k: int, i: int, r: ObjectRow | Reject) -> None:
@@ -204,8 +212,44 @@ class RenderPlan:
         return self.out / f".partial-{self.config}"
 
     @property
+    def records_dir(self) -> Path:
+        """Manifest records of the shards workers wrote to the store, one file each."""
+        return self.out / f".shards-{self.config}"
+
+    @property
     def todo(self) -> list[int]:
         return [k for k in range(self.count) if k not in self.done]
+
+    def shard_written(self, k: int, meta: dict, record: dict | None = None) -> None:
+        """Shard ``k`` is finished (``record``: its manifest record, if it is not in ``out``)."""
+        self.done[k] = meta
+        if record is not None:
+            self.records[k] = record
+            self.save_record(k, meta, record)
+        if self.upload is not None and record is None:
+            for name in shard_names(k, self.count, self.spec.format):
+                self.upload.put(self.out / name)
+        for p in self.partial.glob(f"{k:05d}-*.npz"):
+            p.unlink()
+
+    def save_record(self, k: int, meta: dict, record: dict) -> None:
+        self.records_dir.mkdir(exist_ok=True)
+        write_json(self.records_dir / f"{k:05d}.json", {"meta": meta, "record": record})
+
+    def record(self, k: int) -> dict:
+        """Shard ``k``'s manifest record: file names and sha256s."""
+        return self.records.get(k) or shard_record(self.out, k, self.count, self.spec.format)
+
+    def open_shard(self, name: str):
+        """A shard file of this split, here or (written by a worker) in the store, opened for reading."""
+        if (self.out / name).is_file() or self.upload is None:
+            return open(self.out / name, "rb")
+        return self.upload.fs.open(f"{self.upload.path}/{name}", "rb")
+
+    def untouched(self, k: int) -> bool:
+        """Whether no object of unfinished shard ``k`` is held here yet (from the object
+        cache, an interrupted run or the large-mesh pass): such a shard can go to a worker whole."""
+        return not any((k, i) in self.cached for i in range(len(self.chunks[k])))
 
     def chunk_meta(self, k: int) -> dict:
         grid_n = self.spec.voxels.size
@@ -219,27 +263,36 @@ class RenderPlan:
 
 
 def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, spec: DataSpec,
-               cache: ObjectCache | None = None) -> RenderPlan:
+               cache: ObjectCache | None = None, upload: SplitUpload | None = None) -> RenderPlan:
     """The plan of a build into ``out``: finished shards of this very config are kept (and
     their finished objects, and those of ``cache``), everything else this package wrote
-    there is removed."""
+    there is removed. With ``upload``, shards the store holds with this config and inputs
+    (written there by workers) are finished too."""
     size = spec.objects_per_shard
     count = (len(entries) + size - 1) // size
     plan = RenderPlan(out, split, spec, list(classes), entries, config_hash(spec, classes),
-                      [entries[k * size:(k + 1) * size] for k in range(count)], cache=cache)
+                      [entries[k * size:(k + 1) * size] for k in range(count)], cache=cache, upload=upload)
+
+    def matches(metas, want):
+        return all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas)
+
     keep = set()
     for k in range(count):
         names = shard_names(k, count, spec.format)
         metas = [read_shard_meta(out / n) if (out / n).is_file() else None for n in names]
         want = plan.chunk_meta(k)
-        if all(m is not None and all(m.get(x) == want[x] for x in want) for m in metas):
+        if matches(metas, want):
             plan.done[k] = metas[1]
             keep.update(names)
+        elif upload is not None and matches(metas := [upload.shard_meta(n) for n in names], want):
+            plan.done[k] = metas[1]
+            plan.records[k] = _stored_record(plan, k, metas[1])
     for p in out.iterdir():
         ours = p.name.startswith((".", "objects-", "views-")) or p.name == "manifest.json"
         if p.is_file() and p.name not in keep and p.name != LOCK_NAME and ours:
             p.unlink()
-        elif p.is_dir() and p.name.startswith(".partial-") and p != plan.partial:
+        elif p.is_dir() and p.name.startswith((".partial-", ".shards-")) and p not in (plan.partial,
+                                                                                      plan.records_dir):
             shutil.rmtree(p, ignore_errors=True)
     plan.partial.mkdir(exist_ok=True)
     for k in plan.todo:
@@ -254,11 +307,28 @@ def plan_split(entries: list[dict], classes: list[str], out: Path, split: str, s
     return plan
 
 
+def _stored_record(plan: RenderPlan, k: int, meta: dict) -> dict:
+    """The manifest record of shard ``k``, which the store holds: from the record its worker's
+    task left (if it is of this very shard), else by reading the files back."""
+    path = plan.records_dir / f"{k:05d}.json"
+    try:
+        saved = json.loads(path.read_text())
+        if saved["meta"] == meta:
+            return saved["record"]
+    except (OSError, ValueError, KeyError):
+        pass
+    objects, views = shard_names(k, plan.count, plan.spec.format)
+    record = {"objects": objects, "objects_sha256": plan.upload.sha256(objects),
+              "views": views, "views_sha256": plan.upload.sha256(views)}
+    plan.save_record(k, meta, record)
+    return record
+
+
 def render_split(root: str | Path, entries: list[Entry | dict], classes: list[str], out: str | Path, split: str,
                  spec: DataSpec, jobs: int = 0, progress: bool = True, scheduler: str | None = None,
                  ship_meshes: bool = True, solo_faces: int = RenderConfig.solo_faces, wait: bool = False,
                  log: Callable[[str], None] = lambda _: None, object_cache: str | Path | None = None,
-                 on_shard: Callable[[tuple[str, str]], None] | None = None) -> dict:
+                 upload: SplitUpload | None = None, write_shards: str = RenderConfig.write_shards) -> dict:
     """Render one split's entries into ``out`` (= ``OUT/<split>``); return the manifest written.
 
     ``jobs``: worker processes (0 = all cores, 1 = in this process). ``solo_faces``: with
@@ -266,15 +336,21 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
     are done first, one at a time in a single worker process with nothing else running
     (:func:`solo_entries`), so the peak memory is that of one large mesh or of ``jobs``
     ordinary ones, never of several large ones together. ``scheduler``:
-    the address of a Dask distributed scheduler (``tcp://host:port``): the
+    the address of a Dask distributed scheduler (``tls://host:port``): the
     per-object work then runs on that cluster through joblib's dask backend, with
     the mesh bytes shipped in each task (``ship_meshes``) or read by the workers
-    from ``root`` (a path they share). Shards are written here either way, in the
-    same order, so the output is byte-identical to a local build.
+    from ``root`` (a path they share). The output is byte-identical to a local build.
+
+    ``write_shards``: ``driver`` (tasks return objects, written here in input order) or
+    ``workers`` (a task renders and writes a whole shard, into ``out``, which the workers
+    must then see, or into the store of ``upload``; shards some of whose objects are held
+    here already, from the object cache or an interrupted run, are still finished here).
 
     ``object_cache``: a folder of objects rendered before (:class:`ObjectCache`, shared by
     every build that names it): only meshes it lacks are rendered, and ``log`` says how many.
-    ``on_shard``: called with the file names of each shard as soon as it is written.
+    ``upload``: the store the split goes to (``out`` is then its staging folder): each shard
+    written here is uploaded at once, and the store's old manifest is removed before any
+    shard is rewritten; the caller uploads the manifest (:meth:`SplitUpload.finish`).
 
     One writer at a time: the split's lock (:func:`pipeline.data.lock.split_lock`) is held
     throughout; if another process holds it, :class:`~pipeline.data.lock.SplitLocked` at once,
@@ -287,16 +363,17 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
 
     from joblib import Parallel, delayed, parallel_config
 
+    RenderConfig(write_shards=write_shards)   # validates
     out = Path(out)
     with split_lock(out, wait=wait, log=log):
         jobs = jobs or os.cpu_count() or 1
         threads = max(1, (os.cpu_count() or 1) // jobs)
         cache = ObjectCache(object_cache, spec) if object_cache else None
-        plan = plan_split(entries, classes, out, split, spec, cache)
-        plan.on_shard = on_shard
+        plan = plan_split(entries, classes, out, split, spec, cache, upload)
+        if upload is not None and plan.todo:
+            upload.retire()
         if jobs > 1 and not scheduler:
             _render_solo(plan, solo_entries(plan.missing(), solo_faces), str(root), progress)
-        missing = plan.missing()
         ctx = contextlib.ExitStack()
         if scheduler:
             client = _dask_client(scheduler, log)
@@ -314,13 +391,24 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
             except (MeshError, DatasetError):
                 return None  # the worker tries the path and reports why it cannot
 
-        tasks = (delayed(process_entry)(str(root), e, spec, threads, read(e)) for _, _, e in missing)
+        whole = [k for k in plan.todo if plan.untouched(k)] if write_shards == "workers" else []
+        target = upload.url if upload is not None else str(out.resolve())
+        shard_cache = str(Path(object_cache).resolve()) if object_cache and not scheduler else None
+        shard_tasks = (delayed(render_shard)(ShardTask(
+            str(root), k, plan.count, plan.chunks[k], spec, plan.chunk_meta(k), target, threads,
+            [read(e) for e in plan.chunks[k]] if scheduler and ship_meshes else None, shard_cache)) for k in whole)
         with ctx:
-            results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if missing else iter(())
             try:
-                m = _collect(plan, results, progress)
+                if whole:
+                    _gather_shards(plan, Parallel(n_jobs=jobs, return_as="generator_unordered")(shard_tasks),
+                                   progress)
+                missing = plan.missing()
+                tasks = (delayed(process_entry)(str(root), e, spec, threads, read(e)) for _, _, e in missing)
+                results = Parallel(n_jobs=jobs, return_as="generator")(tasks) if missing else iter(())
+                _collect(plan, results, progress)
             except DiskFullError as e:
                 raise e.needing(space_needed(plan), plan.out) from None
+        m = _write_manifest(plan)
         shutil.rmtree(plan.partial, ignore_errors=True)
         log(plan.report())
         return m
@@ -331,11 +419,12 @@ def build_split(prepared: Prepared, out: str | Path, spec: DataSpec, run: Render
                 object_cache: str | Path | None = None, staging: str | Path = ".cache/staging") -> dict:
     """:func:`render_split` of a split's input manifest (the first ``limit`` entries), the
     work spread as ``run`` says (``jobs``, ``backend``, ``scheduler``, ``ship_meshes``,
-    ``solo_faces``), with an optional :class:`ObjectCache` folder; return the split's manifest.
+    ``solo_faces``, ``write_shards``), with an optional :class:`ObjectCache` folder; return
+    the split's manifest.
 
-    ``out`` may be a store URL (:mod:`pipeline.data.store`): the split is built in a folder
-    under ``staging`` and uploaded shard by shard, its manifest last."""
-    from .store import SplitUpload, is_url, staging_dir
+    ``out`` may be a store URL (:mod:`pipeline.data.store`): the split is staged in a folder
+    under ``staging`` and goes to the store shard by shard, its manifest last."""
+    from .store import staging_dir
 
     if run.backend == "dask" and not run.scheduler:
         raise ValueError("render.backend dask needs a scheduler address tls://HOST:PORT (render.scheduler)")
@@ -347,8 +436,7 @@ def build_split(prepared: Prepared, out: str | Path, spec: DataSpec, run: Render
     m = render_split(prepared.root, entries, prepared.classes, local, prepared.split, spec, jobs=run.jobs,
                      progress=progress, scheduler=run.scheduler if run.backend == "dask" else None,
                      ship_meshes=run.ship_meshes, solo_faces=run.solo_faces, wait=wait, log=log,
-                     object_cache=object_cache,
-                     on_shard=(lambda names: [upload.put(Path(local) / n) for n in names]) if upload else None)
+                     object_cache=object_cache, upload=upload, write_shards=run.write_shards)
     if upload is not None:
         upload.finish(Path(local), m)
     return m
@@ -520,50 +608,152 @@ def _dask_client(address: str, log: Callable[[str], None] = lambda _: None):
                            f"the distributed.comm.tls settings: docs/scale-out.md)") from None
 
 
-def _collect(plan: RenderPlan, results, progress: bool) -> dict:
-    """Write each unfinished shard as its objects arrive (in input order, one row group at a
-    time), then the manifest."""
+def shard_meta(chunk_meta: dict, rejects: list[Reject], rows: int) -> dict:
+    """A shard's metadata: its inputs' (:meth:`RenderPlan.chunk_meta`), rejects and rows."""
+    return {**chunk_meta, "rejects": [{"object_id": r.object_id, "source": r.source, "reject": r.reason}
+                                      for r in rejects], "rows": rows}
+
+
+def write_objects(out: Path, k: int, count: int, spec: DataSpec, chunk_meta: dict,
+                  objects: Iterable[ObjectRow | Reject]) -> dict:
+    """Write shard ``k`` of ``count`` into ``out`` from its objects, in input order (rows for
+    the accepted ones, the rejects in its metadata); return the metadata."""
+    writer = ShardWriter(out, k, count, spec.format, spec.rig.n_views, spec.rig.n_azimuths)
+    try:
+        rows, rejects = 0, []
+        for r in objects:
+            if isinstance(r, Reject):
+                rejects.append(r)
+            else:
+                writer.add(r)
+                rows += 1
+        meta = shard_meta(chunk_meta, rejects, rows)
+        writer.close(meta)
+    except BaseException:
+        writer.abort()
+        raise
+    return meta
+
+
+@dataclass
+class ShardTask:
+    """One shard for a worker to render and write (``write_shards: workers``)."""
+
+    root: str                       # the dataset root, as the worker sees it
+    index: int
+    count: int
+    entries: list[dict]             # the shard's manifest entries, in order
+    spec: DataSpec
+    meta: dict                      # the shard's inputs (:meth:`RenderPlan.chunk_meta`)
+    target: str                     # the split's folder: a path the worker sees, or a store URL
+    threads: int = 1
+    data: list | None = None        # the meshes' bytes (shipped), in entry order
+    cache: str | None = None        # an object cache folder the worker sees
+
+
+@dataclass
+class ShardDone:
+    """What a worker's :func:`render_shard` sends back: no objects, only the record."""
+
+    index: int
+    meta: dict
+    record: dict                    # the manifest record: file names and sha256s
+    rendered: int                   # objects rendered (the others came from the object cache)
+
+
+def render_shard(task: ShardTask) -> ShardDone:
+    """Worker task: render one shard's objects and write the shard to ``task.target`` (a
+    store gets it from a temp folder of the worker's)."""
+    import tempfile
+
+    cache = ObjectCache(task.cache, task.spec) if task.cache else None
+    rendered = 0
+
+    def objects():
+        nonlocal rendered
+        for i, e in enumerate(task.entries):
+            r = cache.get(e) if cache is not None else None
+            if r is None:
+                r = process_entry(task.root, e, task.spec, task.threads, task.data[i] if task.data else None)
+                rendered += 1
+                if cache is not None:
+                    cache.put(r)
+            yield r
+
+    def write(folder: Path) -> ShardDone:
+        meta = write_objects(folder, task.index, task.count, task.spec, task.meta, objects())
+        return ShardDone(task.index, meta, shard_record(folder, task.index, task.count, task.spec.format), rendered)
+
+    if not is_url(task.target):
+        return write(Path(task.target))
+    with tempfile.TemporaryDirectory(prefix="more-data-shard-") as tmp:
+        done = write(Path(tmp))
+        upload = SplitUpload(task.target)
+        for name in shard_names(task.index, task.count, task.spec.format):
+            upload.put(Path(tmp) / name)
+    return done
+
+
+def _gather_shards(plan: RenderPlan, results, progress: bool) -> None:
+    """Record each shard a worker wrote, as it finishes (in any order)."""
     from tqdm.auto import tqdm
 
-    spec, out = plan.spec, plan.out
-    pending = sum(len(plan.chunks[k]) for k in plan.todo)
-    bar = tqdm(total=len(plan.entries), initial=len(plan.entries) - pending, desc=f"render {plan.split}",
-               unit="obj", disable=not progress or None, dynamic_ncols=True)
+    todo = sum(len(plan.chunks[k]) for k in plan.todo if plan.untouched(k))
+    bar = tqdm(total=todo, desc=f"render {plan.split}: shards written by the workers", unit="obj",
+               disable=not progress or None, dynamic_ncols=True)
     try:
-        for k in plan.todo:
-            writer = ShardWriter(out, k, plan.count, spec.format, spec.rig.n_views, spec.rig.n_azimuths)
-            try:
-                rows, rejects = 0, []
-                for i in range(len(plan.chunks[k])):
-                    r = plan.cached.pop((k, i), None)
-                    if r is None:
-                        r = next(results)
-                        plan.finished(k, i, r)
-                    if isinstance(r, Reject):
-                        rejects.append(r)
-                    else:
-                        writer.add(r)
-                        rows += 1
-                    bar.update(1)
-                meta = {**plan.chunk_meta(k), "rejects": [{"object_id": r.object_id, "source": r.source,
-                                                           "reject": r.reason} for r in rejects], "rows": rows}
-                writer.close(meta)
-            except BaseException:
-                writer.abort()
-                raise
-            plan.done[k] = meta
-            if plan.on_shard is not None:
-                plan.on_shard(shard_names(k, plan.count, spec.format))
-            for p in plan.partial.glob(f"{k:05d}-*.npz"):
-                p.unlink()
+        for done in results:
+            k = done.index
+            if plan.upload is None and not all((plan.out / n).is_file() for n in shard_names(k, plan.count,
+                                                                                           plan.spec.format)):
+                raise DatasetError(f"{plan.out}: a worker wrote shard {k} into this folder on its own machine; "
+                                   f"with render.write_shards: workers, give a store URL or a folder every "
+                                   f"worker shares")
+            plan.shard_written(k, done.meta, done.record if plan.upload is not None else None)
+            plan.counts["rendered"] += done.rendered
+            plan.counts["object cache"] += len(plan.chunks[k]) - done.rendered
+            bar.update(len(plan.chunks[k]))
     finally:
         bar.close()
         if hasattr(results, "close"):
             results.close()
 
+
+def _collect(plan: RenderPlan, results, progress: bool) -> None:
+    """Write each unfinished shard as its objects arrive (in input order, one row group at a
+    time)."""
+    from tqdm.auto import tqdm
+
+    pending = sum(len(plan.chunks[k]) for k in plan.todo)
+    if not pending:
+        return
+    bar = tqdm(total=len(plan.entries), initial=len(plan.entries) - pending, desc=f"render {plan.split}",
+               unit="obj", disable=not progress or None, dynamic_ncols=True)
+
+    def arrivals(k):
+        for i in range(len(plan.chunks[k])):
+            r = plan.cached.pop((k, i), None)
+            if r is None:
+                r = next(results)
+                plan.finished(k, i, r)
+            bar.update(1)
+            yield r
+
+    try:
+        for k in plan.todo:
+            plan.shard_written(k, write_objects(plan.out, k, plan.count, plan.spec, plan.chunk_meta(k), arrivals(k)))
+    finally:
+        bar.close()
+        if hasattr(results, "close"):
+            results.close()
+
+
+def _write_manifest(plan: RenderPlan) -> dict:
+    """The split's manifest, from every shard's metadata and record, and its card; written last."""
+    spec, out = plan.spec, plan.out
     shards, rejects, n_obj = [], [], 0
     for k in range(plan.count):
-        shards.append({**shard_record(out, k, plan.count, spec.format), "rows": plan.done[k]["rows"]})
+        shards.append({**plan.record(k), "rows": plan.done[k]["rows"]})
         rejects += [{"object_id": r["object_id"], "source": r["source"], "reason": r["reject"]}
                     for r in plan.done[k]["rejects"]]
         n_obj += plan.done[k]["rows"]
@@ -580,6 +770,6 @@ def _collect(plan: RenderPlan, results, progress: bool) -> dict:
         "shards": shards,
         "rejects": rejects,
     }
-    write_split_card(out, manifest)
+    write_split_card(out, manifest, plan.open_shard)
     write_json(out / "manifest.json", manifest)
     return manifest

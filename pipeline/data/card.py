@@ -194,26 +194,29 @@ def _size_category(n: int) -> str:
     return "n>10M"
 
 
-def data_bytes(split_dir: Path, manifest: dict) -> dict[str, int]:
-    """Uncompressed bytes of each kind's shards (from the Parquet footers; 0 for NPZ)."""
+def data_bytes(split_dir: Path, manifest: dict, opener=None) -> dict[str, int]:
+    """Uncompressed bytes of each kind's shards (from the Parquet footers; 0 for NPZ).
+    ``opener(name)``: the shard file ``name`` as an open binary file (default: under ``split_dir``)."""
     if manifest["format"] != "parquet":
         return {"views": 0, "objects": 0}
     import pyarrow.parquet as pq
 
+    opener = opener or (lambda name: open(Path(split_dir) / name, "rb"))
     out = {}
     for kind in ("views", "objects"):
         total = 0
         for s in manifest["shards"]:
-            md = pq.ParquetFile(Path(split_dir) / s[kind]).metadata
+            with opener(s[kind]) as f:
+                md = pq.ParquetFile(f).metadata
             total += sum(md.row_group(i).total_byte_size for i in range(md.num_row_groups))
         out[kind] = total
     return out
 
 
-def write_split_card(split_dir: str | Path, manifest: dict) -> Path:
-    """``OUT/<split>/README.md`` for one split (atomic)."""
+def write_split_card(split_dir: str | Path, manifest: dict, opener=None) -> Path:
+    """``OUT/<split>/README.md`` for one split (atomic); ``opener``: as :func:`data_bytes`'s."""
     split_dir, split = Path(split_dir), manifest["split"]
-    text = card_text({split: manifest}, {split: ""}, {split: data_bytes(split_dir, manifest)})
+    text = card_text({split: manifest}, {split: ""}, {split: data_bytes(split_dir, manifest, opener)})
     return atomic_write_bytes(split_dir / CARD, text.encode())
 
 

@@ -252,16 +252,19 @@ def _write_npz(path: Path, arrays: dict, meta: dict) -> None:
     atomic_write(path, write)
 
 
-def read_shard_meta(path: Path) -> dict | None:
-    """The metadata a shard was written with, or None if it is unreadable."""
+def read_shard_meta(path, opener=None) -> dict | None:
+    """The metadata a shard was written with, or None if it is unreadable. ``opener(path)``
+    opens it as a binary file (default: a local file; a store's ``fs.open`` reads only the
+    footer of a Parquet shard)."""
     try:
-        if path.suffix == ".parquet":
-            import pyarrow.parquet as pq
+        with (opener or (lambda p: open(p, "rb")))(path) as f:
+            if str(path).endswith(".parquet"):
+                import pyarrow.parquet as pq
 
-            md = pq.ParquetFile(path).metadata.metadata or {}   # the file's key-value metadata
-            return json.loads(md[META_KEY.encode()])
-        with np.load(path, allow_pickle=False) as z:
-            return json.loads(str(z["__meta__"].reshape(-1)[0]))
+                md = pq.ParquetFile(f).metadata.metadata or {}   # the file's key-value metadata
+                return json.loads(md[META_KEY.encode()])
+            with np.load(f, allow_pickle=False) as z:
+                return json.loads(str(z["__meta__"].reshape(-1)[0]))
     except Exception:
         return None
 

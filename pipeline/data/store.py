@@ -2,11 +2,12 @@
 ``memory://``…).
 
 A split is built as any build, in a local staging folder (which holds the resume state
-and the split's lock), and every shard is uploaded as soon as it is written; the split's
-card and its ``manifest.json`` go last, so a split in the store is finished exactly when its
-manifest is there, as on a disk. A killed build resumes from its staging folder, and the
-upload skips the files the store already holds with the same size (shards are deterministic,
-so a file of the right name and size is the right file; a cut-off upload has another size).
+and the split's lock), and every shard is uploaded as soon as it is written (or, with ``render.write_shards:
+workers``, each worker writes its shards to the store itself); the split's card and its
+``manifest.json`` go last, so a split in the store is finished exactly when its manifest is
+there, as on a disk, and a build that will rewrite a shard first removes the old manifest.
+A killed build resumes: a shard the store holds with this build's metadata and size is kept
+(shards are deterministic, so that is the right file; a cut-off upload has another size).
 Reading a split back from a store (``verify``, ``card``, ``export``) works on a local copy
 (:func:`fetch`). Credentials and endpoints are the filesystem's own settings (for S3:
 ``AWS_ACCESS_KEY_ID``, ``AWS_SECRET_ACCESS_KEY``, ``AWS_ENDPOINT_URL`` or
@@ -43,29 +44,73 @@ def staging_dir(url: str, root: str | Path = ".cache/staging") -> Path:
 
 
 class SplitUpload:
-    """Uploads of one split's files to ``url`` (the split's folder in the store)."""
+    """One split's folder in a store (``url``): uploads to it, and what it already holds."""
 
     def __init__(self, url: str):
         self.url = url.rstrip("/")
         self.fs, self.path = open_store(self.url)
+        self.fs.invalidate_cache(self.path)   # listings cached by this process may predate other writers
         self.sent = 0
 
     def put(self, local: Path) -> None:
-        """Upload ``local`` under its name, unless the store holds a file of that name and size."""
+        """Upload ``local`` under its name, unless it is a shard the store already holds
+        (:meth:`holds`)."""
         remote = f"{self.path}/{local.name}"
         try:
-            if self.fs.exists(remote) and self.fs.size(remote) == local.stat().st_size:
+            if self.holds(local):
                 return
             self.fs.put_file(str(local), remote)
         except OSError as e:
             raise DatasetError(f"{self.url}/{local.name}: upload failed: {e}") from None
         self.sent += 1
 
+    def holds(self, local: Path) -> bool:
+        """Whether the store has the shard ``local`` already: a file of its name and size,
+        written with the same metadata (config and inputs; shards are deterministic, so that
+        is the same file). A cut-off or another build's file is not it; nor is any file but a shard."""
+        from .shards import read_shard_meta
+
+        name = local.name
+        if not name.startswith(("objects-", "views-")) or not self.fs.exists(f"{self.path}/{name}"):
+            return False
+        if self.fs.size(f"{self.path}/{name}") != local.stat().st_size:
+            return False
+        mine = read_shard_meta(local)
+        return mine is not None and self.shard_meta(name) == mine
+
+    def shard_meta(self, name: str) -> dict | None:
+        """The metadata of the store's shard ``name`` (None: not there, or unreadable); reads
+        only the file's footer."""
+        from .shards import read_shard_meta
+
+        return read_shard_meta(f"{self.path}/{name}", opener=lambda p: self.fs.open(p, "rb"))
+
+    def sha256(self, name: str) -> str:
+        """Hex sha256 of the store's file ``name``, streamed."""
+        h = hashlib.sha256()
+        with self.fs.open(f"{self.path}/{name}", "rb") as f:
+            while b := f.read(1 << 22):
+                h.update(b)
+        return h.hexdigest()
+
+    def retire(self) -> None:
+        """Remove the split's manifest from the store (before any of its shards is rewritten:
+        a split without a manifest is unfinished, and says so)."""
+        remote = f"{self.path}/manifest.json"
+        try:
+            self.fs.invalidate_cache(self.path)
+            if self.fs.exists(remote):
+                self.fs.rm_file(remote)
+        except OSError as e:
+            raise DatasetError(f"{self.url}/manifest.json: cannot remove the old manifest: {e}") from None
+
     def finish(self, staged: Path, manifest: dict) -> None:
-        """Every shard of ``manifest`` (those not yet there), the card, then the manifest."""
+        """Every shard of ``manifest`` staged here (those not yet in the store; shards the
+        workers wrote are there already), the card, then the manifest."""
         for s in manifest["shards"]:
-            self.put(staged / s["views"])
-            self.put(staged / s["objects"])
+            for name in (s["views"], s["objects"]):
+                if (staged / name).is_file():
+                    self.put(staged / name)
         if (staged / "README.md").is_file():
             self.put(staged / "README.md")
         self.put(staged / "manifest.json")

@@ -107,10 +107,12 @@ class SplitUpload:
     def finish(self, staged: Path, manifest: dict) -> None:
         """Every shard of ``manifest`` staged here (those not yet in the store; shards the
         workers wrote are there already), the card, then the manifest."""
-        for s in manifest["shards"]:
-            for name in (s["views"], s["objects"]):
-                if (staged / name).is_file():
-                    self.put(staged / name)
+        staged_shards = [staged / n for s in manifest["shards"] for n in (s["objects"], s["views"])]
+        pending = [p for p in staged_shards if p.is_file() and not self.holds(p)]
+        if pending:
+            self.retire()
+        for p in pending:
+            self.put(p)
         if (staged / "README.md").is_file():
             self.put(staged / "README.md")
         self.put(staged / "manifest.json")

@@ -116,6 +116,11 @@ def test_workers_write_their_shards_straight_to_the_store(s3, data, local, monke
     assert files(copy) == files(local / "test")
     r = CliRunner().invoke(app, ["verify", url])
     assert r.exit_code == 0 and "ok (9 objects" in r.output, r.output
+    # the staging folder lost: the store's shards of this build are read back, not rendered again
+    shutil.rmtree(staged)
+    r = CliRunner().invoke(app, render(data, url, "--write-shards", "workers"))
+    assert r.exit_code == 0 and "0 objects rendered" in r.output and "9 in shards kept" in r.output, r.output
+    assert files(fetch(f"{url}/test", data / "tasks-copy-2")) == files(local / "test")
 
 
 def test_a_store_shard_of_another_build_is_not_taken_for_this_one(s3, data, local, monkeypatch):

@@ -103,24 +103,33 @@ def test_consumers_read_the_store(s3, data, local, monkeypatch):
     assert len(views) == 9 * 60 and views[0]["view"] == 0
 
 
-def test_workers_write_their_shards_straight_to_the_store(s3, data, local, monkeypatch):
-    monkeypatch.chdir(data)
+def store_env(s3):
+    return {**os.environ, **{k: v for k, v in s3.items() if k != "fs"}, "PYTHONPATH": str(ROOT)}
+
+
+def cli(s3, *args, cwd):
+    """``more-data ARGS`` in a process of its own (its workers start with the store's credentials)."""
+    return subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=cwd, env=store_env(s3),
+                          capture_output=True, text=True)
+
+
+def test_workers_write_their_shards_straight_to_the_store(s3, data, local, tmp_path):
     url = "s3://more-data/tasks"
-    r = CliRunner().invoke(app, render(data, url, "--write-shards", "workers", "--jobs", "2"))
-    assert r.exit_code == 0, r.output
-    staged = staging_dir(f"{url}/test", data / ".cache" / "staging")
+    r = cli(s3, *render(data, url, "--write-shards", "workers", "--jobs", "2"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    staged = staging_dir(f"{url}/test", tmp_path / ".cache" / "staging")
     assert not list(staged.glob("*.parquet")), "the driver wrote shards: the workers should have"
     assert len(list((staged / f".shards-{json.loads((staged / 'manifest.json').read_text())['config']}")
                     .glob("*.json"))) == 5          # a record per shard, from the workers' tasks
-    copy = fetch(f"{url}/test", data / "tasks-copy")
+    copy = fetch(f"{url}/test", tmp_path / "copy")
     assert files(copy) == files(local / "test")
     r = CliRunner().invoke(app, ["verify", url])
     assert r.exit_code == 0 and "ok (9 objects" in r.output, r.output
     # the staging folder lost: the store's shards of this build are read back, not rendered again
     shutil.rmtree(staged)
-    r = CliRunner().invoke(app, render(data, url, "--write-shards", "workers"))
-    assert r.exit_code == 0 and "0 objects rendered" in r.output and "9 in shards kept" in r.output, r.output
-    assert files(fetch(f"{url}/test", data / "tasks-copy-2")) == files(local / "test")
+    r = cli(s3, *render(data, url, "--write-shards", "workers", "--jobs", "2"), cwd=tmp_path)
+    assert r.returncode == 0 and "0 objects rendered" in r.stderr and "9 in shards kept" in r.stderr, r.stderr
+    assert files(fetch(f"{url}/test", tmp_path / "copy-2")) == files(local / "test")
 
 
 def test_a_store_shard_of_another_build_is_not_taken_for_this_one(s3, data, local, monkeypatch):
@@ -147,16 +156,16 @@ def test_a_store_shard_of_another_build_is_not_taken_for_this_one(s3, data, loca
 @pytest.mark.parametrize("writer", ["driver", "workers"])
 def test_a_killed_build_to_s3_leaves_no_manifest_and_resumes(s3, data, local, tmp_path, writer):
     fs, url = s3["fs"], f"s3://more-data/killed-{writer}"
-    env = {**os.environ, **{k: v for k, v in s3.items() if k != "fs"}, "PYTHONPATH": str(ROOT)}
     # a finished build of other params there first: its manifest must go before any shard is replaced
     (tmp_path / "other.yaml").write_text(yaml.safe_dump({"views": {"image_size": 32}, "render": {"shard_size": 2}}))
     other = [str(tmp_path / "other.yaml") if x == str(data / "params.yaml") else x for x in render(data, url)]
-    assert subprocess.run([sys.executable, "-m", "pipeline", *other], cwd=tmp_path, env=env).returncode == 0
+    assert cli(s3, *other, cwd=tmp_path).returncode == 0
     assert fs.exists(f"{url[5:]}/test/manifest.json")
     first = f"{url[5:]}/test/views-00000-of-00005.parquet"
     fs.rm_file(first)
-    cmd = [sys.executable, "-m", "pipeline", *render(data, url, "--write-shards", writer)]
-    p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    args = render(data, url, "--write-shards", writer)
+    p = subprocess.Popen([sys.executable, "-m", "pipeline", *args], cwd=tmp_path, env=store_env(s3),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not fs.exists(first):
         fs.invalidate_cache()
@@ -170,7 +179,7 @@ def test_a_killed_build_to_s3_leaves_no_manifest_and_resumes(s3, data, local, tm
     if finished:
         pytest.skip("the build finished before it could be killed")
     assert not fs.exists(f"{url[5:]}/test/manifest.json")   # unfinished, and says so
-    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
+    r = cli(s3, *args, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     kept = int(re.search(r"(\d+) in shards kept", r.stderr).group(1))
     assert kept >= 2, r.stderr   # the shard the killed run finished is not redone

@@ -226,7 +226,7 @@ class RenderPlan:
         if record is not None:
             self.records[k] = record
             self.save_record(k, meta, record)
-        if self.upload is not None and record is None:
+        elif self.upload is not None:
             for name in shard_names(k, self.count, self.spec.format):
                 self.upload.put(self.out / name)
         for p in self.partial.glob(f"{k:05d}-*.npz"):
@@ -317,9 +317,7 @@ def _stored_record(plan: RenderPlan, k: int, meta: dict) -> dict:
             return saved["record"]
     except (OSError, ValueError, KeyError):
         pass
-    objects, views = shard_names(k, plan.count, plan.spec.format)
-    record = {"objects": objects, "objects_sha256": plan.upload.sha256(objects),
-              "views": views, "views_sha256": plan.upload.sha256(views)}
+    record = shard_record(plan.out, k, plan.count, plan.spec.format, sha256=plan.upload.sha256)
     plan.save_record(k, meta, record)
     return record
 

@@ -191,12 +191,13 @@ def _view_columns(rows: list[ObjectRow], n_views: int, n_azimuths: int) -> dict:
     }
 
 
-def shard_record(out: Path, index: int, count: int, fmt: str) -> dict:
+def shard_record(out: Path, index: int, count: int, fmt: str, sha256=None) -> dict:
+    """Shard ``index``'s manifest record: its file names and their sha256s (``sha256(name)``;
+    default: of the files under ``out``)."""
     obj_name, view_name = shard_names(index, count, fmt)
-    return {
-        "objects": obj_name, "objects_sha256": sha256_file(out / obj_name),
-        "views": view_name, "views_sha256": sha256_file(out / view_name),
-    }
+    sha256 = sha256 or (lambda name: sha256_file(out / name))
+    return {"objects": obj_name, "objects_sha256": sha256(obj_name), "views": view_name,
+            "views_sha256": sha256(view_name)}
 
 
 def _objects_schema(n_views: int):

@@ -2,8 +2,8 @@
 ``memory://``…).
 
 A split is built as any build, in a local staging folder (which holds the resume state
-and the split's lock), and every shard is uploaded as soon as it is written (or, with ``render.write_shards:
-workers``, each worker writes its shards to the store itself); the split's card and its
+and the split's lock), and every shard is uploaded as soon as it is written (or, with
+``render.write_shards: workers``, each worker writes its shards to the store itself); the split's card and its
 ``manifest.json`` go last, so a split in the store is finished exactly when its manifest is
 there, as on a disk, and a build that will rewrite a shard first removes the old manifest.
 A killed build resumes: a shard the store holds with this build's metadata and size is kept
@@ -71,9 +71,12 @@ class SplitUpload:
         from .shards import read_shard_meta
 
         name = local.name
-        if not name.startswith(("objects-", "views-")) or not self.fs.exists(f"{self.path}/{name}"):
+        if not name.startswith(("objects-", "views-")):
             return False
-        if self.fs.size(f"{self.path}/{name}") != local.stat().st_size:
+        try:
+            if self.fs.info(f"{self.path}/{name}")["size"] != local.stat().st_size:
+                return False
+        except FileNotFoundError:
             return False
         mine = read_shard_meta(local)
         return mine is not None and self.shard_meta(name) == mine

@@ -76,12 +76,17 @@ stages:
         - pipeline/data/__init__.py
         - pipeline/data/build.py
         - pipeline/data/card.py
+        - pipeline/data/cluster.py
         - pipeline/data/dataset.py
+        - pipeline/data/fingerprint.py
         - pipeline/data/listing.py
         - pipeline/data/lock.py
+        - pipeline/data/objects.py
+        - pipeline/data/plan.py
         - pipeline/data/process.py
         - pipeline/data/shards.py
         - pipeline/data/store.py
+        - pipeline/data/tasks.py
         - pipeline/geometry/__init__.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py

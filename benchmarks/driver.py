@@ -12,7 +12,7 @@ of each while the shards are written:
   the cached rows, gathered in input order as ``render_split`` does and written (the
   ceiling with the transfer of every object's PNGs to the driver);
 - ``tasks``: the same cluster, each task writing a whole shard of ``--task-shard`` cached rows
-  itself (:func:`pipeline.data.build.write_objects`) and sending back only its record, which
+  itself (:func:`pipeline.data.tasks.write_objects`) and sending back only its record, which
   the driver keeps as ``render.write_shards: workers`` does; the driver's CPU time per shard
   gives its ceiling at the default shard size.
 
@@ -36,7 +36,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.config import DataSpec  # noqa: E402
-from pipeline.data.build import RenderPlan, ShardDone, process_entry, render_split, write_objects  # noqa: E402
+from pipeline.data.build import render_split  # noqa: E402
+from pipeline.data.plan import RenderPlan  # noqa: E402
+from pipeline.data.tasks import ShardDone, process_entry, write_objects  # noqa: E402
 from pipeline.data.dataset import scan  # noqa: E402
 from pipeline.data.shards import ObjectRow, ShardWriter, shard_record  # noqa: E402
 

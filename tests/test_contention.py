@@ -12,7 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from pipeline.data.build import render_split, solo_entries
+from pipeline.data.build import render_split
+from pipeline.data.plan import solo_entries
 from pipeline.config import DataSpec
 from pipeline.data.dataset import scan
 from pipeline.core.errors import DiskFullError

@@ -8,7 +8,7 @@ import subprocess
 import pytest
 import yaml
 
-from pipeline.data.build import RENDER_CODE
+from pipeline.data.fingerprint import RENDER_CODE
 from pipeline.data.shards import SplitReader
 
 from .conftest import ROOT

@@ -50,7 +50,7 @@ def test_manifest_and_layout(built):
 
     assert m["versions"]["numpy"] == numpy.__version__ and m["versions"]["numba"] == numba.__version__
     assert "open3d" not in m["versions"]          # the raster backend does not use it
-    from pipeline.data.build import library_versions
+    from pipeline.data.fingerprint import library_versions
     import open3d
 
     assert library_versions("open3d")["open3d"] == open3d.__version__
@@ -279,7 +279,7 @@ def test_reader_refuses_other_schema_versions(built, tmp_path):
 
 
 def test_code_fingerprint_ignores_prose_but_not_code():
-    from pipeline.data.build import source_fingerprint
+    from pipeline.data.fingerprint import source_fingerprint
 
     a = 'def f(x):\n    """Doc."""\n    return x + 1  # one\n'
     b = 'def f(x):\n    """Another doc,\n    longer."""\n\n    return x + 1\n'

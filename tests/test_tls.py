@@ -15,7 +15,8 @@ from cryptography.x509.oid import NameOID  # noqa: E402
 
 from pipeline import DatasetError, Rig  # noqa: E402
 from pipeline.config import DataSpec  # noqa: E402
-from pipeline.data.build import insecure_scheduler, render_split  # noqa: E402
+from pipeline.data.build import render_split  # noqa: E402
+from pipeline.data.cluster import insecure_scheduler  # noqa: E402
 from pipeline.data.dataset import scan  # noqa: E402
 from pipeline.data.synthetic import write_dataset  # noqa: E402
 

@@ -1,0 +1,91 @@
+"""Rendered objects on disk, outside the shards: the partial files of an interrupted build
+(one finished object each) and the :class:`ObjectCache` (objects by mesh content, shared by
+every build that names its folder). Both store an object as :func:`pack` arrays."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import numpy as np
+
+from ..config import DataSpec
+from ..core.fileio import atomic_write
+from .fingerprint import object_config
+from .shards import ObjectRow, Reject
+
+
+def pack(r: ObjectRow) -> dict:
+    """The arrays of an object's rendered content (voxels, entropy, PNGs) for ``np.savez``."""
+    return {"voxels": np.frombuffer(r.voxels, np.uint8), "entropy": r.entropy,
+            "png": np.frombuffer(b"".join(r.png), np.uint8), "png_sizes": np.array([len(p) for p in r.png], np.int64)}
+
+
+def unpack(z, **columns) -> ObjectRow:
+    """An :class:`ObjectRow` from :func:`pack`'s arrays and the other columns."""
+    ends = np.cumsum(z["png_sizes"])
+    buf = z["png"].tobytes()
+    return ObjectRow(**columns, voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
+                     png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
+
+
+def save_partial(path: Path, r: ObjectRow | Reject) -> None:
+    """One finished object of an unfinished shard, so that a rerun need not redo it."""
+    if isinstance(r, Reject):
+        arrays = {"meta": np.array(json.dumps({"reject": asdict(r)}))}
+    else:
+        meta = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in ("voxels", "entropy", "png")}
+        arrays = {"meta": np.array(json.dumps({"row": meta})), **pack(r)}
+    atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
+
+
+def load_partial(path: Path, entry: dict) -> ObjectRow | Reject | None:
+    """A finished object saved by :func:`save_partial` for this entry (None: none, another
+    input, or damaged)."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if "reject" in meta:
+                r = Reject(**meta["reject"])
+                return r if r.object_id == entry["object_id"] else None
+            m = meta["row"]
+            if m["object_id"] != entry["object_id"] or m["source_sha256"] != entry["sha256"]:
+                return None
+            return unpack(z, **m)
+    except Exception:  # a damaged leftover: just redo that object
+        return None
+
+
+class ObjectCache:
+    """Rendered objects by content, for every build and split that shares a folder: one file
+    per mesh under ``root/<object_config>/``, named by the mesh file's sha256. A build with a
+    cache renders only the meshes it has not rendered before with this config; an object's
+    other columns (id, class, label, split, path) come from its manifest entry, so the rows,
+    and the shards, are the bytes a build without the cache writes."""
+
+    def __init__(self, root: str | Path, spec: DataSpec):
+        self.dir = Path(root) / object_config(spec)
+
+    def path(self, sha256: str) -> Path:
+        return self.dir / sha256[:2] / f"{sha256}.npz"
+
+    def get(self, entry: dict) -> ObjectRow | None:
+        """The entry's object, if its mesh was rendered before (None: not, or a damaged file)."""
+        if entry.get("error") or not self.path(entry["sha256"]).is_file():
+            return None
+        try:
+            with np.load(self.path(entry["sha256"]), allow_pickle=False) as z:
+                return unpack(z, object_id=entry["object_id"], class_name=entry["class_name"],
+                               label=int(entry["label"]), split=entry["split"], source=entry["path"],
+                               source_sha256=entry["sha256"])
+        except Exception:  # a damaged file: render it again
+            return None
+
+    def put(self, r: ObjectRow | Reject) -> None:
+        if isinstance(r, ObjectRow):
+            path = self.path(r.source_sha256)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, lambda f: np.savez(f, **pack(r)), durable=False)   # a damaged one is redone

@@ -18,6 +18,7 @@ stages:
       - pipeline/data/__init__.py
       - pipeline/data/synthetic.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -44,6 +45,7 @@ stages:
       - pipeline/data/dataset.py
       - pipeline/data/listing.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -88,6 +90,8 @@ stages:
         - pipeline/data/store.py
         - pipeline/data/tasks.py
         - pipeline/geometry/__init__.py
+        - pipeline/geometry/cameras.py
+        - pipeline/geometry/channels.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
         - pipeline/geometry/meshio.py
@@ -126,6 +130,8 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -156,6 +162,8 @@ stages:
       - pipeline/data/shards.py
       - pipeline/data/verify.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/meshio.py
@@ -188,6 +196,8 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -252,6 +262,8 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -329,6 +341,8 @@ stages:
         - pipeline/data/listing.py
         - pipeline/data/shards.py
         - pipeline/geometry/__init__.py
+        - pipeline/geometry/cameras.py
+        - pipeline/geometry/channels.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
@@ -402,6 +416,8 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -464,6 +480,8 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -532,6 +550,8 @@ stages:
       - pipeline/data/process.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/meshio.py

@@ -52,9 +52,10 @@ _LAZY = {
     "Config": "config", "DataSpec": "config", "load_config": "config",
     "Prepared": "data.dataset", "prepare": "data.dataset", "read_prepared": "data.dataset", "scan": "data.dataset",
     "build_split": "data.build", "render_split": "data.build",
-    "SplitReader": "data.shards", "verify_split": "data.verify", "write_root_card": "data.card",
+    "SplitReader": "data.shards", "view_points": "data.shards", "view_depth": "data.shards",
+    "backproject": "geometry.cameras", "verify_split": "data.verify", "write_root_card": "data.card",
     "export_wds": "data.export",
-    "ShardStream": "learn.torchdata", "loader": "learn.torchdata",
+    "ShardStream": "learn.torchdata", "ObjectViews": "learn.torchdata", "loader": "learn.torchdata",
     "NetworkPredictor": "learn.infer", "Predictor": "learn.infer", "Prediction": "learn.infer",
     "evaluate": "learn.evaluate",
 }

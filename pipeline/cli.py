@@ -112,6 +112,13 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
            fmt: Optional[Format] = typer.Option(None, "--format", help="Shard format (default: render.format)."),
            projection: Optional[str] = typer.Option(None, help="perspective or orthographic "
                                                                "(default: views.projection)."),
+           rig: Optional[str] = typer.Option(None, help="The viewpoints: grid (the paper's 5 x 12), circle-12 "
+                                                        "(MVCNN), dodecahedron-20 (RotationNet, View-GCN) or a "
+                                                        "camera file (.csv: x,y,z[,up_x,up_y,up_z]; .json) "
+                                                        "(default: views.rig)."),
+           channel: Optional[list[str]] = typer.Option(None, "--channel", help="An image channel beside the 8-bit "
+                                                       "depth, repeatable: metric_depth (16-bit), normals, shaded, "
+                                                       "mask (default: render.channels)."),
            strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
            backend: Optional[Backend] = typer.Option(None, help="local (joblib processes here) or dask "
                                                                 "(default: render.backend)."),
@@ -138,7 +145,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                           "the DVC pipeline writes the root card in its `card` stage)."),
            params_path: Path = PARAMS_OPT,
            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
-    """Run one split end to end: load, normalize, voxelize, render 60 views, entropy, shards.
+    """Run one split end to end: load, normalize, voxelize, render every view (60 by default)
+    with its camera and channels, entropy, shards.
 
     Rejected inputs (unreadable or degenerate meshes) are listed in the split's
     manifest.json with their reasons; the run goes on. Rerunning resumes: shards
@@ -155,6 +163,10 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
         spec = cfg.data
         if projection:
             spec = replace(spec, rig=replace(spec.rig, projection=projection))
+        if rig:
+            spec = replace(spec, rig=replace(spec.rig, rig=rig, cameras=()))
+        if channel:
+            spec = replace(spec, channels=("depth", *(c for c in channel if c != "depth")))
         spec = replace(spec, **{k: v.value for k, v in (("renderer", renderer), ("format", fmt)) if v})
         given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
                  "ship_meshes": ship_meshes, "write_shards": write_shards and write_shards.value}

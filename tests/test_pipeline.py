@@ -38,7 +38,7 @@ def files_bytes(d):
 
 def test_manifest_and_layout(built):
     out, m, classes, entries = built
-    assert m["schema_version"] == 1 and m["counts"] == {"inputs": 8, "objects": 8, "views": 480, "rejected": 0}
+    assert m["schema_version"] == 2 and m["counts"] == {"inputs": 8, "objects": 8, "views": 480, "rejected": 0}
     assert m["classes"] == ["chair", "monitor", "table", "toilet"]
     names = sorted(p.name for p in out.iterdir())
     assert names == ["README.md", "manifest.json"] + [f"objects-0000{k}-of-00003.parquet" for k in range(3)] + \
@@ -62,11 +62,12 @@ def test_parquet_schema_and_metadata(built):
     out, m, _, _ = built
     t = pq.read_table(out / m["shards"][0]["objects"])
     assert t.column_names == ["object_id", "class_name", "label", "split", "source", "source_sha256", "voxels",
-                              "entropy"]
+                              "entropy", "norm_scale", "norm_offset"]
     meta = json.loads(pq.ParquetFile(out / m["shards"][0]["objects"]).metadata.metadata[b"more_data"])
-    assert meta["schema_version"] == 1 and meta["rows"] == 3 and meta["config"] == m["config"]
+    assert meta["schema_version"] == 2 and meta["rows"] == 3 and meta["config"] == m["config"]
     v = pq.read_table(out / m["shards"][0]["views"])
-    assert v.column_names == ["object_id", "label", "view", "ring", "azimuth", "depth", "entropy"]
+    assert v.column_names == ["object_id", "label", "view", "ring", "azimuth", "depth", "entropy", "projection",
+                              "fx", "fy", "cx", "cy", "pose", "depth_near", "depth_far"]   # the default: no channels
     assert pq.ParquetFile(out / m["shards"][0]["views"]).metadata.row_group(0).column(0).compression == "ZSTD"
 
 
@@ -258,7 +259,7 @@ def test_verify_detects_damage(built, tmp_path):
         rows = []
         man = json.loads((w / "manifest.json").read_text())
         write_shard(w, 1, 3, "parquet", rows, {"config": "someotherrun", "n_azimuths": 12, "image_size": 96,
-                                               "voxel_bytes": 21952, "rows": 0, "rejects": [], "inputs": []}, 60)
+                                               "voxel_bytes": 21952, "rows": 0, "rejects": [], "inputs": []}, Rig())
         for kind in ("objects", "views"):
             man["shards"][1][f"{kind}_sha256"] = sha256_file(w / man["shards"][1][kind])
         (w / "manifest.json").write_text(json.dumps(man))
@@ -270,9 +271,9 @@ def test_reader_refuses_other_schema_versions(built, tmp_path):
     out, m, _, _ = built
     shutil.copytree(out, tmp_path / "t")
     man = json.loads((tmp_path / "t" / "manifest.json").read_text())
-    man["schema_version"] = 2
+    man["schema_version"] = 3
     (tmp_path / "t" / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(DatasetError, match="schema version 2"):
+    with pytest.raises(DatasetError, match="schema version 3"):
         SplitReader(tmp_path / "t")
     with pytest.raises(DatasetError, match="no manifest"):
         SplitReader(tmp_path)

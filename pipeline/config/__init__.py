@@ -17,7 +17,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from ..core.errors import DatasetError
-from ..geometry.render import RENDERERS
+from ..geometry.channels import check_channels
+from ..geometry.render import RENDERERS, TRIANGLE_BACKENDS
 from ..geometry.rig import Rig
 from ..geometry.voxelize import GRID, PAD, padded_size
 from .evaluation import STRATEGIES, VOTES, EvalConfig, SelectConfig, _choice  # noqa: F401 (re-exported)
@@ -109,9 +110,14 @@ class RenderConfig:
     ship_meshes: bool = True
     solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
     write_shards: str = "driver"   # driver: tasks return objects, the driver writes; workers: a task per shard
+    channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask (geometry/channels.py)
 
     def __post_init__(self):
         _choice("render", "renderer", self.renderer, RENDERERS)
+        if isinstance(self.channels, str):
+            raise ValueError(f"render.channels must be a list of channel names, not {self.channels!r}")
+        object.__setattr__(self, "channels", check_channels(self.channels, self.renderer,
+                                                            self.renderer in TRIANGLE_BACKENDS))
         _choice("render", "format", self.format, FORMATS)
         _choice("render", "backend", self.backend, BACKENDS)
         _choice("render", "write_shards", self.write_shards, SHARD_WRITERS)
@@ -133,9 +139,12 @@ class DataSpec:
     renderer: str = RenderConfig.renderer
     shard_size: int = RenderConfig.shard_size
     format: str = RenderConfig.format
+    channels: tuple = RenderConfig.channels
 
     def __post_init__(self):
-        RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format)  # validates
+        checked = RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format,
+                               channels=self.channels)   # validates
+        object.__setattr__(self, "channels", checked.channels)
 
     @property
     def objects_per_shard(self) -> int:
@@ -144,19 +153,20 @@ class DataSpec:
     def params(self) -> dict:
         """The flat record stored in manifests, shard metadata and model cards."""
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
-                "shard_size": self.objects_per_shard, "format": self.format}
+                "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels)}
 
     @classmethod
     def from_params(cls, p: dict) -> "DataSpec":
         """The spec of a flat record (data made before ``normalize`` existed: ``cube``)."""
         pick = lambda c: c(**{f.name: p[f.name] for f in fields(c) if f.name in p})  # noqa: E731
-        return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=pick(Rig),
-                   **{k: p[k] for k in ("renderer", "shard_size", "format") if k in p})
+        return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=Rig.from_params(p),
+                   **{k: (tuple(p[k]) if k == "channels" else p[k])
+                      for k in ("renderer", "shard_size", "format", "channels") if k in p})
 
     @classmethod
     def from_config(cls, cfg: "Config") -> "DataSpec":
         return cls(frame=cfg.frame, voxels=cfg.voxels, rig=cfg.views, renderer=cfg.render.renderer,
-                   shard_size=cfg.render.shard_size, format=cfg.render.format)
+                   shard_size=cfg.render.shard_size, format=cfg.render.format, channels=cfg.render.channels)
 
 
 # ---------------------------------------------------------------- training

@@ -22,24 +22,36 @@ from pathlib import Path
 
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write_bytes
+from ..geometry.rig import Rig
 from ..geometry.voxelize import padded_size
-from .shards import SplitReader
+from .shards import METRIC_UNIT, SCHEMA_VERSION, SplitReader, channel_columns
 
 CARD = "README.md"
 
 
-def _features(kind: str, classes: list[str], n_views: int) -> list[dict]:
+def _features(kind: str, classes: list[str], n_views: int, channels=("depth",), schema: int = SCHEMA_VERSION
+              ) -> list[dict]:
     """The ``datasets`` features (YAML list form) of one shard kind, column for column."""
     label = {"name": "label", "dtype": {"class_label": {"names": {str(i): c for i, c in enumerate(classes)}}}}
     if kind == "views":
-        return [{"name": "object_id", "dtype": "string"}, label,
+        base = [{"name": "object_id", "dtype": "string"}, label,
                 {"name": "view", "dtype": "int16"}, {"name": "ring", "dtype": "int8"},
                 {"name": "azimuth", "dtype": "int8"}, {"name": "depth", "dtype": "image"},
                 {"name": "entropy", "dtype": "float32"}]
-    return [{"name": "object_id", "dtype": "string"}, {"name": "class_name", "dtype": "string"}, label,
+        if schema < 2:
+            return base
+        return base + [{"name": "projection", "dtype": "string"},
+                       *({"name": k, "dtype": "float32"} for k in ("fx", "fy", "cx", "cy")),
+                       {"name": "pose", "list": "float32", "length": 16},
+                       {"name": "depth_near", "dtype": "float32"}, {"name": "depth_far", "dtype": "float32"},
+                       *({"name": c, "dtype": "float64" if c == METRIC_UNIT else "image"}
+                         for c in channel_columns(channels))]
+    base = [{"name": "object_id", "dtype": "string"}, {"name": "class_name", "dtype": "string"}, label,
             {"name": "split", "dtype": "string"}, {"name": "source", "dtype": "string"},
             {"name": "source_sha256", "dtype": "string"}, {"name": "voxels", "dtype": "binary"},
             {"name": "entropy", "list": "float32", "length": n_views}]
+    return base if schema < 2 else base + [{"name": "norm_scale", "dtype": "float64"},
+                                           {"name": "norm_offset", "list": "float64", "length": 3}]
 
 
 def _same(manifests: dict[str, dict]) -> dict:
@@ -68,8 +80,9 @@ def card_text(manifests: dict[str, dict], prefix: dict[str, str], sizes: dict[st
 
     m = _same(manifests)
     p, classes = m["params"], m["classes"]
-    n_rings, n_az = p["n_rings"], p["n_azimuths"]
-    n_views, size, grid = n_rings * n_az, p["image_size"], padded_size(p["grid"], p["pad"])
+    rig = Rig.from_params(p)
+    channels = tuple(p.get("channels", ("depth",)))
+    n_views, size, grid = rig.n_views, p["image_size"], padded_size(p["grid"], p["pad"])
     front = {
         "pretty_name": f"MORE multi-view depth dataset ({len(classes)} classes)",
         "license": "other",
@@ -83,7 +96,7 @@ def card_text(manifests: dict[str, dict], prefix: dict[str, str], sizes: dict[st
              "data_files": [{"split": s, "path": f"{prefix[s]}{kind}-*.parquet"} for s in manifests]}
             for kind in ("views", "objects")]
         front["dataset_info"] = [
-            {"config_name": kind, "features": _features(kind, classes, n_views),
+            {"config_name": kind, "features": _features(kind, classes, n_views, channels, m["schema_version"]),
              "splits": [{"name": s, "num_bytes": sizes[s][kind],
                         "num_examples": x["counts"]["views" if kind == "views" else "objects"]}
                        for s, x in manifests.items()]}
@@ -116,13 +129,20 @@ duckdb.sql("SELECT label, count(*) FROM '{prefix[s0]}views-*.parquet' GROUP BY l
 (`depth` decoded to uint8 images); `datasets` has no NPZ reader, so this card declares no configs.
 """
     inputs = ", ".join(str(x["counts"]["inputs"]) for x in manifests.values())
+    layout, views_text = _views_text(rig)
+    v2 = m["schema_version"] >= 2
+    camera_cols = (" (`projection`, `fx`, `fy`, `cx`, `cy` in pixels, `pose` the 4×4 camera-to-world matrix "
+                   "as 16 floats, row-major) and the 8-bit depth's range (`depth_near`, `depth_far`)") if v2 else ""
+    norm_cols = (", `norm_scale` and `norm_offset` (3 floats): the normalization, unit cube = "
+                 "norm_scale · source + norm_offset") if v2 else ""
+    channel_text = "".join("\n  " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit) for c in channels if c != "depth")
     body = f"""
 # MORE multi-view depth dataset
 
 Made by more-data (`more-data render`; its `pipeline/` package) from {inputs}
 input meshes ({', '.join(splits)}): every mesh normalized into the unit cube, voxelized to a
 {grid}³ grid, rendered as {size}×{size} depth images from {n_views} viewpoints
-({n_rings} rings × {n_az} azimuths) and labelled with the Shannon entropy of each view, as
+({layout}) and labelled with the Shannon entropy of each view, as
 in the paper "MORE: Simultaneous Multi-View 3D Object Recognition and Pose Estimation"
 (T. Parisotto, S. Mukherjee, H. Kasaei, Autonomous Robots).
 
@@ -145,23 +165,28 @@ objects, in the same order) and `manifest.json`: counts, the sha256 of every sha
 rejected inputs with their reasons, the params and library versions below.
 
 - `views`: `object_id`, `label`, `view`, `ring`, `azimuth`, `depth` (PNG, 8-bit
-  grayscale, {size}×{size}), `entropy` (bits). One row per object and view; an object's
-  {n_views} views are consecutive, in view order.
+  grayscale, {size}×{size}), `entropy` (bits), the camera{camera_cols}. One row per object and
+  view; an object's {n_views} views are consecutive, in view order.{channel_text}
 - `objects`: `object_id`, `class_name`, `label`, `split`, `source` (the mesh's path
   under the dataset root), `source_sha256`, `voxels` (the {grid}³ boolean grid,
   `numpy.packbits` of the C-order array: `np.unpackbits(np.frombuffer(b, np.uint8))[:{grid ** 3}]
-  .reshape({grid}, {grid}, {grid})`), `entropy` ({n_views} floats, the entropy map in view order).
+  .reshape({grid}, {grid}, {grid})`), `entropy` ({n_views} floats, the entropy map in view order){norm_cols}.
 
 ## Conventions
 
-- **View index** = {n_az}·ring + azimuth. Ring r at polar angle 30°·(r+1) from +Z (ring 0
-  looks down from above); azimuth a at 30°·a from +X, counter-clockwise about +Z seen from
-  above. The entropy map is `entropy.reshape({n_rings}, {n_az})`, `[ring, azimuth]`.
+- **Views** (`rig: {rig.rig}`): {views_text}
 - **Frame**: the object normalized into [-0.5, 0.5]³ (`normalize: {p.get('normalize', 'cube')}`), +Z up.
 - **Camera**: {p['projection']}{f", {p['yfov_deg']}° field of view" if p['projection'] == 'perspective' else ''},
-  at distance {p['distance']} looking at the origin, up = +Z projected; row 0 is the top of the image.
+  looking at the origin, up = +Z projected (or the camera file's up); row 0 is the top of the image.
+  Camera-to-world `pose` (4×4, row-major) in the OpenGL camera frame: the camera looks along
+  its −Z, +Y up, +X right (OpenCV's frame: `pose @ diag(1, −1, −1, 1)`). A pixel (row, col)
+  at depth z (z-depth, object units) is the camera-frame point
+  `((col + 0.5 − cx)·z/fx, −(row + 0.5 − cy)·z/fy, −z)` (orthographic: `(col + 0.5 − cx)/fx`,
+  `−(row + 0.5 − cy)/fy`, fx = fy = pixels per object unit); `pose` takes it to the unit cube,
+  and `(point − norm_offset) / norm_scale` to the source mesh's frame.
 - **8-bit depth**: background 0; the foreground's z-depth mapped linearly to 1..255 within the
-  view's own depth range, nearest = 255, farthest = 1.
+  view's own depth range, nearest = 255, farthest = 1: `z = depth_far − (v − 1)·(depth_far −
+  depth_near)/254` for v ≥ 1.
 - **Entropy**: Shannon entropy in bits of the 256-bin histogram of the 8-bit image, every
   pixel counted (`skimage.measure.shannon_entropy`).
 - **Voxels**: `grid[i, j, k]`, i along x, j along y, k along z; {p['grid']}³ over the unit
@@ -184,6 +209,40 @@ Wu et al., "3D ShapeNets: A Deep Representation for Volumetric Shapes", CVPR 201
 for research use).
 """
     return f"---\n{yaml_text}---\n{body}"
+
+
+CHANNEL_TEXT = {
+    "metric_depth": "`metric_depth`: PNG, 16-bit grey, z-depth = value × `metric_depth_unit` ({unit:.6g} object "
+                    "units per step), 0 = background.",
+    "normals": "`normals`: PNG, 8-bit RGB, the unit normal n of the surface in the unit cube's frame, facing the "
+               "camera, as round((n + 1) × 127.5); (0, 0, 0) = background.",
+    "shaded": "`shaded`: PNG, 8-bit grey, Lambertian under a light at the camera: round(255 × (0.2 + 0.8 cos)), "
+              "cos between the normal and the ray to the camera; 0 = background.",
+    "mask": "`mask`: PNG, 8-bit grey, 255 where the object is, 0 elsewhere.",
+}
+
+
+def _views_text(rig: Rig) -> tuple[str, str]:
+    """A short name of the rig's views, and their conventions, for the card."""
+    if rig.rig == "grid":
+        n_r, n_a = rig.n_rings, rig.n_azimuths
+        return (f"{n_r} rings × {n_a} azimuths",
+                f"view index = {n_a}·ring + azimuth. Ring r at polar angle {180 / (n_r + 1):g}°·(r+1) from +Z "
+                f"(ring 0 looks down from above); azimuth a at {360 / n_a:g}°·a from +X, counter-clockwise about +Z "
+                f"seen from above, at distance {rig.distance}. The entropy map is "
+                f"`entropy.reshape({n_r}, {n_a})`, `[ring, azimuth]`.")
+    if rig.rig == "circle-12":
+        return ("one ring of 12, 30° above the equator",
+                f"view = azimuth, at 30°·view from +X, counter-clockwise about +Z, 30° above the equator (polar "
+                f"angle 60°), at distance {rig.distance} (MVCNN's circle of 12); ring is 0.")
+    if rig.rig == "dodecahedron-20":
+        return ("the 20 vertices of a regular dodecahedron",
+                f"the vertices of a regular dodecahedron ((±1, ±1, ±1) and the cyclic permutations of "
+                f"(0, ±1/φ, ±φ)) at distance {rig.distance}, ordered by polar angle from +Z, then azimuth from +X; "
+                f"ring and azimuth are −1.")
+    return (f"{rig.n_views} cameras of a camera file",
+            "the cameras of the file the build named (positions and up vectors in the `cameras` param below), "
+            "in file order; ring and azimuth are −1.")
 
 
 def _size_category(n: int) -> str:

@@ -15,7 +15,8 @@ from .shards import SCHEMA_VERSION
 # the object cache's key); the render stage's deps in dvc.yaml hold them (tests/test_dvc.py).
 RENDER_CODE = ("data/build.py", "data/dataset.py", "data/objects.py", "data/plan.py", "data/process.py",
                "data/shards.py", "data/tasks.py", "core/jit.py",
-               "geometry/depth.py", "geometry/entropy.py", "geometry/meshio.py", "geometry/normalize.py",
+               "geometry/cameras.py", "geometry/channels.py", "geometry/depth.py", "geometry/entropy.py", "geometry/meshio.py",
+               "geometry/normalize.py",
                "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/voxelize.py")
 
 
@@ -44,7 +45,7 @@ def source_fingerprint(source: str) -> str:
 
 def library_versions(renderer: str) -> dict[str, str]:
     """Versions of what shapes the bytes of a build: Python, numpy, numba, trimesh, scipy,
-    Pillow and zlib (PNG), pyarrow, and the depth backend's (raster: numba, listed already;
+    Pillow and zlib (PNG), isal (the channels' PNGs), pyarrow, and the depth backend's (raster: numba, listed already;
     open3d; or pyrender, PyOpenGL and the Mesa drivers' Debian package). Recorded in the
     manifest, not part of the config hash."""
     import platform
@@ -58,7 +59,7 @@ def library_versions(renderer: str) -> dict[str, str]:
         except metadata.PackageNotFoundError:
             return "not installed"
 
-    names = ["numpy", "numba", "trimesh", "scipy", "pillow", "pyarrow"]
+    names = ["numpy", "numba", "trimesh", "scipy", "pillow", "pyarrow", "isal"]
     names += {"open3d": ["open3d"], "pyrender": ["pyrender", "PyOpenGL"]}.get(renderer, [])
     out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION,
            **{n.lower(): version(n) for n in names}}

@@ -16,18 +16,39 @@ from .fingerprint import object_config
 from .shards import ObjectRow, Reject
 
 
+# the rendered content of an object (what pack stores); the other columns come from its entry
+CONTENT = ("voxels", "entropy", "norm_scale", "norm_offset", "png", "depth_near", "depth_far", "channels")
+
+
+def _pngs(name: str, pngs: list[bytes]) -> dict:
+    return {name: np.frombuffer(b"".join(pngs), np.uint8), f"{name}_sizes": np.array([len(p) for p in pngs], np.int64)}
+
+
+def _unpngs(z, name: str) -> list[bytes]:
+    ends = np.cumsum(z[f"{name}_sizes"])
+    buf = z[name].tobytes()
+    return [buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)]
+
+
 def pack(r: ObjectRow) -> dict:
-    """The arrays of an object's rendered content (voxels, entropy, PNGs) for ``np.savez``."""
-    return {"voxels": np.frombuffer(r.voxels, np.uint8), "entropy": r.entropy,
-            "png": np.frombuffer(b"".join(r.png), np.uint8), "png_sizes": np.array([len(p) for p in r.png], np.int64)}
+    """The arrays of an object's rendered content (voxels, entropy, normalization, depth
+    ranges, the PNGs of every channel) for ``np.savez``."""
+    out = {"voxels": np.frombuffer(r.voxels, np.uint8), "entropy": r.entropy,
+           "norm": np.r_[r.norm_scale, r.norm_offset].astype(np.float64),
+           "range": np.stack([r.depth_near, r.depth_far]).astype(np.float32),
+           "channel_names": np.array(sorted(r.channels), dtype=str), **_pngs("png", r.png)}
+    for c in sorted(r.channels):
+        out.update(_pngs(f"channel_{c}", r.channels[c]))
+    return out
 
 
 def unpack(z, **columns) -> ObjectRow:
     """An :class:`ObjectRow` from :func:`pack`'s arrays and the other columns."""
-    ends = np.cumsum(z["png_sizes"])
-    buf = z["png"].tobytes()
+    norm, rng = z["norm"], z["range"]
     return ObjectRow(**columns, voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
-                     png=[buf[a:b] for a, b in zip(np.r_[0, ends[:-1]], ends)])
+                     norm_scale=float(norm[0]), norm_offset=norm[1:4].copy(), png=_unpngs(z, "png"),
+                     depth_near=rng[0].copy(), depth_far=rng[1].copy(),
+                     channels={str(c): _unpngs(z, f"channel_{c}") for c in z["channel_names"]})
 
 
 def save_partial(path: Path, r: ObjectRow | Reject) -> None:
@@ -35,7 +56,7 @@ def save_partial(path: Path, r: ObjectRow | Reject) -> None:
     if isinstance(r, Reject):
         arrays = {"meta": np.array(json.dumps({"reject": asdict(r)}))}
     else:
-        meta = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in ("voxels", "entropy", "png")}
+        meta = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in CONTENT}
         arrays = {"meta": np.array(json.dumps({"row": meta})), **pack(r)}
     atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
 

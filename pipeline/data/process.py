@@ -1,4 +1,5 @@
-"""The per-object computation: mesh -> unit cube -> voxels -> 60 depth views -> entropy."""
+"""The per-object computation: mesh -> unit cube -> voxels -> depth views (and the optional
+channels, in the same render) -> entropy."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import DataSpec
+from ..geometry.channels import TRIANGLE_CHANNELS, render_channels
 from ..geometry.depth import encode_depth_counts
 from ..geometry.entropy import entropy_from_counts
 from ..geometry.normalize import normalize
@@ -22,12 +24,17 @@ class ObjectData:
     ``depth``: (n_views, H, W) uint8 8-bit depth images (see :mod:`pipeline.geometry.depth`).
     ``entropy``: (n_views,) float32 bits, index ``12 * ring + azimuth``.
     ``transform``: (4, 4) the normalization applied to the source vertices.
+    ``near``, ``far``: (n_views,) float32 each view's depth range (:func:`pipeline.geometry.depth.depth_range`).
+    ``channels``: the optional channels asked for (:mod:`pipeline.geometry.channels`), name -> images.
     """
 
     voxels: np.ndarray
     depth: np.ndarray
     entropy: np.ndarray
     transform: np.ndarray
+    near: np.ndarray
+    far: np.ndarray
+    channels: dict
 
 
 def prepare_mesh(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec | None = None
@@ -43,8 +50,17 @@ def prepare_mesh(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec | None 
 def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer,
                  spec: DataSpec | None = None) -> ObjectData:
     """Run the whole per-object path on a validated mesh (see :func:`pipeline.geometry.meshio.load_mesh`):
-    :func:`prepare_mesh`, all views rendered, 8-bit encoded, entropies."""
+    :func:`prepare_mesh`, all views rendered, 8-bit encoded, entropies, and the channels of
+    ``spec.channels`` from the same render."""
+    spec = spec or DataSpec()
     v, vox, transform = prepare_mesh(vertices, faces, spec)
-    depth8, hist = encode_depth_counts(renderer(v, faces))
+    ids = None
+    if any(c in spec.channels for c in TRIANGLE_CHANNELS):
+        depth, ids = renderer.render_ids(v, faces)
+    else:
+        depth = renderer(v, faces)
+    depth8, hist, near, far = encode_depth_counts(depth, ranges=True)
     ent = entropy_from_counts(hist).astype(np.float32)
-    return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform)
+    channels = render_channels(depth, ids, v, faces, renderer.rig, spec.channels)
+    return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform, near=near, far=far,
+                      channels=channels)

@@ -1,4 +1,4 @@
-"""The shard format (schema version 1): writing (:class:`ShardWriter`) and reading
+"""The shard format (schema version 2): writing (:class:`ShardWriter`) and reading
 (:class:`SplitReader`); checking a split is :mod:`pipeline.data.verify`.
 
 Layout of one split, ``OUT/<split>/``::
@@ -10,8 +10,12 @@ Layout of one split, ``OUT/<split>/``::
 Shard ``k`` holds the objects of input entries ``k*S .. (k+1)*S-1`` of the
 split's manifest order (``S`` = shard size); rejected inputs leave no rows, so
 shards may be shorter than ``S``. ``--format npz`` writes ``.npz`` shards of the
-same content, with the depth images decoded to uint8 arrays. The columns are described in
-``docs/shards.md``; :data:`OBJECT_COLUMNS` and :data:`VIEW_COLUMNS` are the definition.
+same content, with the images decoded to arrays. The columns are described in
+``docs/shards.md``; :data:`OBJECT_COLUMNS`, :data:`VIEW_COLUMNS` and the optional
+channel columns (:data:`pipeline.geometry.channels.CHANNELS`) are the definition.
+
+Schema 2 adds the cameras (intrinsics, pose, each view's depth range) to the views and
+the normalization to the objects; a reader of schema 2 reads schema 1 too.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import io
 import json
 import zipfile
 from collections.abc import Iterator
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,10 +33,11 @@ from ..config import FORMATS
 from ..core.errors import DatasetError
 from ..core.fileio import AtomicFile, atomic_write, sha256_file
 from ..geometry.depth import png_decode
-from ..geometry.rig import ring_azimuth
+from ..geometry.rig import Rig
 from ..geometry.voxelize import padded_size
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 META_KEY = "more_data"
 
 # A Parquet row group holds ROW_GROUP_OBJECTS whole objects (so the views of one object never
@@ -55,7 +60,12 @@ class ObjectRow:
     source_sha256: str
     voxels: bytes          # np.packbits of the (G, G, G) bool grid, C order
     entropy: np.ndarray    # (n_views,) float32, bits
+    norm_scale: float      # normalized = norm_scale * source + norm_offset
+    norm_offset: np.ndarray    # (3,) float64
     png: list[bytes]       # n_views 8-bit grayscale PNGs, in view order
+    depth_near: np.ndarray     # (n_views,) float32: each view's nearest hit (decodes the 8-bit depth)
+    depth_far: np.ndarray      # (n_views,) float32: ... and farthest
+    channels: dict = field(default_factory=dict)   # optional channel -> n_views PNGs
 
 
 @dataclass
@@ -67,8 +77,18 @@ class Reject:
     reason: str
 
 
-OBJECT_COLUMNS = tuple(f.name for f in fields(ObjectRow) if f.name != "png")
-VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy")
+OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source_sha256", "voxels", "entropy",
+                  "norm_scale", "norm_offset")
+# the camera of a view (the same for every object: the rig's) and its depth range
+CAMERA_COLUMNS = ("projection", "fx", "fy", "cx", "cy", "pose", "depth_near", "depth_far")
+VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy", *CAMERA_COLUMNS)
+METRIC_UNIT = "metric_depth_unit"   # beside metric_depth: object units per step
+CHANNEL_PNGS = ("metric_depth", "normals", "shaded", "mask")
+
+
+def channel_columns(channels) -> tuple[str, ...]:
+    """The views columns of the optional channels, in order (after :data:`VIEW_COLUMNS`)."""
+    return tuple(x for c in channels if c != "depth" for x in ((c, METRIC_UNIT) if c == "metric_depth" else (c,)))
 
 
 def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
@@ -78,9 +98,9 @@ def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
 
 # ---------------------------------------------------------------- writing
 def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[ObjectRow], meta: dict,
-                n_views: int) -> dict:
+                rig: Rig, channels=("depth",)) -> dict:
     """Write one shard pair of ``rows`` at once (:class:`ShardWriter`); return its manifest record."""
-    w = ShardWriter(out, index, count, fmt, n_views, meta["n_azimuths"])
+    w = ShardWriter(out, index, count, fmt, rig, channels)
     try:
         for r in rows:
             w.add(r)
@@ -100,21 +120,23 @@ class ShardWriter:
     are written whole at ``close``. ``abort()`` removes the temp files.
     """
 
-    def __init__(self, out: Path, index: int, count: int, fmt: str, n_views: int, n_azimuths: int):
+    def __init__(self, out: Path, index: int, count: int, fmt: str, rig: Rig, channels=("depth",)):
         if fmt not in FORMATS:
             raise ValueError(f"unknown shard format {fmt!r}; choose from {', '.join(FORMATS)}")
         self.out, self.index, self.count, self.fmt = Path(out), index, count, fmt
-        self.n_views, self.n_azimuths = n_views, n_azimuths
+        self.rig, self.n_views, self.channels = rig, rig.n_views, tuple(channels)
+        self.cameras = rig_columns(rig)
         self.obj_name, self.view_name = shard_names(index, count, fmt)
         self.rows: list[ObjectRow] = []
         self.files, self.writers = {}, {}
         if fmt == "parquet":
             import pyarrow.parquet as pq
 
-            for kind, name, schema in (("views", self.view_name, _views_schema()),
-                                       ("objects", self.obj_name, _objects_schema(n_views))):
+            for kind, name, schema in (("views", self.view_name, _views_schema(self.channels)),
+                                       ("objects", self.obj_name, _objects_schema(self.n_views))):
                 af = self.files[kind] = AtomicFile(self.out / name)
-                self.writers[kind] = af.guard(lambda: pq.ParquetWriter(af.file, schema, compression="zstd",
+                self.writers[kind] = af.guard(lambda: pq.ParquetWriter(af.file, schema,
+                                                                       compression=_compression(schema),
                                                                        write_statistics=False))
 
     def add(self, row: ObjectRow) -> None:
@@ -125,8 +147,7 @@ class ShardWriter:
     def _flush(self) -> None:
         if not self.rows:
             return
-        tables = {"views": _views_table(_view_columns(self.rows, self.n_views, self.n_azimuths),
-                                        [p for r in self.rows for p in r.png]),
+        tables = {"views": _views_table(self._view_columns(self.rows), self.channels),
                   "objects": _objects_table(_object_columns(self.rows), self.n_views)}
         for kind, t in tables.items():
             self.files[kind].guard(lambda: self.writers[kind].write_table(t))
@@ -155,17 +176,41 @@ class ShardWriter:
         for af in self.files.values():
             af.abort()
 
+    def _view_columns(self, rows: list[ObjectRow]) -> dict:
+        """The views columns of ``rows``: object id, label, the rig's columns repeated, the
+        entropies and depth ranges, the PNGs of every channel (``depth`` first)."""
+        n = self.n_views
+        cols = {"object_id": [r.object_id for r in rows for _ in range(n)],
+                "label": np.repeat(np.array([r.label for r in rows], np.int32), n)}
+        cols.update({k: (v * len(rows) if isinstance(v, list) else np.tile(v, (len(rows),) + (1,) * (v.ndim - 1)))
+                     for k, v in self.cameras.items()})
+        for name in ("entropy", "depth_near", "depth_far"):
+            cols[name] = (np.concatenate([getattr(r, name) for r in rows]).astype(np.float32) if rows
+                          else np.zeros(0, np.float32))
+        cols["depth"] = [p for r in rows for p in r.png]
+        for c in self.channels:
+            if c != "depth":
+                cols[c] = [p for r in rows for p in r.channels[c]]
+        if "metric_depth" in self.channels:
+            cols[METRIC_UNIT] = np.full(n * len(rows), self.rig.depth16_unit)
+        return cols
+
     def _write_npz(self, meta: dict) -> None:
         rows, n_views = self.rows, self.n_views
-        view_cols = _view_columns(rows, n_views, self.n_azimuths)
+        view_cols = self._view_columns(rows)
         size = meta["image_size"]
-        pngs = [p for r in rows for p in r.png]
-        depth = np.stack([png_decode(p) for p in pngs]) if pngs else np.zeros((0, size, size), np.uint8)
-        _write_npz(self.out / self.view_name, {**{k: np.asarray(view_cols[k]) for k in view_cols}, "depth": depth},
-                   meta)
+        blank = {"normals": (0, size, size, 3), "metric_depth": (0, size, size)}
+        for c in self.channels:      # images decoded to arrays
+            pngs = view_cols[c]
+            view_cols[c] = np.stack([png_decode(p) for p in pngs]) if pngs else \
+                np.zeros(blank.get(c, (0, size, size)), np.uint16 if c == "metric_depth" else np.uint8)
+        _write_npz(self.out / self.view_name, {k: np.asarray(v) for k, v in view_cols.items()}, meta)
         obj_cols = _object_columns(rows)
         arrays = {k: np.asarray(obj_cols[k]) for k in ("object_id", "class_name", "split", "source",
                                                         "source_sha256")}
+        arrays["norm_scale"] = np.asarray(obj_cols["norm_scale"], np.float64)
+        arrays["norm_offset"] = (np.stack(obj_cols["norm_offset"]).astype(np.float64) if rows
+                                 else np.zeros((0, 3), np.float64))
         arrays["label"] = np.asarray(obj_cols["label"], np.int32)
         arrays["voxels"] = (np.stack([np.frombuffer(b, np.uint8) for b in obj_cols["voxels"]]) if rows
                             else np.zeros((0, meta["voxel_bytes"]), np.uint8))
@@ -178,17 +223,16 @@ def _object_columns(rows: list[ObjectRow]) -> dict:
     return {k: [getattr(r, k) for r in rows] for k in OBJECT_COLUMNS}
 
 
-def _view_columns(rows: list[ObjectRow], n_views: int, n_azimuths: int) -> dict:
-    """The views columns of ``rows`` but the depth: object id, label, view, ring, azimuth, entropy."""
-    view = np.tile(np.arange(n_views, dtype=np.int16), len(rows))
-    ring, az = ring_azimuth(view, n_azimuths)
-    return {
-        "object_id": [r.object_id for r in rows for _ in range(n_views)],
-        "label": np.repeat(np.array([r.label for r in rows], np.int32), n_views),
-        "view": view, "ring": ring.astype(np.int8), "azimuth": az.astype(np.int8),
-        "entropy": np.concatenate([r.entropy for r in rows]).astype(np.float32) if rows
-        else np.zeros(0, np.float32),
-    }
+def rig_columns(rig: Rig) -> dict:
+    """The per-view columns that depend on the rig alone, (n_views, ...) each: view, ring,
+    azimuth, projection, fx, fy, cx, cy (pixels) and the (16,) row-major camera-to-world pose."""
+    ring, az = rig.ring_azimuth()
+    fx, fy, cx, cy = rig.intrinsics()
+    n = rig.n_views
+    return {"view": np.arange(n, dtype=np.int16), "ring": np.asarray(ring).astype(np.int8),
+            "azimuth": np.asarray(az).astype(np.int8), "projection": [rig.projection] * n,
+            **{k: np.full(n, v, np.float32) for k, v in (("fx", fx), ("fy", fy), ("cx", cx), ("cy", cy))},
+            "pose": rig.poses().reshape(n, 16).astype(np.float32)}
 
 
 def shard_record(out: Path, index: int, count: int, fmt: str, sha256=None) -> dict:
@@ -206,32 +250,49 @@ def _objects_schema(n_views: int):
     return pa.schema([
         ("object_id", pa.string()), ("class_name", pa.string()), ("label", pa.int32()), ("split", pa.string()),
         ("source", pa.string()), ("source_sha256", pa.string()), ("voxels", pa.binary()),
-        ("entropy", pa.list_(pa.float32(), n_views)),
+        ("entropy", pa.list_(pa.float32(), n_views)), ("norm_scale", pa.float64()),
+        ("norm_offset", pa.list_(pa.float64(), 3)),
     ])
 
 
-def _views_schema():
+def _views_schema(channels=("depth",)):
     import pyarrow as pa
 
+    extra = [(c, pa.float64() if c == METRIC_UNIT else pa.binary()) for c in channel_columns(channels)]
     return pa.schema([
         ("object_id", pa.string()), ("label", pa.int32()), ("view", pa.int16()), ("ring", pa.int8()),
-        ("azimuth", pa.int8()), ("depth", pa.binary()), ("entropy", pa.float32()),
+        ("azimuth", pa.int8()), ("depth", pa.binary()), ("entropy", pa.float32()), ("projection", pa.string()),
+        ("fx", pa.float32()), ("fy", pa.float32()), ("cx", pa.float32()), ("cy", pa.float32()),
+        ("pose", pa.list_(pa.float32(), 16)), ("depth_near", pa.float32()), ("depth_far", pa.float32()), *extra,
     ])
+
+
+def _compression(schema):
+    """zstd for every column but the channels' PNGs, which are deflated already (zstd would
+    spend time on them for a few percent)."""
+    png = [n for n in schema.names if n in CHANNEL_PNGS]
+    return {n: "none" if n in png else "zstd" for n in schema.names} if png else "zstd"
+
+
+def _fixed_list(rows, width: int, dtype):
+    import pyarrow as pa
+
+    flat = np.concatenate([np.asarray(x, dtype).reshape(-1) for x in rows]) if len(rows) else np.zeros(0, dtype)
+    return pa.FixedSizeListArray.from_arrays(pa.array(flat), width)
 
 
 def _objects_table(cols, n_views):
     import pyarrow as pa
 
-    ent = [np.asarray(e, np.float32) for e in cols["entropy"]]
-    data = {**cols, "entropy": pa.FixedSizeListArray.from_arrays(
-        pa.array(np.concatenate(ent) if ent else np.zeros(0, np.float32)), n_views)}
+    data = {**cols, "entropy": _fixed_list(cols["entropy"], n_views, np.float32),
+            "norm_offset": _fixed_list(cols["norm_offset"], 3, np.float64)}
     return pa.table(data, schema=_objects_schema(n_views))
 
 
-def _views_table(cols, pngs):
+def _views_table(cols, channels):
     import pyarrow as pa
 
-    return pa.table({**cols, "depth": pngs}, schema=_views_schema())
+    return pa.table({**cols, "pose": _fixed_list(cols["pose"], 16, np.float32)}, schema=_views_schema(channels))
 
 
 def _write_npz(path: Path, arrays: dict, meta: dict) -> None:
@@ -289,13 +350,23 @@ class SplitReader:
         except (OSError, ValueError) as e:
             raise DatasetError(f"{mpath}: unreadable manifest: {e}") from None
         v = self.manifest.get("schema_version")
-        if v != SCHEMA_VERSION:
-            raise DatasetError(f"{mpath}: schema version {v!r}, this reader reads version {SCHEMA_VERSION}")
+        if v not in READABLE_VERSIONS:
+            raise DatasetError(f"{mpath}: schema version {v!r}, this reader reads versions "
+                               f"{', '.join(map(str, READABLE_VERSIONS))}")
         self.classes: list[str] = self.manifest["classes"]
         self.format: str = self.manifest["format"]
         p = self.manifest["params"]
         self.grid_size: int = padded_size(p["grid"], p["pad"])
-        self.n_views: int = p["n_rings"] * p["n_azimuths"]
+        self.rig: Rig = Rig.from_params(p)
+        self.n_views: int = self.rig.n_views
+        self.channels: tuple[str, ...] = tuple(p.get("channels", ("depth",)))
+
+    def require_grid(self, what: str) -> None:
+        """A :class:`DatasetError` unless this split's views are the paper's grid: ``what``
+        (an entropy map, its 3D CNN, view selection, the pose) needs rings and azimuths."""
+        if not self.rig.is_grid:
+            raise DatasetError(f"{self.path}: {what} needs the grid of views (views.rig: grid), and this split was "
+                               f"rendered with views.rig: {self.rig.rig}")
 
     def __len__(self) -> int:
         return self.manifest["counts"]["objects"]
@@ -356,14 +427,48 @@ class SplitReader:
                 yield row
 
     def views(self, decode: bool = True, columns: list[str] | None = None) -> Iterator[dict]:
-        """One dict per view: ``object_id, label, view, ring, azimuth, depth, entropy``;
-        ``depth`` a (224,224) uint8 array (PNG bytes with ``decode=False``, Parquet only)."""
+        """One dict per view: ``object_id, label, view, ring, azimuth, depth, entropy``, the
+        camera columns and the optional channels; ``depth`` a (224,224) uint8 array, every
+        channel an array (PNG bytes with ``decode=False``, Parquet only), ``pose`` (4, 4)."""
         for batch in self.batches("views", columns):
             for i in range(len(batch["object_id"])):
                 row = {k: batch[k][i] for k in batch}
-                if decode and isinstance(row.get("depth"), bytes):
-                    row["depth"] = png_decode(row["depth"])
+                for c in self.channels:
+                    if decode and isinstance(row.get(c), bytes):
+                        row[c] = png_decode(row[c])
+                if "pose" in row:
+                    row["pose"] = np.asarray(row["pose"], np.float64).reshape(4, 4)
                 yield row
+
+
+def view_depth(view: dict) -> np.ndarray:
+    """A views row's z-depth (H, W) float, object units, 0 = background: from the
+    ``metric_depth`` channel if the row has it, else the 8-bit depth and its range."""
+    from ..geometry.depth import decode_depth
+
+    def image(name):
+        x = view[name]
+        return png_decode(x) if isinstance(x, bytes) else np.asarray(x)
+
+    if view.get("metric_depth") is not None:
+        return image("metric_depth").astype(np.float64) * view[METRIC_UNIT]
+    return decode_depth(image("depth"), view["depth_near"], view["depth_far"]).astype(np.float64)
+
+
+def view_points(view: dict, obj: dict | None = None) -> dict:
+    """The 3D points of a views row's foreground pixels (schema 2): ``unit`` (P, 3) in the unit
+    cube, ``source`` (P, 3) in the source mesh's frame (with ``obj``, the object's objects row:
+    its ``norm_scale``, ``norm_offset``), ``pixels`` ``(rows, cols)``. Depth as :func:`view_depth`."""
+    from ..geometry.cameras import backproject, to_source
+
+    if "pose" not in view:
+        raise DatasetError("this views row has no camera (schema 1 shards): render it again to get points")
+    unit, pixels = backproject(view_depth(view), view["fx"], view["fy"], view["cx"], view["cy"],
+                               np.asarray(view["pose"]), view.get("projection", "perspective"))
+    out = {"unit": unit, "pixels": pixels}
+    if obj is not None:
+        out["source"] = to_source(unit, obj["norm_scale"], obj["norm_offset"])
+    return out
 
 
 def _column(col):

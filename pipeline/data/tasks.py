@@ -14,7 +14,7 @@ import numpy as np
 
 from ..config import DataSpec
 from ..core.errors import DatasetError, MeshError
-from ..geometry.depth import png_bytes
+from ..geometry.depth import png_stack
 from .dataset import safe_join
 from .objects import ObjectCache
 from .shards import ObjectRow, Reject, ShardWriter, shard_names, shard_record
@@ -83,7 +83,9 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     return ObjectRow(object_id=entry["object_id"], class_name=entry["class_name"], label=int(entry["label"]),
                      split=entry["split"], source=entry["path"], source_sha256=entry["sha256"],
                      voxels=np.packbits(obj.voxels.ravel()).tobytes(), entropy=obj.entropy.astype(np.float32),
-                     png=[png_bytes(img) for img in obj.depth])
+                     norm_scale=float(obj.transform[0, 0]), norm_offset=obj.transform[:3, 3].astype(np.float64),
+                     png=png_stack(obj.depth), depth_near=obj.near, depth_far=obj.far,
+                     channels={c: png_stack(images, fast=True) for c, images in obj.channels.items()})
 
 
 def shard_meta(chunk_meta: dict, rejects: list[Reject], rows: int) -> dict:
@@ -96,7 +98,7 @@ def write_objects(out: Path, k: int, count: int, spec: DataSpec, chunk_meta: dic
                   objects: Iterable[ObjectRow | Reject]) -> dict:
     """Write shard ``k`` of ``count`` into ``out`` from its objects, in input order (rows for
     the accepted ones, the rejects in its metadata); return the metadata."""
-    writer = ShardWriter(out, k, count, spec.format, spec.rig.n_views, spec.rig.n_azimuths)
+    writer = ShardWriter(out, k, count, spec.format, spec.rig, spec.channels)
     try:
         rows, rejects = 0, []
         for r in objects:

@@ -11,7 +11,7 @@ from ..core.errors import DatasetError
 from ..core.fileio import sha256_file
 from ..geometry.depth import png_decode
 from ..geometry.entropy import entropy_from_counts, histograms
-from .shards import SCHEMA_VERSION, SplitReader, read_shard_meta
+from .shards import SCHEMA_VERSION, SplitReader, read_shard_meta, rig_columns
 
 
 def verify_split(path: str | Path, deep: bool = True, jobs: int = 1) -> list[str]:
@@ -43,7 +43,7 @@ def verify_split(path: str | Path, deep: bool = True, jobs: int = 1) -> list[str
             meta = read_shard_meta(f)
             if meta is None:
                 problems.append(f"{f}: unreadable shard")
-            elif meta.get("config") != m["config"] or meta.get("schema_version") != SCHEMA_VERSION:
+            elif meta.get("config") != m["config"] or meta.get("schema_version") != m.get("schema_version", SCHEMA_VERSION):
                 problems.append(f"{f}: written by another run (config {meta.get('config')}, manifest {m['config']})")
     if problems or not deep:
         return problems
@@ -87,6 +87,7 @@ def _check_unit(path: Path, kind: str, unit) -> tuple[list, list[str]]:
     reader = SplitReader(path)
     p = reader.manifest["params"]
     n_views, size, pad = reader.n_views, p["image_size"], p["pad"]
+    cameras = rig_columns(reader.rig)
     batch = reader.read_unit(unit)
     keys, problems, hists, stored = [], [], [], []
     for i in range(len(batch["object_id"])):
@@ -113,12 +114,39 @@ def _check_unit(path: Path, kind: str, unit) -> tuple[list, list[str]]:
             continue
         hists.append(histograms(img[None])[0])
         stored.append((oid, row["view"], row["entropy"]))
+        problems += _check_camera(reader, row, img, cameras)
     if hists:   # the entropies of the whole unit at once (entropy_from_counts: view_entropies' arithmetic)
         found = entropy_from_counts(np.stack(hists))
         for (oid, view, want), got in zip(stored, found):
             if not abs(got - want) <= 1e-5:
                 problems.append(f"{oid} view {view}: stored entropy differs from its image's")
     return keys, problems
+
+
+def _check_camera(reader: SplitReader, row: dict, depth8: np.ndarray, cameras: dict) -> list[str]:
+    """The problems of one view's camera and channels (schema 2): the camera is the rig's, the
+    depth range holds a view's hits, every channel decodes to its shape, the mask is the depth's."""
+    if "pose" not in row:      # schema 1: no cameras
+        return []
+    oid, v = row["object_id"], int(row["view"])
+    where = f"{oid} view {v}"
+    out = []
+    for k in ("fx", "fy", "cx", "cy", "pose"):
+        if not np.allclose(np.asarray(row[k], np.float64), np.asarray(cameras[k][v], np.float64), atol=1e-5):
+            out.append(f"{where}: {k} is not the rig's")
+    if (depth8 > 0).any() != (row["depth_far"] > 0) or row["depth_near"] > row["depth_far"]:
+        out.append(f"{where}: depth range {row['depth_near']}..{row['depth_far']} does not fit its image")
+    size = depth8.shape
+    for c in reader.channels:
+        if c == "depth":
+            continue
+        img = png_decode(row[c]) if isinstance(row[c], bytes) else np.asarray(row[c])
+        want = ((*size, 3), np.uint8) if c == "normals" else (size, np.uint16 if c == "metric_depth" else np.uint8)
+        if img.shape != want[0] or img.dtype != want[1]:
+            out.append(f"{where}: {c} image {img.shape} {img.dtype}, want {want[0]} {np.dtype(want[1])}")
+        elif c == "mask" and not np.array_equal(img > 0, depth8 > 0):
+            out.append(f"{where}: mask differs from the depth's foreground")
+    return out
 
 
 def summary(path: str | Path) -> dict:

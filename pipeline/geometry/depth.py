@@ -5,6 +5,10 @@ within the view's own depth range: the nearest hit is 255, the farthest 1
 (``1 + round(254 * (far - d) / (far - near))``). A view whose hits all lie at
 one depth is 255 wherever it hits. An empty view is all 0. This is the
 per-view min-max normalization of the MORE authors.
+
+Each view's range (:func:`depth_range`: the nearest and farthest hit, float32) is stored
+beside it, so :func:`decode_depth` turns the 8-bit image back into z-depth, within half a
+step of ``(far - near) / 254``.
 """
 
 from __future__ import annotations
@@ -37,21 +41,43 @@ def encode_depth(depth: np.ndarray) -> np.ndarray:
     return out.reshape(d.shape)
 
 
-def encode_depth_counts(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def depth_range(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, H, W) float z-depth -> ``(near, far)``, each (N,) float32: the nearest and farthest
+    hit of each view, the range :func:`encode_depth` maps to 255..1 (0, 0 for an empty view)."""
+    d = np.asarray(depth, dtype=np.float32).reshape(len(depth), -1)
+    hit = d > 0
+    any_hit = hit.any(axis=1)
+    near = np.where(hit, d, np.float32(np.inf)).min(axis=1)
+    far = d.max(axis=1)       # background is 0, below every hit
+    return np.where(any_hit, near, 0).astype(np.float32), np.where(any_hit, far, 0).astype(np.float32)
+
+
+def decode_depth(depth8: np.ndarray, near: float, far: float) -> np.ndarray:
+    """The inverse of :func:`encode_depth` for one view: uint8 (H, W) and the view's range
+    -> float32 z-depth (0 = background): ``far - (v - 1) * (far - near) / 254``."""
+    v = np.asarray(depth8).astype(np.float32)
+    z = np.float32(far) - (v - 1) * (np.float32(far) - np.float32(near)) / np.float32(254)
+    return np.where(v > 0, z, 0).astype(np.float32)
+
+
+def encode_depth_counts(depth: np.ndarray, ranges: bool = False):
     """:func:`encode_depth` of (N, H, W) views and each view's 256-bin histogram, in one
-    compiled pass: ``(uint8 (N, H, W), int64 (N, 256))``. Identical to the numpy path."""
+    compiled pass: ``(uint8 (N, H, W), int64 (N, 256))``. Identical to the numpy path.
+    ``ranges``: also ``near, far``, each (N,) float32, as :func:`depth_range` gives them."""
     d = np.ascontiguousarray(depth, dtype=np.float32)
     if d.ndim != 3:
         raise ValueError(f"expected (N, H, W) depth views, got shape {d.shape}")
     out = np.zeros(d.shape, np.uint8)
     hist = np.zeros((d.shape[0], 256), np.int64)
-    _encode_kernel()(d, out, hist)
-    return out, hist
+    rng = np.zeros((d.shape[0], 2), np.float32)
+    _encode_kernel()(d, out, hist, rng)
+    return (out, hist, rng[:, 0].copy(), rng[:, 1].copy()) if ranges else (out, hist)
 
 
-def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
-    """``out`` preset to 0. Pass 1 finds each view's depth range and the rows and columns
-    that hold hits; pass 2 encodes only that box (the rest is background: 0, counted at once)."""
+def _encode_loop(d, out, hist, rng):  # pragma: no cover - runs compiled
+    """``out`` and ``rng`` preset to 0. Pass 1 finds each view's depth range (into ``rng``)
+    and the rows and columns that hold hits; pass 2 encodes only that box (the rest is
+    background: 0, counted at once)."""
     n, h, w = d.shape
     for i in range(n):
         near = np.float32(np.inf)
@@ -69,6 +95,8 @@ def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
             if row_hi >= 0:
                 r0, r1 = min(r0, r), r
                 c0, c1 = min(c0, row_lo), max(c1, row_hi)
+        if r1 >= 0:
+            rng[i, 0], rng[i, 1] = near, far
         flat = not far > near
         span = np.float32(1.0) if flat else far - near
         box = 0
@@ -90,28 +118,65 @@ def _encode_loop(d, out, hist):  # pragma: no cover - runs compiled
 _encode_kernel = lazy_njit(_encode_loop, error_model="numpy")   # span is never 0
 
 
-def png_bytes(image: np.ndarray, level: int = 3) -> bytes:
-    """Encode a (H, W) uint8 image as 8-bit grayscale PNG bytes.
+def png_bytes(image: np.ndarray, level: int = 3, fast: bool = False) -> bytes:
+    """Encode an image as PNG bytes: (H, W) uint8 (8-bit grey), (H, W, 3) uint8 (8-bit RGB)
+    or (H, W) uint16 (16-bit grey, big-endian as PNG stores it).
 
     Deterministic: every row uses PNG's "Up" filter, then zlib at ``level`` with the
     run-length strategy (``Z_RLE``: the background and the Up-filtered depth are mostly runs;
-    on ModelNet views it is faster than the default strategy and smaller). Any PNG reader
-    decodes it (tested against Pillow).
+    on ModelNet views it is faster than the default strategy and smaller). ``fast``: deflate
+    with ISA-L at its level 1 instead (the optional channels: about 6x faster than zlib here
+    and smaller on these images). Any PNG reader decodes either (tested against Pillow).
     """
-    im = np.ascontiguousarray(image, dtype=np.uint8)
-    if im.ndim != 2:
-        raise ValueError(f"expected a (H, W) image, got shape {im.shape}")
-    h, w = im.shape
-    raw = np.empty((h, w + 1), np.uint8)
-    raw[:, 0] = 2  # filter type Up: each byte minus the byte above (mod 256)
-    raw[0, 1:] = im[0]
-    np.subtract(im[1:], im[:-1], out=raw[1:, 1:])
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)  # 8-bit grayscale, no interlace
-    z = zlib.compressobj(level, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
-    idat = z.compress(raw.tobytes()) + z.flush()
-    return _PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
+    im = np.asarray(image)
+    return png_stack(im[None], level, fast)[0]
 
 
+def png_stack(images: np.ndarray, level: int = 3, fast: bool = False) -> list[bytes]:
+    """:func:`png_bytes` of each image of a stack (N, H, W) or (N, H, W, 3), the filter of
+    all of them in one pass."""
+    im = np.asarray(images)
+    if im.dtype == np.uint16 and im.ndim == 3:
+        bits, colour, data = 16, 0, np.ascontiguousarray(im, ">u2").view(np.uint8)
+    elif im.dtype == np.uint8 and im.ndim == 3:
+        bits, colour, data = 8, 0, np.ascontiguousarray(im)
+    elif im.dtype == np.uint8 and im.ndim == 4 and im.shape[3] == 3:
+        bits, colour, data = 8, 2, np.ascontiguousarray(im).reshape(*im.shape[:2], -1)
+    else:
+        raise ValueError(f"expected (H, W) uint8 or uint16 or (H, W, 3) uint8 images, got {im.dtype} "
+                         f"{im.shape[1:]}")
+    n, h, w = im.shape[:3]
+    raw = np.empty((n, h, data.shape[2] + 1), np.uint8)
+    _up_filter_kernel()(data, raw)
+    head = _PNG_SIGNATURE + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, bits, colour, 0, 0, 0))  # no interlace
+    tail = _chunk(b"IEND", b"")
+    if fast:
+        from isal import isal_zlib
+
+        deflate = lambda b: isal_zlib.compress(b, 1)  # noqa: E731
+    else:
+        def deflate(b):
+            z = zlib.compressobj(level, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
+            return z.compress(b) + z.flush()
+    return [head + _chunk(b"IDAT", deflate(memoryview(r.reshape(-1)))) + tail for r in raw]   # no copies
+
+
+def _up_filter_loop(data, raw):  # pragma: no cover - runs compiled
+    """PNG's filter type Up on every row of (N, H, B) bytes: ``raw[:, :, 0] = 2``, then each
+    byte minus the byte above it (mod 256); the first row as it is."""
+    n, h, b = data.shape
+    for i in range(n):
+        for r in range(h):
+            raw[i, r, 0] = 2
+            if r == 0:
+                for c in range(b):
+                    raw[i, 0, c + 1] = data[i, 0, c]
+            else:
+                for c in range(b):
+                    raw[i, r, c + 1] = data[i, r, c] - data[i, r - 1, c]
+
+
+_up_filter_kernel = lazy_njit(_up_filter_loop)
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
@@ -120,20 +185,21 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def png_decode(data: bytes) -> np.ndarray:
-    """PNG bytes -> (H, W) uint8 (8-bit grayscale).
+    """PNG bytes -> (H, W) uint8 (8-bit grey), (H, W, 3) uint8 (RGB) or (H, W) uint16 (16-bit grey).
 
-    PNGs as :func:`png_bytes` writes them (8-bit grayscale, no interlace, every row "Up")
-    are decoded here directly: inflate, then a running sum down the columns (mod 256), with
-    the CRC of every chunk checked; anything else goes to Pillow. Both give the same array
-    (tested)."""
+    PNGs as :func:`png_bytes` writes them (no interlace, every row "Up") are decoded here
+    directly: inflate, then a running sum down the columns (mod 256), with the CRC of every
+    chunk checked; anything else goes to Pillow. Both give the same array (tested)."""
     fast = _decode_own_png(data)
     if fast is not None:
         return fast
     from PIL import Image
 
     with Image.open(io.BytesIO(data)) as im:
-        if im.mode != "L":
-            raise ValueError(f"expected an 8-bit grayscale PNG, got mode {im.mode}")
+        if im.mode in ("I;16", "I;16B", "I"):
+            return np.asarray(im).astype(np.uint16)
+        if im.mode not in ("L", "RGB"):
+            raise ValueError(f"expected a grey or RGB PNG, got mode {im.mode}")
         return np.asarray(im, dtype=np.uint8).copy()
 
 
@@ -149,10 +215,10 @@ def _decode_own_png(data: bytes) -> np.ndarray | None:
                 zlib.crc32(kind + body):
             return None
         if kind == b"IHDR":
-            w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", body)
-            if (depth, colour, interlace) != (8, 0, 0):
+            w, h, bits, colour, _, _, interlace = struct.unpack(">IIBBBBB", body)
+            if (bits, colour) not in ((8, 0), (8, 2), (16, 0)) or interlace:
                 return None
-            size = (h, w)
+            size, kind_ = (h, w), (bits, colour)
         elif kind == b"IDAT":
             idat.append(body)
         elif kind == b"IEND":
@@ -161,13 +227,17 @@ def _decode_own_png(data: bytes) -> np.ndarray | None:
     if size is None or not idat:
         return None
     h, w = size
+    row = w * {(8, 0): 1, (8, 2): 3, (16, 0): 2}[kind_]
     try:
         raw = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
     except zlib.error:
         return None
-    if raw.size != h * (w + 1):
+    if raw.size != h * (row + 1):
         return None
-    raw = raw.reshape(h, w + 1)
+    raw = raw.reshape(h, row + 1)
     if not np.all(raw[:, 0] == 2):
         return None
-    return np.cumsum(raw[:, 1:], axis=0, dtype=np.uint8)
+    img = np.cumsum(raw[:, 1:], axis=0, dtype=np.uint8)
+    if kind_ == (16, 0):
+        return img.view(">u2").astype(np.uint16)
+    return img.reshape(h, w, 3) if kind_ == (8, 2) else img

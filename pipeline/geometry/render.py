@@ -24,12 +24,14 @@ from .meshio import used_vertices
 from .rig import Rig
 
 RENDERERS = ("raster", "open3d", "pyrender")
+TRIANGLE_BACKENDS = ("raster",)   # those whose render_ids reports the triangle behind each pixel
 
 
 class DepthRenderer:
     """Base class: ``renderer(vertices, faces) -> (n_views, H, W) float32``."""
 
     name = ""
+    makes_ids = False    # whether render_ids works (the channels that need the triangle per pixel)
 
     def __init__(self, rig: Rig):
         self.rig = rig
@@ -37,6 +39,10 @@ class DepthRenderer:
     def __call__(self, vertices: np.ndarray, faces: np.ndarray, views=None) -> np.ndarray:
         """Depth of every view, or of ``views`` (a list of view indices, in that order)."""
         raise NotImplementedError
+
+    def render_ids(self, vertices: np.ndarray, faces: np.ndarray, views=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(depth, ids)``: the depth and (n_views, H, W) int32 the triangle each pixel shows (-1: none)."""
+        raise ValueError(f"the {self.name} backend does not report the triangle behind a pixel")
 
     def close(self) -> None:
         pass
@@ -53,20 +59,27 @@ class RasterRenderer(DepthRenderer):
     the ray cast's images without a ray table or a scene, in a few milliseconds."""
 
     name = "raster"
+    makes_ids = True
 
     def __init__(self, rig: Rig):
         super().__init__(rig)
         self._poses = rig.poses()
 
     def __call__(self, vertices, faces, views=None):
+        return self._rasterize(vertices, faces, views, False)
+
+    def render_ids(self, vertices, faces, views=None):
+        return self._rasterize(vertices, faces, views, True)
+
+    def _rasterize(self, vertices, faces, views, ids):
         from .raster import rasterize
 
         poses = self._poses if views is None else self._poses[list(views)]
         rig = self.rig
         if rig.projection == "perspective":
-            return rasterize(vertices, faces, poses, rig.image_size, focal_px=rig.focal_px())
+            return rasterize(vertices, faces, poses, rig.image_size, focal_px=rig.focal_px(), return_ids=ids)
         pixel = rig.ortho_half_extent / (rig.image_size / 2)
-        return rasterize(vertices, faces, poses, rig.image_size, pixel_size=pixel)
+        return rasterize(vertices, faces, poses, rig.image_size, pixel_size=pixel, return_ids=ids)
 
 
 class PyrenderRenderer(DepthRenderer):

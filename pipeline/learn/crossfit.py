@@ -40,8 +40,9 @@ def utility_labels(train_dir: str | Path, out: str | Path, cls_cfg: ClassifierCo
     from .utility import assign_folds, object_utilities
     from .viewcache import load_view_cache
 
-    out = Path(out)
     reader = SplitReader(train_dir)
+    reader.require_grid("the utility labels (view selection)")
+    out = Path(out)
     ids = object_ids(reader)
     fold = dict(zip(ids, assign_folds(ids, cfg.folds, cfg.seed).tolist()))
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "cache"

@@ -364,9 +364,10 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     ``predictor``: default the trained models under ``models``, rendering with the
     renderer recorded in the test shards' manifest; ``selection`` its view selection.
     """
+    reader = SplitReader(test_dir)
+    reader.require_grid("the evaluation (view selection and the pose)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    reader = SplitReader(test_dir)
     if predictor is None:
         predictor = NetworkPredictor(models, renderer=reader.manifest["params"]["renderer"], selection=selection)
     pred = predictor

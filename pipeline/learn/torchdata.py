@@ -5,6 +5,7 @@
     for depth, label, view in loader(views, batch=64, workers=2):   # (B,224,224) uint8, (B,), (B,)
         ...
     objects = ShardStream("data/shards/train", "objects")            # (B,1,56,56,56) float32, (B,60)
+    stacks = ObjectViews("data/shards/train", channel="shaded")     # MVCNN-style: (n_views, H, W), label
 
 Each DataLoader worker reads a disjoint share of the split's units (Parquet row groups,
 or NPZ shards), so no row is read twice; with ``shuffle`` the unit order is permuted per
@@ -80,7 +81,48 @@ class ShardStream(IterableDataset):
         return torch.from_numpy(img.copy()), int(r["label"]), int(r["view"])
 
 
-def loader(ds: ShardStream, batch: int, workers: int) -> DataLoader:
+class ObjectViews(IterableDataset):
+    """Every object of a split as one stack of its views, as multi-view training code
+    (MVCNN, RotationNet, View-GCN) reads them: ``(images (n_views, H, W) uint8, label)``, the
+    views in view order; ``normals`` stacks are (n_views, H, W, 3). ``channel``: ``depth`` or
+    any channel the split was rendered with (``render.channels``). ``cameras=True`` adds the
+    (n_views, 4, 4) float32 camera-to-world poses. One object's views are consecutive rows of
+    one unit (Parquet row groups hold whole objects), so a stack never spans two reads; each
+    DataLoader worker reads a disjoint share of the units."""
+
+    def __init__(self, path: str | Path, channel: str = "depth", keep: set | None = None, cameras: bool = False):
+        self.reader = SplitReader(path)
+        if channel not in self.reader.channels:
+            from ..core.errors import DatasetError
+
+            raise DatasetError(f"{path}: no {channel!r} channel (this split has {', '.join(self.reader.channels)}; "
+                               f"render.channels sets them)")
+        self.channel, self.keep, self.cameras = channel, keep, cameras
+        self.units = self.reader.units("views")
+
+    def __iter__(self):
+        from ..geometry.depth import png_decode
+
+        info = get_worker_info()
+        wid, nw = (info.id, info.num_workers) if info else (0, 1)
+        n = self.reader.n_views
+        cols = ["object_id", "label", self.channel] + (["pose"] if self.cameras else [])
+        for unit in self.units[wid::nw]:
+            batch = self.reader.read_unit(unit, cols)
+            ids = batch["object_id"]
+            for start in range(0, len(ids), n):
+                if self.keep is not None and ids[start] not in self.keep:
+                    continue
+                imgs = [png_decode(x) if isinstance(x, bytes) else np.asarray(x)
+                        for x in batch[self.channel][start:start + n]]
+                item = (torch.from_numpy(np.stack(imgs)), int(batch["label"][start]))
+                if self.cameras:
+                    pose = np.array(batch["pose"][start:start + n], np.float32).reshape(n, 4, 4)
+                    item += (torch.from_numpy(pose),)
+                yield item
+
+
+def loader(ds: ShardStream | ObjectViews, batch: int, workers: int) -> DataLoader:
     """A DataLoader over a stream (``workers`` processes, each reading its own units)."""
     return DataLoader(ds, batch_size=batch, num_workers=workers, persistent_workers=False,
                       pin_memory=torch.cuda.is_available())

@@ -242,6 +242,8 @@ class Splits:
         """``exclude``: objects neither trained nor validated on (another fold's, for cross-fitting)."""
         self.train_dir, self.test_dir = Path(train_dir), Path(test_dir)
         self.train, self.test = SplitReader(train_dir), SplitReader(test_dir)
+        for r in (self.train, self.test):
+            r.require_grid("training MORE's models (the entropy map's 3D CNN, the viewpoint head and the pose)")
         if self.train.classes != self.test.classes:
             raise DatasetError(f"train and test splits have different class lists "
                                f"({self.train.classes} vs {self.test.classes})")

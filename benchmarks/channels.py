@@ -1,0 +1,76 @@
+"""What the optional channels cost: the per-object path (load, normalize, voxelize, render,
+8-bit encode, entropy, every channel, PNG encode) with the default channels (the paper's
+8-bit depth alone) and with every channel, per mesh in one process, then an end-to-end
+``render_split`` of each.
+
+    python benchmarks/channels.py ../shared/modelnet-sample/ModelNet10 --split train --jobs 2
+"""
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipeline.config import DataSpec  # noqa: E402
+from pipeline.data.build import render_split  # noqa: E402
+from pipeline.data.dataset import scan  # noqa: E402
+from pipeline.data.tasks import process_entry  # noqa: E402
+from pipeline.geometry.channels import CHANNELS  # noqa: E402
+from pipeline.geometry.rig import Rig  # noqa: E402
+
+
+def per_object(root: Path, entries, spec: DataSpec, repeats: int) -> np.ndarray:
+    """(objects,) the best of ``repeats`` runs of the worker's whole task per mesh, ms."""
+    process_entry(str(root), entries[0].to_dict(), spec)       # compile and warm the renderer
+    out = []
+    for e in entries:
+        d = e.to_dict()
+        best = np.inf
+        for _ in range(repeats):
+            t = time.perf_counter()
+            process_entry(str(root), d, spec)
+            best = min(best, time.perf_counter() - t)
+        out.append(best * 1e3)
+    return np.asarray(out)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--split", default="train")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rig", default="grid", help="views.rig (grid, circle-12, dodecahedron-20, a camera file)")
+    a = ap.parse_args()
+    classes, entries = scan(a.root, a.split)
+    entries = [e for e in entries if not e.error]
+    specs = {"default (depth)": DataSpec(rig=Rig(rig=a.rig)),
+             "all channels": DataSpec(rig=Rig(rig=a.rig), channels=CHANNELS)}
+    print(f"{len(entries)} meshes of {a.root} ({a.split}), rig {a.rig}, {Rig(rig=a.rig).n_views} views of "
+          f"{Rig().image_size} px; channels: {', '.join(CHANNELS)}")
+    times = {name: per_object(a.root, entries, spec, a.repeats) for name, spec in specs.items()}
+    print("\n| ms per object, one process | median | mean |")
+    print("|---|---|---|")
+    for name, t in times.items():
+        print(f"| {name} | {np.median(t):.1f} | {t.mean():.1f} |")
+    base, every = times["default (depth)"], times["all channels"]
+    ratio = every / base
+    print(f"| all / default, per mesh | {np.median(ratio):.2f}x | {every.sum() / base.sum():.2f}x (of the sums) |")
+    print(f"\nrender_split --jobs {a.jobs}, fresh workers, start-up included:")
+    for name, spec in specs.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            t = time.perf_counter()
+            render_split(a.root, entries, classes, Path(tmp) / a.split, a.split, spec, jobs=a.jobs, progress=False)
+            dt = time.perf_counter() - t
+            size = sum(p.stat().st_size for p in (Path(tmp) / a.split).glob("*.parquet"))
+        print(f"  {name}: {len(entries) / dt:.1f} objects/s ({dt:.2f} s), {size / len(entries) / 1e3:.0f} kB "
+              f"per object on disk")
+
+
+if __name__ == "__main__":
+    main()

@@ -109,6 +109,7 @@ stages:
         - render.renderer
         - render.shard_size
         - render.format
+        - render.channels
       outs:
         - data/shards/${item}:
             persist: true   # finished shards survive an interrupted run; render resumes

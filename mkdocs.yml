@@ -12,6 +12,7 @@ nav:
   - Command line: cli.md
   - Views, pose and evaluation: selection.md
   - Shards and their consumers: shards.md
+  - Other multi-view methods: consumers.md
   - Results: results.md
   - Performance: performance.md
   - Reliability: reliability.md

@@ -31,6 +31,10 @@ views:              # stage: render; the camera rig (README: "Conventions")
   yfov_deg: 60.0    # perspective field of view
   distance: 2.0     # camera distance from the origin (unit cube never clips)
   ortho_half_extent: 0.9    # orthographic half height, object units
+  rig: grid         # grid (the paper's n_rings x n_azimuths, needed by the entropy map, view
+                    # selection and pose), circle-12 (MVCNN), dodecahedron-20 (RotationNet,
+                    # View-GCN) or a camera file (.csv x,y,z[,up_x,up_y,up_z] or .json):
+                    # docs/consumers.md
 
 render:             # stage: render
   renderer: raster  # raster (z-buffer, all views in one compiled pass), open3d (Embree ray casting;
@@ -44,6 +48,8 @@ render:             # stage: render
   ship_meshes: true # dask: send mesh bytes with each task (false: workers read dataset.root)
   solo_faces: 250000  # meshes with more triangles run one at a time, alone (README "Heavy input")
   write_shards: driver  # driver (it writes every shard) or workers (a task writes a whole shard; same bytes)
+  channels: [depth] # depth (the paper's 8-bit, always), and any of metric_depth (16-bit z),
+                    # normals, shaded, mask, from the same raster pass (docs/shards.md "Cameras and channels")
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/config/__init__.py); the values here are the embedded default's, chosen to train on

@@ -307,12 +307,15 @@ def show(object_id: str = typer.Argument(..., help="Object id (in a ModelNet tre
                                                    "e.g. chair_0001)."),
          data: Path = typer.Option(Path("data/shards"), help="Dataset folder OUT (with <split>/ folders)."),
          split: Optional[Split] = typer.Option(None, help="Only look in this split."),
-         output: Optional[Path] = typer.Option(None, "--output", "-o", help="PNG to write (default: OBJECT_ID.png).")):
-    """Write a PNG of an object's 60 views as a 5x12 contact sheet beside its entropy map, best views marked."""
+         output: Optional[Path] = typer.Option(None, "--output", "-o", help="PNG to write (default: OBJECT_ID.png)."),
+         channel: str = typer.Option("depth", help="The channel to show: depth, or one the split was rendered "
+                                                   "with (metric_depth, normals, shaded, mask).")):
+    """Write a PNG of an object's views: on the paper's grid a 5x12 contact sheet beside its
+    entropy map, best views marked; on another rig (or for another channel) every view in rows."""
     import numpy as np
 
     from .data.shards import SplitReader
-    from .show import contact_sheet
+    from .show import contact_sheet, view_sheet
 
     splits = [data / split.value] if split else sorted(p for p in data.iterdir() if (p / "manifest.json").exists())
     for s in splits:
@@ -320,16 +323,21 @@ def show(object_id: str = typer.Argument(..., help="Object id (in a ModelNet tre
             reader = SplitReader(s)
         except DatasetError as e:
             _fail(str(e))
+        if channel not in reader.channels:
+            _fail(f"{s}: no {channel!r} channel (this split has {', '.join(reader.channels)})")
         views = [v for v in reader.views() if v["object_id"] == object_id]
         if views:
             views.sort(key=lambda v: v["view"])
             obj = next(o for o in reader.objects(columns=["object_id", "class_name"]) if o["object_id"] == object_id)
-            depth = np.stack([v["depth"] for v in views])
+            images = np.stack([v[channel] for v in views])
             ent = np.array([v["entropy"] for v in views])
-            p = reader.manifest["params"]
             path = output or Path(object_id.replace("/", "__") + ".png")   # an id may hold folders
-            contact_sheet(depth, ent, path, title=f"{object_id} ({obj['class_name']}, {s.name})",
-                          n_rings=p["n_rings"], n_azimuths=p["n_azimuths"])
+            title = f"{object_id} ({obj['class_name']}, {s.name}, {reader.rig.rig} rig, {channel})"
+            if reader.rig.is_grid and channel == "depth":
+                contact_sheet(images, ent, path, title=title, n_rings=reader.rig.n_rings,
+                              n_azimuths=reader.rig.n_azimuths)
+            else:
+                view_sheet(images, ent, path, title=title, columns=reader.rig.n_azimuths if reader.rig.is_grid else 12)
             typer.echo(f"wrote {path}")
             return
     _fail(f"object {object_id!r} not found under {data}")

@@ -53,6 +53,29 @@ def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, titl
     return save_figure(fig, path, dpi=80)
 
 
+def view_sheet(images: np.ndarray, entropy: np.ndarray, path: str | Path, title: str = "",
+               labels: list[str] | None = None, columns: int = 12) -> Path:
+    """Write a PNG of every view of an object on a rig without rings and azimuths (or of any
+    channel): (n_views, H, W) grey or (n_views, H, W, 3) RGB images in rows of ``columns``,
+    each titled with its label (default: its view index) and entropy."""
+    plt = pyplot()
+
+    n = len(images)
+    cols = min(n, columns)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 1.8 * rows + 0.6), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for k, (ax, img) in enumerate(zip(axes.ravel(), images)):
+        grey = img.ndim == 2
+        ax.imshow(img, cmap="gray" if grey else None, vmin=0 if grey else None,
+                  vmax=(img.max() or 1) if grey and img.dtype == np.uint16 else (255 if grey else None))
+        ax.set_title(f"{labels[k] if labels else f'view {k}'}\n{entropy[k]:.2f} bits", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return save_figure(fig, path, dpi=80)
+
+
 def prediction_png(result, path: str | Path, n_azimuths: int = 12) -> Path:
     """A picture of the views used (a :class:`pipeline.learn.infer.Prediction` with its depth),
     each with its predicted class and viewpoint."""

@@ -393,3 +393,43 @@ def test_npz_shards_hold_the_same_channels(modelnet10, tmp_path):
     for x, y in zip(a, b):
         for c in ("depth", "metric_depth", "normals", "shaded", "mask", "pose", "depth_near", "fx"):
             assert np.array_equal(np.asarray(x[c]), np.asarray(y[c])), c
+
+
+def test_webdataset_and_duckdb_read_the_cameras_and_channels(other_rigs, tmp_path):
+    wds = pytest.importorskip("webdataset")
+    duckdb = pytest.importorskip("duckdb")
+    from pipeline.data.export import export_wds
+
+    out, entries = other_rigs
+    split = out / "dodeca" / "test"
+    m = export_wds(split, tmp_path / "wds", progress=False)
+    samples = list(wds.WebDataset(str(tmp_path / "wds" / m["urls"]), shardshuffle=False).decode("rgb8"))
+    r = SplitReader(split)
+    views = list(r.views())
+    assert len(samples) == len(entries)
+    s = samples[1]
+    mine = [v for v in views if v["object_id"] == s["json"]["object_id"]]
+    assert s["json"]["rig"]["rig"] == "dodecahedron-20" and len(s["json"]["poses"]) == 20
+    assert np.allclose(np.reshape(s["json"]["poses"][7], (4, 4)), mine[7]["pose"])
+    assert s["json"]["intrinsics"] == [float(mine[0][k]) for k in ("fx", "fy", "cx", "cy")]
+    assert np.array_equal(s["07.normals.png"], mine[7]["normals"])
+    q = duckdb.sql(f"SELECT view, fx, pose[16] AS last, depth_near < depth_far AS ok FROM '{split}/views-*.parquet' "
+                   f"WHERE object_id = '{entries[0].object_id}' ORDER BY view").fetchall()
+    assert [row[0] for row in q] == list(range(20)) and all(row[2] == 1.0 and row[3] for row in q)
+
+
+def test_show_draws_another_rig_and_any_channel(other_rigs, tmp_path):
+    from PIL import Image
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    out, entries = other_rigs
+    oid = entries[0].object_id
+    r = CliRunner().invoke(app, ["show", oid, "--data", str(out / "dodeca"), "--channel", "normals",
+                                 "-o", str(tmp_path / "n.png")])
+    assert r.exit_code == 0, r.output
+    with Image.open(tmp_path / "n.png") as im:
+        assert im.size[0] > im.size[1]            # 20 views in rows of 12
+    r = CliRunner().invoke(app, ["show", oid, "--data", str(out / "dodeca"), "--channel", "shaded"])
+    assert r.exit_code != 0 and "no 'shaded' channel" in r.output

@@ -135,7 +135,8 @@ duckdb.sql("SELECT label, count(*) FROM '{prefix[s0]}views-*.parquet' GROUP BY l
                    "as 16 floats, row-major) and the 8-bit depth's range (`depth_near`, `depth_far`)") if v2 else ""
     norm_cols = (", `norm_scale` and `norm_offset` (3 floats): the normalization, unit cube = "
                  "norm_scale · source + norm_offset") if v2 else ""
-    channel_text = "".join("\n  " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit) for c in channels if c != "depth")
+    channel_text = "".join("\n  - " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit) for c in channels
+                           if c != "depth")
     body = f"""
 # MORE multi-view depth dataset
 
@@ -170,7 +171,7 @@ rejected inputs with their reasons, the params and library versions below.
 - `objects`: `object_id`, `class_name`, `label`, `split`, `source` (the mesh's path
   under the dataset root), `source_sha256`, `voxels` (the {grid}³ boolean grid,
   `numpy.packbits` of the C-order array: `np.unpackbits(np.frombuffer(b, np.uint8))[:{grid ** 3}]
-  .reshape({grid}, {grid}, {grid})`), `entropy` ({n_views} floats, the entropy map in view order){norm_cols}.
+  .reshape({grid}, {grid}, {grid})`), `entropy` ({n_views} floats, one per view, in view order){norm_cols}.
 
 ## Conventions
 

@@ -2,11 +2,15 @@
 
 One tar per shard of the split (same objects, same order), one sample per object::
 
-    <key>.json              object_id, class_name, label, split, source, source_sha256, rig
+    <key>.json              object_id, class_name, label, split, source, source_sha256, rig,
+                            norm_scale, norm_offset, and the cameras (schema 2 shards):
+                            projection, intrinsics [fx, fy, cx, cy], poses (n_views, 16),
+                            depth_near, depth_far, metric_depth_unit (with metric_depth)
     <key>.cls               the label as text
     <key>.voxels.npy        (G, G, G) bool, grid[i, j, k] (i along x)
     <key>.entropy.npy       (n_views,) float32, view order (12·ring + azimuth)
     <key>.00.depth.png ...  one 8-bit PNG per view, <key>.VV.depth.png with VV the view index
+    <key>.00.normals.png .. one PNG per view and optional channel, <key>.VV.<channel>.png
 
 ``<key>`` is the object id with dots replaced by ``_`` (WebDataset splits a member name at
 its first dot). The PNG bytes are copied from the Parquet shards unchanged. Tars are
@@ -35,7 +39,7 @@ from ..core.fileio import atomic_write, sha256_file, write_json
 from ..geometry.depth import png_bytes
 from .shards import SplitReader
 
-WDS_SCHEMA = 1
+WDS_SCHEMA = 2
 
 
 def sample_key(object_id: str) -> str:
@@ -56,41 +60,56 @@ def _member(tar: tarfile.TarFile, name: str, data: bytes) -> None:
     tar.addfile(info, io.BytesIO(data))
 
 
-def shard_objects(reader: SplitReader, k: int) -> Iterator[tuple[dict, list[bytes]]]:
-    """``(object row, its views' PNG bytes in view order)`` of shard ``k``, streamed one row
-    group at a time; the voxels stay packed."""
+def shard_objects(reader: SplitReader, k: int) -> Iterator[tuple[dict, list[dict]]]:
+    """``(object row, its views rows in view order)`` of shard ``k``, streamed one row group
+    at a time; the voxels stay packed, the images stay PNG bytes."""
     s = reader.manifest["shards"][k]
     obj_file, view_file = reader.files("objects")[k], reader.files("views")[k]
     objs = (dict(zip(b, row)) for b in (reader.read_unit(u) for u in reader.file_units(obj_file))
             for row in zip(*b.values()))
-    views = ({"object_id": oid, "view": int(v), "depth": d}
-             for b in (reader.read_unit(u, ["object_id", "view", "depth"]) for u in reader.file_units(view_file))
-             for oid, v, d in zip(b["object_id"], b["view"], b["depth"]))
+    views = (dict(zip(b, row)) for b in (reader.read_unit(u) for u in reader.file_units(view_file))
+             for row in zip(*b.values()))
     grouped = itertools.groupby(views, key=lambda r: r["object_id"])
     for obj in objs:
         oid, vs = next(grouped, (None, iter(())))
         if oid != obj["object_id"]:
             raise DatasetError(f"{reader.path / s['views']}: views of {oid!r} where {obj['object_id']!r} was expected")
         vs = list(vs)
-        if [v["view"] for v in vs] != list(range(reader.n_views)):
+        if [int(v["view"]) for v in vs] != list(range(reader.n_views)):
             raise DatasetError(f"{reader.path / s['views']}: {oid}: views are not 0..{reader.n_views - 1} in order")
-        yield obj, [v["depth"] if isinstance(v["depth"], bytes) else png_bytes(np.asarray(v["depth"])) for v in vs]
+        yield obj, vs
 
 
-def write_sample(tar: tarfile.TarFile, reader: SplitReader, obj: dict, pngs: list[bytes]) -> None:
+def _png(x) -> bytes:
+    """A channel's PNG bytes (Parquet) or decoded array (NPZ) as PNG bytes."""
+    return x if isinstance(x, bytes) else png_bytes(np.asarray(x))
+
+
+def write_sample(tar: tarfile.TarFile, reader: SplitReader, obj: dict, views: list[dict]) -> None:
     """One object as one WebDataset sample."""
     p = reader.manifest["params"]
     key = sample_key(obj["object_id"])
     meta = {x: (int(obj[x]) if x == "label" else obj[x])
             for x in ("object_id", "class_name", "label", "split", "source", "source_sha256")}
-    meta["rig"] = {"n_rings": p["n_rings"], "n_azimuths": p["n_azimuths"], "view": "n_azimuths*ring + azimuth"}
+    meta["rig"] = {"rig": reader.rig.rig, "n_views": reader.n_views, "n_rings": p["n_rings"],
+                   "n_azimuths": p["n_azimuths"], "view": "n_azimuths*ring + azimuth" if reader.rig.is_grid
+                   else "the rig's order"}
+    if "pose" in views[0]:
+        v0 = views[0]
+        meta.update(norm_scale=float(obj["norm_scale"]), norm_offset=np.asarray(obj["norm_offset"]).tolist(),
+                    projection=v0["projection"], intrinsics=[float(v0[k]) for k in ("fx", "fy", "cx", "cy")],
+                    poses=[np.asarray(v["pose"], np.float64).reshape(16).tolist() for v in views],
+                    depth_near=[float(v["depth_near"]) for v in views], depth_far=[float(v["depth_far"]) for v in views])
+        if "metric_depth_unit" in v0:
+            meta["metric_depth_unit"] = float(v0["metric_depth_unit"])
     _member(tar, f"{key}.json", (json.dumps(meta, sort_keys=True) + "\n").encode())
     _member(tar, f"{key}.cls", str(int(obj["label"])).encode())
     _member(tar, f"{key}.voxels.npy", _npy(reader.unpack_voxels(obj["voxels"])))
     _member(tar, f"{key}.entropy.npy", _npy(np.asarray(obj["entropy"], np.float32)))
     width = max(2, len(str(reader.n_views - 1)))
-    for v, png in enumerate(pngs):
-        _member(tar, f"{key}.{v:0{width}d}.depth.png", png)
+    for c in reader.channels:
+        for v in views:
+            _member(tar, f"{key}.{int(v['view']):0{width}d}.{c}.png", _png(v[c]))
 
 
 def export_wds(split_dir: str | Path, out: str | Path, compress: bool = True, progress: bool = True) -> dict:
@@ -121,12 +140,12 @@ def export_wds(split_dir: str | Path, out: str | Path, compress: bool = True, pr
                     if compress:
                         f = stack.enter_context(gzip.GzipFile(filename="", mode="wb", fileobj=f, mtime=0))
                     tar = stack.enter_context(tarfile.open(fileobj=f, mode="w", format=tarfile.PAX_FORMAT))
-                    for obj, pngs in shard_objects(reader, k):
+                    for obj, views in shard_objects(reader, k):
                         key = sample_key(obj["object_id"])
                         if keys.setdefault(key, obj["object_id"]) != obj["object_id"]:
                             raise DatasetError(f"objects {keys[key]!r} and {obj['object_id']!r} share the "
                                                f"WebDataset key {key!r}")
-                        write_sample(tar, reader, obj, pngs)
+                        write_sample(tar, reader, obj, views)
                         count += 1
                         bar.update(1)
 

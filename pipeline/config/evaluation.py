@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 STRATEGIES = ("peaks", "spread", "utility", "fixed", "coverage")   # pipeline.learn.selection.SCORE_MAP
 VOTES = ("majority", "logprob")
+YAW_FUSIONS = ("vote", "sum", "product")   # how the pose is read from the views (pipeline.learn.pose.fused_yaw)
 
 
 def _choice(owner: str, name: str, value, allowed) -> None:
@@ -27,12 +28,19 @@ class SelectConfig:
     k: int = 12                # views to use; 0 = the number of peaks of the predicted map
     min_distance: int = 2      # spread, utility, fixed: rig steps between chosen views
     vote: str = "logprob"      # class from the views: logprob (summed log-probabilities) or majority (the paper)
+    yaw_fusion: str = "vote"   # pose from the views: vote (the paper's majority), or the views' whole yaw
+                               # distributions summed or multiplied (pipeline.learn.pose.fused_yaw)
+    stop_class: float = 0.0    # adaptive views: stop once the class posterior reaches this (0: never, k views)
+    stop_yaw: float = 0.0      # ... and the yaw posterior this (pipeline.learn.adaptive)
 
     def __post_init__(self):
         _choice("select", "strategy", self.strategy, STRATEGIES)
         _choice("select", "vote", self.vote, VOTES)
+        _choice("select", "yaw_fusion", self.yaw_fusion, YAW_FUSIONS)
         if self.k < 0 or self.min_distance < 0:
             raise ValueError("select.k and select.min_distance must be >= 0")
+        if not (0 <= self.stop_class <= 1 and 0 <= self.stop_yaw <= 1):
+            raise ValueError("select.stop_class and select.stop_yaw must be in [0, 1] (0: no early stop)")
 
 
 @dataclass

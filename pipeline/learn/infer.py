@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import DataSpec, SelectConfig
+from .adaptive import LOG_FLOOR
 from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distribution
 from .selection import SCORE_MAP, choose_views
-
-LOG_FLOOR = 1e-6   # logprob vote: a view's probability is floored here, so one view cannot veto a class
 
 
 @dataclass

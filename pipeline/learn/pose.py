@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config.evaluation import YAW_FUSIONS
+
 
 def rotate_z(vertices: np.ndarray, degrees: float) -> np.ndarray:
     """(V, 3) vertices turned counter-clockwise about +Z (seen from above) by ``degrees``."""
@@ -63,8 +65,8 @@ def ring_agreement(views, view_probs: np.ndarray, n_azimuths: int = 12) -> float
     return float(np.mean(np.asarray(views) // n_azimuths == pred // n_azimuths))
 
 
-def yaw_distribution(views, view_probs: np.ndarray, n_azimuths: int = 12) -> np.ndarray:
-    """(n_azimuths,) distribution over turns in steps, summed over the views (sums to 1).
+def yaw_likelihoods(views, view_probs: np.ndarray, n_azimuths: int = 12) -> np.ndarray:
+    """(n, n_azimuths): each view's distribution over turns in steps (each row sums to 1).
 
     View ``v`` at azimuth ``a`` with softmax ``p`` gives turn ``s`` the mass
     ``sum_r p[n_azimuths * r + (a - s) mod n_azimuths]``.
@@ -73,7 +75,31 @@ def yaw_distribution(views, view_probs: np.ndarray, n_azimuths: int = 12) -> np.
     by_az = p.reshape(len(p), -1, n_azimuths).sum(1)          # (n, n_azimuths): predicted azimuth
     a = np.asarray(views, int)[:, None] % n_azimuths
     s = np.arange(n_azimuths)[None, :]
-    d = np.take_along_axis(by_az, (a - s) % n_azimuths, axis=1).sum(0)
+    return np.take_along_axis(by_az, (a - s) % n_azimuths, axis=1)
+
+
+def yaw_distribution(views, view_probs: np.ndarray, n_azimuths: int = 12) -> np.ndarray:
+    """(n_azimuths,) distribution over turns in steps, the views' :func:`yaw_likelihoods`
+    summed (sums to 1)."""
+    d = yaw_likelihoods(views, view_probs, n_azimuths).sum(0)
+    return d / d.sum()
+
+
+YAW_FLOOR = 1e-6    # product: a view's likelihood is floored here, so one view cannot veto a turn
+
+
+def fused_yaw(views, view_probs: np.ndarray, n_azimuths: int = 12, fusion: str = "sum") -> np.ndarray:
+    """(n_azimuths,) posterior over turns from the views' whole yaw distributions:
+    ``sum`` (:func:`yaw_distribution`) or ``product`` (the views as independent witnesses:
+    the normalized product of their :func:`yaw_likelihoods`, each floored at
+    :data:`YAW_FLOOR`). ``vote`` (the paper's hard majority) has no distribution of its own:
+    it is read from the sum."""
+    if fusion in ("sum", "vote"):
+        return yaw_distribution(views, view_probs, n_azimuths)
+    if fusion != "product":
+        raise ValueError(f"unknown yaw fusion {fusion!r}; choose one of {', '.join(YAW_FUSIONS)}")
+    logl = np.log(np.maximum(yaw_likelihoods(views, view_probs, n_azimuths), YAW_FLOOR)).sum(0)
+    d = np.exp(logl - logl.max())
     return d / d.sum()
 
 

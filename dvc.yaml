@@ -564,6 +564,7 @@ stages:
       - pipeline/geometry/rig.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
+      - pipeline/learn/adaptive.py
       - pipeline/learn/augment.py
       - pipeline/learn/evaluate.py
       - pipeline/learn/infer.py
@@ -612,6 +613,10 @@ stages:
           cache: false
       - data/eval/confusion.png:
           cache: false
+      - data/eval/adaptive_sweep.csv:
+          cache: false
+      - data/eval/adaptive.png:
+          cache: false
 
 plots:
   - entropy learning curve:
@@ -641,6 +646,10 @@ plots:
       x: fraction
       y:
         data/eval/train_fraction.csv: [class_acc, view_acc]
+  - adaptive views (accuracy against mean views per threshold pair):
+      x: mean_views
+      y:
+        data/eval/adaptive_sweep.csv: [class_acc, pose_acc]
   - pose accuracy per rotation:
       x: rotation_deg
       y:

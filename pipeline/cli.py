@@ -384,16 +384,25 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
                                                                    "the sphere) (default: params.yaml `select`)."),
             views: Optional[int] = typer.Option(None, min=0, help="Views to use (0: as many as the map has "
                                                                   "peaks; default: params.yaml `select.k`)."),
+            stop_class: Optional[float] = typer.Option(None, min=0, max=1, help="Adaptive views: stop taking "
+                                                       "views once the class posterior reaches this, and the yaw "
+                                                       "posterior --stop-yaw (0: always all the views; default: "
+                                                       "params.yaml `select.stop_class`)."),
+            stop_yaw: Optional[float] = typer.Option(None, min=0, max=1, help="The yaw posterior that must be "
+                                                     "reached too (default: params.yaml `select.stop_yaw`)."),
             png: Optional[Path] = typer.Option(None, help="Also write a PNG of the views used and their "
                                                           "predictions (one mesh only)."),
             output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here: the result "
                                                   "of one mesh, or an array for several (default: standard "
                                                   "output, one JSON line per mesh for several)."),
             params: Path = PARAMS_OPT):
-    """Predict class and pose (yaw about +Z) of meshes: entropy model -> chosen views -> classifier -> votes.
+    """Predict class and pose (yaw about +Z) of meshes: utility (or entropy) model -> chosen views ->
+    classifier -> votes, the views rendered and classified one at a time until the votes are
+    confident (select.stop_class, select.stop_yaw).
 
     The models load once for all meshes; a mesh that cannot be read gives a line with
-    its `error` and the others go on (exit 1 at the end). Timing goes to standard error.
+    its `error` and the others go on (exit 1 at the end). The JSON lists the views in the
+    order taken, with the posteriors after each. Timing goes to standard error.
     """
     import time
 
@@ -408,12 +417,13 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
     if png and len(paths) > 1:
         _fail("--png takes one mesh")
     try:
-        sel = _selection(params, strategy=strategy.value if strategy else None, k=views)
+        sel = _selection(params, strategy=strategy.value if strategy else None, k=views, stop_class=stop_class,
+                         stop_yaw=stop_yaw)
         pred = NetworkPredictor(models, renderer=renderer.value if renderer else None, selection=sel)
     except (DatasetError, ValueError) as e:
         _fail(str(e))
     t1 = time.perf_counter()
-    results, failed = [], 0
+    results, failed, taken = [], 0, 0
     for path in paths:
         try:
             pr = pred.predict(*load_mesh(path), source=str(path))
@@ -425,6 +435,7 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
             if png:
                 prediction_png(pr, png, pred.rig.n_azimuths)
             r = pr.to_json()
+            taken += len(pr.views_used)
         results.append(r)
         if len(paths) > 1 and not output:
             typer.echo(json.dumps(r))
@@ -435,8 +446,9 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
         write_json(output, results[0] if len(paths) == 1 else results)
     elif len(paths) == 1:
         typer.echo(json.dumps(results[0], indent=2))
-    typer.echo(f"predict: {len(paths)} mesh(es) in {t2 - t1:.2f} s ({1000 * (t2 - t1) / len(paths):.1f} ms per mesh) "
-               f"after {t1 - t0:.2f} s loading the models", err=True)
+    typer.echo(f"predict: {len(paths)} mesh(es) in {t2 - t1:.2f} s ({1000 * (t2 - t1) / len(paths):.1f} ms per mesh, "
+               f"{taken / len(paths):.1f} views rendered per mesh of at most {sel.k or 'the peaks'}) after "
+               f"{t1 - t0:.2f} s loading the models", err=True)
     if failed:
         typer.secho(f"error: {failed} of {len(paths)} meshes could not be predicted", err=True, fg=typer.colors.RED)
         raise typer.Exit(1)

@@ -5,7 +5,11 @@ Each experiment is one function returning its table:
 * :func:`single_view`: class and viewpoint accuracy over every test view (Table 3, "Full");
 * :func:`multi_view`: class and pose (yaw) accuracy voting over the chosen views, beside
   all 60 views, k random views and the k views of highest true entropy (k = the number
-  of views the predictor chose for that object) (Table 4);
+  of views the predictor chose for that object) (Table 4), with the pose of each yaw
+  fusion beside the configured one (:func:`pose_fusions`) and per class (:func:`pose_per_class`);
+* :func:`adaptive`: the chosen views taken in order until the stopping rule
+  (:mod:`pipeline.learn.adaptive`) stops: class and pose accuracy and the mean number of
+  views, overall and per class; :func:`adaptive_sweep` the same for a grid of thresholds;
 * :func:`selection_curve`: the same votes against the number of views k for each view
   selection strategy (:mod:`pipeline.learn.selection`);
 * :func:`turned`: every test mesh turned about +Z by each multiple of 30 degrees,
@@ -36,9 +40,10 @@ from ..core.fileio import write_csv, write_json
 from ..data.dataset import read_prepared, safe_join
 from ..data.shards import SplitReader
 from ..geometry.meshio import load_mesh
-from .infer import NetworkPredictor, Prediction, Predictor, vote_class
-from .plots import confusion_png, selection_curve_png, views_per_class_png
-from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, vote_yaw, yaw_error
+from .adaptive import views_taken
+from .infer import NetworkPredictor, Prediction, Predictor, pose_step, vote_class
+from .plots import adaptive_png, confusion_png, selection_curve_png, views_per_class_png
+from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, yaw_error
 from .selection import SCORE_MAP, choose_views, random_views, top_views
 from .utility import map_agreement, view_utility
 
@@ -106,11 +111,11 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
     return out
 
 
-def _vote(rec: ObjectRecord, views: list[int], n_a: int, vote: str = "majority") -> tuple[int, int]:
+def _vote(rec: ObjectRecord, views: list[int], n_a: int, vote: str = "majority", fusion: str = "vote"
+          ) -> tuple[int, int]:
     """(class right, yaw right) of one object's vote over ``views``, in its canonical pose."""
     c, _, _ = vote_class(rec.class_probs[views], vote)
-    step, _, _ = vote_yaw(views, rec.view_probs[views], n_a)
-    return int(c == rec.label), int(step in rec.symmetric)
+    return int(c == rec.label), int(pose_step(views, rec.view_probs[views], n_a, fusion) in rec.symmetric)
 
 
 def single_view(records: list[ObjectRecord]) -> dict:
@@ -156,7 +161,7 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
             choice["true_utility_k"] = top_views(r.utility, k)
         for s, views in choice.items():
             by = [int(vote_class(r.class_probs[views], v)[0] == r.label) for v in VOTES]
-            y_ok = int(vote_yaw(views, r.view_probs[views], n_a)[0] in r.symmetric)
+            y_ok = int(pose_step(views, r.view_probs[views], n_a, pred.selection.yaw_fusion) in r.symmetric)
             hits[s] += (by[VOTES.index(vote)], y_ok, ring_agreement(views, r.view_probs[views], n_a), *by)
         confusion.append((r.class_name, pred.classes[vote_class(r.class_probs[best], vote)[0]]))
         per_class.setdefault(r.class_name, []).append(k)
@@ -164,6 +169,86 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
     table = {s: {"class_acc": h[0] / n, "pose_acc": h[1] / n, "ring_agreement": h[2] / n,
                  **{f"class_acc_{v}": h[3 + i] / n for i, v in enumerate(VOTES)}} for s, h in hits.items()}
     return table, confusion, per_class
+
+
+def pose_fusions(records: list[ObjectRecord], pred: Predictor) -> dict:
+    """Pose accuracy of each yaw fusion over the chosen k views and over all views."""
+    from ..config.evaluation import YAW_FUSIONS
+
+    n_a, n_v = pred.rig.n_azimuths, pred.rig.n_views
+    out = {}
+    for fusion in YAW_FUSIONS:
+        best = [pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility)) for r in records]
+        out[fusion] = {
+            "chosen": float(np.mean([pose_step(b, r.view_probs[b], n_a, fusion) in r.symmetric
+                                     for r, b in zip(records, best)])),
+            "all": float(np.mean([pose_step(list(range(n_v)), r.view_probs, n_a, fusion) in r.symmetric
+                                  for r in records]))}
+    return out
+
+
+def pose_per_class(records: list[ObjectRecord], pred: Predictor) -> dict:
+    """Per class: pose accuracy over the chosen k views and over all views (under
+    ``select.yaw_fusion``), and how many of its objects are symmetric under some turn (their
+    yaw counts as right at any of their symmetric turns: :func:`pipeline.learn.pose.symmetry_steps`)."""
+    n_a, n_v, fusion = pred.rig.n_azimuths, pred.rig.n_views, pred.selection.yaw_fusion
+    out = {}
+    for c in sorted({r.class_name for r in records}):
+        rs = [r for r in records if r.class_name == c]
+        best = [pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility)) for r in rs]
+        out[c] = {"chosen": float(np.mean([pose_step(b, r.view_probs[b], n_a, fusion) in r.symmetric
+                                           for r, b in zip(rs, best)])),
+                  "all": float(np.mean([pose_step(list(range(n_v)), r.view_probs, n_a, fusion) in r.symmetric
+                                        for r in rs])),
+                  "objects": len(rs), "symmetric_objects": sum(len(r.symmetric) > 1 for r in rs)}
+    return out
+
+
+def adaptive(records: list[ObjectRecord], pred: Predictor, sel: SelectConfig | None = None) -> dict:
+    """The chosen views taken in order until ``sel``'s stopping rule (default the predictor's):
+    class and pose accuracy and the mean number of views, overall and per class."""
+    sel = sel or pred.selection
+    n_a = pred.rig.n_azimuths
+    rows = []
+    for r in records:
+        best = pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility))
+        m, _ = views_taken(best, r.class_probs[best], r.view_probs[best], sel, n_a)
+        views = best[:m]
+        c_ok, y_ok = _vote(r, views, n_a, sel.vote, sel.yaw_fusion)
+        rows.append((r.class_name, c_ok, y_ok, m))
+
+    def summary(rs):
+        a = np.array([x[1:] for x in rs], float)
+        return {"class_acc": float(a[:, 0].mean()), "pose_acc": float(a[:, 1].mean()),
+                "mean_views": float(a[:, 2].mean()), "objects": len(rs)}
+
+    return {"stop_class": sel.stop_class, "stop_yaw": sel.stop_yaw, "max_views": sel.k, **summary(rows),
+            "per_class": {c: summary([x for x in rows if x[0] == c]) for c in sorted({x[0] for x in rows})}}
+
+
+#: the thresholds :func:`adaptive_sweep` tries (class x yaw posterior)
+SWEEP_CLASS = (0.5, 0.7, 0.8, 0.9, 0.95, 0.99, 0.999)
+SWEEP_YAW = (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99)
+
+
+def adaptive_sweep(records: list[ObjectRecord], pred: Predictor) -> list[dict]:
+    """:func:`adaptive` (overall figures) for every pair of :data:`SWEEP_CLASS` x :data:`SWEEP_YAW`."""
+    from dataclasses import replace
+
+    out = []
+    for c in SWEEP_CLASS:
+        for y in SWEEP_YAW:
+            a = adaptive(records, pred, replace(pred.selection, stop_class=c, stop_yaw=y))
+            out.append({k: a[k] for k in ("stop_class", "stop_yaw", "class_acc", "pose_acc", "mean_views")})
+    return out
+
+
+def choose_stop(sweep: list[dict], class_target: float, pose_target: float) -> dict | None:
+    """The sweep row of fewest mean views whose class accuracy is at least ``class_target``
+    and pose accuracy at least ``pose_target`` (None: no row reaches both); ties: the
+    higher accuracies."""
+    ok = [r for r in sweep if r["class_acc"] >= class_target and r["pose_acc"] >= pose_target]
+    return min(ok, key=lambda r: (r["mean_views"], -r["class_acc"], -r["pose_acc"])) if ok else None
 
 
 RANDOM_DRAWS = 10   # the random baseline of the curve: the mean over this many draws per object and k
@@ -210,8 +295,8 @@ def selection_curve(records: list[ObjectRecord], rig, ks: list[int], sel: Select
         for s in curve_strategies(records, mean_utility):
             rng = np.random.default_rng([seed, k])
             draws = RANDOM_DRAWS if s == "random" and k < n_v else 1
-            hits = np.array([_vote(r, curve_views(s, r, k, rng, sel, rig, mean_utility), rig.n_azimuths, sel.vote)
-                             for _ in range(draws) for r in records])
+            hits = np.array([_vote(r, curve_views(s, r, k, rng, sel, rig, mean_utility), rig.n_azimuths, sel.vote,
+                                   sel.yaw_fusion) for _ in range(draws) for r in records])
             row[f"{s}_class"], row[f"{s}_pose"] = float(hits[:, 0].mean()), float(hits[:, 1].mean())
         rows.append(row)
     return rows
@@ -288,12 +373,13 @@ def turned(records, variants, n_azimuths: int, baseline: bool = False) -> dict:
         for kind, deg, r in vs:
             r = _pick(r, baseline)
             if kind == "turn" and r is not None:
-                ok = (r.pose["vote_step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
-                per.setdefault(deg, []).append((r.label == rec.label, ok))
+                ok = (r.pose["step"] - step_of(deg, n_azimuths)) % n_azimuths in rec.symmetric
+                per.setdefault(deg, []).append((r.label == rec.label, ok, len(r.views_used)))
     if not per:
         return {}
     allv = np.array([x for v in per.values() for x in v], float)
     return {"class_acc": float(allv[:, 0].mean()), "pose_acc": float(allv[:, 1].mean()),
+            "mean_views": float(allv[:, 2].mean()),
             "per_rotation_pose_acc": {f"{d:g}": float(np.mean([x[1] for x in v])) for d, v in sorted(per.items())}}
 
 
@@ -382,6 +468,8 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     if not records:
         raise DatasetError(f"{test_dir}: no test objects")
     mv, confusion, per_class = multi_view(records, pred, cfg.seed)
+    mv["adaptive"] = adaptive(records, pred)
+    sweep = adaptive_sweep(records, pred)
     curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
     variants = predict_variants(records, root, pred, cfg, log=log)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
@@ -394,6 +482,8 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         "single_view": single_view(records),
         "multi_view": mv,
         "views_used": {"mean": float(np.mean([k for ks in per_class.values() for k in ks]))},
+        "pose_fusions": pose_fusions(records, pred),
+        "pose_per_class": pose_per_class(records, pred),
         "curve_margins": curve_margins(curve, pred.selection.strategy),
         "utility_model": utility_model_fit(records, pred.mean_utility),
         "rotated": turned(records, variants, n_a),
@@ -414,6 +504,8 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
                [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
     write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])
     selection_curve_png(curve, out / "selection_curve.png", "test split")
+    write_csv(out / "adaptive_sweep.csv", list(sweep[0]), [list(r.values()) for r in sweep])
+    adaptive_png(sweep, out / "adaptive.png", "test split", chosen=mv["adaptive"], all_views=mv["all"])
     views_per_class_png(per_class, out / "views_per_class.png")
     confusion_png(confusion, reader.classes, out / "confusion.png")
     return metrics

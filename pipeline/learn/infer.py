@@ -1,11 +1,14 @@
 """Inference: chosen views -> a vote for the class, yaw for the pose.
 
 The views are chosen from the map the selection strategy ranks by (:mod:`pipeline.learn.selection`:
-the predicted entropy map, the predicted utility map, the mean utility map, or none); the
-class is the vote of the per-view predictions (``select.vote``: summed log-probabilities, or
-the paper's majority, ties broken by summed class probability); the pose is the yaw about +Z (:mod:`pipeline.learn.pose`): the paper's
-majority vote over the views' azimuth offsets (``vote_step``) and a continuous yaw
-read from the views' combined viewpoint probabilities (``yaw_deg``).
+the predicted entropy map, the predicted utility map, the mean utility map, or none) and
+taken in that order until the stopping rule is met (:mod:`pipeline.learn.adaptive`;
+``select.stop_class`` 0: all k); the class is the vote of the per-view predictions
+(``select.vote``: summed log-probabilities, or the paper's majority, ties broken by summed
+class probability); the pose is the yaw about +Z (:mod:`pipeline.learn.pose`) under
+``select.yaw_fusion``: the paper's majority vote over the views' azimuth offsets
+(``vote_step``, always reported) or the mode of the views' yaw distributions summed or
+multiplied (``step``), and a continuous yaw read from the same distribution (``yaw_deg``).
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..config import DataSpec, SelectConfig
-from .adaptive import LOG_FLOOR
-from .pose import continuous_yaw, ring_agreement, step_of, vote_yaw, yaw_distribution
+from .adaptive import LOG_FLOOR, step, views_taken
+from .pose import continuous_yaw, fused_yaw, ring_agreement, step_of, vote_yaw
 from .selection import SCORE_MAP, choose_views
 
 
@@ -25,12 +28,16 @@ from .selection import SCORE_MAP, choose_views
 class Prediction:
     """One object's answer: class, pose and the views it came from.
 
-    ``pose`` holds ``yaw_deg`` (continuous), ``yaw_step``, ``vote_step`` / ``vote_deg`` (the
-    paper's vote), ``votes``, ``confidence``, ``yaw_distribution`` and ``ring_agreement``;
-    ``per_view`` one dict per view used (view, ring, azimuth, class, class_prob, viewpoint,
-    viewpoint_prob); ``maps`` {name: (rings, azimuths) nested list}, e.g. the utility map the
-    views were chosen from. ``depth`` ((k, S, S) uint8, the views used) is for pictures and
-    never in the JSON; ``extra`` is the vote over extra views of the same mesh (a baseline).
+    ``pose`` holds ``step`` (the answer, in rig steps, under ``select.yaw_fusion``),
+    ``yaw_deg`` (continuous, from the same distribution), ``yaw_step``, ``vote_step`` /
+    ``vote_deg`` (the paper's vote), ``votes``, ``confidence``, ``yaw_distribution``,
+    ``fusion`` and ``ring_agreement``; ``per_view`` one dict per view used, in the order taken
+    (view, ring, azimuth, class, class_prob, viewpoint, viewpoint_prob, and the posteriors'
+    maxima after it: class_posterior, yaw_posterior); ``views_planned`` the k views the
+    strategy chose (the first ``len(views_used)`` were taken); ``maps`` {name: (rings,
+    azimuths) nested list}, e.g. the utility map the views were chosen from. ``depth`` ((k,
+    S, S) uint8, the views used) is for pictures and never in the JSON; ``extra`` is the
+    vote over extra views of the same mesh (a baseline).
     """
 
     source: str
@@ -41,6 +48,7 @@ class Prediction:
     pose: dict
     views_used: list[int]
     per_view: list[dict]
+    views_planned: list[int] = field(default_factory=list)
     maps: dict = field(default_factory=dict)
     depth: np.ndarray | None = None
     extra: "Prediction | None" = None
@@ -50,7 +58,8 @@ class Prediction:
         name, no depth."""
         out = {"source": self.source, "class": self.class_name, "label": self.label,
                "confidence": self.confidence, "class_votes": self.class_votes, "pose": self.pose,
-               "views_used": self.views_used, "per_view": self.per_view, **self.maps}
+               "views_used": self.views_used, "views_planned": self.views_planned, "per_view": self.per_view,
+               **self.maps}
         if self.extra is not None:
             out["extra"] = self.extra.to_json()
         return out
@@ -76,6 +85,14 @@ def vote_class(probs: np.ndarray, method: str = "majority") -> tuple[int, float,
     else:
         raise ValueError(f"unknown vote {method!r}; choose majority or logprob")
     return int(best), float(score[best] / len(probs)), int(votes[best])
+
+
+def pose_step(views, view_probs: np.ndarray, n_azimuths: int, fusion: str) -> int:
+    """The turn in rig steps the views say under ``fusion``: the paper's vote, or the mode of
+    the fused yaw distribution (:func:`pipeline.learn.pose.fused_yaw`)."""
+    if fusion == "vote":
+        return vote_yaw(views, view_probs, n_azimuths)[0]
+    return int(np.argmax(fused_yaw(views, view_probs, n_azimuths, fusion)))
 
 
 def _threaded(fn, items) -> list:
@@ -148,8 +165,20 @@ class Predictor:
 
     # -- the whole path
     def predict(self, vertices: np.ndarray, faces: np.ndarray, source: str = "") -> Prediction:
-        """The whole path on one validated mesh (the prediction keeps the depth of its views)."""
-        return self.predict_many([(vertices, faces)], sources=[source], keep_depth=True)[0]
+        """The whole path on one validated mesh (the prediction keeps the depth of its views).
+        With a stopping rule (``select.stop_class`` > 0) the views are rendered and classified
+        one at a time, in the strategy's order, until the rule stops; the answer is the one
+        :meth:`predict_many` gives, which renders all k."""
+        if self.selection.stop_class <= 0:
+            return self.predict_many([(vertices, faces)], sources=[source], keep_depth=True)[0]
+        from ..data.process import prepare_mesh
+        from ..geometry.depth import encode_depth_counts
+
+        v, vox, _ = prepare_mesh(vertices, faces, self.spec)
+        name, maps = self.selection_maps(vox[None])
+        return self.take_views(self.best_views(maps[0]),
+                               lambda views: encode_depth_counts(self.renderer(v, faces, views=views))[0],
+                               {name: maps[0]} if name else None, source)
 
     def predict_points(self, points: np.ndarray, source: str = "") -> Prediction:
         """The same path for an object given as points (a scene candidate): voxels from the
@@ -160,10 +189,26 @@ class Predictor:
         p, _ = normalize_points(points, self.spec.frame.normalize)
         vox = voxelize_points(p, grid=self.spec.voxels.grid, pad=self.spec.voxels.pad)
         name, maps = self.selection_maps(vox[None])
-        views = self.best_views(maps[0])
-        depth, _ = encode_depth_counts(render_points(p, self.rig, views=views))
-        return self.decide(views, *self.classify(depth), maps={name: maps[0]} if name else None, source=source,
-                           depth=depth)
+        return self.take_views(self.best_views(maps[0]),
+                               lambda views: encode_depth_counts(render_points(p, self.rig, views=views))[0],
+                               {name: maps[0]} if name else None, source)
+
+    def take_views(self, planned: list[int], render, maps: dict | None, source: str = "") -> Prediction:
+        """Render and classify the planned views (``render(views) -> (n, H, W) uint8``): all at
+        once without a stopping rule, else one at a time until the rule stops."""
+        if self.selection.stop_class <= 0:
+            depth = render(planned)
+            return self.decide(planned, *self.classify(depth), maps=maps, source=source, depth=depth)
+        depth, cps, vps = [], [], []
+        for j, view in enumerate(planned):
+            depth.append(render([view])[0])
+            cp, vp = self.classify(depth[-1][None])
+            cps.append(cp[0])
+            vps.append(vp[0])
+            if step(planned[:j + 1], np.array(cps), np.array(vps), self.selection, self.rig.n_azimuths,
+                    len(planned)).stop:
+                break
+        return self.decide(planned, np.array(cps), np.array(vps), maps=maps, source=source, depth=np.stack(depth))
 
     def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]], sources: list[str] | None = None,
                      keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[Prediction]:
@@ -193,35 +238,47 @@ class Predictor:
             k, at = len(vs), {v: start + j for j, v in enumerate(shown[i])}
             out.append(self.decide(vs, cp[start:start + k], vp[start:start + k], maps={name: e} if name else None,
                                    source=sources[i] if sources else "", depth=depth[i][:k] if keep_depth else None))
-            if extra_views is not None:
-                idx = [at[v] for v in extra[i]]
-                out[-1].extra = self.decide(extra[i], cp[idx], vp[idx])
+            if extra_views is not None:   # as many random views as the chosen ones took
+                idx = [at[v] for v in extra[i]][:len(out[-1].views_used)]
+                out[-1].extra = self.decide(extra[i][:len(idx)], cp[idx], vp[idx], adaptive=False)
             start += len(shown[i])
         return out
 
     def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="",
-               depth=None) -> Prediction:
-        """Votes over the chosen views -> the :class:`Prediction` (``maps``: {name: (rings,
-        azimuths) map} reported beside it, e.g. the entropy map the views were chosen from)."""
-        n_a = self.rig.n_azimuths
-        label, conf, votes = vote_class(class_probs, self.selection.vote)
+               depth=None, adaptive: bool = True) -> Prediction:
+        """Votes over the planned views, in order, as far as the stopping rule takes them
+        (``adaptive`` False: all of them; softmaxes may be given for a prefix only, the views
+        taken one at a time) -> the :class:`Prediction` (``maps``: {name: (rings, azimuths)
+        map} reported beside it, e.g. the entropy map the views were chosen from)."""
+        n_a, sel = self.rig.n_azimuths, self.selection
+        planned = [int(v) for v in views]
+        if adaptive:
+            m, states = views_taken(planned[:len(class_probs)], class_probs, view_probs, sel, n_a)
+        else:
+            m, states = len(class_probs), [None] * len(class_probs)
+        views, class_probs, view_probs = planned[:m], class_probs[:m], view_probs[:m]
+        label, conf, votes = vote_class(class_probs, sel.vote)
         vote_step, vconf, pvotes = vote_yaw(views, view_probs, n_a)
-        dist = yaw_distribution(views, view_probs, n_a)
+        dist = fused_yaw(views, view_probs, n_a, sel.yaw_fusion)
         yaw = continuous_yaw(dist)
         per_view = []
-        for v, cp, vp in zip(views, class_probs, view_probs):
+        for v, cp, vp, s in zip(views, class_probs, view_probs, states):
             r, a = divmod(int(v), n_a)
             c, p = int(cp.argmax()), int(vp.argmax())
             per_view.append({"view": int(v), "ring": r, "azimuth": a, "class": self.classes[c],
                              "class_prob": round(float(cp[c]), 4), "viewpoint": p,
-                             "viewpoint_prob": round(float(vp[p]), 4)})
-        pose = {"yaw_deg": round(yaw, 2), "yaw_step": step_of(yaw, n_a), "vote_step": vote_step,
+                             "viewpoint_prob": round(float(vp[p]), 4),
+                             **({"class_posterior": round(s.class_conf, 4), "yaw_posterior": round(s.yaw_conf, 4)}
+                                if s is not None else {})})
+        pose = {"step": pose_step(views, view_probs, n_a, sel.yaw_fusion), "fusion": sel.yaw_fusion,
+                "yaw_deg": round(yaw, 2), "yaw_step": step_of(yaw, n_a), "vote_step": vote_step,
                 "vote_deg": vote_step * 360.0 / n_a, "votes": pvotes, "confidence": round(vconf, 4),
                 "yaw_distribution": np.round(dist, 4).tolist(),
                 "ring_agreement": round(ring_agreement(views, view_probs, n_a), 4)}
         return Prediction(source=source, class_name=self.classes[label], label=label, confidence=round(conf, 4),
-                          class_votes=votes, pose=pose, views_used=[int(v) for v in views], per_view=per_view,
-                          maps={name: np.round(m, 4).tolist() for name, m in (maps or {}).items()}, depth=depth)
+                          class_votes=votes, pose=pose, views_used=views, per_view=per_view, views_planned=planned,
+                          maps={name: np.round(m_, 4).tolist() for name, m_ in (maps or {}).items()},
+                          depth=None if depth is None else depth[:m])
 
 
 class NetworkPredictor(Predictor):

@@ -1,5 +1,6 @@
 """The evaluation's charts, written as PNGs: accuracy against the number of views per
-view-selection strategy, views used per class, the confusion matrix."""
+view-selection strategy, accuracy against the mean views of adaptive stopping, views used
+per class, the confusion matrix."""
 
 from __future__ import annotations
 
@@ -28,6 +29,32 @@ def selection_curve_png(rows: list[dict], path: str | Path, objects: str = "test
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"accuracy ({objects})")
     axes[1].legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def adaptive_png(sweep: list[dict], path: str | Path, objects: str = "test split", chosen: dict | None = None,
+                 all_views: dict | None = None) -> Path:
+    """Class and pose accuracy against the mean number of views, one point per pair of
+    thresholds of :func:`pipeline.learn.evaluate.adaptive_sweep` (one line per yaw threshold),
+    the ``chosen`` thresholds starred and the all-views vote dashed."""
+    plt = pyplot()
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, what in zip(axes, ("class", "pose")):
+        for y in sorted({r["stop_yaw"] for r in sweep}):
+            rows = sorted((r for r in sweep if r["stop_yaw"] == y), key=lambda r: r["mean_views"])
+            ax.plot([r["mean_views"] for r in rows], [r[f"{what}_acc"] for r in rows], marker="o", ms=3,
+                    label=f"yaw >= {y:g}")
+        if chosen is not None:
+            ax.plot(chosen["mean_views"], chosen[f"{what}_acc"], "r*", ms=14,
+                    label=f"select: class >= {chosen['stop_class']:g}, yaw >= {chosen['stop_yaw']:g}")
+        if all_views is not None:
+            ax.axhline(all_views[f"{what}_acc"], color="0.4", ls="--", label="all views")
+        ax.set_xlabel("mean views per object")
+        ax.set_title(f"{what} accuracy, adaptive views")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"accuracy ({objects})")
+    axes[1].legend(fontsize=7)
     return save_figure(fig, path)
 
 

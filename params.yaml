@@ -136,6 +136,10 @@ select:             # how `predict` and `evaluate` choose the views to classify 
   min_distance: 2   # spread, utility, fixed: rig steps (ring or azimuth) between chosen views
   vote: logprob     # class from the chosen views: logprob (summed log-probabilities; chosen on validation)
                     # or majority (the paper)
+  yaw_fusion: sum   # pose from the views' whole yaw distributions, summed (chosen on validation:
+                    # docs/selection.md "Adaptive views"), product, or vote (the paper's majority)
+  stop_class: 0.95  # adaptive views: take the chosen views in order, stop once the class posterior
+  stop_yaw: 0.7     # reaches stop_class and the yaw posterior stop_yaw (chosen on validation); 0: all k
 
 evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z

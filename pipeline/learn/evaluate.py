@@ -141,6 +141,11 @@ def record_scores(rec: ObjectRecord, strategy: str, mean_utility=None) -> np.nda
     return np.zeros(np.shape(rec.emap))
 
 
+def chosen_views(rec: ObjectRecord, pred: Predictor) -> list[int]:
+    """The views the predictor's strategy chooses for one record, best first."""
+    return pred.best_views(record_scores(rec, pred.selection.strategy, pred.mean_utility))
+
+
 def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> tuple[dict, list, dict]:
     """Table 4: votes over the chosen views and the baselines with as many views.
 
@@ -153,7 +158,7 @@ def multi_view(records: list[ObjectRecord], pred: Predictor, seed: int = 0) -> t
     hits = {s: np.zeros(5) for s in strategies}
     confusion, per_class = [], {}
     for r in records:
-        best = pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility))
+        best = chosen_views(r, pred)
         k = len(best)
         choice = {"best": best, "all": list(range(n_v)), "random_k": random_views(n_v, k, rng),
                   "true_top_k": top_views(r.entropy, k)}
@@ -176,9 +181,9 @@ def pose_fusions(records: list[ObjectRecord], pred: Predictor) -> dict:
     from ..config.evaluation import YAW_FUSIONS
 
     n_a, n_v = pred.rig.n_azimuths, pred.rig.n_views
+    best = [chosen_views(r, pred) for r in records]
     out = {}
     for fusion in YAW_FUSIONS:
-        best = [pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility)) for r in records]
         out[fusion] = {
             "chosen": float(np.mean([pose_step(b, r.view_probs[b], n_a, fusion) in r.symmetric
                                      for r, b in zip(records, best)])),
@@ -195,7 +200,7 @@ def pose_per_class(records: list[ObjectRecord], pred: Predictor) -> dict:
     out = {}
     for c in sorted({r.class_name for r in records}):
         rs = [r for r in records if r.class_name == c]
-        best = [pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility)) for r in rs]
+        best = [chosen_views(r, pred) for r in rs]
         out[c] = {"chosen": float(np.mean([pose_step(b, r.view_probs[b], n_a, fusion) in r.symmetric
                                            for r, b in zip(rs, best)])),
                   "all": float(np.mean([pose_step(list(range(n_v)), r.view_probs, n_a, fusion) in r.symmetric
@@ -204,14 +209,15 @@ def pose_per_class(records: list[ObjectRecord], pred: Predictor) -> dict:
     return out
 
 
-def adaptive(records: list[ObjectRecord], pred: Predictor, sel: SelectConfig | None = None) -> dict:
-    """The chosen views taken in order until ``sel``'s stopping rule (default the predictor's):
-    class and pose accuracy and the mean number of views, overall and per class."""
+def adaptive(records: list[ObjectRecord], pred: Predictor, sel: SelectConfig | None = None,
+             chosen: list[list[int]] | None = None) -> dict:
+    """The chosen views (``chosen``, one list per record; default :func:`chosen_views`) taken in
+    order until ``sel``'s stopping rule (default the predictor's): class and pose accuracy and
+    the mean number of views, overall and per class."""
     sel = sel or pred.selection
     n_a = pred.rig.n_azimuths
     rows = []
-    for r in records:
-        best = pred.best_views(record_scores(r, pred.selection.strategy, pred.mean_utility))
+    for r, best in zip(records, chosen or [chosen_views(r, pred) for r in records]):
         m, _ = views_taken(best, r.class_probs[best], r.view_probs[best], sel, n_a)
         views = best[:m]
         c_ok, y_ok = _vote(r, views, n_a, sel.vote, sel.yaw_fusion)
@@ -235,10 +241,11 @@ def adaptive_sweep(records: list[ObjectRecord], pred: Predictor) -> list[dict]:
     """:func:`adaptive` (overall figures) for every pair of :data:`SWEEP_CLASS` x :data:`SWEEP_YAW`."""
     from dataclasses import replace
 
+    chosen = [chosen_views(r, pred) for r in records]   # the same for every pair of thresholds
     out = []
     for c in SWEEP_CLASS:
         for y in SWEEP_YAW:
-            a = adaptive(records, pred, replace(pred.selection, stop_class=c, stop_yaw=y))
+            a = adaptive(records, pred, replace(pred.selection, stop_class=c, stop_yaw=y), chosen)
             out.append({k: a[k] for k in ("stop_class", "stop_yaw", "class_acc", "pose_acc", "mean_views")})
     return out
 
@@ -347,7 +354,7 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
             v, f = load_mesh(safe_join(root, records[i].source))
             v, _ = normalize(v, f, pred.spec.frame.normalize)
             todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
-            k = len(pred.best_views(record_scores(records[i], pred.selection.strategy, pred.mean_utility)))
+            k = len(chosen_views(records[i], pred))
             for j, (kind, x) in enumerate(todo[-1]):
                 if kind == "noise":
                     meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))

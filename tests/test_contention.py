@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -82,20 +83,35 @@ def _wait_for_lock(split, proc, timeout=60):
     raise AssertionError("the first render never took the lock")
 
 
+def _first_line(stream, timeout=60):
+    """The first line a running process writes to ``stream``, or "" after ``timeout`` seconds."""
+    lines = []
+    reader = threading.Thread(target=lambda: lines.append(stream.readline()), daemon=True)
+    reader.start()
+    reader.join(timeout)
+    return lines[0] if lines else ""
+
+
 def test_second_render_started_during_the_first_stops_or_waits(root, clean, tmp_path):
     out = tmp_path / "out"
     first = _render(root, out)
     _wait_for_lock(out / "test", first)
-    second = _render(root, out)                      # stops at once, naming the first
-    _, err = second.communicate(timeout=60)
-    assert second.returncode == 1
-    assert f"another render (pid {first.pid}" in err and f"is writing {out / 'test'}" in err
-    assert first.poll() is None, "the second render must not have disturbed the first"
-    queued = _render(root, out, "--wait")             # waits, then resumes from the first's shards
+    first.send_signal(signal.SIGSTOP)                # held (lock and all) until the queued render waits
+    try:
+        second = _render(root, out)                  # stops at once, naming the first
+        _, err = second.communicate(timeout=60)
+        assert second.returncode == 1
+        assert f"another render (pid {first.pid}" in err and f"is writing {out / 'test'}" in err
+        assert first.poll() is None, "the second render must not have disturbed the first"
+        queued = _render(root, out, "--wait")         # waits, then resumes from the first's shards
+        waiting = _first_line(queued.stderr)
+        assert f"waiting for another render (pid {first.pid}" in waiting, waiting
+        assert queued.poll() is None
+    finally:
+        first.send_signal(signal.SIGCONT)
     first.communicate(timeout=300)
     _, err = queued.communicate(timeout=300)
     assert first.returncode == 0 and queued.returncode == 0, err
-    assert "waiting for another render" in err or "waiting for" in err
     assert verify_split(out / "test") == []
     assert files_bytes(out / "test") == clean
 

@@ -192,6 +192,7 @@ stages:
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
       - pipeline/core/jit.py
+      - pipeline/core/timing.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
       - pipeline/data/listing.py
@@ -258,6 +259,7 @@ stages:
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
       - pipeline/core/jit.py
+      - pipeline/core/timing.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
       - pipeline/data/listing.py
@@ -337,6 +339,7 @@ stages:
         - pipeline/core/errors.py
         - pipeline/core/fileio.py
         - pipeline/core/jit.py
+        - pipeline/core/timing.py
         - pipeline/data/__init__.py
         - pipeline/data/dataset.py
         - pipeline/data/listing.py
@@ -412,6 +415,7 @@ stages:
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
       - pipeline/core/jit.py
+      - pipeline/core/timing.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
       - pipeline/data/listing.py
@@ -476,6 +480,7 @@ stages:
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
       - pipeline/core/jit.py
+      - pipeline/core/timing.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
       - pipeline/data/listing.py
@@ -545,6 +550,7 @@ stages:
       - pipeline/core/figures.py
       - pipeline/core/fileio.py
       - pipeline/core/jit.py
+      - pipeline/core/timing.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
       - pipeline/data/listing.py

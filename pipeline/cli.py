@@ -529,6 +529,8 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
                                                              "(default: DVC picks one)."),
                target: Optional[list[str]] = typer.Option(None, help="Run only up to these stages "
                                                                      "(repeatable; default: the whole DAG)."),
+               cpu: Optional[str] = typer.Option(None, help="Apply the profile's keys for this kind of CPU: "
+                                                 "bf16 (native bf16) or fp32 (default: this machine's kind)."),
                dry_run: bool = typer.Option(False, "--dry-run", help="Print the dvc command and stop."),
                params_path: Path = PARAMS_OPT):
     """Build ROOT and train and evaluate both models with a params profile, as one `dvc exp run`.
@@ -538,18 +540,23 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
     side by side; per-stage wall times go to data/experiment-times.json.
     """
     from .config import read_params
-    from .experiment import load_profile, overrides, run_experiment
+    from .experiment import cpu_kind, load_profile, overrides, run_experiment
 
     if not root.is_dir():
         _fail(f"{root}: not a folder")
     try:
-        sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, read_params(params_path)))
+        kind = cpu or cpu_kind()
+        typer.echo(f"profile {profile}: the keys for a CPU {'with' if kind == 'bf16' else 'without'} native bf16 "
+                   f"(cpu: {kind}{'' if cpu else ', this machine'})")
+        sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, read_params(params_path), kind))
         if dry_run:
             typer.echo(" ".join(["dvc", "exp", "run"] + (["-n", name] if name else [])
                                 + [f"-S '{s}'" for s in sets] + list(target or [])))
             return
-        result = run_experiment(sets, name, list(target or []), echo=typer.echo)
+        result = run_experiment(sets, name, list(target or []), echo=typer.echo, profile_cpu=kind)
     except DatasetError as e:
         _fail(str(e))
     typer.echo("\nstage wall times (s): " + ", ".join(f"{k} {v:g}" for k, v in result["stages"].items())
                + f"; total {result['total_s']:g}")
+    for stage, phases in result["phases"].items():
+        typer.echo(f"  {stage}: " + ", ".join(f"{k} {v:g}" for k, v in phases.items()))

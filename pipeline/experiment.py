@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from .core.errors import DatasetError
+from .core.timing import TIME_LINE
 
 STAGE_LINE = re.compile(r"^(?:Running stage|Stage) '([^']+)'")
 
@@ -36,8 +37,27 @@ def overrides(profile: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def load_profile(path: str | Path, params: dict) -> dict:
-    """A profile's sections, each key checked against ``params.yaml`` (a typo fails here, not in a stage)."""
+#: the kinds of CPU a profile may name under ``cpu:`` (native bf16 or not)
+CPU_KINDS = ("bf16", "fp32")
+
+
+def cpu_kind() -> str:
+    """``bf16`` where the CPU runs bf16 natively (AVX-512 BF16 or AMX flags), else ``fp32``."""
+    try:
+        flags = set(" ".join(line for line in Path("/proc/cpuinfo").read_text().splitlines()
+                             if line.startswith("flags")).split())
+    except OSError:
+        flags = set()
+    return "bf16" if flags & {"avx512_bf16", "amx_bf16"} else "fp32"
+
+
+def load_profile(path: str | Path, params: dict, cpu: str | None = None) -> dict:
+    """A profile's sections, each key checked against ``params.yaml`` (a typo fails here, not in a stage).
+
+    A profile may hold ``cpu: {bf16: {...}, fp32: {...}}``: sections whose keys apply only on
+    that kind of CPU (``cpu``: the kind to apply, default :func:`cpu_kind` of this machine),
+    laid over the others, so what differs by CPU is written in the profile and lands in the
+    run's params (``dvc exp show``), never chosen silently by a stage."""
     import yaml
 
     path = Path(path)
@@ -46,6 +66,20 @@ def load_profile(path: str | Path, params: dict) -> dict:
     profile = yaml.safe_load(path.read_text()) or {}
     if not isinstance(profile, dict):
         raise DatasetError(f"{path}: a profile is a mapping of params.yaml sections")
+    by_cpu = profile.pop("cpu", None) or {}
+    if not isinstance(by_cpu, dict) or set(by_cpu) - set(CPU_KINDS):
+        raise DatasetError(f"{path}: cpu: holds a mapping for each of {', '.join(CPU_KINDS)}")
+    cpu = cpu or cpu_kind()
+    if cpu not in CPU_KINDS:
+        raise DatasetError(f"unknown kind of CPU {cpu!r}; choose {' or '.join(CPU_KINDS)}")
+    for part in [profile] + list(by_cpu.values()):
+        _check_sections(path, part, params)
+    for section, keys in (by_cpu.get(cpu) or {}).items():
+        profile[section] = {**(profile.get(section) or {}), **keys} if isinstance(keys, dict) else keys
+    return profile
+
+
+def _check_sections(path: Path, profile: dict, params: dict) -> None:
     for section, keys in profile.items():
         if section not in params:
             raise DatasetError(f"{path}: section {section!r} is not in params.yaml")
@@ -53,23 +87,30 @@ def load_profile(path: str | Path, params: dict) -> dict:
             unknown = set(keys) - set(params[section] or {})
             if unknown:
                 raise DatasetError(f"{path}: {section} has no key(s) {', '.join(sorted(unknown))}")
-    return profile
 
 
 def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=print,
-                   times_path: str | Path = "data/experiment-times.json") -> dict:
+                   times_path: str | Path = "data/experiment-times.json", profile_cpu: str | None = None) -> dict:
     """``dvc exp run [-n NAME] -S ... [TARGETS]``, its output passed through; returns and writes
-    ``{"stages": {stage: seconds}, "total_s": ..., "command": [...]}``. Raises on failure."""
+    ``{"stages": {stage: seconds}, "phases": {stage: {phase: seconds}}, "total_s": ..., "machine": ...,
+    "cpu": this CPU's kind, "profile_cpu": the kind whose profile keys were applied, "command": [...]}``: the phases are the stages' ``time <phase>: <s> s`` lines
+    (:mod:`pipeline.core.timing`), summed per stage. Raises on failure."""
     cmd = ["dvc", "exp", "run"] + (["-n", name] if name else []) + [a for s in sets for a in ("-S", s)] + targets
     echo("$ " + " ".join(cmd))
     t0 = time.time()
     starts: list[tuple[str, float]] = []
+    phases: dict[str, dict[str, float]] = {}
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1) as p:
         for line in p.stdout:
-            echo(line.rstrip("\n"))
+            line = line.rstrip("\n")
+            echo(line)
             m = STAGE_LINE.match(line)
             if m:
                 starts.append((m.group(1), time.time()))
+            t = TIME_LINE.match(line)
+            if t and starts:
+                got = phases.setdefault(starts[-1][0], {})
+                got[t.group(1)] = round(got.get(t.group(1), 0.0) + float(t.group(2)), 1)
         rc = p.wait()
     end = time.time()
     if rc:
@@ -77,7 +118,10 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
     stages = {}
     for (stage, t), nxt in zip(starts, starts[1:] + [("", end)]):
         stages[stage] = round(stages.get(stage, 0.0) + nxt[1] - t, 1)
-    result = {"command": cmd, "stages": stages, "total_s": round(end - t0, 1)}
+    from .bench import machine
+
+    result = {"command": cmd, "machine": machine(), "cpu": cpu_kind(), "profile_cpu": profile_cpu or cpu_kind(),
+              "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
     Path(times_path).parent.mkdir(parents=True, exist_ok=True)
     Path(times_path).write_text(json.dumps(result, indent=2) + "\n")
     return result

@@ -27,7 +27,7 @@ train_classifier:
   lr: 0.003
   schedule: onecycle
   weight_decay: 0.0     # validation: 0.05 (AdamW) 0.922, 0 0.924 (README "Real ModelNet10")
-  precision: auto       # bf16 autocast + channels-last where the CPU has it (~2x fp32)
+  # precision: by CPU, below (cpu:)
   # augmentation and label smoothing lost on validation (mild 0.913, strong 0.901, none 0.924):
   # left at params.yaml's 0
 
@@ -46,3 +46,14 @@ train_utility:          # as train_entropy: the same network on the utility labe
 evaluate:               # 4 discrete + 4 continuous turns and 5 noise levels per test mesh
   rotations: [0, 3, 6, 9]   # the turns of the paper's rig that keep the cube's scale
   continuous_turns: 4       # + 4 random (seeded) turns in [0, 360) per test mesh
+
+# What differs by CPU, explicit: `more-data experiment` applies the keys of this machine's
+# kind (bf16: AVX-512 BF16 or AMX; fp32: anything else; --cpu forces one), prints which,
+# and records it in data/experiment-times.json; the values land in the run's params.
+cpu:
+  bf16:
+    train_classifier:
+      precision: bf16   # bf16 autocast + channels-last (~2x fp32 on such a CPU)
+  fp32:
+    train_classifier:
+      precision: fp32

@@ -140,6 +140,30 @@ def test_predict_renders_only_the_views_it_takes(modelnet10):
     assert len(fixed.predict(*mesh).views_used) == 8 and len(fixed.rendered) == 8
 
 
+def test_predict_many_renders_in_rounds_and_the_baseline_only_what_it_lacks(modelnet10):
+    """Rounds of 1, 1, 1, 2, ... views: sure from the 4th view, the batch path renders 5 and
+    takes 4; the baseline's 4 extra views cost only the 3 not rendered yet."""
+    from pipeline.config import DataSpec
+    from pipeline.geometry.meshio import load_mesh
+    from pipeline.geometry.rig import Rig
+    from pipeline.learn.infer import ROUNDS
+
+    assert ROUNDS[:4] == (1, 1, 1, 2)
+    mesh = load_mesh(modelnet10 / "chair" / "test" / "chair_0890.off")
+    params = DataSpec(rig=Rig(image_size=32)).params()
+    sel = SelectConfig(strategy="utility", k=8, stop_class=0.95, stop_yaw=0.9)
+    stub = _Stub(params, sure_at=4, selection=sel)
+    planned = stub.best_views(stub.utility_maps(np.zeros((1, 1, 1, 1)))[0])
+    extra = [planned[0], 59, 58, 57, 56]
+    assert not set(extra[1:]) & set(planned[:5])
+    r = stub.predict_many([mesh], extra_views=[extra])[0]
+    assert r.views_used == planned[:4] and r.views_planned == planned
+    assert stub.rendered == planned[:5] + [59, 58, 57]
+    assert r.extra.views_used == extra[:4]
+    one = _Stub(params, sure_at=4, selection=sel).predict(*mesh)   # one at a time: the same answer
+    assert one.views_used == r.views_used and one.pose == r.pose and one.per_view == r.per_view
+
+
 def test_the_oracle_stops_early_and_stays_right(oracle_data):
     """A predictor whose every canonical view is recognized stops after one view per object
     at thresholds its first view already meets, with the class and pose it has over 12."""

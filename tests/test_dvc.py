@@ -158,6 +158,22 @@ def test_overrides_flatten_a_profile_into_dvc_sets(tmp_path):
     prof.write_text("nonsense:\n  a: 1\n")
     with pytest.raises(DatasetError, match="not in params.yaml"):
         load_profile(prof, params)
+    # keys for one kind of CPU: laid over the rest on that kind only, checked on both
+    prof.write_text("train_classifier:\n  epochs: 12\n  batch: 64\n"
+                    "cpu:\n  bf16:\n    train_classifier:\n      precision: bf16\n"
+                    "  fp32:\n    train_classifier:\n      precision: fp32\n      epochs: 8\n")
+    assert overrides(load_profile(prof, params, "bf16")) == [
+        "train_classifier.epochs=12", "train_classifier.batch=64", "train_classifier.precision=bf16"]
+    assert overrides(load_profile(prof, params, "fp32")) == [
+        "train_classifier.epochs=8", "train_classifier.batch=64", "train_classifier.precision=fp32"]
+    with pytest.raises(DatasetError, match="unknown kind of CPU"):
+        load_profile(prof, params, "fp16")
+    prof.write_text("cpu:\n  fp32:\n    train_classifier:\n      epoch: 8\n")
+    with pytest.raises(DatasetError, match="no key"):
+        load_profile(prof, params, "bf16")                 # a typo fails on either kind of CPU
+    prof.write_text("cpu:\n  avx2:\n    train_classifier:\n      epochs: 8\n")
+    with pytest.raises(DatasetError, match="cpu: holds a mapping"):
+        load_profile(prof, params)
 
 
 def test_the_shipped_profiles_name_only_real_params():
@@ -183,6 +199,12 @@ def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
     times = json.loads((project / "data" / "experiment-times.json").read_text())
     assert "train_classifier" in times["stages"] and "evaluate" in times["stages"], out
     assert times["total_s"] >= sum(times["stages"].values()) - 1
+    # where the time goes inside the stages: their `time <phase>: <s> s` lines, per stage
+    assert {"classifier setup (view caches)", "classifier training epochs", "classifier validation",
+            "classifier test"} <= set(times["phases"]["train_classifier"]), times["phases"]
+    assert "turned and noisy meshes (end to end)" in times["phases"]["evaluate"]
+    assert times["profile_cpu"] == times["cpu"] in ("bf16", "fp32")
+    assert "is empty" not in out                                # no empty package files (dvc warns of each)
     card = json.loads((project / "data" / "models" / "classifier" / "card.json").read_text())
     assert card["backbone"] == "convnet" and card["params"]["width"] == 4
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())

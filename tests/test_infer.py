@@ -153,6 +153,27 @@ def test_predict_many_equals_predict(oracle_data, oracle):
         assert [p["class_prob"] for p in e.per_view] == [round(float(c.max()), 4) for c in cp]
 
 
+def test_a_turn_by_zero_read_from_the_record_is_the_end_to_end_answer(oracle_data):
+    """evaluate reads the untouched mesh's prediction from the record of its stored views: the
+    same views, class, pose and random baseline as rendering it again, with and without a stop."""
+    from pipeline.data.shards import SplitReader
+    from pipeline.learn.evaluate import object_records, record_prediction
+
+    base, meshes, params = oracle_data
+    extra = [5, 17, 40, 2, 33, 59, 8, 21, 44, 12, 30, 50]
+    for sel in (SelectConfig("utility", 6, 2), SelectConfig("utility", 6, 2, stop_class=0.5, stop_yaw=0.3)):
+        oracle = OraclePredictor(meshes, params, selection=sel)
+        recs = object_records(SplitReader(base / "shards/test"), oracle, {}, log=lambda *_: None)
+        assert len(recs) == len(meshes)
+        for rec in recs:
+            a = record_prediction(rec, oracle, extra)
+            b = oracle.predict_many([meshes[rec.class_name]], extra_views=[extra])[0]
+            assert a.views_used == b.views_used and a.views_planned == b.views_planned
+            assert a.class_name == b.class_name == rec.class_name and a.pose == b.pose
+            assert a.extra.views_used == b.extra.views_used == extra[:len(a.views_used)]
+            assert a.extra.pose == b.extra.pose
+
+
 def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, oracle, tmp_path):
     base, _, _ = oracle_data
     cfg = EvalConfig(rotations=list(range(12)), continuous_turns=3, noise=[0.005], curve_k=[1, 3])

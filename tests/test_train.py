@@ -11,6 +11,7 @@ torch = pytest.importorskip("torch", reason="the train extra (torch, torchvision
 from pipeline import DatasetError, Rig  # noqa: E402
 from pipeline.data.build import render_split  # noqa: E402
 from pipeline.config import DataSpec  # noqa: E402
+from pipeline.core.timing import TIME_LINE  # noqa: E402
 from pipeline.data.dataset import scan  # noqa: E402
 from pipeline.config import ClassifierConfig, EntropyConfig  # noqa: E402
 from pipeline.learn.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
@@ -139,7 +140,10 @@ def test_train_both_models_end_to_end_and_resume(shards, tmp_path):
     m3 = train_entropy(shards / "train", shards / "test", tmp_path / "ent", EntropyConfig(**{**cfg.__dict__,
                                                                                             "epochs": 3}),
                        log=logs.append)
-    assert logs[0] == "entropy: resuming after epoch 2" and m3["epochs"] == 3
+    said = [line for line in logs if not TIME_LINE.match(line)]   # beside the phases' times
+    assert said[0] == "entropy: resuming after epoch 2" and m3["epochs"] == 3
+    assert {TIME_LINE.match(line).group(1) for line in logs if TIME_LINE.match(line)} == {
+        "entropy setup", "entropy training epochs", "entropy validation", "entropy test"}
 
     ccfg = ClassifierConfig(epochs=2, input_size=32, batch=16, lr=1e-3)
 
@@ -154,7 +158,8 @@ def test_train_both_models_end_to_end_and_resume(shards, tmp_path):
         train_classifier(shards / "train", shards / "test", tmp_path / "cls", ccfg, log=stop_after_first)
     logs.clear()
     mc = train_classifier(shards / "train", shards / "test", tmp_path / "cls", ccfg, log=logs.append)
-    assert logs[0] == "classifier: resuming after epoch 1"  # ...resumes
+    said = [line for line in logs if not TIME_LINE.match(line)]
+    assert said[0] == "classifier: resuming after epoch 1"  # ...resumes
     assert mc["epochs"] == 2 and mc["test_views"] == 180
     lines = (tmp_path / "cls" / "confusion.csv").read_text().splitlines()
     assert lines[0] == "actual,predicted" and len(lines) == 181

@@ -62,13 +62,16 @@ def step(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: 
     return StopState(len(views), c, y, confident or len(views) >= k)
 
 
-def views_taken(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int) -> tuple[int, list[StopState]]:
+def views_taken(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: int | None = None
+                ) -> tuple[int, list[StopState]]:
     """How many of the ordered ``views`` the rule takes, given all their softmaxes, and the
-    state after each view taken (the same answer as taking them one at a time)."""
-    k = len(views)
+    state after each view taken (the same answer as taking them one at a time). ``k``: the
+    most views the rule may take (default ``len(views)``; more: ``views`` are the first
+    ones seen, and the last state says whether the rule has stopped within them)."""
+    k = len(views) if k is None else k
     states = []
-    for m in range(1, k + 1):
+    for m in range(1, len(views) + 1):
         states.append(step(views[:m], class_probs[:m], view_probs[:m], sel, n_azimuths, k))
         if states[-1].stop:
             return m, states
-    return k, states
+    return len(views), states

@@ -18,6 +18,7 @@ import torch
 from ..config import ClassifierConfig, EntropyConfig, UtilityLabelConfig
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write, write_json
+from ..core.timing import phase
 from ..data.shards import SplitReader
 from .train import EntropyTask, Splits, _hash, _resumable, device, fit, object_ids, train_classifier
 
@@ -46,7 +47,8 @@ def utility_labels(train_dir: str | Path, out: str | Path, cls_cfg: ClassifierCo
     ids = object_ids(reader)
     fold = dict(zip(ids, assign_folds(ids, cfg.folds, cfg.seed).tolist()))
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "cache"
-    cache = load_view_cache(train_dir, cls_cfg.input_size, cache_dir, log=log)
+    with phase("view cache", log):
+        cache = load_view_cache(train_dir, cls_cfg.input_size, cache_dir, log=log)
     fcfg = replace(cls_cfg, epochs=cfg.epochs, train_fraction=1.0)
     rig = reader.manifest["params"]
     labels, folds = {}, []
@@ -62,8 +64,9 @@ def utility_labels(train_dir: str | Path, out: str | Path, cls_cfg: ClassifierCo
             lc, lv = classify_views(model, views, precision=fcfg.precision)
             return torch.softmax(lc, 1).numpy(), torch.softmax(lv, 1).numpy()
 
-        u = object_utilities(classify, cache.images[idx], cache.labels[idx], rig["n_rings"], rig["n_azimuths"],
-                             cfg.yaw_weight)
+        with phase(f"labelling fold {k + 1}", log):
+            u = object_utilities(classify, cache.images[idx], cache.labels[idx], rig["n_rings"], rig["n_azimuths"],
+                                 cfg.yaw_weight)
         for j, i in enumerate(idx):
             labels[cache.object_ids[i]] = (k, int(cache.labels[i]), u["utility"][j], u["class_prob"][j],
                                            u["yaw_prob"][j], u["symmetric"][j])
@@ -116,7 +119,8 @@ def train_utility(train_dir: str | Path, labels: str | Path, out: str | Path, cf
     missing = (splits.train_ids | splits.val_ids) - set(targets)
     if missing:
         raise DatasetError(f"{labels}: no utility labels for {len(missing)} objects, e.g. {sorted(missing)[0]}")
-    task = EntropyTask(splits, cfg, device(), targets=targets, yaw_weight=yaw_weight)
+    with phase("utility setup", log):
+        task = EntropyTask(splits, cfg, device(), targets=targets, yaw_weight=yaw_weight)
     digest = hashlib.sha256(Path(labels).read_bytes()).hexdigest()
     h = _hash({"cfg": _resumable(cfg), "data": splits.data, "model": "utility", "labels": digest})
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..config import STRATEGIES, VOTES, EvalConfig, SelectConfig
 from ..core.fileio import write_csv, write_json
+from ..core.timing import phase
 from ..data.dataset import read_prepared, safe_join
 from ..data.shards import SplitReader
 from ..geometry.meshio import load_mesh
@@ -340,32 +341,54 @@ def mesh_variants(index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[st
 
 
 def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg: EvalConfig,
-                     log=print, batch: int = 4) -> list[list[tuple[str, float, dict]]]:
+                     log=print, batch: int = 16) -> list[list[tuple[str, float, dict]]]:
     """Per record, ``(kind, value, prediction)`` for each of :func:`mesh_variants`, the mesh
     normalized, changed and predicted end to end (the variants of ``batch`` objects in one
-    :meth:`Predictor.predict_many`). With ``cfg.random_baseline`` each prediction holds, as
-    ``"extra"``, the vote over as many random views of the same changed mesh (seeded)."""
+    :meth:`Predictor.predict_many`). A turn by 0 changes nothing: its prediction is read from
+    the record (the object's stored views, as :func:`record_prediction`). With
+    ``cfg.random_baseline`` each prediction holds, as ``"extra"``, the vote over as many
+    random views of the same changed mesh (seeded)."""
     from ..geometry.normalize import normalize
 
     out = []
     for b0 in range(0, len(records), batch):
-        todo, meshes, extra = [], [], []
+        todo, meshes, extra, kept = [], [], [], []
         for i in range(b0, min(b0 + batch, len(records))):
-            v, f = load_mesh(safe_join(root, records[i].source))
-            v, _ = normalize(v, f, pred.spec.frame.normalize)
+            v, f = None, None
             todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
             k = len(chosen_views(records[i], pred))
             for j, (kind, x) in enumerate(todo[-1]):
+                rand = random_views(pred.rig.n_views, k, np.random.default_rng([cfg.seed, i, j, 1]))
+                if kind == "turn" and x == 0:
+                    kept.append(record_prediction(records[i], pred, rand if cfg.random_baseline else None))
+                    continue
+                if v is None:
+                    v, f = load_mesh(safe_join(root, records[i].source))
+                    v, _ = normalize(v, f, pred.spec.frame.normalize)
+                kept.append(None)
                 if kind == "noise":
                     meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
                 else:
                     meshes.append((rotate_z(v, x), f))
-                extra.append(random_views(pred.rig.n_views, k, np.random.default_rng([cfg.seed, i, j, 1])))
+                extra.append(rand)
         results = iter(pred.predict_many(meshes, extra_views=extra if cfg.random_baseline else None))
-        out += [[(k, x, next(results)) for k, x in t] for t in todo]
+        kept = iter(kept)
+        for t in todo:
+            out.append([(kind, x, next(kept) or next(results)) for kind, x in t])
         if len(out) % 100 < batch:
             log(f"evaluate: {len(out)} objects turned and noised")
     return out
+
+
+def record_prediction(rec: ObjectRecord, pred: Predictor, extra: list[int] | None = None) -> Prediction:
+    """The prediction on a record's own (stored, canonical) views: its chosen views taken as the
+    stopping rule says; ``extra``: as many of these views voted over as :attr:`Prediction.extra`."""
+    best = chosen_views(rec, pred)
+    r = pred.decide(best, rec.class_probs[best], rec.view_probs[best])
+    if extra is not None:
+        ex = list(extra[:len(r.views_used)])
+        r.extra = pred.decide(ex, rec.class_probs[ex], rec.view_probs[ex], adaptive=False)
+    return r
 
 
 def _pick(r: Prediction, baseline: bool) -> Prediction | None:
@@ -471,14 +494,17 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
     n_a = pred.rig.n_azimuths
     prepared = read_prepared(manifest)
     root, sources = prepared.root, prepared.sources()
-    records = object_records(reader, pred, sources, cfg.max_objects, log=log)
+    with phase("test objects classified (all views)", log):
+        records = object_records(reader, pred, sources, cfg.max_objects, log=log)
     if not records:
         raise DatasetError(f"{test_dir}: no test objects")
-    mv, confusion, per_class = multi_view(records, pred, cfg.seed)
-    mv["adaptive"] = adaptive(records, pred)
-    sweep = adaptive_sweep(records, pred)
-    curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
-    variants = predict_variants(records, root, pred, cfg, log=log)
+    with phase("multi-view tables, adaptive sweep, selection curve", log):
+        mv, confusion, per_class = multi_view(records, pred, cfg.seed)
+        mv["adaptive"] = adaptive(records, pred)
+        sweep = adaptive_sweep(records, pred)
+        curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
+    with phase("turned and noisy meshes (end to end)", log):
+        variants = predict_variants(records, root, pred, cfg, log=log)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
                  for r in records if len(r.symmetric) > 1]
     metrics = {

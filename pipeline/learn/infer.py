@@ -65,6 +65,35 @@ class Prediction:
         return out
 
 
+#: with a stopping rule, how many more views each round of :meth:`Predictor.predict_many`
+#: renders per mesh not yet stopped (cumulative 1, 2, 3, 5, 8, 12, then 4 at a time)
+ROUNDS = (1, 1, 1, 2, 3, 4) + (4,) * 250
+
+
+class _Seen:
+    """The views of one mesh rendered and classified so far, in the order rendered."""
+
+    def __init__(self):
+        self.views: list[int] = []
+        self.at: dict[int, int] = {}
+        self.depth: list[np.ndarray] = []
+        self.class_probs: list[np.ndarray] = []
+        self.view_probs: list[np.ndarray] = []
+
+    def add(self, views, depth, class_probs, view_probs) -> None:
+        for v, d, c, p in zip(views, depth, class_probs, view_probs):
+            self.at[int(v)] = len(self.views)
+            self.views.append(int(v))
+            self.depth.append(d)
+            self.class_probs.append(c)
+            self.view_probs.append(p)
+
+    def probs(self, views=None) -> tuple[np.ndarray, np.ndarray]:
+        """(class, viewpoint) softmaxes of ``views`` (default: all seen, in order)."""
+        idx = range(len(self.views)) if views is None else [self.at[int(v)] for v in views]
+        return np.array([self.class_probs[j] for j in idx]), np.array([self.view_probs[j] for j in idx])
+
+
 def vote_class(probs: np.ndarray, method: str = "majority") -> tuple[int, float, int]:
     """(n_views, n_classes) softmax -> ``(label, confidence, votes)``.
 
@@ -212,37 +241,59 @@ class Predictor:
 
     def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]], sources: list[str] | None = None,
                      keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[Prediction]:
-        """:meth:`predict` for several meshes, each network run once on the whole batch.
+        """:meth:`predict` for several meshes, each network run once per round on the whole batch.
 
-        ``extra_views`` (one list per mesh): views rendered and classified beside the chosen
-        ones and voted over on their own, as the result's ``"extra"`` (a baseline: e.g.
-        random views of the same mesh, at the cost of their renders only), as :attr:`Prediction.extra`."""
+        Without a stopping rule all k views are rendered and classified in one round; with one,
+        in rounds of :data:`ROUNDS` more views each over the meshes not yet stopped, so few
+        views past the stop are rendered (the answer is the one of taking them one at a time).
+        ``extra_views`` (one list per mesh): as many of them as the chosen ones took are
+        rendered and classified too (those not rendered yet) and voted over on their own, as
+        :attr:`Prediction.extra` (a baseline: e.g. random views of the same mesh)."""
         from ..data.process import prepare_mesh
-        from ..geometry.depth import encode_depth_counts
 
         if not meshes:
             return []
         prepared = _threaded(lambda m: prepare_mesh(m[0], m[1], self.spec), meshes)
         norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
         name, maps = self.selection_maps(np.stack([p[1] for p in prepared]))
-        views = [self.best_views(e) for e in maps]
-        extra = extra_views or [[] for _ in meshes]
-        shown = [vs + [v for v in x if v not in vs] for vs, x in zip(views, extra)]   # chosen first
-        render = lambda j: encode_depth_counts(self.renderer(*norm[j], views=shown[j]))[0]  # noqa: E731
-        # raster: a GIL-free compiled loop; the OpenGL and Embree backends keep state of their own
-        depth = (_threaded(render, range(len(norm))) if self.renderer_name == "raster"
-                 else [render(j) for j in range(len(norm))])
-        cp, vp = self.classify(np.concatenate(depth))
-        out, start = [], 0
-        for i, (vs, e) in enumerate(zip(views, maps)):
-            k, at = len(vs), {v: start + j for j, v in enumerate(shown[i])}
-            out.append(self.decide(vs, cp[start:start + k], vp[start:start + k], maps={name: e} if name else None,
-                                   source=sources[i] if sources else "", depth=depth[i][:k] if keep_depth else None))
-            if extra_views is not None:   # as many random views as the chosen ones took
-                idx = [at[v] for v in extra[i]][:len(out[-1].views_used)]
-                out[-1].extra = self.decide(extra[i][:len(idx)], cp[idx], vp[idx], adaptive=False)
-            start += len(shown[i])
+        planned = [self.best_views(e) for e in maps]
+        seen = [_Seen() for _ in meshes]
+        active = list(range(len(meshes)))
+        for size in (ROUNDS if self.selection.stop_class > 0 else (max(map(len, planned)),)):
+            self._see(norm, seen, {i: planned[i][len(seen[i].views):len(seen[i].views) + size] for i in active})
+            active = [i for i in active if len(seen[i].views) < len(planned[i]) and not views_taken(seen[i].views, *seen[i].probs(), self.selection,
+                                                           self.rig.n_azimuths, len(planned[i]))[1][-1].stop]
+            if not active:
+                break
+        out = []
+        for i, vs in enumerate(planned):
+            cp, vp = seen[i].probs()
+            out.append(self.decide(vs, cp, vp, maps={name: maps[i]} if name else None,
+                                   source=sources[i] if sources else "",
+                                   depth=np.stack(seen[i].depth) if keep_depth else None))
+        if extra_views is not None:   # as many extra views as the chosen ones took
+            want = [list(x[:len(r.views_used)]) for x, r in zip(extra_views, out)]
+            self._see(norm, seen, {i: [v for v in w if v not in seen[i].at] for i, w in enumerate(want)})
+            for i, w in enumerate(want):
+                cp, vp = seen[i].probs(w)
+                out[i].extra = self.decide(w, cp, vp, adaptive=False)
         return out
+
+    def _see(self, norm, seen: list["_Seen"], views: dict[int, list[int]]) -> None:
+        """Render and classify ``views[i]`` of mesh ``norm[i]``, all meshes' views in one batch."""
+        from ..geometry.depth import encode_depth_counts
+
+        todo = [i for i, vs in views.items() if vs]
+        if not todo:
+            return
+        render = lambda i: encode_depth_counts(self.renderer(*norm[i], views=views[i]))[0]  # noqa: E731
+        # raster: a GIL-free compiled loop; the OpenGL and Embree backends keep state of their own
+        depth = _threaded(render, todo) if self.renderer_name == "raster" else [render(i) for i in todo]
+        cp, vp = self.classify(np.concatenate(depth))
+        start = 0
+        for i, d in zip(todo, depth):
+            seen[i].add(views[i], d, cp[start:start + len(d)], vp[start:start + len(d)])
+            start += len(d)
 
     def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="",
                depth=None, adaptive: bool = True) -> Prediction:

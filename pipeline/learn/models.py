@@ -198,7 +198,8 @@ def preprocess_views(views_u8) -> torch.Tensor:
 
 
 def load_model(path: str | Path, expect_classes: list[str] | None = None):
-    """Load a trained model file (``model.pt``) -> ``(model, card)``, on the CPU, eval mode."""
+    """Load a trained model file (``model.pt``) -> ``(model, card)``, on the CPU, eval mode
+    (a view classifier in channels-last memory format, as it trained)."""
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: model file not found (run `dvc repro` to train)")
@@ -214,6 +215,8 @@ def load_model(path: str | Path, expect_classes: list[str] | None = None):
         model = ViewClassifier(len(card["classes"]), card["n_views"], card["backbone"], width=p.get("width", 32))
         card.setdefault("input_size", card.get("image_size"))   # cards written before the rename
     model.load_state_dict(blob["state_dict"])
+    if card["model"] != "EntropyNet":   # as it trained: channels-last (bf16 inference ~3x faster so)
+        model = model.to(memory_format=torch.channels_last)
     return model.eval(), card
 
 

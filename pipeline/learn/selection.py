@@ -83,8 +83,9 @@ def spread_views(emap: np.ndarray, k: int, min_distance: int) -> list[int]:
 
 
 def random_views(n_views: int, k: int, rng: np.random.Generator) -> list[int]:
-    """``k`` distinct views drawn uniformly."""
-    return sorted(rng.choice(n_views, size=min(k, n_views), replace=False).tolist())
+    """``k`` distinct views drawn uniformly, in the order drawn (so any first m of them are a
+    uniform draw of m, as the baseline beside adaptive views takes them)."""
+    return rng.choice(n_views, size=min(k, n_views), replace=False).tolist()
 
 
 def top_views(scores: np.ndarray, k: int) -> list[int]:

@@ -28,6 +28,7 @@ from torch import nn
 from ..config import ClassifierConfig, EntropyConfig
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write, write_csv, write_json
+from ..core.timing import Phases, phase
 from ..data.shards import SplitReader
 from .augment import Augment, augment_views
 from .models import EntropyNet, ViewClassifier, autocast, autocast_dtype, classify_views, preprocess_views
@@ -177,6 +178,8 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
     model = task.model
     opt, sched = make_optimizer(model, cfg, task.steps_per_epoch)
     amp = autocast_dtype(dev.type, cfg.precision)
+    if cfg.precision == "bf16" and amp is None:
+        log(f"{task.name}: precision bf16, but this CPU has no native bf16: training in fp32")
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
     history, start = [], 0
     state = load_checkpoint(checkpoint, config_hash)
@@ -189,23 +192,26 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
         log(f"{task.name}: resuming after epoch {start}")
     else:
         task.start()
+    phases = Phases()
     for epoch in range(start, cfg.epochs):
         t0 = time.time()
         model.train()
         tot, n = 0.0, 0
-        for x, y in task.batches(epoch):
-            with autocast(dev.type, cfg.precision):
-                loss = task.loss(model(x), y)
-            opt.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
-            scaler.step(opt)
-            scaler.update()
-            if cfg.schedule == "onecycle":
-                sched.step()
-            tot, n = tot + loss.item() * len(x), n + len(x)
+        with phases(f"{task.name} training epochs"):
+            for x, y in task.batches(epoch):
+                with autocast(dev.type, cfg.precision):
+                    loss = task.loss(model(x), y)
+                opt.zero_grad(set_to_none=True)
+                scaler.scale(loss).backward()
+                scaler.step(opt)
+                scaler.update()
+                if cfg.schedule == "onecycle":
+                    sched.step()
+                tot, n = tot + loss.item() * len(x), n + len(x)
         seconds = time.time() - t0
         train = tot / max(n, 1)
-        val = task.validate()
+        with phases(f"{task.name} validation"):
+            val = task.validate()
         score = val.pop("score") if val else train
         if cfg.schedule == "plateau":
             sched.step(score)
@@ -223,7 +229,10 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
             f"{score:.4f}{extra}, lr {row['lr']:.2e}" + (f", {row[task.rate]:.0f} {task.rate}" if task.rate else "")
             + (" (best so far)" if kept else ""))
     best.restore(model)
-    metrics = {**task.test(), "epochs": len(history), "best_epoch": best.epoch, f"best_val_{task.metric}": best.score}
+    with phases(f"{task.name} test"):
+        test = task.test()
+    phases.report(log)
+    metrics = {**test, "epochs": len(history), "best_epoch": best.epoch, f"best_val_{task.metric}": best.score}
     out.mkdir(parents=True, exist_ok=True)
     card = {**task.card(), "params": asdict(cfg), "best_epoch": best.epoch}
     save_checkpoint(out / "model.pt", {"state_dict": model.state_dict(), "card": card})
@@ -332,7 +341,8 @@ def train_entropy(train_dir: str | Path, test_dir: str | Path, out: str | Path, 
     torch.manual_seed(cfg.seed)
     out = Path(out)
     splits = Splits(train_dir, test_dir, 1.0, cfg.val_fraction, cfg.seed)
-    task = EntropyTask(splits, cfg, device())
+    with phase("entropy setup", log):
+        task = EntropyTask(splits, cfg, device())
     h = _hash({"cfg": _resumable(cfg), "data": splits.data, "model": "entropy"})
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)
 
@@ -473,7 +483,8 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     out = Path(out)
     splits = Splits(train_dir, test_dir or train_dir, cfg.train_fraction, cfg.val_fraction, cfg.seed, exclude)
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "cache"
-    task = ClassifierTask(splits, cfg, device(), cache_dir, out, log, run_test=test_dir is not None)
+    with phase("classifier setup (view caches)", log):
+        task = ClassifierTask(splits, cfg, device(), cache_dir, out, log, run_test=test_dir is not None)
     h = _hash({"cfg": _resumable(cfg), "data": splits.data, "model": "classifier",
                "exclude": ids_digest(exclude or ())})
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)

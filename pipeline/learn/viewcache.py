@@ -27,9 +27,32 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import DatasetError
+from ..core.jit import lazy_njit
 from ..geometry.depth import png_decode
 
 RESIZE_VERSION = 1  # bump when resize_views changes its output
+
+
+def _block_mean_loop(depth, fy, fx, out):
+    """``out[i, r, c]`` = the mean of block (r, c) of ``fy`` x ``fx`` pixels of ``depth[i]``,
+    rounded half up, in integers."""
+    n, size, size_x = out.shape
+    area = fy * fx
+    acc = np.zeros(size_x, np.uint32)
+    for i in range(n):
+        for r in range(size):
+            acc[:] = 0
+            for y in range(r * fy, r * fy + fy):
+                for c in range(size_x):
+                    s = np.uint32(0)
+                    for x in range(c * fx, c * fx + fx):
+                        s += depth[i, y, x]
+                    acc[c] += s
+            for c in range(size_x):
+                out[i, r, c] = (acc[c] + area // 2) // area
+
+
+_block_mean_kernel = lazy_njit(_block_mean_loop)
 
 
 def resize_views(depth_u8: np.ndarray, size: int) -> np.ndarray:
@@ -47,9 +70,9 @@ def resize_views(depth_u8: np.ndarray, size: int) -> np.ndarray:
     if (h, w) == (size, size):
         return depth_u8
     if h % size == 0 and w % size == 0:
-        fy, fx = h // size, w // size
-        sums = depth_u8.reshape(n, size, fy, size, fx).sum(axis=(2, 4), dtype=np.uint32)
-        return ((sums + (fy * fx) // 2) // (fy * fx)).astype(np.uint8)
+        out = np.empty((n, size, size), np.uint8)
+        _block_mean_kernel()(np.ascontiguousarray(depth_u8), h // size, w // size, out)
+        return out
     from PIL import Image
 
     out = np.empty((n, size, size), np.uint8)

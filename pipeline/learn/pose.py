@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config.evaluation import YAW_FUSIONS
+from ..core.jit import lazy_njit
 
 
 def rotate_z(vertices: np.ndarray, degrees: float) -> np.ndarray:
@@ -135,17 +136,49 @@ def step_of(yaw_deg: float, n_azimuths: int = 12) -> int:
 
 def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_mean: float = 0.98,
                    iou_min: float = 0.95, diff_max: float = 3.0) -> set[int]:
-    """Azimuth turns (in steps) under which an object's (n_views, H, W) uint8 views match themselves."""
-    d = depth.reshape(n_rings, n_azimuths, *depth.shape[1:]).astype(np.int16)
-    hit = d > 0
+    """Azimuth turns (in steps) under which an object's (n_views, H, W) uint8 views match themselves.
+
+    Turn s matches when view (r, a) and view (r, a - s) have silhouette IoU >= ``iou_min`` for
+    every view and >= ``iou_mean`` on average, and their 8-bit depths differ by at most
+    ``diff_max`` on average over the pixels both hit (one compiled pass counts all of it)."""
+    d = np.ascontiguousarray(np.asarray(depth, np.uint8).reshape(n_rings, n_azimuths, -1))
+    inter, union, dsum = _symmetry_kernel()(d)
     out = {0}
     for s in range(1, n_azimuths):
-        he = np.roll(hit, s, axis=1)
-        both = hit & he
-        iou = both.sum(axis=(2, 3)) / np.maximum((hit | he).sum(axis=(2, 3)), 1)
+        iou = inter[s] / np.maximum(union[s], 1)
         if iou.mean() < iou_mean or iou.min() < iou_min:
             continue   # the silhouettes differ: no need to compare depths
-        diff = np.abs(d - np.roll(d, s, axis=1))[both].mean() if both.any() else 255.0
-        if diff <= diff_max:
+        both = inter[s].sum()
+        if (dsum[s] / both if both else 255.0) <= diff_max:
             out.add(s)
     return out
+
+
+def _symmetry_loop(d):
+    """d (rings, azimuths, pixels) uint8 -> per turn s: (s, rings, azimuths) pixels both hit
+    and either hits of view (r, a) and view (r, a - s), and (s,) summed |depth difference| where both hit."""
+    n_r, n_a, n_p = d.shape
+    inter = np.zeros((n_a, n_r, n_a), np.int64)
+    union = np.zeros((n_a, n_r, n_a), np.int64)
+    dsum = np.zeros(n_a, np.int64)
+    for s in range(1, n_a):
+        for r in range(n_r):
+            for a in range(n_a):
+                u, v = d[r, a], d[r, (a - s) % n_a]
+                both = 0
+                either = 0
+                diff = 0
+                for i in range(n_p):
+                    x, y = u[i], v[i]
+                    if x > 0 and y > 0:
+                        both += 1
+                        diff += abs(np.int64(x) - np.int64(y))
+                    elif x > 0 or y > 0:
+                        either += 1
+                inter[s, r, a] = both
+                union[s, r, a] = both + either
+                dsum[s] += diff
+    return inter, union, dsum
+
+
+_symmetry_kernel = lazy_njit(_symmetry_loop)

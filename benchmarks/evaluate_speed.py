@@ -7,10 +7,13 @@ beside the batched path, in one run (prints seconds per test object).
   entropy map; then its turned and noisy meshes, one ``predict_many`` each), meshes
   prepared and rendered one after the other;
 * batched (what ``evaluate`` runs): 32 objects' views and maps per network call, the
-  variants of 4 objects per ``predict_many``, meshes voxelized and rendered on every core.
+  variants of 16 objects per ``predict_many``, meshes voxelized and rendered on every core.
 
 The variants are the real-data profile's (4 discrete + 4 continuous turns, 5 noise
-levels). Both paths give the same predictions (checked here).
+levels). Both paths give the same predictions (checked here). First, the two inference
+steps every view goes through: the classifier in the default memory layout beside
+channels-last (as it trained, and as it is loaded), and the resize to its input size in
+numpy beside the compiled block mean.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline import infer  # noqa: E402
+from pipeline.learn import infer  # noqa: E402
 from pipeline.config import EvalConfig, load_config  # noqa: E402
 from pipeline.data.dataset import read_prepared  # noqa: E402
 from pipeline.learn.evaluate import object_records, predict_variants  # noqa: E402
@@ -40,11 +43,42 @@ def run(reader, pred, sources, root, cfg, n, batched: bool):
         t0 = time.perf_counter()
         recs = object_records(reader, pred, sources, n, log=lambda m: None, batch=32 if batched else 1)
         t1 = time.perf_counter()
-        var = predict_variants(recs, root, pred, cfg, log=lambda m: None, batch=4 if batched else 1)
+        var = predict_variants(recs, root, pred, cfg, log=lambda m: None, batch=16 if batched else 1)
         t2 = time.perf_counter()
     finally:
         infer._threaded = serial
     return recs, var, t1 - t0, t2 - t1
+
+
+def inference_rates(pred, n: int = 2048) -> None:
+    """Views/s of the classifier in both memory layouts, and of the resize both ways."""
+    import numpy as np
+    import torch
+
+    from pipeline.learn.models import classify_views
+    from pipeline.learn.viewcache import resize_views
+
+    size, precision = pred.card["input_size"], pred.card["params"].get("precision", "fp32")
+    small = np.random.default_rng(0).integers(0, 256, (n, size, size), dtype=np.uint8)
+    model = pred.classifier
+    for name, fmt in (("default layout", torch.contiguous_format), ("channels-last", torch.channels_last)):
+        model.to(memory_format=fmt)
+        classify_views(model, small[:256], precision=precision)
+        t = time.perf_counter()
+        classify_views(model, small, precision=precision)
+        print(f"classifier ({precision}), {name}: {n / (time.perf_counter() - t):,.0f} views/s")
+    model.to(memory_format=torch.channels_last)
+    big = np.random.default_rng(1).integers(0, 256, (n, 224, 224), dtype=np.uint8)
+    resize_views(big[:2], size)
+    f = 224 // size
+    t = time.perf_counter()
+    want = ((big.reshape(n, size, f, size, f).sum(axis=(2, 4), dtype=np.uint32) + f * f // 2) // (f * f))
+    t_np = time.perf_counter() - t
+    t = time.perf_counter()
+    got = resize_views(big, size)
+    t_kernel = time.perf_counter() - t
+    print(f"resize 224 -> {size}: numpy {n / t_np:,.0f} views/s, compiled block mean {n / t_kernel:,.0f} views/s "
+          f"(the same bytes: {np.array_equal(got, want.astype(np.uint8))})")
 
 
 def main():
@@ -59,6 +93,7 @@ def main():
     print(f"machine: {cpu}, {os.cpu_count()} cores")
     reader = SplitReader(a.test)
     pred = NetworkPredictor(a.models, renderer=reader.manifest["params"]["renderer"], selection=load_config().select)
+    inference_rates(pred)
     prepared = read_prepared(a.manifest)
     root, sources = prepared.root, prepared.sources()
     cfg = EvalConfig(rotations=[0, 3, 6, 9], continuous_turns=4)

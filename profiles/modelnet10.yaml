@@ -20,7 +20,7 @@ train_classifier:
   backbone: convnet     # 44 M multiply-adds per 56x56 view
   width: 32
   input_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
-  epochs: 12            # 20 where the CPU has native bf16 (2x the views/s); 12 to fit a CPU without it
+  epochs: 12            # on either kind of CPU (what differs by CPU is under cpu:, below)
   batch: 64
   views_per_object: 20  # of 60, drawn anew each epoch
   val_views: 12         # of 60 per held-out object, drawn once: validation stays a fixed cost

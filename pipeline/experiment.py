@@ -124,4 +124,36 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
               "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
     Path(times_path).parent.mkdir(parents=True, exist_ok=True)
     Path(times_path).write_text(json.dumps(result, indent=2) + "\n")
+    times_png(result, Path(times_path).with_suffix(".png"))
     return result
+
+
+def times_png(result: dict, path: str | Path) -> Path:
+    """One bar per stage of ``result["stages"]`` (minutes), split into its phases (the rest of
+    the stage, e.g. start-up and writing, in grey)."""
+    from .core.figures import pyplot, save_figure
+
+    plt = pyplot()
+    stages = list(result["stages"])
+    fig, ax = plt.subplots(figsize=(9, 0.35 * len(stages) + 1.6))
+    colors, names = plt.get_cmap("tab20").colors, []     # one color per phase name, models alike
+    for y, stage in enumerate(stages):
+        left = 0.0
+        for name, s in (result.get("phases") or {}).get(stage, {}).items():
+            model, _, rest = name.partition(" ")
+            key = rest if model in ("entropy", "classifier", "utility") and rest else name
+            first = key not in names
+            if first:
+                names.append(key)
+            ax.barh(y, s / 60, left=left, color=colors[names.index(key) % len(colors)], label=key if first else None)
+            left += s / 60
+        total = result["stages"][stage] / 60
+        ax.barh(y, max(total - left, 0), left=left, color="0.8", label="rest of the stage" if y == 0 else None)
+        ax.text(total, y, f" {total:.1f}", va="center", fontsize=7)
+    ax.set_yticks(range(len(stages)), stages, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("minutes")
+    ax.set_title(f"where the time goes: {result['total_s'] / 60:.1f} min in all ({result.get('machine', '')})",
+                 fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    return save_figure(fig, path)

@@ -204,6 +204,7 @@ def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
             "classifier test"} <= set(times["phases"]["train_classifier"]), times["phases"]
     assert "turned and noisy meshes (end to end)" in times["phases"]["evaluate"]
     assert times["profile_cpu"] == times["cpu"] in ("bf16", "fp32")
+    assert (project / "data" / "experiment-times.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "is empty" not in out                                # no empty package files (dvc warns of each)
     card = json.loads((project / "data" / "models" / "classifier" / "card.json").read_text())
     assert card["backbone"] == "convnet" and card["params"]["width"] == 4

@@ -356,11 +356,11 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
         for i in range(b0, min(b0 + batch, len(records))):
             v, f = None, None
             todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
-            k = len(chosen_views(records[i], pred))
+            best = chosen_views(records[i], pred)
             for j, (kind, x) in enumerate(todo[-1]):
-                rand = random_views(pred.rig.n_views, k, np.random.default_rng([cfg.seed, i, j, 1]))
+                rand = random_views(pred.rig.n_views, len(best), np.random.default_rng([cfg.seed, i, j, 1]))
                 if kind == "turn" and x == 0:
-                    kept.append(record_prediction(records[i], pred, rand if cfg.random_baseline else None))
+                    kept.append(record_prediction(records[i], pred, rand if cfg.random_baseline else None, best))
                     continue
                 if v is None:
                     v, f = load_mesh(safe_join(root, records[i].source))
@@ -380,10 +380,12 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     return out
 
 
-def record_prediction(rec: ObjectRecord, pred: Predictor, extra: list[int] | None = None) -> Prediction:
-    """The prediction on a record's own (stored, canonical) views: its chosen views taken as the
-    stopping rule says; ``extra``: as many of these views voted over as :attr:`Prediction.extra`."""
-    best = chosen_views(rec, pred)
+def record_prediction(rec: ObjectRecord, pred: Predictor, extra: list[int] | None = None,
+                      chosen: list[int] | None = None) -> Prediction:
+    """The prediction on a record's own (stored, canonical) views: its chosen views (``chosen``,
+    default :func:`chosen_views`) taken as the stopping rule says; ``extra``: as many of these
+    views voted over as :attr:`Prediction.extra`."""
+    best = chosen_views(rec, pred) if chosen is None else chosen
     r = pred.decide(best, rec.class_probs[best], rec.view_probs[best])
     if extra is not None:
         ex = list(extra[:len(r.views_used)])

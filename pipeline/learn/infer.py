@@ -13,6 +13,7 @@ multiplied (``step``), and a continuous yaw read from the same distribution (``y
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,8 +67,8 @@ class Prediction:
 
 
 #: with a stopping rule, how many more views each round of :meth:`Predictor.predict_many`
-#: renders per mesh not yet stopped (cumulative 1, 2, 3, 5, 8, 12, then 4 at a time)
-ROUNDS = (1, 1, 1, 2, 3, 4) + (4,) * 250
+#: renders per mesh not yet stopped (cumulative 1, 2, 3, 5, 8, 12; then the last, again)
+ROUNDS = (1, 1, 1, 2, 3, 4)
 
 
 class _Seen:
@@ -259,10 +260,11 @@ class Predictor:
         planned = [self.best_views(e) for e in maps]
         seen = [_Seen() for _ in meshes]
         active = list(range(len(meshes)))
-        for size in (ROUNDS if self.selection.stop_class > 0 else (max(map(len, planned)),)):
+        rounds = (itertools.chain(ROUNDS, itertools.repeat(ROUNDS[-1])) if self.selection.stop_class > 0
+                  else (max(map(len, planned)),))
+        for size in rounds:
             self._see(norm, seen, {i: planned[i][len(seen[i].views):len(seen[i].views) + size] for i in active})
-            active = [i for i in active if len(seen[i].views) < len(planned[i]) and not views_taken(seen[i].views, *seen[i].probs(), self.selection,
-                                                           self.rig.n_azimuths, len(planned[i]))[1][-1].stop]
+            active = [i for i in active if not self._stopped(seen[i], planned[i])]
             if not active:
                 break
         out = []
@@ -278,6 +280,11 @@ class Predictor:
                 cp, vp = seen[i].probs(w)
                 out[i].extra = self.decide(w, cp, vp, adaptive=False)
         return out
+
+    def _stopped(self, seen: "_Seen", planned: list[int]) -> bool:
+        """Whether the views seen so far (a prefix of ``planned``) end the stopping rule's walk."""
+        return len(seen.views) >= len(planned) or views_taken(
+            seen.views, *seen.probs(), self.selection, self.rig.n_azimuths, len(planned))[1][-1].stop
 
     def _see(self, norm, seen: list["_Seen"], views: dict[int, list[int]]) -> None:
         """Render and classify ``views[i]`` of mesh ``norm[i]``, all meshes' views in one batch."""

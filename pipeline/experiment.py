@@ -11,6 +11,7 @@ each stage from DVC's own output.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import time
@@ -41,14 +42,30 @@ def overrides(profile: dict, prefix: str = "") -> list[str]:
 CPU_KINDS = ("bf16", "fp32")
 
 
-def cpu_kind() -> str:
-    """``bf16`` where the CPU runs bf16 natively (AVX-512 BF16 or AMX flags), else ``fp32``."""
+#: environment variables that cap the instruction sets the numeric libraries use (PyTorch's
+#: own kernels, oneDNN's convolutions, numba's compiled kernels); e.g. ``ATEN_CPU_CAPABILITY=avx2
+#: ONEDNN_MAX_CPU_ISA=AVX2 NUMBA_CPU_NAME=haswell`` runs a CPU with native bf16 as an AVX2-only one
+ISA_LIMITS = ("ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "NUMBA_CPU_NAME")
+
+
+def isa_limits(env=None) -> dict[str, str]:
+    """The :data:`ISA_LIMITS` set in ``env`` (default ``os.environ``), recorded beside a run's times."""
+    env = os.environ if env is None else env
+    return {k: env[k] for k in ISA_LIMITS if env.get(k)}
+
+
+def cpu_kind(env=None) -> str:
+    """``bf16`` where the CPU runs bf16 natively (AVX-512 BF16 or AMX flags) and
+    ``ONEDNN_MAX_CPU_ISA`` (if set in ``env``, default ``os.environ``) does not cap oneDNN below
+    them; else ``fp32``."""
     try:
         flags = set(" ".join(line for line in Path("/proc/cpuinfo").read_text().splitlines()
                              if line.startswith("flags")).split())
     except OSError:
         flags = set()
-    return "bf16" if flags & {"avx512_bf16", "amx_bf16"} else "fp32"
+    cap = isa_limits(env).get("ONEDNN_MAX_CPU_ISA", "").upper()
+    capped = cap not in ("", "ALL", "DEFAULT") and "BF16" not in cap and "AMX" not in cap
+    return "bf16" if flags & {"avx512_bf16", "amx_bf16"} and not capped else "fp32"
 
 
 def load_profile(path: str | Path, params: dict, cpu: str | None = None) -> dict:
@@ -93,7 +110,8 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
                    times_path: str | Path = "data/experiment-times.json", profile_cpu: str | None = None) -> dict:
     """``dvc exp run [-n NAME] -S ... [TARGETS]``, its output passed through; returns and writes
     ``{"stages": {stage: seconds}, "phases": {stage: {phase: seconds}}, "total_s": ..., "machine": ...,
-    "cpu": this CPU's kind, "profile_cpu": the kind whose profile keys were applied, "command": [...]}``: the phases are the stages' ``time <phase>: <s> s`` lines
+    "cpu": this CPU's kind, "profile_cpu": the kind whose profile keys were applied, "isa_limits":
+    :func:`isa_limits`, "command": [...]}``: the phases are the stages' ``time <phase>: <s> s`` lines
     (:mod:`pipeline.core.timing`), summed per stage. Raises on failure."""
     cmd = ["dvc", "exp", "run"] + (["-n", name] if name else []) + [a for s in sets for a in ("-S", s)] + targets
     echo("$ " + " ".join(cmd))
@@ -121,7 +139,7 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
     from .bench import machine
 
     result = {"command": cmd, "machine": machine(), "cpu": cpu_kind(), "profile_cpu": profile_cpu or cpu_kind(),
-              "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
+              "isa_limits": isa_limits(), "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
     Path(times_path).parent.mkdir(parents=True, exist_ok=True)
     Path(times_path).write_text(json.dumps(result, indent=2) + "\n")
     times_png(result, Path(times_path).with_suffix(".png"))

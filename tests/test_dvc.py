@@ -176,6 +176,18 @@ def test_overrides_flatten_a_profile_into_dvc_sets(tmp_path):
         load_profile(prof, params)
 
 
+def test_an_instruction_set_cap_makes_the_cpu_kind_fp32():
+    from pipeline.experiment import cpu_kind, isa_limits
+
+    native = cpu_kind({})                   # this machine's kind, from /proc/cpuinfo alone
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "AVX2"}) == "fp32"
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "avx512_core"}) == "fp32"   # AVX-512 without its bf16
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_AMX"}) == native
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "ALL"}) == native
+    assert isa_limits({"ATEN_CPU_CAPABILITY": "avx2", "PATH": "/bin", "NUMBA_CPU_NAME": ""}) == \
+        {"ATEN_CPU_CAPABILITY": "avx2"}
+
+
 def test_the_shipped_profiles_name_only_real_params():
     from pipeline.experiment import load_profile
 

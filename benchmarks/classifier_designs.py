@@ -17,8 +17,8 @@ To see a CPU without native bf16 on one that has it, run with ``--precision fp32
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -27,7 +27,8 @@ import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
 from pipeline.bench import machine  # noqa: E402
-from pipeline.learn.models import ViewClassifier, autocast, autocast_dtype  # noqa: E402
+from pipeline.learn.models import ViewClassifier, autocast_dtype  # noqa: E402
+from train_throughput import _timed  # noqa: E402
 
 
 def multiply_adds(model: nn.Module, size: int) -> int:
@@ -51,27 +52,12 @@ def multiply_adds(model: nn.Module, size: int) -> int:
 
 
 def views_per_s(width: int, size: int, precision: str, seconds: float, batch: int = 64) -> float:
+    """Training views/s of one design: :func:`train_throughput._timed`'s step on one random batch, repeated."""
     torch.manual_seed(0)
-    model = ViewClassifier(10, 60, "convnet", width=width).to(memory_format=torch.channels_last).train()
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
+    model = ViewClassifier(10, 60, "convnet", width=width).to(memory_format=torch.channels_last)
     x = torch.rand(batch, 1, size, size).contiguous(memory_format=torch.channels_last)
     label, view = torch.randint(0, 10, (batch,)), torch.randint(0, 60, (batch,))
-
-    def step():
-        with autocast("cpu", precision):
-            lc, lv = model(x)
-        loss = nn.functional.cross_entropy(lc.float(), label) + nn.functional.cross_entropy(lv.float(), view)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-
-    for _ in range(5):
-        step()
-    t, n = time.perf_counter(), 0
-    while time.perf_counter() - t < seconds:
-        step()
-        n += batch
-    return n / (time.perf_counter() - t)
+    return _timed(itertools.repeat((x, label, view)), model, seconds, warmup=5, precision=precision, fused=True)
 
 
 def main():

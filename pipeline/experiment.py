@@ -171,7 +171,9 @@ def times_png(result: dict, path: str | Path) -> Path:
     ax.set_yticks(range(len(stages)), stages, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("minutes")
-    ax.set_title(f"where the time goes: {result['total_s'] / 60:.1f} min in all ({result.get('machine', '')})",
+    caps = " ".join(f"{k}={v}" for k, v in (result.get("isa_limits") or {}).items())
+    ax.set_title(f"where the time goes: {result['total_s'] / 60:.1f} min in all ({result.get('machine', '')}; "
+                 f"{result.get('profile_cpu', '?')} profile)" + (f"\ninstruction sets capped: {caps}" if caps else ""),
                  fontsize=9)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper right")
     return save_figure(fig, path)

@@ -540,7 +540,7 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
     side by side; per-stage wall times go to data/experiment-times.json.
     """
     from .config import read_params
-    from .experiment import cpu_kind, isa_limits, load_profile, overrides, run_experiment
+    from .experiment import cpu_kind, isa_limits, limits_text, load_profile, overrides, run_experiment
 
     if not root.is_dir():
         _fail(f"{root}: not a folder")
@@ -548,8 +548,8 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
         kind = cpu or cpu_kind()
         typer.echo(f"profile {profile}: the keys for a CPU {'with' if kind == 'bf16' else 'without'} native bf16 "
                    f"(cpu: {kind}{'' if cpu else ', this machine'})")
-        if isa_limits():
-            typer.echo("instruction sets capped: " + " ".join(f"{k}={v}" for k, v in isa_limits().items()))
+        if caps := isa_limits():
+            typer.echo(f"instruction sets capped: {limits_text(caps)}")
         sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, read_params(params_path), kind))
         if dry_run:
             typer.echo(" ".join(["dvc", "exp", "run"] + (["-n", name] if name else [])

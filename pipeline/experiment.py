@@ -54,15 +54,21 @@ def isa_limits(env=None) -> dict[str, str]:
     return {k: env[k] for k in ISA_LIMITS if env.get(k)}
 
 
-def cpu_kind(env=None) -> str:
-    """``bf16`` where the CPU runs bf16 natively (AVX-512 BF16 or AMX flags) and
-    ``ONEDNN_MAX_CPU_ISA`` (if set in ``env``, default ``os.environ``) does not cap oneDNN below
-    them; else ``fp32``."""
-    try:
-        flags = set(" ".join(line for line in Path("/proc/cpuinfo").read_text().splitlines()
-                             if line.startswith("flags")).split())
-    except OSError:
-        flags = set()
+def limits_text(limits: dict[str, str]) -> str:
+    """``{"A": "x", "B": "y"}`` -> ``"A=x B=y"``, as the variables are set on a command line."""
+    return " ".join(f"{k}={v}" for k, v in limits.items())
+
+
+def cpu_kind(env=None, flags: set[str] | None = None) -> str:
+    """``bf16`` where the CPU runs bf16 natively (AVX-512 BF16 or AMX in ``flags``, default this
+    CPU's from ``/proc/cpuinfo``) and ``ONEDNN_MAX_CPU_ISA`` (if set in ``env``, default
+    ``os.environ``) does not cap oneDNN below them; else ``fp32``."""
+    if flags is None:
+        try:
+            flags = set(" ".join(line for line in Path("/proc/cpuinfo").read_text().splitlines()
+                                 if line.startswith("flags")).split())
+        except OSError:
+            flags = set()
     cap = isa_limits(env).get("ONEDNN_MAX_CPU_ISA", "").upper()
     capped = cap not in ("", "ALL", "DEFAULT") and "BF16" not in cap and "AMX" not in cap
     return "bf16" if flags & {"avx512_bf16", "amx_bf16"} and not capped else "fp32"
@@ -138,7 +144,8 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
         stages[stage] = round(stages.get(stage, 0.0) + nxt[1] - t, 1)
     from .bench import machine
 
-    result = {"command": cmd, "machine": machine(), "cpu": cpu_kind(), "profile_cpu": profile_cpu or cpu_kind(),
+    kind = cpu_kind()
+    result = {"command": cmd, "machine": machine(), "cpu": kind, "profile_cpu": profile_cpu or kind,
               "isa_limits": isa_limits(), "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
     Path(times_path).parent.mkdir(parents=True, exist_ok=True)
     Path(times_path).write_text(json.dumps(result, indent=2) + "\n")
@@ -171,7 +178,7 @@ def times_png(result: dict, path: str | Path) -> Path:
     ax.set_yticks(range(len(stages)), stages, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("minutes")
-    caps = " ".join(f"{k}={v}" for k, v in (result.get("isa_limits") or {}).items())
+    caps = limits_text(result.get("isa_limits") or {})
     ax.set_title(f"where the time goes: {result['total_s'] / 60:.1f} min in all ({result.get('machine', '')}; "
                  f"{result.get('profile_cpu', '?')} profile)" + (f"\ninstruction sets capped: {caps}" if caps else ""),
                  fontsize=9)

@@ -184,6 +184,11 @@ def test_an_instruction_set_cap_makes_the_cpu_kind_fp32():
     assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "avx512_core"}) == "fp32"   # AVX-512 without its bf16
     assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_AMX"}) == native
     assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "ALL"}) == native
+    amx = {"avx2", "avx512f", "avx512_bf16", "amx_bf16"}        # the same on any machine: given flags
+    assert cpu_kind({}, amx) == "bf16" and cpu_kind({}, {"avx2", "fma"}) == "fp32"
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "AVX2"}, amx) == "fp32"
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_AMX"}, amx) == "bf16"
+    assert cpu_kind({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_AMX"}, {"avx2"}) == "fp32"
     assert isa_limits({"ATEN_CPU_CAPABILITY": "avx2", "PATH": "/bin", "NUMBA_CPU_NAME": ""}) == \
         {"ATEN_CPU_CAPABILITY": "avx2"}
 

@@ -291,6 +291,8 @@ stages:
       - train_classifier.width
       - train_classifier.weights
       - train_classifier.input_size
+      - train_classifier.coarse_size
+      - train_classifier.coarse_share
       - train_classifier.epochs
       - train_classifier.batch
       - train_classifier.views_per_object
@@ -371,6 +373,8 @@ stages:
         - train_classifier.width
         - train_classifier.weights
         - train_classifier.input_size
+        - train_classifier.coarse_size
+        - train_classifier.coarse_share
         - train_classifier.epochs
         - train_classifier.batch
         - train_classifier.views_per_object
@@ -447,6 +451,8 @@ stages:
       - train_classifier.width
       - train_classifier.weights
       - train_classifier.input_size
+      - train_classifier.coarse_size
+      - train_classifier.coarse_share
       - train_classifier.batch
       - train_classifier.views_per_object
       - train_classifier.lr

@@ -79,6 +79,8 @@ train_classifier:
   width: 32         # convnet only: channels of its first stage
   weights: null     # path to a torchvision ImageNet state dict; null = from scratch
   input_size: 64    # classifier input size; paper: 224 (views are resized once into .cache/views)
+  coarse_size: 0    # progressive resizing: the first epochs train on views of this size (0: none)
+  coarse_share: 0.0 #   the first floor(coarse_share * epochs) of them, not validated
   epochs: 3
   batch: 32
   views_per_object: 0      # views drawn per training object each epoch (0: all 60)

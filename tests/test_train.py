@@ -275,3 +275,43 @@ def test_validation_views_are_the_views_the_images_show():
     m = _eval_classifier(ReadsView(), images, np.zeros(6, np.int64), "cpu", "fp32", views)
     assert m["view_acc"] == 1.0 and m["n"] == 72
     assert _eval_classifier(ReadsView(), images, np.zeros(6, np.int64), "cpu", "fp32")["view_acc"] < 0.2
+
+
+def test_coarse_epochs_train_on_the_same_views_at_the_coarse_size(shards, tmp_path):
+    """Progressive resizing: the first floor(coarse_share * epochs) epochs draw the same
+    objects and views as they would at input_size, as the coarse cache's views (each pixel
+    the 2x2 mean of the fine one's, within rounding), are not validated, and the kept epoch
+    is one at input_size."""
+    from pipeline.learn.train import ClassifierTask, Splits
+
+    cfg = ClassifierConfig(backbone="convnet", width=8, epochs=3, input_size=32, coarse_size=16, coarse_share=0.5,
+                           batch=8, lr=0.01, val_fraction=0.3, views_per_object=6)
+    assert cfg.coarse_epochs == 1
+    splits = Splits(shards / "train", shards / "test", 1.0, cfg.val_fraction, cfg.seed)
+    task = ClassifierTask(splits, cfg, torch.device("cpu"), tmp_path / "cache", tmp_path / "out", log=lambda *_: None)
+    assert not task.validates(0) and task.validates(1)
+    coarse = list(task.batches(0))
+    task.validates = lambda epoch: True          # the same epoch's draw, at input_size
+    fine = list(task.batches(0))
+    assert len(coarse) == len(fine) > 0
+    for (xc, (lc, vc)), (xf, (lf, vf)) in zip(coarse, fine):
+        assert xc.shape[-2:] == (16, 16) and xf.shape[-2:] == (32, 32)
+        assert torch.equal(lc, lf) and torch.equal(vc, vf)
+        pooled = torch.nn.functional.avg_pool2d(xf.float(), 2)
+        assert (pooled - xc.float()).abs().max() <= 1 / 255 + 1e-6
+        assert (pooled - xc.float()).abs().mean() < 0.5 / 255
+
+    m = train_classifier(shards / "train", shards / "test", tmp_path / "cls", cfg, cache_dir=tmp_path / "cache",
+                         log=lambda *_: None)
+    hist = list(csv_rows(tmp_path / "cls" / "history.csv"))
+    assert [int(r["input_size"]) for r in hist] == [16, 32, 32]
+    assert np.isnan(float(hist[0]["val_loss"])) and all(np.isfinite(float(r["val_loss"])) for r in hist[1:])
+    assert m["best_epoch"] == 2 + int(np.argmin([float(r["val_loss"]) for r in hist[1:]]))
+
+
+@pytest.mark.parametrize("kw, message", [({"coarse_share": 1.0, "coarse_size": 16}, "in \\[0, 1\\)"),
+                                         ({"coarse_share": 0.5}, "needs a coarse_size"),
+                                         ({"coarse_share": 0.5, "coarse_size": 64}, "needs a coarse_size")])
+def test_coarse_epochs_refuse_a_share_without_a_smaller_size(kw, message):
+    with pytest.raises(ValueError, match=message):
+        ClassifierConfig(input_size=32, **kw)

@@ -205,6 +205,8 @@ class ClassifierConfig:
     width: int = 32                  # convnet: channels of its first stage
     weights: str | None = None
     input_size: int = 224            # the classifier's input size (views are resized once, viewcache)
+    coarse_size: int = 0             # the first epochs train on views of this size (0: none; see coarse_epochs)
+    coarse_share: float = 0.0        # ... the first floor(coarse_share * epochs) of them, not validated
     epochs: int = 10
     batch: int = 32
     views_per_object: int = 0        # views drawn per training object each epoch (0: all of them)
@@ -231,6 +233,18 @@ class ClassifierConfig:
         _choice("train_classifier", "precision", self.precision, PRECISIONS)
         if not 0 < self.train_fraction <= 1:
             raise ValueError(f"train_classifier.train_fraction must be in (0, 1], not {self.train_fraction}")
+        if not 0 <= self.coarse_share < 1:
+            raise ValueError(f"train_classifier.coarse_share must be in [0, 1), not {self.coarse_share}")
+        if self.coarse_share > 0 and not 0 < self.coarse_size < self.input_size:
+            raise ValueError(f"train_classifier.coarse_share {self.coarse_share} needs a coarse_size between 0 "
+                             f"and input_size {self.input_size}, not {self.coarse_size}")
+
+    @property
+    def coarse_epochs(self) -> int:
+        """The first epochs, trained on views of ``coarse_size`` (progressive resizing): the
+        early epochs learn coarse shapes at a fraction of the operations, the rest at
+        ``input_size``, on which alone the model is validated and tested."""
+        return int(self.coarse_share * self.epochs) if self.coarse_size else 0
 
 
 @dataclass

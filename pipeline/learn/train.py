@@ -163,6 +163,14 @@ class Task:
         """``{"score": lower is better, **extra history columns}``, or None without validation objects."""
         raise NotImplementedError
 
+    def validates(self, epoch: int) -> bool:
+        """Whether epoch ``epoch`` (from 0) is validated and may be the kept one."""
+        return True
+
+    def columns(self, epoch: int) -> dict:
+        """Extra history columns of epoch ``epoch`` (from 0)."""
+        return {}
+
     def test(self) -> dict:
         """The test metrics of the (best) model; may write extra files."""
         raise NotImplementedError
@@ -210,14 +218,16 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
                 tot, n = tot + loss.item() * len(x), n + len(x)
         seconds = time.time() - t0
         train = tot / max(n, 1)
+        validated = task.validates(epoch)
         with phases(f"{task.name} validation"):
-            val = task.validate()
-        score = val.pop("score") if val else train
-        if cfg.schedule == "plateau":
+            val = task.validate() if validated else None
+        score = val.pop("score") if val else (train if validated else math.nan)
+        if cfg.schedule == "plateau" and validated:
             sched.step(score)
-        kept = best.update(epoch + 1, score, model)
-        row = {"epoch": epoch + 1, f"train_{task.metric}": train, f"val_{task.metric}": score, **(val or {}),
-               "lr": opt.param_groups[0]["lr"], "seconds": round(seconds, 2)}
+        kept = validated and best.update(epoch + 1, score, model)
+        row = {"epoch": epoch + 1, **task.columns(epoch), f"train_{task.metric}": train,
+               f"val_{task.metric}": score, **(val or {}), "lr": opt.param_groups[0]["lr"],
+               "seconds": round(seconds, 2)}
         if task.rate:
             row[task.rate] = round(n / max(seconds, 1e-9), 1)
         history.append(row)
@@ -225,8 +235,10 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
                                      "sched": sched.state_dict(), "history": history, "epoch": epoch + 1,
                                      "best": best.state()})
         extra = "".join(f", {k.replace('_', ' ')} {v:.3f}" for k, v in (val or {}).items())
-        log(f"{task.name} epoch {epoch + 1}/{cfg.epochs}: train {task.metric} {train:.4f}, val {task.metric} "
-            f"{score:.4f}{extra}, lr {row['lr']:.2e}" + (f", {row[task.rate]:.0f} {task.rate}" if task.rate else "")
+        shown = f"val {task.metric} {score:.4f}{extra}" if validated else "not validated"
+        log(f"{task.name} epoch {epoch + 1}/{cfg.epochs}: train {task.metric} {train:.4f}, {shown}, "
+            f"lr {row['lr']:.2e}" + (f", {row[task.rate]:.0f} {task.rate}" if task.rate else "")
+            + "".join(f", {k.replace('_', ' ')} {v}" for k, v in task.columns(epoch).items())
             + (" (best so far)" if kept else ""))
     best.restore(model)
     with phases(f"{task.name} test"):
@@ -418,6 +430,9 @@ class ClassifierTask(Task):
         self.val_labels = cache.labels[val_idx]
         self.val_views = _validation_views(len(val_idx), self.n_views, cfg.val_views, cfg.seed)
         self.val_images = cache.images[val_idx[:, None], self.val_views]   # gathered once
+        self.coarse_images = None
+        if cfg.coarse_epochs:   # the same split, so the same object order
+            self.coarse_images = load_view_cache(splits.train_dir, cfg.coarse_size, cache_dir, log=log).images
 
     def batches(self, epoch):
         cfg = self.cfg
@@ -425,9 +440,10 @@ class ClassifierTask(Task):
                                 np.random.default_rng([cfg.seed, epoch]))
         obj = self.train_idx[obj]
         aug, gen = Augment.from_config(cfg), torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
+        images = self.images if self.validates(epoch) else self.coarse_images
         for b in range(0, len(obj), cfg.batch):
             o, v = obj[b:b + cfg.batch], view[b:b + cfg.batch]
-            x = preprocess_views(self.images[o, v])
+            x = preprocess_views(images[o, v])
             if aug:
                 x = augment_views(x, aug, gen)
             yield x.to(self.dev, non_blocking=True), (self.labels[o].to(self.dev), torch.from_numpy(v).to(self.dev))
@@ -444,6 +460,13 @@ class ClassifierTask(Task):
         v = _eval_classifier(self.model, self.val_images, self.val_labels, self.dev, self.cfg.precision,
                              self.val_views)
         return {"score": v["loss"], "val_class_acc": v["class_acc"], "val_view_acc": v["view_acc"]}
+
+    def validates(self, epoch):
+        """The coarse epochs are not: the model is validated and tested at ``input_size`` only."""
+        return epoch >= self.cfg.coarse_epochs
+
+    def columns(self, epoch):
+        return {"input_size": self.cfg.input_size if self.validates(epoch) else self.cfg.coarse_size}
 
     def test(self):
         from .viewcache import load_view_cache
@@ -474,6 +497,8 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     The views come from the splits' view caches at ``cfg.input_size`` (:mod:`pipeline.learn.viewcache`,
     in ``cache_dir``, default ``out/cache``; built on first use). Each epoch draws
     ``cfg.views_per_object`` views of every training object; validation and test use all views.
+    The first ``cfg.coarse_epochs`` train on views of ``cfg.coarse_size`` (a second view cache)
+    and are not validated, so the kept epoch is one at ``cfg.input_size``.
     ``model.pt`` and the test figures are those of the epoch with the lowest validation loss.
     ``exclude``: objects left out of training (cross-fitting); ``test_dir`` None: no test pass.
     """

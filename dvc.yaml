@@ -304,6 +304,7 @@ stages:
       - train_classifier.patience
       - train_classifier.val_fraction
       - train_classifier.val_views
+      - train_classifier.val_epochs
       - train_classifier.seed
       - train_classifier.precision
       - train_classifier.label_smoothing
@@ -386,6 +387,7 @@ stages:
         - train_classifier.patience
         - train_classifier.val_fraction
         - train_classifier.val_views
+        - train_classifier.val_epochs
         - train_classifier.seed
         - train_classifier.precision
         - train_classifier.label_smoothing
@@ -463,6 +465,7 @@ stages:
       - train_classifier.patience
       - train_classifier.val_fraction
       - train_classifier.val_views
+      - train_classifier.val_epochs
       - train_classifier.seed
       - train_classifier.precision
       - train_classifier.label_smoothing

@@ -93,6 +93,7 @@ train_classifier:
   train_fraction: 1.0      # 1, 1/3, 1/10, 1/20 of the training objects (Table 3)
   val_fraction: 0.1
   val_views: 0      # views validated per held-out object each epoch, drawn once (0: all 60)
+  val_epochs: 0     # validate the last val_epochs epochs only (0: every epoch); the kept model is of them
   seed: 0
   threads: 0        # torch CPU threads (0: one per core); never changes the model
   precision: auto   # as train_entropy.precision; the classifier is ~2x faster in bf16 on such a CPU

@@ -21,10 +21,13 @@ train_classifier:
   backbone: convnet     # 44 M multiply-adds per 56x56 view
   width: 32
   input_size: 56        # 224 / 4: the view cache holds exact 4x4 block means
+  coarse_size: 32       # progressive resizing: the first 4 of 12 epochs on 32x32 views (224 / 7),
+  coarse_share: 0.34    #   a third of the multiply-adds; 8 of 12 lost on validation (0.905)
   epochs: 12            # on either kind of CPU (what differs by CPU is under cpu:, below)
   batch: 64
   views_per_object: 20  # of 60, drawn anew each epoch
   val_views: 12         # of 60 per held-out object, drawn once: validation stays a fixed cost
+  val_epochs: 3         # the last 3 only: the last epoch has been the best of every classifier
   lr: 0.003
   schedule: onecycle
   weight_decay: 0.0     # validation: 0.05 (AdamW) 0.922, 0 0.924 (README "Real ModelNet10")

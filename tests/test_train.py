@@ -291,7 +291,7 @@ def test_coarse_epochs_train_on_the_same_views_at_the_coarse_size(shards, tmp_pa
     task = ClassifierTask(splits, cfg, torch.device("cpu"), tmp_path / "cache", tmp_path / "out", log=lambda *_: None)
     assert not task.validates(0) and task.validates(1)
     coarse = list(task.batches(0))
-    task.validates = lambda epoch: True          # the same epoch's draw, at input_size
+    task.coarse_images = task.images             # the same epoch's draw, at input_size
     fine = list(task.batches(0))
     assert len(coarse) == len(fine) > 0
     for (xc, (lc, vc)), (xf, (lf, vf)) in zip(coarse, fine):
@@ -315,3 +315,15 @@ def test_coarse_epochs_train_on_the_same_views_at_the_coarse_size(shards, tmp_pa
 def test_coarse_epochs_refuse_a_share_without_a_smaller_size(kw, message):
     with pytest.raises(ValueError, match=message):
         ClassifierConfig(input_size=32, **kw)
+
+
+def test_only_the_last_val_epochs_are_validated_and_kept(shards, tmp_path):
+    """val_epochs 2 of 4: the first two epochs are neither validated nor kept, even where a
+    learning rate this high makes a later epoch worse."""
+    cfg = ClassifierConfig(backbone="convnet", width=8, epochs=4, input_size=32, batch=8, lr=0.05, val_fraction=0.3,
+                           val_epochs=2)
+    m = train_classifier(shards / "train", shards / "test", tmp_path / "cls", cfg, cache_dir=tmp_path / "cache",
+                         log=lambda *_: None)
+    val = [float(r["val_loss"]) for r in csv_rows(tmp_path / "cls" / "history.csv")]
+    assert np.isnan(val[:2]).all() and np.isfinite(val[2:]).all()
+    assert m["best_epoch"] == 3 + int(np.argmin(val[2:]))

@@ -219,6 +219,7 @@ class ClassifierConfig:
     train_fraction: float = 1.0
     val_fraction: float = 0.1
     val_views: int = 0               # views validated per held-out object, drawn once (0: all of them)
+    val_epochs: int = 0              # epochs validated: the last val_epochs (0: all); the kept one is of them
     seed: int = 0
     threads: int = 0                 # torch CPU threads (0: torch's default, one per core)
     precision: str = "auto"          # as train_entropy.precision

@@ -440,7 +440,7 @@ class ClassifierTask(Task):
                                 np.random.default_rng([cfg.seed, epoch]))
         obj = self.train_idx[obj]
         aug, gen = Augment.from_config(cfg), torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
-        images = self.images if self.validates(epoch) else self.coarse_images
+        images = self.coarse_images if epoch < cfg.coarse_epochs else self.images
         for b in range(0, len(obj), cfg.batch):
             o, v = obj[b:b + cfg.batch], view[b:b + cfg.batch]
             x = preprocess_views(images[o, v])
@@ -462,11 +462,13 @@ class ClassifierTask(Task):
         return {"score": v["loss"], "val_class_acc": v["class_acc"], "val_view_acc": v["view_acc"]}
 
     def validates(self, epoch):
-        """The coarse epochs are not: the model is validated and tested at ``input_size`` only."""
-        return epoch >= self.cfg.coarse_epochs
+        """The last ``val_epochs`` (0: all) but never a coarse one: the model is validated
+        and tested at ``input_size`` only."""
+        cfg = self.cfg
+        return epoch >= cfg.coarse_epochs and (cfg.val_epochs <= 0 or epoch >= cfg.epochs - cfg.val_epochs)
 
     def columns(self, epoch):
-        return {"input_size": self.cfg.input_size if self.validates(epoch) else self.cfg.coarse_size}
+        return {"input_size": self.cfg.coarse_size if epoch < self.cfg.coarse_epochs else self.cfg.input_size}
 
     def test(self):
         from .viewcache import load_view_cache
@@ -498,7 +500,8 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     in ``cache_dir``, default ``out/cache``; built on first use). Each epoch draws
     ``cfg.views_per_object`` views of every training object; validation and test use all views.
     The first ``cfg.coarse_epochs`` train on views of ``cfg.coarse_size`` (a second view cache)
-    and are not validated, so the kept epoch is one at ``cfg.input_size``.
+    and are not validated, so the kept epoch is one at ``cfg.input_size``; ``cfg.val_epochs``
+    > 0 validates only the last that many epochs.
     ``model.pt`` and the test figures are those of the epoch with the lowest validation loss.
     ``exclude``: objects left out of training (cross-fitting); ``test_dir`` None: no test pass.
     """

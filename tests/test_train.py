@@ -305,7 +305,10 @@ def test_coarse_epochs_train_on_the_same_views_at_the_coarse_size(shards, tmp_pa
                          log=lambda *_: None)
     hist = list(csv_rows(tmp_path / "cls" / "history.csv"))
     assert [int(r["input_size"]) for r in hist] == [16, 32, 32]
+    assert list(hist[0])[:6] == ["epoch", "input_size", "train_loss", "val_loss", "val_class_acc", "val_view_acc"]
     assert np.isnan(float(hist[0]["val_loss"])) and all(np.isfinite(float(r["val_loss"])) for r in hist[1:])
+    assert np.isnan(float(hist[0]["val_class_acc"])) and all(0 <= float(r["val_class_acc"]) <= 1 for r in hist[1:])
+    assert [int(r["epoch"]) for r in hist] == [1, 2, 3] and all(float(r["lr"]) < 0.02 for r in hist)
     assert m["best_epoch"] == 2 + int(np.argmin([float(r["val_loss"]) for r in hist[1:]]))
 
 

@@ -251,8 +251,22 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
     write_json(out / "card.json", {**card, "metrics": metrics})
     write_json(out / "metrics.json", metrics)
     if history:
-        write_csv(out / "history.csv", list(history[0]), [list(h.values()) for h in history])
+        header = history_columns(history)
+        write_csv(out / "history.csv", header, [[h.get(k, math.nan) for k in header] for h in history])
     return metrics
+
+
+def history_columns(rows: list[dict]) -> list[str]:
+    """Every key of ``rows``, each new one placed after the key it follows in its row (an
+    epoch not validated has no validation columns; ``nan`` stands for them in the file)."""
+    cols: list[str] = []
+    for row in rows:
+        prev = None
+        for k in row:
+            if k not in cols:
+                cols.insert(cols.index(prev) + 1 if prev is not None else 0, k)
+            prev = k
+    return cols
 
 
 class Splits:

@@ -305,6 +305,7 @@ stages:
       - train_classifier.val_fraction
       - train_classifier.val_views
       - train_classifier.val_epochs
+      - train_classifier.test_views
       - train_classifier.seed
       - train_classifier.precision
       - train_classifier.label_smoothing
@@ -388,6 +389,7 @@ stages:
         - train_classifier.val_fraction
         - train_classifier.val_views
         - train_classifier.val_epochs
+        - train_classifier.test_views
         - train_classifier.seed
         - train_classifier.precision
         - train_classifier.label_smoothing
@@ -447,7 +449,7 @@ stages:
       - pipeline/learn/viewcache.py
       - stages/__init__.py
       - data/shards/train
-    params:   # the fold classifiers: train_classifier's config but epochs and train_fraction
+    params:   # the fold classifiers: train_classifier's config but epochs, train_fraction and test_views (no test pass)
       - utility_labels
       - train_classifier.backbone
       - train_classifier.width

@@ -94,6 +94,7 @@ train_classifier:
   val_fraction: 0.1
   val_views: 0      # views validated per held-out object each epoch, drawn once (0: all 60)
   val_epochs: 0     # validate the last val_epochs epochs only (0: every epoch); the kept model is of them
+  test_views: 0     # views tested per test object, drawn once (0: all 60); evaluate tests all 60 anyway
   seed: 0
   threads: 0        # torch CPU threads (0: one per core); never changes the model
   precision: auto   # as train_entropy.precision; the classifier is ~2x faster in bf16 on such a CPU
@@ -111,6 +112,7 @@ fractions:          # extra classifiers trained on a fraction of the training ob
 utility_labels:     # stage: utility_labels (README "View selection"): out-of-sample view utilities
   folds: 2          # cross-fitting: one classifier per fold, trained on the other folds' objects
   epochs: 3         # of each fold's classifier (the rest of its config: train_classifier's)
+  input_size: 0     # its views' size, to train and to label (0: train_classifier.input_size)
   yaw_weight: 0.5   # utility = (1 - w) P(true class) + w P(right yaw), per view
   seed: 0
 

@@ -28,6 +28,7 @@ train_classifier:
   views_per_object: 20  # of 60, drawn anew each epoch
   val_views: 12         # of 60 per held-out object, drawn once: validation stays a fixed cost
   val_epochs: 3         # the last 3 only: the last epoch has been the best of every classifier
+  test_views: 12        # of 60 per test object, drawn once (Table 3's figures); evaluate tests all 60
   lr: 0.003
   schedule: onecycle
   weight_decay: 0.0     # validation: 0.05 (AdamW) 0.922, 0 0.924 (README "Real ModelNet10")
@@ -38,6 +39,7 @@ train_classifier:
 utility_labels:         # 2 fold classifiers of 6 epochs each: utilities of every training object
   folds: 2
   epochs: 6
+  input_size: 32        # every fold epoch and the labelling on 32x32 views (the coarse cache)
 
 train_utility:          # as train_entropy: the same network on the utility labels
   epochs: 4

@@ -29,6 +29,17 @@ def test_values_and_gradients_match_torch_layers(k):
     torch.testing.assert_close(conv.bias.grad, gb, rtol=1e-4, atol=1e-4)
 
 
+def test_inference_gives_the_training_values_and_refuses_a_backward_pass():
+    torch.manual_seed(1)
+    x = (torch.rand(2, 1, 20, 20, 20) < 0.05).float()
+    conv = nn.Conv3d(1, 4, 5)
+    trained = ConvReluPool.apply(x, conv.weight, conv.bias, 4, True)
+    inferred = ConvReluPool.apply(x, conv.weight, conv.bias, 4, False)
+    torch.testing.assert_close(inferred, trained.detach(), rtol=0, atol=0)
+    with pytest.raises(RuntimeError, match="train=False"):
+        inferred.sum().backward()
+
+
 def test_entropy_net_fused_and_plain_paths_agree():
     torch.manual_seed(0)
     net = EntropyNet(grid=32, filters=4, hidden=16).eval()

@@ -255,12 +255,12 @@ def test_validation_views_are_the_views_the_images_show():
     object, every image must be scored against its own viewpoint (view accuracy 1.0)."""
     from torch import nn
 
-    from pipeline.learn.train import _eval_classifier, _validation_views
+    from pipeline.learn.train import _eval_classifier, view_subset
 
-    views = _validation_views(6, 60, 12, seed=0)
+    views = view_subset(6, 60, 12, [0, 1])
     assert views.shape == (6, 12) and all(len(set(r)) == 12 and list(r) == sorted(r) for r in views)
-    assert np.array_equal(views, _validation_views(6, 60, 12, seed=0))
-    assert np.array_equal(_validation_views(2, 60, 0, seed=0), np.tile(np.arange(60), (2, 1)))
+    assert np.array_equal(views, view_subset(6, 60, 12, [0, 1]))
+    assert np.array_equal(view_subset(2, 60, 0, [0, 1]), np.tile(np.arange(60), (2, 1)))
     images = np.broadcast_to(views[:, :, None, None].astype(np.uint8), (6, 12, 8, 8)).copy()
 
     class ReadsView(nn.Module):
@@ -275,6 +275,32 @@ def test_validation_views_are_the_views_the_images_show():
     m = _eval_classifier(ReadsView(), images, np.zeros(6, np.int64), "cpu", "fp32", views)
     assert m["view_acc"] == 1.0 and m["n"] == 72
     assert _eval_classifier(ReadsView(), images, np.zeros(6, np.int64), "cpu", "fp32")["view_acc"] < 0.2
+
+
+def test_the_test_pass_scores_each_drawn_view_as_that_view(shards, tmp_path, monkeypatch):
+    """test_views: the test pass hands the scorer each object's drawn views (distinct, seeded,
+    not the validation draw), every image the cache's image of that (object, view)."""
+    import pipeline.learn.train as train
+    from pipeline.learn.viewcache import load_view_cache
+
+    cfg = ClassifierConfig(backbone="convnet", width=8, epochs=1, input_size=32, test_views=5, val_views=5)
+    splits = train.Splits(shards / "train", shards / "test", 1.0, cfg.val_fraction, cfg.seed)
+    task = train.ClassifierTask(splits, cfg, torch.device("cpu"), tmp_path / "cache", tmp_path / "out",
+                                log=lambda *_: None)
+    seen = {}
+    real = train._eval_classifier
+    monkeypatch.setattr(train, "_eval_classifier", lambda model, images, labels, dev, precision, views=None:
+                        seen.update(images=images, views=views) or real(model, images, labels, dev, precision, views))
+    m = task.test()
+    cache = load_view_cache(shards / "test", 32, tmp_path / "cache")
+    n = len(cache.labels)
+    views = seen["views"]
+    assert views.shape == (n, 5) and m["test_views"] == 5 * n
+    assert all(len(set(r)) == 5 for r in views) and len({tuple(r) for r in views}) > 1
+    assert not np.array_equal(views, train.view_subset(n, 60, 5, [cfg.seed, 1]))   # not the validation draw
+    for o in range(n):
+        for j, v in enumerate(views[o]):
+            assert np.array_equal(seen["images"][o, j], cache.images[o, v])
 
 
 def test_coarse_epochs_train_on_the_same_views_at_the_coarse_size(shards, tmp_path):

@@ -152,8 +152,8 @@ def fitted(trained_models, tmp_path_factory):
     out = tmp_path_factory.mktemp("utility")
     quiet = lambda *_: None  # noqa: E731
     cls_cfg = ClassifierConfig(epochs=1, input_size=32, batch=16, lr=1e-3)
-    metrics = utility_labels(base / "shards/train", out / "labels", cls_cfg, UtilityLabelConfig(folds=2, epochs=1),
-                             log=quiet)
+    metrics = utility_labels(base / "shards/train", out / "labels", cls_cfg,
+                             UtilityLabelConfig(folds=2, epochs=1, input_size=16), log=quiet)
     ids = object_ids(SplitReader(base / "shards/train"))
     pattern = np.zeros(N_V, np.float32)
     pattern[RING2] = 1.0
@@ -188,8 +188,22 @@ def test_cross_fitted_labels_never_come_from_a_model_that_trained_on_the_object(
         _, card = load_model(out / "labels" / "folds" / str(k) / "model.pt")
         assert card["train_ids_sha256"] == f["trained_on_sha256"] == ids_digest(trained)
         assert not trained & labelled and card["train_objects"] == len(trained)
+        assert card["input_size"] == 16               # utility_labels.input_size, not the classifier's 32
     u = np.array(t["utility"])
     assert u.shape == (len(ids), N_V) and (u >= 0).all() and (u <= 1).all()
+
+
+def test_fold_classifiers_take_the_classifier_config_at_their_own_view_size():
+    cls = ClassifierConfig(input_size=56, coarse_size=32, coarse_share=0.34, epochs=12, train_fraction=0.5, lr=0.003)
+    same = UtilityLabelConfig(epochs=6).fold_config(cls)
+    assert (same.input_size, same.coarse_size, same.coarse_share, same.epochs, same.train_fraction, same.lr) == \
+        (56, 32, 0.34, 6, 1.0, 0.003)
+    coarse = UtilityLabelConfig(epochs=6, input_size=32).fold_config(cls)   # every epoch at 32: no resizing left
+    assert (coarse.input_size, coarse.coarse_size, coarse.coarse_share, coarse.coarse_epochs) == (32, 0, 0.0, 0)
+    mid = UtilityLabelConfig(epochs=6, input_size=48).fold_config(cls)
+    assert (mid.input_size, mid.coarse_size, mid.coarse_epochs) == (48, 32, 2)
+    with pytest.raises(ValueError, match="input_size"):
+        UtilityLabelConfig(input_size=-1)
 
 
 def test_a_utility_model_fed_one_ring_selects_that_ring(fitted, tmp_path):

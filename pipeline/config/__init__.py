@@ -13,7 +13,7 @@ card, and :meth:`DataSpec.from_params` reads one back.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from ..core.errors import DatasetError
@@ -220,6 +220,7 @@ class ClassifierConfig:
     val_fraction: float = 0.1
     val_views: int = 0               # views validated per held-out object, drawn once (0: all of them)
     val_epochs: int = 0              # epochs validated: the last val_epochs (0: all); the kept one is of them
+    test_views: int = 0              # views tested per test object, drawn once (0: all of them)
     seed: int = 0
     threads: int = 0                 # torch CPU threads (0: torch's default, one per core)
     precision: str = "auto"          # as train_entropy.precision
@@ -257,12 +258,22 @@ class UtilityLabelConfig:
 
     folds: int = 2
     epochs: int = 8
+    input_size: int = 0         # the fold classifiers' view size, to train and to label (0: train_classifier's)
     yaw_weight: float = 0.5     # utility = (1 - w) P(true class) + w P(right yaw)
     seed: int = 0
 
     def __post_init__(self):
-        if self.folds < 2 or self.epochs < 1 or not 0 <= self.yaw_weight <= 1:
-            raise ValueError("utility_labels: folds >= 2, epochs >= 1 and yaw_weight in [0, 1]")
+        if self.folds < 2 or self.epochs < 1 or not 0 <= self.yaw_weight <= 1 or self.input_size < 0:
+            raise ValueError("utility_labels: folds >= 2, epochs >= 1, input_size >= 0 and yaw_weight in [0, 1]")
+
+    def fold_config(self, cls: ClassifierConfig) -> ClassifierConfig:
+        """The fold classifiers' config: ``cls`` with ``epochs``, trained on every object of
+        the other folds, on views of ``input_size`` (``cls.input_size`` if 0); progressive
+        resizing stays where ``cls.coarse_size`` is smaller than that size."""
+        size = self.input_size or cls.input_size
+        coarse = cls.coarse_size if cls.coarse_size < size else 0
+        return replace(cls, epochs=self.epochs, train_fraction=1.0, input_size=size, coarse_size=coarse,
+                       coarse_share=cls.coarse_share if coarse else 0.0)
 
 
 @dataclass

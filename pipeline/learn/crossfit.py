@@ -28,15 +28,14 @@ def utility_labels(train_dir: str | Path, out: str | Path, cls_cfg: ClassifierCo
     """Out-of-sample view utilities of every object of the train split (cross-fitting).
 
     The objects are dealt into ``cfg.folds`` folds; the classifier of fold k
-    (``cls_cfg`` with ``cfg.epochs``) trains on the other folds' objects, never on the
+    (:meth:`UtilityLabelConfig.fold_config`: ``cls_cfg`` with ``cfg.epochs``, on views of
+    ``cfg.input_size``) trains on the other folds' objects, never on the
     validation objects of ``cls_cfg`` (``val_fraction``, ``seed``), and labels the objects
     of fold k from all their views. Writes ``out/labels.parquet`` (object_id, fold, label,
     utility, class_prob, yaw_prob, symmetric), ``out/folds.json`` (per fold: the digest of
     the objects its model trained on and the objects it labelled), ``out/metrics.json``
     and the fold models under ``out/folds/<k>/``. Returns the metrics.
     """
-    from dataclasses import replace
-
     from .models import classify_views, load_model
     from .utility import assign_folds, object_utilities
     from .viewcache import load_view_cache
@@ -47,9 +46,9 @@ def utility_labels(train_dir: str | Path, out: str | Path, cls_cfg: ClassifierCo
     ids = object_ids(reader)
     fold = dict(zip(ids, assign_folds(ids, cfg.folds, cfg.seed).tolist()))
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "cache"
+    fcfg = cfg.fold_config(cls_cfg)
     with phase("view cache", log):
-        cache = load_view_cache(train_dir, cls_cfg.input_size, cache_dir, log=log)
-    fcfg = replace(cls_cfg, epochs=cfg.epochs, train_fraction=1.0)
+        cache = load_view_cache(train_dir, fcfg.input_size, cache_dir, log=log)
     rig = reader.manifest["params"]
     labels, folds = {}, []
     for k in range(cfg.folds):

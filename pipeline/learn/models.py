@@ -58,7 +58,8 @@ class EntropyNet(nn.Module):
             from .sparseconv import ConvReluPool
 
             conv, pool = seq[0], seq[2]
-            return seq[3:](ConvReluPool.apply(x, conv.weight, conv.bias, pool.kernel_size))
+            train = torch.is_grad_enabled() and (conv.weight.requires_grad or conv.bias.requires_grad)
+            return seq[3:](ConvReluPool.apply(x, conv.weight, conv.bias, pool.kernel_size, train))
         return seq(x)
 
     def forward(self, x):

@@ -27,8 +27,10 @@ import torch
 prange = range
 
 
-def _forward_loop(x, w, b, p, n_pool):
-    """x (N, D, H, W) f32, w (K, K, K, C) f32, b (C,) -> pooled (N, C, P, P, P) f32, mask (N, Q, Q, Q, C) u8.
+def _forward_loop(x, w, b, p, n_pool, keep_mask):
+    """x (N, D, H, W) f32, w (K, K, K, C) f32, b (C,) -> pooled (N, C, P, P, P) f32, mask (N, Q, Q, Q, C) u8
+    of the positive pre-activations, for the backward pass (``keep_mask`` False: inference, no
+    mask written, a (1, 1, 1, Q, C) placeholder returned).
 
     Each object's pre-activation lives in a buffer padded by K - 1 on the low side, so
     that a voxel's K·C contiguous outputs along W take the kernel row (reversed in kw)
@@ -44,7 +46,7 @@ def _forward_loop(x, w, b, p, n_pool):
                 for ch in range(c):
                     wr[kd, kh, (k - 1 - kw) * c + ch] = w[kd, kh, kw, ch]
     pooled = np.zeros((n, c, n_pool, n_pool, n_pool), np.float32)
-    mask = np.zeros((n, q, q, q, c), np.uint8)
+    mask = np.zeros((n, q, q, q, c) if keep_mask else (1, 1, 1, q, c), np.uint8)
     inv = np.float32(1.0 / (p * p * p))
     off = k - 1
     for i in prange(n):
@@ -66,14 +68,15 @@ def _forward_loop(x, w, b, p, n_pool):
         for a in range(q):
             for bb in range(q):
                 row = out[a + off, bb + off, off * c:(off + q) * c]
-                mrow = mask[i, a, bb].reshape(q * c)
+                mrow = mask[i, a, bb].reshape(q * c) if keep_mask else mask[0, 0, 0].reshape(q * c)
                 arow = acc[a // p, bb // p]
                 for e in range(q):
                     ao = (e // p) * c
                     for ch in range(c):
                         o = row[e * c + ch] + b[ch]
                         if o > 0:
-                            mrow[e * c + ch] = 1
+                            if keep_mask:
+                                mrow[e * c + ch] = 1
                             arow[ao + ch] += o
         for a in range(n_pool):
             for bb in range(n_pool):
@@ -149,10 +152,12 @@ def _kernels():
 
 class ConvReluPool(torch.autograd.Function):
     """``avg_pool3d(relu(conv3d(x, weight, bias)), p)`` for x (N, 1, D, H, W), weight (C, 1, K, K, K)
-    -> (N, C, P, P, P) float32 with P = (D − K + 1) // p (cubic grids), on the CPU."""
+    -> (N, C, P, P, P) float32 with P = (D − K + 1) // p (cubic grids), on the CPU. ``train``
+    False (inference): the mask of positive pre-activations, which only the backward pass
+    reads, is neither written nor kept."""
 
     @staticmethod
-    def forward(ctx, x, weight, bias, pool: int):
+    def forward(ctx, x, weight, bias, pool: int, train: bool = True):
         n, cin, d, h, w = x.shape
         k = weight.shape[-1]
         if cin != 1 or weight.shape[1] != 1 or not d == h == w or weight.shape[2:] != (k, k, k):
@@ -161,14 +166,16 @@ class ConvReluPool(torch.autograd.Function):
         xs = np.ascontiguousarray(x.detach()[:, 0].float().cpu().numpy())
         ws = np.ascontiguousarray(weight.detach()[:, 0].float().permute(1, 2, 3, 0).cpu().numpy())
         bs = np.ascontiguousarray(bias.detach().float().cpu().numpy())
-        pooled, mask = _kernels()[0](xs, ws, bs, int(pool), (d - k + 1) // int(pool))
-        ctx.saved = (xs, mask, k, int(pool))
+        pooled, mask = _kernels()[0](xs, ws, bs, int(pool), (d - k + 1) // int(pool), train)
+        ctx.saved = (xs, mask, k, int(pool)) if train else None
         ctx.dtypes = (weight.dtype, bias.dtype)
         return torch.from_numpy(pooled)
 
     @staticmethod
     def backward(ctx, grad):
+        if ctx.saved is None:
+            raise RuntimeError("ConvReluPool ran with train=False (inference): it kept nothing for a backward pass")
         xs, mask, k, pool = ctx.saved
         gw, gb = _kernels()[1](xs, mask, np.ascontiguousarray(grad.detach().float().cpu().numpy()), k, pool)
         gw = torch.from_numpy(gw).permute(3, 0, 1, 2).unsqueeze(1).contiguous()   # (C, 1, K, K, K)
-        return None, gw.to(ctx.dtypes[0]), torch.from_numpy(gb).to(ctx.dtypes[1]), None
+        return None, gw.to(ctx.dtypes[0]), torch.from_numpy(gb).to(ctx.dtypes[1]), None, None

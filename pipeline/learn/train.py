@@ -442,7 +442,7 @@ class ClassifierTask(Task):
         self.steps_per_epoch = math.ceil(len(self.train_idx) * k / cfg.batch)
         self.images, self.labels = cache.images, torch.from_numpy(cache.labels)
         self.val_labels = cache.labels[val_idx]
-        self.val_views = _validation_views(len(val_idx), self.n_views, cfg.val_views, cfg.seed)
+        self.val_views = view_subset(len(val_idx), self.n_views, cfg.val_views, [cfg.seed, 1])
         self.val_images = cache.images[val_idx[:, None], self.val_views]   # gathered once
         self.coarse_images = None
         if cfg.coarse_epochs:   # the same split, so the same object order
@@ -490,7 +490,9 @@ class ClassifierTask(Task):
         if not self.run_test:
             return {"train_fraction": self.cfg.train_fraction}
         cache = load_view_cache(self.splits.test_dir, self.cfg.input_size, self.cache_dir, log=self.log)
-        t = _eval_classifier(self.model, cache.images, cache.labels, self.dev, self.cfg.precision)
+        views = view_subset(len(cache.labels), self.n_views, self.cfg.test_views, [self.cfg.seed, 2])
+        t = _eval_classifier(self.model, cache.images[np.arange(len(views))[:, None], views], cache.labels,
+                             self.dev, self.cfg.precision, views)
         classes = self.splits.train.classes
         self.out.mkdir(parents=True, exist_ok=True)
         write_csv(self.out / "confusion.csv", ["actual", "predicted"],
@@ -532,12 +534,12 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)
 
 
-def _validation_views(n_objects: int, n_views: int, k: int, seed: int) -> np.ndarray:
-    """(n_objects, k) view indices validated per object: ``k`` distinct views drawn once
-    (seeded, sorted), or every view when ``k`` is 0 or >= ``n_views``."""
+def view_subset(n_objects: int, n_views: int, k: int, seed: list[int]) -> np.ndarray:
+    """(n_objects, k) view indices per object (validated or tested): ``k`` distinct views
+    drawn once (seeded by ``seed``, sorted), or every view when ``k`` is 0 or >= ``n_views``."""
     if k <= 0 or k >= n_views:
         return np.tile(np.arange(n_views), (n_objects, 1))
-    rng = np.random.default_rng([seed, 1])
+    rng = np.random.default_rng(seed)
     return np.sort(np.argsort(rng.random((n_objects, n_views)), axis=1)[:, :k], axis=1)
 
 

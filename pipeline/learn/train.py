@@ -225,7 +225,8 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
         if cfg.schedule == "plateau" and validated:
             sched.step(score)
         kept = validated and best.update(epoch + 1, score, model)
-        row = {"epoch": epoch + 1, **task.columns(epoch), f"train_{task.metric}": train,
+        columns = task.columns(epoch)
+        row = {"epoch": epoch + 1, **columns, f"train_{task.metric}": train,
                f"val_{task.metric}": score, **(val or {}), "lr": opt.param_groups[0]["lr"],
                "seconds": round(seconds, 2)}
         if task.rate:
@@ -238,7 +239,7 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
         shown = f"val {task.metric} {score:.4f}{extra}" if validated else "not validated"
         log(f"{task.name} epoch {epoch + 1}/{cfg.epochs}: train {task.metric} {train:.4f}, {shown}, "
             f"lr {row['lr']:.2e}" + (f", {row[task.rate]:.0f} {task.rate}" if task.rate else "")
-            + "".join(f", {k.replace('_', ' ')} {v}" for k, v in task.columns(epoch).items())
+            + "".join(f", {k.replace('_', ' ')} {v}" for k, v in columns.items())
             + (" (best so far)" if kept else ""))
     best.restore(model)
     with phases(f"{task.name} test"):
@@ -454,7 +455,7 @@ class ClassifierTask(Task):
                                 np.random.default_rng([cfg.seed, epoch]))
         obj = self.train_idx[obj]
         aug, gen = Augment.from_config(cfg), torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
-        images = self.coarse_images if epoch < cfg.coarse_epochs else self.images
+        images = self.coarse_images if self.coarse(epoch) else self.images
         for b in range(0, len(obj), cfg.batch):
             o, v = obj[b:b + cfg.batch], view[b:b + cfg.batch]
             x = preprocess_views(images[o, v])
@@ -475,14 +476,18 @@ class ClassifierTask(Task):
                              self.val_views)
         return {"score": v["loss"], "val_class_acc": v["class_acc"], "val_view_acc": v["view_acc"]}
 
+    def coarse(self, epoch) -> bool:
+        """Whether ``epoch`` (0-based) trains on views of ``coarse_size`` (progressive resizing)."""
+        return epoch < self.cfg.coarse_epochs
+
     def validates(self, epoch):
         """The last ``val_epochs`` (0: all) but never a coarse one: the model is validated
         and tested at ``input_size`` only."""
         cfg = self.cfg
-        return epoch >= cfg.coarse_epochs and (cfg.val_epochs <= 0 or epoch >= cfg.epochs - cfg.val_epochs)
+        return not self.coarse(epoch) and (cfg.val_epochs <= 0 or epoch >= cfg.epochs - cfg.val_epochs)
 
     def columns(self, epoch):
-        return {"input_size": self.cfg.coarse_size if epoch < self.cfg.coarse_epochs else self.cfg.input_size}
+        return {"input_size": self.cfg.coarse_size if self.coarse(epoch) else self.cfg.input_size}
 
     def test(self):
         from .viewcache import load_view_cache
@@ -514,7 +519,8 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
 
     The views come from the splits' view caches at ``cfg.input_size`` (:mod:`pipeline.learn.viewcache`,
     in ``cache_dir``, default ``out/cache``; built on first use). Each epoch draws
-    ``cfg.views_per_object`` views of every training object; validation and test use all views.
+    ``cfg.views_per_object`` views of every training object; validation and test classify
+    ``cfg.val_views`` and ``cfg.test_views`` seeded views per object (0: all of them).
     The first ``cfg.coarse_epochs`` train on views of ``cfg.coarse_size`` (a second view cache)
     and are not validated, so the kept epoch is one at ``cfg.input_size``; ``cfg.val_epochs``
     > 0 validates only the last that many epochs.

@@ -356,3 +356,53 @@ def test_only_the_last_val_epochs_are_validated_and_kept(shards, tmp_path):
     val = [float(r["val_loss"]) for r in csv_rows(tmp_path / "cls" / "history.csv")]
     assert np.isnan(val[:2]).all() and np.isfinite(val[2:]).all()
     assert m["best_epoch"] == 3 + int(np.argmin(val[2:]))
+
+
+_DENORMALS = """
+import sys, torch
+torch.set_num_threads(2)
+if sys.argv[1] == "flush":
+    from pipeline.learn.models import flush_denormals
+    assert flush_denormals()
+x = torch.full((1 << 22,), 1e-39)                 # a denormal fp32 value, 4 M of them
+print(int((x * 3.0).count_nonzero()), int(torch.mm(torch.full((256, 256), 1e-39), torch.ones(256, 256)).count_nonzero()))
+"""
+
+
+@pytest.mark.parametrize("mode", ["flush", "keep"])
+def test_flush_denormals_zeroes_them_in_every_worker_thread(mode):
+    """Flushed before the first parallel op, the product of a denormal is 0 in every element
+    of an op split over the worker threads (elementwise and matrix product); without the call
+    the same ops keep them (the control: the CPU really makes denormals)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = subprocess.run([sys.executable, "-c", _DENORMALS, mode], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], check=True).stdout.split()
+    if mode == "flush":
+        assert out == ["0", "0"]
+    else:
+        assert int(out[0]) == 1 << 22 and int(out[1]) > 0
+
+
+@pytest.mark.parametrize("stage", ["train_classifier", "train_entropy", "train_utility", "utility_labels",
+                                   "evaluate"])
+def test_every_model_stage_flushes_denormals_before_anything_else(stage, monkeypatch):
+    """Each model stage's main() sets the mode before it parses its arguments (so before any
+    torch or numba work starts a worker pool)."""
+    import argparse
+    import importlib
+
+    mod = importlib.import_module(f"stages.{stage}")
+    calls = []
+
+    def parser(*args, **kwargs):
+        calls.append("parse")
+        raise SystemExit(2)
+
+    monkeypatch.setattr(mod, "flush_denormals", lambda: calls.append("flush"))
+    monkeypatch.setattr(argparse, "ArgumentParser", parser)
+    with pytest.raises(SystemExit):
+        mod.main([])
+    assert calls == ["flush", "parse"]

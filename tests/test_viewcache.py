@@ -13,7 +13,7 @@ from pipeline.data.dataset import scan
 from pipeline.core.errors import DatasetError
 from pipeline.data.shards import SplitReader
 from pipeline.data.synthetic import write_dataset
-from pipeline.learn.viewcache import cache_key, load_view_cache, resize_views
+from pipeline.learn.viewcache import cache_key, load_view_cache, load_view_caches, resize_views
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +81,22 @@ def test_cache_is_reused_keyed_and_replaced_when_the_data_changes(split, tmp_pat
     new = load_view_cache(copy, 16, tmp_path, jobs=1, log=lambda *_: None)
     assert new.path != again.path and not again.path.exists()
     assert np.array_equal(new.images, again.images)
+
+
+def test_several_sizes_come_from_one_decoding_and_equal_their_own_builds(split, tmp_path):
+    logs = []
+    both = load_view_caches(split, [16, 32, 16], tmp_path / "both", jobs=2, log=logs.append)
+    assert sorted(both) == [16, 32]
+    assert [m for m in logs if "decoding" in m] == [m for m in logs if "decoding" in m and "16x16, 32x32" in m]
+    assert len([m for m in logs if "decoding" in m]) == 1
+    for size, cache in both.items():   # each as a build of that size alone (one process)
+        alone = load_view_cache(split, size, tmp_path / f"alone{size}", jobs=1, log=lambda *_: None)
+        assert np.array_equal(cache.images, alone.images) and np.array_equal(cache.labels, alone.labels)
+        assert cache.object_ids == alone.object_ids == [o["object_id"] for o in SplitReader(split).objects()]
+    logs.clear()
+    more = load_view_caches(split, [16, 24], tmp_path / "both", jobs=2, log=logs.append)  # 16 kept, 24 built
+    assert [m for m in logs if "decoding" in m and "24x24" in m and "16x16" not in m] and len(more) == 2
+    assert more[16].path == both[16].path
 
 
 def test_cache_of_a_folder_that_is_no_split_fails_clearly(tmp_path):

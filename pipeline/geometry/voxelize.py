@@ -123,16 +123,17 @@ def triangle_box_overlap(tri: np.ndarray, half: float) -> np.ndarray:
 
 def _numba_kernel():
     """The compiled per-triangle loop; the same arithmetic, in the same order, as the numpy path."""
-    global _sat
-    _sat = _sat_kernel()  # the loop calls _sat: it must be compiled first
+    global _sat, _axis_ok
+    _axis_ok = _axis_kernel()  # _sat calls _axis_ok and the loop calls _sat: compiled first
+    _sat = _sat_kernel()
     return _surface_kernel()
 
 
 def _surface_loop(tri, grid, eps, occ):  # pragma: no cover - runs compiled
     half = 0.5 + eps
+    lo = np.empty(3, np.int64)
+    hi = np.empty(3, np.int64)
     for t in range(tri.shape[0]):
-        lo = np.empty(3, np.int64)
-        hi = np.empty(3, np.int64)
         skip = False
         for a in range(3):
             mn = min(tri[t, 0, a], tri[t, 1, a], tri[t, 2, a])
@@ -143,52 +144,67 @@ def _surface_loop(tri, grid, eps, occ):  # pragma: no cover - runs compiled
             hi[a] = min(max(np.int64(np.floor(mx + eps)), 0), grid - 1)
         if skip:
             continue
+        ax, ay, az = tri[t, 0, 0], tri[t, 0, 1], tri[t, 0, 2]
+        bx, by, bz = tri[t, 1, 0], tri[t, 1, 1], tri[t, 1, 2]
+        cx, cy, cz = tri[t, 2, 0], tri[t, 2, 1], tri[t, 2, 2]
         for ix in range(lo[0], hi[0] + 1):
+            c0 = ix + 0.5
             for iy in range(lo[1], hi[1] + 1):
+                c1 = iy + 0.5
                 for iz in range(lo[2], hi[2] + 1):
                     if occ[ix, iy, iz]:
                         continue
-                    c0, c1, c2 = ix + 0.5, iy + 0.5, iz + 0.5
-                    v = np.empty((3, 3))
-                    for k in range(3):
-                        v[k, 0] = tri[t, k, 0] - c0
-                        v[k, 1] = tri[t, k, 1] - c1
-                        v[k, 2] = tri[t, k, 2] - c2
-                    if _sat(v, half):
+                    c2 = iz + 0.5
+                    # the corners relative to the voxel centre, as scalars: no array per voxel
+                    if _sat(ax - c0, ay - c1, az - c2, bx - c0, by - c1, bz - c2, cx - c0, cy - c1, cz - c2, half):
                         occ[ix, iy, iz] = True
 
 
-def _sat_py(v, half):  # pragma: no cover - runs compiled
-    for a in range(3):
-        if min(v[0, a], v[1, a], v[2, a]) > half or max(v[0, a], v[1, a], v[2, a]) < -half:
-            return False
-    e = np.empty((3, 3))
-    for k in range(3):
-        e[0, k] = v[1, k] - v[0, k]
-        e[1, k] = v[2, k] - v[1, k]
-        e[2, k] = v[0, k] - v[2, k]
-    n0 = e[0, 1] * e[1, 2] - e[0, 2] * e[1, 1]
-    n1 = e[0, 2] * e[1, 0] - e[0, 0] * e[1, 2]
-    n2 = e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]
-    d = n0 * v[0, 0] + n1 * v[0, 1] + n2 * v[0, 2]
+def _sat_py(x0, y0, z0, x1, y1, z1, x2, y2, z2, half):  # pragma: no cover - runs compiled
+    """:func:`triangle_box_overlap` of one triangle (corners ``(x_k, y_k, z_k)`` relative to
+    the box centre), in scalars."""
+    if min(x0, x1, x2) > half or max(x0, x1, x2) < -half:
+        return False
+    if min(y0, y1, y2) > half or max(y0, y1, y2) < -half:
+        return False
+    if min(z0, z1, z2) > half or max(z0, z1, z2) < -half:
+        return False
+    ex0, ey0, ez0 = x1 - x0, y1 - y0, z1 - z0
+    ex1, ey1, ez1 = x2 - x1, y2 - y1, z2 - z1
+    ex2, ey2, ez2 = x0 - x2, y0 - y2, z0 - z2
+    n0 = ey0 * ez1 - ez0 * ey1
+    n1 = ez0 * ex1 - ex0 * ez1
+    n2 = ex0 * ey1 - ey0 * ex1
+    d = n0 * x0 + n1 * y0 + n2 * z0
     if not abs(d) <= half * (abs(n0) + abs(n1) + abs(n2)) + 1e-12:
         return False
-    for j in range(3):
-        for a in range(3):
-            b, c = (a + 1) % 3, (a + 2) % 3
-            ab, ac = -e[j, c], e[j, b]
-            p0 = ab * v[0, b] + ac * v[0, c]
-            p1 = ab * v[1, b] + ac * v[1, c]
-            p2 = ab * v[2, b] + ac * v[2, c]
-            r = half * (abs(ab) + abs(ac))
-            if not (min(min(p0, p1), p2) <= r + 1e-12 and max(max(p0, p1), p2) >= -r - 1e-12):
-                return False
+    for ex, ey, ez in ((ex0, ey0, ez0), (ex1, ey1, ez1), (ex2, ey2, ez2)):
+        # unit axis a x edge e, for a = x, y, z: its components on (b, c) = (a+1, a+2) mod 3
+        if not (_axis_ok(-ez, ey, y0, z0, y1, z1, y2, z2, half)
+                and _axis_ok(-ex, ez, z0, x0, z1, x1, z2, x2, half)
+                and _axis_ok(-ey, ex, x0, y0, x1, y1, x2, y2, half)):
+            return False
     return True
 
 
-def _sat(v, half):  # replaced by its compiled version on first use
-    return _sat_py(v, half)
+def _axis_ok_py(ab, ac, b0, c0, b1, c1, b2, c2, half):  # pragma: no cover - runs compiled
+    """Whether the axis with components ``(ab, ac)`` on the box axes b and c fails to
+    separate the triangle (corner k at ``(b_k, c_k)`` on those axes) from the box."""
+    p0 = ab * b0 + ac * c0
+    p1 = ab * b1 + ac * c1
+    p2 = ab * b2 + ac * c2
+    r = half * (abs(ab) + abs(ac))
+    return min(min(p0, p1), p2) <= r + 1e-12 and max(max(p0, p1), p2) >= -r - 1e-12
 
 
+def _sat(*args):  # replaced by its compiled version on first use
+    return _sat_py(*args)
+
+
+def _axis_ok(*args):  # replaced by its compiled version on first use
+    return _axis_ok_py(*args)
+
+
+_axis_kernel = lazy_njit(_axis_ok_py)
 _sat_kernel = lazy_njit(_sat_py)
 _surface_kernel = lazy_njit(_surface_loop)

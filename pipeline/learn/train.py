@@ -424,7 +424,7 @@ class ClassifierTask(Task):
 
     def __init__(self, splits: Splits, cfg: ClassifierConfig, dev, cache_dir: Path, out: Path, log=print,
                  run_test: bool = True):
-        from .viewcache import load_view_cache
+        from .viewcache import load_view_caches
 
         self.splits, self.cfg, self.dev, self.cache_dir, self.out, self.log = splits, cfg, dev, cache_dir, out, log
         self.run_test = run_test
@@ -435,7 +435,9 @@ class ClassifierTask(Task):
             k = self.model.load_backbone_weights(cfg.weights)
             log(f"classifier: loaded {k} backbone tensors from {cfg.weights}")
         self.model.to(dev).to(memory_format=torch.channels_last)
-        cache = load_view_cache(splits.train_dir, cfg.input_size, cache_dir, log=log)
+        sizes = [cfg.input_size] + ([cfg.coarse_size] if cfg.coarse_epochs else [])
+        caches = load_view_caches(splits.train_dir, sizes, cache_dir, log=log)   # one decoding for both
+        cache = caches[cfg.input_size]
         index = {o: i for i, o in enumerate(cache.object_ids)}
         self.train_idx = np.array(sorted(index[o] for o in splits.train_ids), np.int64)
         val_idx = np.array(sorted(index[o] for o in splits.val_ids), np.int64)
@@ -447,7 +449,7 @@ class ClassifierTask(Task):
         self.val_images = cache.images[val_idx[:, None], self.val_views]   # gathered once
         self.coarse_images = None
         if cfg.coarse_epochs:   # the same split, so the same object order
-            self.coarse_images = load_view_cache(splits.train_dir, cfg.coarse_size, cache_dir, log=log).images
+            self.coarse_images = caches[cfg.coarse_size].images
 
     def batches(self, epoch):
         cfg = self.cfg

@@ -111,66 +111,107 @@ def cache_key(split_dir: str | Path, size: int) -> str:
     return h.hexdigest()[:16]
 
 
-def _shard_views(split_dir: Path, index: int, size: int) -> tuple[np.ndarray, list[str], np.ndarray]:
-    """One shard's views, decoded and resized: ((n_obj, n_views, size, size), ids, labels)."""
+def _unit_views(split_dir: Path, units: list, sizes: tuple[int, ...]) -> tuple[list, list[str], np.ndarray, np.ndarray]:
+    """Consecutive units of one shard file, decoded once and resized to each size:
+    ``([(n_rows, size, size) per size], object ids, labels, views)``, one entry per row."""
     from ..data.shards import SplitReader
 
     reader = SplitReader(split_dir)
-    path = reader.files("views")[index]
-    imgs, ids, labels, views = [], [], [], []
-    for unit in (u for u in reader.units("views") if u[0] == path):
+    imgs, ids, labels, views = [[] for _ in sizes], [], [], []
+    for unit in units:
         batch = reader.read_unit(unit, ["object_id", "label", "view", "depth"])
         depth = batch["depth"]
         decoded = np.stack([png_decode(d) for d in depth]) if isinstance(depth, list) else np.asarray(depth)
-        imgs.append(resize_views(decoded, size))
+        for out, size in zip(imgs, sizes):
+            out.append(resize_views(decoded, size))
         ids += list(batch["object_id"])
         labels.append(np.asarray(batch["label"], np.int64))
         views.append(np.asarray(batch["view"], np.int64))
-    n_views = reader.n_views
-    if not imgs:
-        return np.zeros((0, n_views, size, size), np.uint8), [], np.zeros(0, np.int64)
-    imgs, labels, views = np.concatenate(imgs), np.concatenate(labels), np.concatenate(views)
-    n = len(ids) // n_views
-    if len(ids) % n_views or not np.array_equal(views, np.tile(np.arange(n_views), n)):
-        raise DatasetError(f"{path}: views are not {n_views} per object in view order")
-    return imgs.reshape(n, n_views, size, size), ids[::n_views], labels[::n_views]
+    return imgs, ids, labels, views
+
+
+def _decode_split(split_dir: Path, sizes: tuple[int, ...], jobs: int) -> tuple[dict[int, np.ndarray], list[str], np.ndarray]:
+    """Every view of the split, each PNG decoded once: ``({size: (n_obj, n_views, size, size)},
+    object ids, labels)``. The units (Parquet row groups) are decoded in contiguous chunks by
+    ``jobs`` processes (0: all cores), whatever the number of shard files."""
+    import os
+
+    from joblib import Parallel, delayed
+
+    from ..data.shards import SplitReader
+
+    reader = SplitReader(split_dir)
+    n_views, n_jobs = reader.n_views, jobs or os.cpu_count() or 1
+    tasks = []    # (file, units): a few chunks per job, none across two files
+    for path in reader.files("views"):
+        units = reader.file_units(path)
+        per = max(1, -(-len(units) // (4 * n_jobs)))
+        tasks += [(path, units[i:i + per]) for i in range(0, len(units), per)]
+    parts = Parallel(n_jobs=n_jobs)(delayed(_unit_views)(split_dir, units, sizes) for _, units in tasks)
+    ids, labels, images = [], [], {size: [] for size in sizes}
+    for path in reader.files("views"):
+        mine = [part for (p, _), part in zip(tasks, parts) if p == path]
+        f_ids = [i for part in mine for i in part[1]]
+        f_views = np.concatenate([v for part in mine for v in part[3]] or [np.zeros(0, np.int64)])
+        n = len(f_ids) // n_views
+        if len(f_ids) % n_views or not np.array_equal(f_views, np.tile(np.arange(n_views), n)):
+            raise DatasetError(f"{path}: views are not {n_views} per object in view order")
+        ids += f_ids[::n_views]
+        labels += [lab for part in mine for lab in part[2]]
+        for k, size in enumerate(sizes):
+            images[size] += [im for part in mine for im in part[0][k]]
+    labels = np.concatenate(labels)[::n_views] if labels else np.zeros(0, np.int64)
+    return ({size: (np.concatenate(images[size]) if images[size] else np.zeros((0, size, size), np.uint8)
+                    ).reshape(len(ids), n_views, size, size) for size in sizes}, ids, labels)
 
 
 def load_view_cache(split_dir: str | Path, size: int, cache_dir: str | Path, jobs: int = 0,
                     log=print) -> ViewCache:
-    """The split's views at ``size`` from ``cache_dir``, built first if absent or stale.
+    """The split's views at ``size`` from ``cache_dir``, built first if absent or stale
+    (:func:`load_view_caches` of one size)."""
+    return load_view_caches(split_dir, [size], cache_dir, jobs, log)[int(size)]
 
-    ``jobs`` decoding processes for a build (0: all cores). The array is read into memory.
+
+def load_view_caches(split_dir: str | Path, sizes, cache_dir: str | Path, jobs: int = 0,
+                     log=print) -> dict[int, ViewCache]:
+    """``{size: ViewCache}``: the split's views at each size from ``cache_dir``; the sizes
+    absent or stale are built first, from one decoding of the shards' PNGs.
+
+    ``jobs`` decoding processes for a build (0: all cores). The arrays are read into memory.
     """
+    import time
+
     from ..core.fileio import atomic_write, write_json
     from ..data.shards import SplitReader
 
     split_dir, cache_dir = Path(split_dir), Path(cache_dir)
     reader = SplitReader(split_dir)
-    key = cache_key(split_dir, size)
-    stem = f"{reader.manifest['split']}-{int(size)}px"
-    npy, meta_path = cache_dir / f"{stem}-{key}.npy", cache_dir / f"{stem}-{key}.json"
-    if not (npy.is_file() and meta_path.is_file()):
-        import time
-
-        from joblib import Parallel, delayed
-
+    files = {}
+    for size in dict.fromkeys(int(s) for s in sizes):
+        key, stem = cache_key(split_dir, size), f"{reader.manifest['split']}-{size}px"
+        files[size] = (key, stem, cache_dir / f"{stem}-{key}.npy", cache_dir / f"{stem}-{key}.json")
+    missing = tuple(s for s, (_, _, npy, meta) in files.items() if not (npy.is_file() and meta.is_file()))
+    if missing:
         t0 = time.time()
-        n_shards = len(reader.manifest["shards"])
-        log(f"view cache: decoding {len(reader)} objects of {split_dir} at {size}x{size} ({n_shards} shards)")
-        parts = Parallel(n_jobs=jobs or -1)(delayed(_shard_views)(split_dir, i, size) for i in range(n_shards))
-        images = np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, reader.n_views, size, size),
-                                                                               np.uint8)
-        ids = [i for p in parts for i in p[1]]
-        labels = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.int64)
+        shown = ", ".join(f"{s}x{s}" for s in missing)
+        log(f"view cache: decoding {len(reader)} objects of {split_dir} at {shown} "
+            f"({len(reader.manifest['shards'])} shards)")
+        built, ids, labels = _decode_split(split_dir, missing, jobs)
         cache_dir.mkdir(parents=True, exist_ok=True)
-        for old in cache_dir.glob(f"{stem}-*"):   # older keys of this split and size
-            old.unlink()
-        atomic_write(npy, lambda f: np.save(f, images, allow_pickle=False))
-        write_json(meta_path, {"key": key, "split_dir": str(split_dir), "size": int(size),
-                               "resize_version": RESIZE_VERSION, "classes": reader.classes,
-                               "object_ids": ids, "labels": labels.tolist()})
-        log(f"view cache: {images.shape[0] * images.shape[1]} views -> {npy} in {time.time() - t0:.1f} s")
+        for size in missing:
+            key, stem, npy, meta_path = files[size]
+            for old in cache_dir.glob(f"{stem}-*"):   # older keys of this split and size
+                old.unlink()
+            atomic_write(npy, lambda f, a=built[size]: np.save(f, a, allow_pickle=False))
+            write_json(meta_path, {"key": key, "split_dir": str(split_dir), "size": size,
+                                   "resize_version": RESIZE_VERSION, "classes": reader.classes,
+                                   "object_ids": ids, "labels": labels.tolist()})
+            log(f"view cache: {built[size].shape[0] * built[size].shape[1]} views -> {npy}")
+        log(f"view cache: {shown} built in {time.time() - t0:.1f} s")
+    return {size: _read_cache(npy, meta_path, size) for size, (_, _, npy, meta_path) in files.items()}
+
+
+def _read_cache(npy: Path, meta_path: Path, size: int) -> ViewCache:
     meta = json.loads(meta_path.read_text())
     images = np.load(npy, allow_pickle=False)
     if images.shape[0] != len(meta["object_ids"]) or images.shape[2:] != (size, size):

@@ -31,7 +31,6 @@ from pipeline.learn import infer  # noqa: E402
 from pipeline.config import EvalConfig, load_config  # noqa: E402
 from pipeline.data.dataset import read_prepared  # noqa: E402
 from pipeline.learn.evaluate import object_records, predict_variants  # noqa: E402
-from pipeline.learn.models import flush_denormals  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 from pipeline.data.shards import SplitReader  # noqa: E402
 
@@ -83,7 +82,6 @@ def inference_rates(pred, n: int = 2048) -> None:
 
 
 def main():
-    flush_denormals()   # as the stages do, before any worker pool starts
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--objects", type=int, default=40)
     ap.add_argument("--models", type=Path, default=Path("data/models"))

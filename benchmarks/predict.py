@@ -23,12 +23,10 @@ import numpy as np  # noqa: E402
 from pipeline.bench import machine  # noqa: E402
 from pipeline.config import load_config  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
-from pipeline.learn.models import flush_denormals  # noqa: E402
 from pipeline.geometry.meshio import load_mesh  # noqa: E402
 
 
 def main():
-    flush_denormals()   # as the stages do, before any worker pool starts
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("meshes", nargs="?", type=Path, default=Path("data/synthetic"),
                     help="folder searched for .off files (default: the embedded dataset)")

@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.data.shards import SplitReader
-from pipeline.learn.models import flush_denormals
 from pipeline.learn.sparseconv import _kernels
 
 
@@ -42,7 +41,6 @@ def _once(fn) -> float:
 
 
 def main():
-    flush_denormals()   # as the stages do, before any worker pool starts
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("split", type=Path, help="a built split folder, e.g. data/shards/test")
     ap.add_argument("--objects", type=int, default=64, help="grids per call (one batch)")

@@ -39,8 +39,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
-from pipeline.learn.models import (  # noqa: E402
-    EntropyNet, ViewClassifier, autocast, bf16_supported, flush_denormals, preprocess_views)
+from pipeline.learn.models import EntropyNet, ViewClassifier, autocast, bf16_supported, preprocess_views  # noqa: E402
 from pipeline.data.shards import SplitReader  # noqa: E402
 from pipeline.learn.torchdata import ShardStream, loader  # noqa: E402
 from pipeline.learn.train import epoch_views  # noqa: E402
@@ -116,7 +115,6 @@ def _entropy_step(model, opt, x, y, _, precision):
 
 
 def main():
-    flush_denormals()   # as the stages do, before any worker pool starts
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("split", type=Path, help="a built split folder, e.g. data/shards/train")
     ap.add_argument("--seconds", type=float, default=60.0, help="training time per path")

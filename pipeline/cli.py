@@ -408,10 +408,7 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
 
     from .geometry.meshio import load_mesh
     from .learn.infer import NetworkPredictor
-    from .learn.models import flush_denormals
     from .show import prediction_png
-
-    flush_denormals()
 
     t0 = time.perf_counter()
     paths = _mesh_paths(meshes)
@@ -473,11 +470,8 @@ def scene(path: Path = typer.Argument(..., help="Point cloud (PLY, PCD, XYZ) or 
           params: Path = PARAMS_OPT):
     """Find the objects on a table in a scene and recognize each: label, confidence, pose, oriented box."""
     from .learn.infer import NetworkPredictor
-    from .learn.models import flush_denormals
     from .learn.scene import load_points, recognize
     from .show import overview_png
-
-    flush_denormals()
 
     p = SceneConfig(plane_distance=plane_distance, cluster_eps=cluster_eps, min_points=min_points)
     try:

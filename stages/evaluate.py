@@ -6,7 +6,6 @@ from pathlib import Path
 
 from pipeline.config import load_config
 from pipeline.learn.evaluate import evaluate
-from pipeline.learn.models import flush_denormals
 
 
 def fraction_model(text: str) -> tuple[str, Path]:
@@ -17,7 +16,6 @@ def fraction_model(text: str) -> tuple[str, Path]:
 
 
 def main(argv=None):
-    flush_denormals()   # first: the worker pools started later take the mode over
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--test", required=True, help="test split's shard folder")
     ap.add_argument("--manifest", required=True, help="test split's input manifest (the meshes to turn and noise)")

@@ -4,13 +4,11 @@ two-head view classifier (params: train_classifier) in OUT."""
 from dataclasses import replace
 
 from pipeline.config import load_config
-from pipeline.learn.models import flush_denormals
 from pipeline.learn.train import train_classifier
 from stages._args import training_parser
 
 
 def main(argv=None):
-    flush_denormals()   # first: the worker pools started later take the mode over
     ap = training_parser(__doc__)
     ap.add_argument("--view-cache", required=True, help="folder of decoded training views, shared by the "
                                                         "classifier stages (outside the outputs)")

@@ -2,13 +2,11 @@
 
 
 from pipeline.config import load_config
-from pipeline.learn.models import flush_denormals
 from pipeline.learn.train import train_entropy
 from stages._args import training_parser
 
 
 def main(argv=None):
-    flush_denormals()   # first: the worker pools started later take the mode over
     ap = training_parser(__doc__)
     a = ap.parse_args(argv)
     m = train_entropy(a.train, a.test, a.out, load_config().train_entropy, checkpoint=a.checkpoint)

@@ -3,12 +3,10 @@
 
 from pipeline.config import load_config
 from pipeline.learn.crossfit import train_utility
-from pipeline.learn.models import flush_denormals
 from stages._args import training_parser
 
 
 def main(argv=None):
-    flush_denormals()   # first: the worker pools started later take the mode over
     ap = training_parser(__doc__, test=False)
     ap.add_argument("--labels", required=True, help="the utility labels (stage utility_labels)")
     a = ap.parse_args(argv)

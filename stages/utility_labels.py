@@ -5,11 +5,9 @@ import argparse
 
 from pipeline.config import load_config
 from pipeline.learn.crossfit import utility_labels
-from pipeline.learn.models import flush_denormals
 
 
 def main(argv=None):
-    flush_denormals()   # first: the worker pools started later take the mode over
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--train", required=True, help="training split's shard folder")
     ap.add_argument("--out", required=True, help="folder: labels.parquet, folds.json, metrics.json")

@@ -168,17 +168,6 @@ def bf16_supported() -> bool:
         return False
 
 
-def flush_denormals() -> bool:
-    """Treat denormal floats (magnitudes below ~1.2e-38 in fp32) as zero from now on, as
-    inputs and as results, in this thread and in the threads it starts later: PyTorch's
-    and numba's worker pools take the mode over when they are created, so call this first
-    in a process (threads started earlier keep theirs). An x86 CPU takes ~100 cycles per
-    denormal operand, and training makes them: the classifier's fp32 epochs ran up to 15%
-    slower with them (docs/performance.md). Deterministic: the same inputs give the same
-    weights. Returns whether the CPU supports it."""
-    return torch.set_flush_denormal(True)
-
-
 def autocast_dtype(device_type: str, precision: str = "auto") -> torch.dtype | None:
     """The mixed-precision dtype of ``precision`` on a device, or None for fp32.
 

@@ -1,5 +1,6 @@
 # The real-data profile: a full ModelNet10 (or any ModelNet-style folder) on a 2-core CPU,
-# the whole DAG, fraction classifiers included: 34 min 33 s with native bf16, 64 min 12 s in fp32
+# the whole DAG, fraction classifiers included: 34 min 33 s with native bf16 (41 min 13 s in a slower
+# run of the same models), 63 min 50 s in fp32
 # on AVX2 instructions (docs/results.md).
 # Run from the repository root:
 #

@@ -191,6 +191,7 @@ stages:
       - pipeline/core/__init__.py
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
+      - pipeline/core/heap.py
       - pipeline/core/jit.py
       - pipeline/core/timing.py
       - pipeline/data/__init__.py
@@ -258,6 +259,7 @@ stages:
       - pipeline/core/__init__.py
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
+      - pipeline/core/heap.py
       - pipeline/core/jit.py
       - pipeline/core/timing.py
       - pipeline/data/__init__.py
@@ -342,6 +344,7 @@ stages:
         - pipeline/core/__init__.py
         - pipeline/core/errors.py
         - pipeline/core/fileio.py
+        - pipeline/core/heap.py
         - pipeline/core/jit.py
         - pipeline/core/timing.py
         - pipeline/data/__init__.py
@@ -422,6 +425,7 @@ stages:
       - pipeline/core/__init__.py
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
+      - pipeline/core/heap.py
       - pipeline/core/jit.py
       - pipeline/core/timing.py
       - pipeline/data/__init__.py
@@ -490,6 +494,7 @@ stages:
       - pipeline/core/__init__.py
       - pipeline/core/errors.py
       - pipeline/core/fileio.py
+      - pipeline/core/heap.py
       - pipeline/core/jit.py
       - pipeline/core/timing.py
       - pipeline/data/__init__.py
@@ -560,6 +565,7 @@ stages:
       - pipeline/core/errors.py
       - pipeline/core/figures.py
       - pipeline/core/fileio.py
+      - pipeline/core/heap.py
       - pipeline/core/jit.py
       - pipeline/core/timing.py
       - pipeline/data/__init__.py

@@ -5,6 +5,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.config import load_config
+from pipeline.core.heap import retain_freed_memory
 from pipeline.learn.evaluate import evaluate
 
 
@@ -16,6 +17,7 @@ def fraction_model(text: str) -> tuple[str, Path]:
 
 
 def main(argv=None):
+    retain_freed_memory()   # freed activations reused, not faulted in anew at every step
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--test", required=True, help="test split's shard folder")
     ap.add_argument("--manifest", required=True, help="test split's input manifest (the meshes to turn and noise)")

@@ -4,11 +4,13 @@ two-head view classifier (params: train_classifier) in OUT."""
 from dataclasses import replace
 
 from pipeline.config import load_config
+from pipeline.core.heap import retain_freed_memory
 from pipeline.learn.train import train_classifier
 from stages._args import training_parser
 
 
 def main(argv=None):
+    retain_freed_memory()   # freed activations reused, not faulted in anew at every step
     ap = training_parser(__doc__)
     ap.add_argument("--view-cache", required=True, help="folder of decoded training views, shared by the "
                                                         "classifier stages (outside the outputs)")

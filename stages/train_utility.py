@@ -2,11 +2,13 @@
 
 
 from pipeline.config import load_config
+from pipeline.core.heap import retain_freed_memory
 from pipeline.learn.crossfit import train_utility
 from stages._args import training_parser
 
 
 def main(argv=None):
+    retain_freed_memory()   # freed activations reused, not faulted in anew at every step
     ap = training_parser(__doc__, test=False)
     ap.add_argument("--labels", required=True, help="the utility labels (stage utility_labels)")
     a = ap.parse_args(argv)

@@ -4,10 +4,12 @@ utility_labels, and train_classifier for the fold classifiers) -> OUT/labels.par
 import argparse
 
 from pipeline.config import load_config
+from pipeline.core.heap import retain_freed_memory
 from pipeline.learn.crossfit import utility_labels
 
 
 def main(argv=None):
+    retain_freed_memory()   # freed activations reused, not faulted in anew at every step
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--train", required=True, help="training split's shard folder")
     ap.add_argument("--out", required=True, help="folder: labels.parquet, folds.json, metrics.json")

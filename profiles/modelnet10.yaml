@@ -1,7 +1,7 @@
 # The real-data profile: a full ModelNet10 (or any ModelNet-style folder) on a 2-core CPU,
-# the whole DAG, fraction classifiers included: 34 min 33 s with native bf16 (41 min 13 s in a slower
-# run of the same models), 63 min 50 s in fp32
-# on AVX2 instructions (docs/results.md).
+# the whole DAG, fraction classifiers included: 30 min 40 s with native bf16, 56 min 25 s in fp32
+# on AVX2 instructions (AMD EPYC, 2026-12-20; an Intel Xeon took 34-41 and 64 min before the
+# model stages kept their freed heap memory: docs/results.md).
 # Run from the repository root:
 #
 #     more-data experiment /path/to/ModelNet10

@@ -27,26 +27,22 @@ from pipeline.bench import machine  # noqa: E402
 def run_steps(steps: int, precision: str, retained: bool) -> dict:
     """Train ``steps`` steps (after 10 to warm up) in this process -> its figures."""
     import torch
-    from torch import nn
 
     from pipeline.core.heap import retain_freed_memory
-    from pipeline.learn.models import ViewClassifier, autocast
+    from pipeline.learn.models import ViewClassifier
+    from train_throughput import _step   # the benchmarks' training step
 
     applied = retain_freed_memory() if retained else False
+
     torch.manual_seed(0)
     model = ViewClassifier(10, 60, "convnet", width=32).to(memory_format=torch.channels_last)
+    model.train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
     xs = [torch.rand(64, 1, 56, 56).contiguous(memory_format=torch.channels_last) for _ in range(4)]
     label, view = torch.randint(0, 10, (64,)), torch.randint(0, 60, (64,))
 
     def step(i):
-        with autocast("cpu", precision):
-            lc, lv = model(xs[i % len(xs)])
-            loss = nn.functional.cross_entropy(lc.float(), label) + nn.functional.cross_entropy(lv.float(), view)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        loss.item()
+        _step(model, opt, xs[i % len(xs)], label, view, precision)
 
     for i in range(10):
         step(i)

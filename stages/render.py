@@ -5,6 +5,7 @@ import argparse
 from pipeline.config import load_config
 from pipeline.data.build import build_split, build_summary
 from pipeline.data.dataset import read_prepared
+from pipeline.data.fingerprint import system_versions
 
 
 def main(argv=None):
@@ -18,6 +19,8 @@ def main(argv=None):
     m = build_split(read_prepared(a.manifest), a.out, cfg.data, cfg.render, progress=False, log=print,
                     object_cache=a.object_cache)
     print("render:", build_summary(m, a.out))
+    # provenance of this machine, not of the shards (their bytes do not depend on it)
+    print("render: made with", ", ".join(f"{k} {v}" for k, v in system_versions(cfg.render.renderer).items()))
 
 
 if __name__ == "__main__":

@@ -31,11 +31,8 @@ def set_params(repo, **changes):
     (repo / "params.yaml").write_text(yaml.safe_dump(p))
 
 
-@pytest.fixture(scope="module")
-def project(tmp_path_factory):
-    if shutil.which("git") is None:
-        pytest.skip("git is not installed")
-    repo = tmp_path_factory.mktemp("project")
+def tiny_project(repo):
+    """A copy of this project in ``repo`` with the params of a tiny run, reproduced from nothing."""
     for name in ("dvc.yaml", "params.yaml"):
         shutil.copy(ROOT / name, repo / name)
     for d in ("pipeline", "stages"):
@@ -51,6 +48,30 @@ def project(tmp_path_factory):
                evaluate__continuous_turns=1, evaluate__curve_k=[1, 2])
     sh("dvc", "repro", cwd=repo)
     return repo
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    return tiny_project(tmp_path_factory.mktemp("project"))
+
+
+def lock_outputs(repo) -> dict:
+    """{stage: [(path, md5)]} of every output, metric and plot in the repo's dvc.lock."""
+    lock = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+    return {s: sorted((o["path"], o["md5"]) for kind in ("outs", "metrics", "plots") for o in e.get(kind, []))
+            for s, e in lock.items()}
+
+
+def test_two_runs_from_nothing_give_the_same_bytes_at_every_stage(project, tmp_path):
+    """Shards, card, models, metrics and plots' data: a second run from nothing (no caches, no
+    checkpoints) writes every output of the DAG byte for byte as the first."""
+    first = lock_outputs(project)
+    assert len(first) == len(yaml.safe_load((project / "dvc.lock").read_text())["stages"]) >= 12
+    second = lock_outputs(tiny_project(tmp_path))
+    differ = {s: (first[s], second.get(s)) for s in first if first[s] != second.get(s)}
+    assert not differ, differ
 
 
 def changed_stages(repo):

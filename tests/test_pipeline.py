@@ -49,6 +49,7 @@ def test_manifest_and_layout(built):
     import numpy
 
     assert m["versions"]["numpy"] == numpy.__version__ and m["versions"]["numba"] == numba.__version__
+    assert "python" not in m["versions"] and "zlib" not in m["versions"]   # the machine's, not the lock's
     assert "open3d" not in m["versions"]          # the raster backend does not use it
     from pipeline.data.fingerprint import library_versions
     import open3d

@@ -44,13 +44,11 @@ def source_fingerprint(source: str) -> str:
 
 
 def library_versions(renderer: str) -> dict[str, str]:
-    """Versions of what shapes the bytes of a build: Python, numpy, numba, trimesh, scipy,
-    Pillow and zlib (PNG), isal (the channels' PNGs), pyarrow, and the depth backend's (raster: numba, listed already;
-    open3d; or pyrender, PyOpenGL and the Mesa drivers' Debian package). Recorded in the
-    manifest, not part of the config hash."""
-    import platform
-    import subprocess
-    import zlib
+    """Versions of the packages that shape the bytes of a build, all pinned by
+    ``requirements.lock``: numpy, numba, trimesh, scipy, Pillow, pyarrow, isal (the channels'
+    PNGs), and the depth backend's (raster: numba, listed already; open3d; or pyrender and
+    PyOpenGL). Recorded in the manifest (the same on every machine set up from the lock),
+    not part of the config hash. What the machine itself supplies is :func:`system_versions`."""
     from importlib import metadata
 
     def version(dist):
@@ -61,8 +59,21 @@ def library_versions(renderer: str) -> dict[str, str]:
 
     names = ["numpy", "numba", "trimesh", "scipy", "pillow", "pyarrow", "isal"]
     names += {"open3d": ["open3d"], "pyrender": ["pyrender", "PyOpenGL"]}.get(renderer, [])
-    out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION,
-           **{n.lower(): version(n) for n in names}}
+    return {n.lower(): version(n) for n in names}
+
+
+def system_versions(renderer: str) -> dict[str, str]:
+    """What the machine supplies rather than the lock: the Python patch release, the zlib
+    that deflates the 8-bit depth PNGs (the one system library that shapes the bytes: a zlib
+    that writes another deflate stream, zlib-ng's for one, gives other bytes of the same
+    pixels) and, for pyrender, the Mesa drivers'
+    Debian package. Provenance of a run, logged by the render stage; kept out of the
+    shards, so the same inputs give the same bytes on any machine set up from the lock."""
+    import platform
+    import subprocess
+    import zlib
+
+    out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION}
     if renderer == "pyrender":
         try:
             out["mesa"] = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "libgl1-mesa-dri"],

@@ -31,6 +31,7 @@ from ..core.fileio import atomic_write, write_csv, write_json
 from ..core.timing import Phases, phase
 from ..data.shards import SplitReader
 from .augment import Augment, augment_views
+from . import rngstate
 from .models import EntropyNet, ViewClassifier, autocast, autocast_dtype, classify_views, preprocess_views
 from .torchdata import ShardStream, loader
 
@@ -110,7 +111,12 @@ def load_checkpoint(path: Path, config_hash: str) -> dict | None:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:
         return None
-    return state if state.get("config_hash") == config_hash else None
+    # a checkpoint without every random stream (an older one) cannot resume exactly: start over
+    return state if state.get("config_hash") == config_hash and CHECKPOINT_KEYS <= state.keys() else None
+
+
+# what a checkpoint holds: everything the rest of a training depends on
+CHECKPOINT_KEYS = {"config_hash", "model", "opt", "sched", "scaler", "random", "history", "timing", "epoch", "best"}
 
 
 class BestModel:
@@ -181,7 +187,14 @@ class Task:
 
 def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=print) -> dict:
     """Train ``task.model`` for ``cfg.epochs``; write ``out/model.pt``, ``card.json``,
-    ``metrics.json`` and ``history.csv``; return the metrics."""
+    ``metrics.json`` and ``history.csv``; return the metrics.
+
+    A checkpoint after every epoch holds all the rest of the run depends on (weights,
+    optimizer, schedule, gradient scaler, the best epoch's weights, every random stream:
+    :mod:`pipeline.learn.rngstate`), so a run killed after any epoch and started again
+    writes the same bytes as one never stopped. The outputs hold no wall times: each
+    epoch's seconds (and rate) go to ``<checkpoint>.timing.csv``.
+    """
     dev = device()
     model = task.model
     opt, sched = make_optimizer(model, cfg, task.steps_per_epoch)
@@ -189,14 +202,16 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
     if cfg.precision == "bf16" and amp is None:
         log(f"{task.name}: precision bf16, but this CPU has no native bf16: training in fp32")
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
-    history, start = [], 0
+    history, timing, start = [], [], 0
     state = load_checkpoint(checkpoint, config_hash)
     best = BestModel(state and state.get("best"))
     if state:
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["opt"])
         sched.load_state_dict(state["sched"])
-        history, start = state["history"], state["epoch"]
+        scaler.load_state_dict(state["scaler"])
+        rngstate.restore(state["random"])   # before the next epoch draws anything
+        history, timing, start = state["history"], state["timing"], state["epoch"]
         log(f"{task.name}: resuming after epoch {start}")
     else:
         task.start()
@@ -227,18 +242,18 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
         kept = validated and best.update(epoch + 1, score, model)
         columns = task.columns(epoch)
         row = {"epoch": epoch + 1, **columns, f"train_{task.metric}": train,
-               f"val_{task.metric}": score, **(val or {}), "lr": opt.param_groups[0]["lr"],
-               "seconds": round(seconds, 2)}
-        if task.rate:
-            row[task.rate] = round(n / max(seconds, 1e-9), 1)
+               f"val_{task.metric}": score, **(val or {}), "lr": opt.param_groups[0]["lr"]}
         history.append(row)
+        timing.append({"epoch": epoch + 1, "seconds": round(seconds, 2),
+                       **({task.rate: round(n / max(seconds, 1e-9), 1)} if task.rate else {})})
         save_checkpoint(checkpoint, {"config_hash": config_hash, "model": model.state_dict(), "opt": opt.state_dict(),
-                                     "sched": sched.state_dict(), "history": history, "epoch": epoch + 1,
-                                     "best": best.state()})
+                                     "sched": sched.state_dict(), "scaler": scaler.state_dict(),
+                                     "random": rngstate.capture(), "history": history, "timing": timing,
+                                     "epoch": epoch + 1, "best": best.state()})
         extra = "".join(f", {k.replace('_', ' ')} {v:.3f}" for k, v in (val or {}).items())
         shown = f"val {task.metric} {score:.4f}{extra}" if validated else "not validated"
         log(f"{task.name} epoch {epoch + 1}/{cfg.epochs}: train {task.metric} {train:.4f}, {shown}, "
-            f"lr {row['lr']:.2e}" + (f", {row[task.rate]:.0f} {task.rate}" if task.rate else "")
+            f"lr {row['lr']:.2e}" + (f", {timing[-1][task.rate]:.0f} {task.rate}" if task.rate else "")
             + "".join(f", {k.replace('_', ' ')} {v}" for k, v in columns.items())
             + (" (best so far)" if kept else ""))
     best.restore(model)
@@ -254,6 +269,8 @@ def fit(task: Task, cfg, out: Path, checkpoint: Path, config_hash: str, log=prin
     if history:
         header = history_columns(history)
         write_csv(out / "history.csv", header, [[h.get(k, math.nan) for k in header] for h in history])
+        # wall times vary from run to run: beside the checkpoint, never in the versioned outputs
+        write_csv(checkpoint.with_suffix(".timing.csv"), list(timing[0]), [list(t.values()) for t in timing])
     return metrics
 
 

@@ -249,7 +249,7 @@ def verify(where: str = typer.Argument(..., metavar="PATH", help="A split folder
             bad += 1
             typer.secho(f"{name(s)}: {len(problems)} problem(s)", err=True, fg=typer.colors.RED)
             for p in problems[:50]:
-                typer.echo(f"  {p}", err=True)
+                typer.echo(f"  {p.replace(str(s), name(s))}", err=True)   # the store's names, not the copy's
         else:
             m = json.loads((s / "manifest.json").read_text())
             typer.echo(f"{name(s)}: ok ({m['counts']['objects']} objects, {m['counts']['views']} views, "

@@ -22,6 +22,7 @@ from pipeline.data.store import fetch, open_store, staging_dir  # noqa: E402
 from pipeline.data.synthetic import write_dataset  # noqa: E402
 
 from .conftest import ROOT  # noqa: E402
+from .faultproxy import FAULTS, FaultProxy  # noqa: E402
 
 
 def files(d):
@@ -214,3 +215,69 @@ def test_a_dvc_remote_on_the_store_pushes_and_imports(s3, data, local, tmp_path)
     shutil.rmtree(producer / ".dvc" / "cache")          # the import must come from the store
     sh("dvc", "import", str(producer), "shards/test", "-o", "imported", cwd=consumer)
     assert files(consumer / "imported") == files(local / "test")
+
+
+# ---------------------------------------------------------------- a store that fails
+def through(s3, proxy, **settings):
+    """The store's environment with the endpoint behind ``proxy`` and short timeouts."""
+    env = {k: v for k, v in s3.items() if k != "fs"}
+    config = {"read_timeout": 1, "connect_timeout": 1, **settings}
+    env.update(FSSPEC_S3_ENDPOINT_URL=proxy.url, AWS_ENDPOINT_URL=proxy.url, FSSPEC_S3_CONFIG_KWARGS=json.dumps(config))
+    return {**env, "fs": s3["fs"]}
+
+
+@pytest.mark.parametrize("writer", ["driver", "workers"])
+@pytest.mark.parametrize("fault", FAULTS)
+def test_a_build_through_a_failing_store_retries_and_equals_a_clean_build(s3, data, local, tmp_path, writer, fault):
+    # each stall costs the read timeout and each 503 a backoff: fewer of those
+    rate = {"stall": 0.08, "slowdown": 0.12}.get(fault, 0.2)
+    proxy = FaultProxy(s3["AWS_ENDPOINT_URL"], faults=[fault], rate=rate, seed=7, stall_s=1.5)
+    try:
+        url = f"s3://more-data/faults-{fault}-{writer}"
+        r = cli(through(s3, proxy), *render(data, url, "--write-shards", writer), cwd=tmp_path)
+    finally:
+        proxy.close()
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert proxy.injected[fault] >= 2, (proxy.injected, proxy.requests)   # the faults did happen
+    print(f"{fault}, {writer}: {proxy.injected[fault]} faults in {proxy.requests} requests")
+    assert files(fetch(f"{url}/test", tmp_path / "copy")) == files(local / "test")
+
+
+@pytest.mark.parametrize("writer", ["driver", "workers"])
+def test_faults_past_the_retries_stop_the_build_cleanly_and_a_rerun_resumes(s3, data, local, tmp_path, writer):
+    fs, url = s3["fs"], f"s3://more-data/budget-{writer}"
+    name = "views-00001-of-00005.parquet"
+    proxy = FaultProxy(s3["AWS_ENDPOINT_URL"], faults=["slowdown"], rate=0.0, target=name)
+    try:
+        r = cli(through(s3, proxy, retries={"max_attempts": 1}),
+                *render(data, url, "--write-shards", writer), cwd=tmp_path)
+    finally:
+        proxy.close()
+    assert r.returncode != 0
+    assert f"{url}/test/{name}: upload failed" in r.stderr, r.stderr[-3000:]   # the store and the object
+    assert "SlowDown" in r.stderr or "Service Unavailable" in r.stderr, r.stderr[-3000:]   # and why
+    fs.invalidate_cache()
+    assert not fs.exists(f"{url[5:]}/test/{name}")            # nothing half there under the name
+    assert not fs.exists(f"{url[5:]}/test/manifest.json")     # unfinished, and says so
+    assert fs.exists(f"{url[5:]}/test/views-00000-of-00005.parquet")
+    bucket = fs.split_path(url)[0]
+    assert not fs.call_s3("list_multipart_uploads", Bucket=bucket).get("Uploads")   # none left open
+    r = cli(s3, *render(data, url, "--write-shards", writer), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert int(re.search(r"(\d+) in shards kept", r.stderr).group(1)) >= 2, r.stderr   # not redone
+    assert files(fetch(f"{url}/test", tmp_path / "copy")) == files(local / "test")
+
+
+def test_verify_on_the_store_finds_a_missing_and_a_corrupted_object(s3, data, local, monkeypatch):
+    monkeypatch.chdir(data)
+    url = "s3://more-data/damaged"
+    assert CliRunner().invoke(app, render(data, url)).exit_code == 0
+    fs = s3["fs"]
+    fs.rm_file(f"{url[5:]}/test/objects-00002-of-00005.parquet")
+    blob = bytearray(fs.cat_file(f"{url[5:]}/test/views-00003-of-00005.parquet"))
+    blob[len(blob) // 2] ^= 0xFF
+    fs.pipe_file(f"{url[5:]}/test/views-00003-of-00005.parquet", bytes(blob))
+    r = CliRunner().invoke(app, ["verify", "--quick", f"{url}/test"])
+    assert r.exit_code == 1, r.output
+    assert f"{url}/test/objects-00002-of-00005.parquet" in r.output, r.output
+    assert f"{url}/test/views-00003-of-00005.parquet: sha256 differs" in r.output, r.output

@@ -12,10 +12,21 @@ Reading a split back from a store (``verify``, ``card``, ``export``) works on a 
 (:func:`fetch`). Credentials and endpoints are the filesystem's own settings (for S3:
 ``AWS_ACCESS_KEY_ID``, ``AWS_SECRET_ACCESS_KEY``, ``AWS_ENDPOINT_URL`` or
 ``FSSPEC_S3_ENDPOINT_URL``).
+
+A store that fails for a while (503 SlowDown, a reset connection, a stalled or cut-off
+response) is retried with backoff by the filesystem (for S3: s3fs tries each call 5 times,
+each try botocore's own attempts; timeouts: ``read_timeout`` 15 s, ``connect_timeout`` 5 s;
+botocore's settings through fsspec's configuration, e.g.
+``FSSPEC_S3_CONFIG_KWARGS='{"read_timeout": 30, "retries": {"max_attempts": 10}}'``). An upload is one
+PUT, or a multipart upload that is completed or aborted, so no object is ever half there
+under its name. When the faults outlast the retries, the build stops with a
+:class:`DatasetError` naming the store's object and what failed; the finished shards stay,
+and a rerun keeps them.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from pathlib import Path
 
@@ -56,13 +67,24 @@ class SplitUpload:
         """Upload ``local`` under its name, unless it is a shard the store already holds
         (:meth:`holds`)."""
         remote = f"{self.path}/{local.name}"
-        try:
+        with self.failing(local.name, "upload failed"):
             if self.holds(local):
                 return
             self.fs.put_file(str(local), remote)
-        except OSError as e:
-            raise DatasetError(f"{self.url}/{local.name}: upload failed: {e}") from None
         self.sent += 1
+
+    @contextlib.contextmanager
+    def failing(self, name: str, what: str):
+        """Any error of the store inside the block (after the filesystem's own retries) as a
+        :class:`DatasetError` naming the object: ``URL/name: what: reason``."""
+        try:
+            yield
+        except DatasetError:
+            raise
+        except FileNotFoundError:
+            raise
+        except Exception as e:   # OSError, botocore's and aiohttp's own errors, timeouts
+            raise DatasetError(f"{self.url}/{name}: {what}: {type(e).__name__}: {e}") from None
 
     def holds(self, local: Path) -> bool:
         """Whether the store has the shard ``local`` already: a file of its name and size,
@@ -100,12 +122,10 @@ class SplitUpload:
         """Remove the split's manifest from the store (before any of its shards is rewritten:
         a split without a manifest is unfinished, and says so)."""
         remote = f"{self.path}/manifest.json"
-        try:
+        with self.failing("manifest.json", "cannot remove the old manifest"):
             self.fs.invalidate_cache(self.path)
             if self.fs.exists(remote):
                 self.fs.rm_file(remote)
-        except OSError as e:
-            raise DatasetError(f"{self.url}/manifest.json: cannot remove the old manifest: {e}") from None
 
     def finish(self, staged: Path, manifest: dict) -> None:
         """Every shard of ``manifest`` staged here (those not yet in the store; shards the

@@ -211,6 +211,7 @@ stages:
       - pipeline/learn/augment.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
+      - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
@@ -279,6 +280,7 @@ stages:
       - pipeline/learn/augment.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
+      - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
@@ -364,6 +366,7 @@ stages:
         - pipeline/learn/augment.py
         - pipeline/learn/models.py
         - pipeline/learn/pose.py
+        - pipeline/learn/rngstate.py
         - pipeline/learn/sparseconv.py
         - pipeline/learn/torchdata.py
         - pipeline/learn/train.py
@@ -446,6 +449,7 @@ stages:
       - pipeline/learn/crossfit.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
+      - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
@@ -515,6 +519,7 @@ stages:
       - pipeline/learn/crossfit.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
+      - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
@@ -594,6 +599,7 @@ stages:
       - pipeline/learn/models.py
       - pipeline/learn/plots.py
       - pipeline/learn/pose.py
+      - pipeline/learn/rngstate.py
       - pipeline/learn/selection.py
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py

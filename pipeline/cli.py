@@ -32,6 +32,11 @@ ShardWriters = _choices("ShardWriters", SHARD_WRITERS)
 
 class ExportFormat(str, Enum):
     wds = "wds"
+    mvcnn = "mvcnn"
+    viewgcn = "viewgcn"
+    rotationnet = "rotationnet"
+    nerf = "nerf"
+    points = "points"
 
 
 PARAMS_OPT = typer.Option(Path("params.yaml"), "--params", help="params.yaml to read defaults from "
@@ -275,23 +280,53 @@ def card(out: str = typer.Argument("data/shards", help="Dataset folder OUT (with
 
 @app.command()
 def export(split_dir: str = typer.Argument(..., help="A finished split folder (OUT/<split>), or a store URL of one."),
-           out: str = typer.Option(..., help="Folder, or store URL, to write the export's shards and "
-                                             "manifest.json into (the manifest last)."),
+           out: str = typer.Option(..., help="Folder (wds: or store URL) to write into; export every split of a "
+                                             "build into the same folder (its manifest is written last)."),
            fmt: ExportFormat = typer.Option(ExportFormat.wds, "--format",
-                                            help="wds: WebDataset tars, one sample per object (voxels, entropy, "
-                                                 "60 depth PNGs, JSON metadata), one tar per shard."),
-           compress: bool = typer.Option(True, "--gzip/--no-gzip", help="Write .tar.gz (about the size of the "
+                                            help="wds: WebDataset tars, one sample per object. mvcnn: "
+                                                 "<class>/<split>/<object>_<channel>_v001.png, 12 views of a "
+                                                 "circle-12 build (mvcnn_pytorch). viewgcn: the same tree, 20 views "
+                                                 "of a dodecahedron-20 build (View-GCN). rotationnet: "
+                                                 "<split>/<class>/<object>_001.png in its case-2 vertex order. nerf: "
+                                                 "per object images, depth, masks and transforms.json. points: "
+                                                 "<class>/<object>.txt of x,y,z,nx,ny,nz surface samples "
+                                                 "(PointNet++). docs/consumers.md."),
+           channel: str = typer.Option("shaded", help="The image of mvcnn, viewgcn, rotationnet and nerf: any channel "
+                                                      "the build holds (shaded, depth, normals, metric_depth, mask)."),
+           root: Optional[Path] = typer.Option(None, help="points: the dataset root of the source meshes (each is "
+                                                          "checked against the build's sha256)."),
+           points: int = typer.Option(10_000, min=1, help="points: samples per object (area-weighted)."),
+           seed: int = typer.Option(0, help="points: the sampling seed (with the object id)."),
+           depth: bool = typer.Option(True, "--depth/--no-depth", help="nerf: write each frame's 16-bit metric "
+                                                                        "depth (needs the metric_depth channel)."),
+           mask: bool = typer.Option(True, "--mask/--no-mask", help="nerf: write each frame's mask (needs the "
+                                                                     "mask channel)."),
+           jobs: int = typer.Option(0, min=0, help="Worker processes, one shard each (0: all cores); the output "
+                                                   "does not depend on it."),
+           compress: bool = typer.Option(True, "--gzip/--no-gzip", help="wds: write .tar.gz (about the size of the "
                                                                          "Parquet shards) or plain .tar."),
            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar.")):
-    """Export a built split for other loaders: WebDataset tars for streaming from object storage."""
+    """Export a built split for other training code: WebDataset tars, or the layouts that MVCNN,
+    View-GCN, RotationNet, NeRF tools and point-cloud networks read unchanged."""
     import contextlib
     import tempfile
 
     from .data.export import export_wds
+    from .data.layouts import ExportRequest, export_layout
     from .data.store import is_url, put_folder
 
     with contextlib.ExitStack() as stack:
         try:
+            if fmt != ExportFormat.wds:
+                if is_url(out):
+                    _fail(f"{out}: the {fmt.value} layout is written to a local folder (only wds goes to a store)")
+                req = ExportRequest(fmt.value, channel=channel, root=str(root) if root else None, n_points=points,
+                                    seed=seed, nerf_depth=depth, nerf_mask=mask)
+                m = export_layout(_local(split_dir, stack), out, req, jobs=jobs, progress=not quiet,
+                                  log=lambda s: typer.echo(s, err=True))
+                typer.echo(f"{m['split']}: {m['objects']} objects as {fmt.value}, {len(m['files'])} files under {out} "
+                           f"(manifest: {_join(out, 'export-' + m['split'] + '.json')})")
+                return
             local_out = Path(stack.enter_context(tempfile.TemporaryDirectory())) if is_url(out) else Path(out)
             m = export_wds(_local(split_dir, stack), local_out, compress=compress, progress=not quiet)
             if is_url(out):

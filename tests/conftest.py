@@ -119,3 +119,21 @@ def oracle_data(tmp_path_factory):
                {"root": "../root", "split": "test", "classes": classes, "entries": [e.to_dict() for e in entries]})
     meshes = {e.class_name: load_mesh(root / e.path) for e in entries}
     return base, meshes, man["params"]
+
+
+def synthetic_shards(tmp_path_factory, per_split: dict, image_size: int, shard_size: int = 4):
+    """Train and test shards of the embedded synthetic meshes (chair, monitor, table) at ``image_size``."""
+    from pipeline import Rig
+    from pipeline.config import DataSpec
+    from pipeline.data.build import render_split
+    from pipeline.data.dataset import scan
+    from pipeline.data.synthetic import write_dataset
+
+    root = tmp_path_factory.mktemp("root")
+    write_dataset(root, per_split=per_split, classes=["chair", "monitor", "table"])
+    out = tmp_path_factory.mktemp("shards")
+    spec = DataSpec(rig=Rig(image_size=image_size), shard_size=shard_size)
+    for split in ("train", "test"):
+        classes, entries = scan(root, split)
+        render_split(root, entries, classes, out / split, split, spec, jobs=1, progress=False)
+    return out

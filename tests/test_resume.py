@@ -12,16 +12,12 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="the train extra (torch, torchvision) is not installed")
 
-from pipeline import Rig  # noqa: E402
-from pipeline.config import ClassifierConfig, DataSpec, EntropyConfig, UtilityLabelConfig  # noqa: E402
-from pipeline.data.build import render_split  # noqa: E402
-from pipeline.data.dataset import scan  # noqa: E402
-from pipeline.data.synthetic import write_dataset  # noqa: E402
+from pipeline.config import ClassifierConfig, EntropyConfig, UtilityLabelConfig  # noqa: E402
 from pipeline.learn import rngstate  # noqa: E402
 from pipeline.learn.crossfit import train_utility, utility_labels  # noqa: E402
 from pipeline.learn.train import train_classifier, train_entropy  # noqa: E402
 
-from .conftest import ROOT  # noqa: E402
+from .conftest import ROOT, synthetic_shards  # noqa: E402
 
 # dropout on, more than one epoch after the kill: every random stream matters
 ENTROPY = EntropyConfig(epochs=3, batch=4, lr=1e-3, filters=4, hidden=32, conv_dropout=0.25, fc_dropout=0.5,
@@ -33,14 +29,7 @@ FOLDS = UtilityLabelConfig(folds=2, epochs=3, input_size=32)
 
 @pytest.fixture(scope="module")
 def shards(tmp_path_factory):
-    root = tmp_path_factory.mktemp("root")
-    write_dataset(root, per_split={"train": 4, "test": 1}, classes=["chair", "monitor", "table"])
-    out = tmp_path_factory.mktemp("shards")
-    spec = DataSpec(rig=Rig(image_size=48), shard_size=4)
-    for split in ("train", "test"):
-        classes, entries = scan(root, split)
-        render_split(root, entries, classes, out / split, split, spec, jobs=1, progress=False)
-    return out
+    return synthetic_shards(tmp_path_factory, {"train": 4, "test": 1}, image_size=48)
 
 
 class Killed(BaseException):

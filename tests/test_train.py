@@ -8,28 +8,19 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="the train extra (torch, torchvision) is not installed")
 
-from pipeline import DatasetError, Rig  # noqa: E402
-from pipeline.data.build import render_split  # noqa: E402
-from pipeline.config import DataSpec  # noqa: E402
+from pipeline import DatasetError  # noqa: E402
 from pipeline.core.timing import TIME_LINE  # noqa: E402
-from pipeline.data.dataset import scan  # noqa: E402
 from pipeline.config import ClassifierConfig, EntropyConfig  # noqa: E402
 from pipeline.learn.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
-from pipeline.data.synthetic import write_dataset  # noqa: E402
 from pipeline.learn.torchdata import ShardStream  # noqa: E402
 from pipeline.learn.train import choose_objects, train_classifier, train_entropy  # noqa: E402
+
+from .conftest import synthetic_shards  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def shards(tmp_path_factory):
-    root = tmp_path_factory.mktemp("root")
-    write_dataset(root, per_split={"train": 3, "test": 1}, classes=["chair", "monitor", "table"])
-    out = tmp_path_factory.mktemp("shards")
-    s = DataSpec(rig=Rig(image_size=64), shard_size=4)
-    for split in ("train", "test"):
-        classes, entries = scan(root, split)
-        render_split(root, entries, classes, out / split, split, s, jobs=1, progress=False)
-    return out
+    return synthetic_shards(tmp_path_factory, {"train": 3, "test": 1}, image_size=64)
 
 
 def test_entropy_net_one_step_lowers_the_loss_on_a_tiny_batch():

@@ -49,6 +49,7 @@ import numpy as np
 
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write, atomic_write_bytes, sha256_file, write_json
+from .export import _png, shard_objects
 from .shards import SplitReader
 
 LAYOUT_SCHEMA = 1
@@ -157,12 +158,6 @@ def _decode(png) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png))) if isinstance(png, bytes) else np.asarray(png)
 
 
-def _png(x) -> bytes:
-    from ..geometry.depth import png_bytes
-
-    return x if isinstance(x, bytes) else png_bytes(np.asarray(x))
-
-
 def _rgba(image: np.ndarray, alpha: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -263,15 +258,12 @@ def _points_object(w: _Writer, req, obj) -> str:
 def export_shard(split_dir: str, out: str, req: ExportRequest, k: int) -> dict:
     """Write the objects of shard ``k`` in ``req``'s layout under ``out``; return the
     shard's record (its files with their sha256, and for ``points`` the names)."""
-    from .export import shard_objects
-
     reader = SplitReader(split_dir)
     split = reader.manifest["split"]
     w, names = _Writer(Path(out)), []
     for obj, views in shard_objects(reader, k):
         if req.format == "points":
-            names.append([point_name(obj["object_id"], obj["class_name"]), obj["object_id"]])
-            _points_object(w, req, obj)
+            names.append([_points_object(w, req, obj), obj["object_id"]])
         elif req.format == "nerf":
             _nerf_object(w, reader, req, obj, views, split)
         else:
@@ -347,15 +339,14 @@ def _split_files(out: Path, req: ExportRequest, reader, split: str, names: list)
     """The files of a whole split: the points layout's lists, RotationNet's ``val`` link."""
     files = {}
     if req.format == "points":
+        if len({nm for nm, _ in names}) != len(names):
+            raise DatasetError(f"{reader.path}: two objects share a file name in the points layout")
         prefix = f"modelnet{len(reader.classes)}"
         for rel, text in ((f"{prefix}_shape_names.txt", "".join(c + "\n" for c in reader.classes)),
                           (f"{prefix}_{split}.txt", "".join(nm + "\n" for nm, _ in sorted(names))),
                           (f"names-{split}.csv", "name,object_id\n" + "".join(f"{a},{b}\n" for a, b in sorted(names)))):
             atomic_write_bytes(out / rel, text.encode())
             files[rel] = hashlib.sha256(text.encode()).hexdigest()
-        clash = len({nm for nm, _ in names}) != len(names)
-        if clash:
-            raise DatasetError(f"{reader.path}: two objects share a file name in the points layout")
     if req.format == "rotationnet" and split == "test" and not (out / "val").exists():
         os.symlink("test", out / "val")   # train_rotationnet.py reads DATA/train and DATA/val
     return files

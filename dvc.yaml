@@ -99,6 +99,7 @@ stages:
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/surface.py
         - pipeline/geometry/voxelize.py
         - stages/__init__.py
         - data/manifest/${item}.json
@@ -110,6 +111,7 @@ stages:
         - render.shard_size
         - render.format
         - render.channels
+        - render.points
       outs:
         - data/shards/${item}:
             persist: true   # finished shards survive an interrupted run; render resumes
@@ -590,6 +592,7 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/surface.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/adaptive.py

@@ -1,6 +1,6 @@
 """How long each consumer layout's export of a split takes, beside copying the split's bytes.
 
-    python benchmarks/layouts.py SPLITS... [--root MESHES] [--jobs N] [--points 10000]
+    python benchmarks/layouts.py SPLITS... [--root MESHES] [--jobs N] [--points 10000] [--formats points ...]
 
 Each SPLIT is a finished split folder (OUT/<split>); every format its build can serve is
 exported once (mvcnn from a circle-12 build, viewgcn and rotationnet from a
@@ -38,6 +38,8 @@ def main(argv=None) -> None:
     ap.add_argument("--jobs", type=int, default=0)
     ap.add_argument("--points", type=int, default=10_000)
     ap.add_argument("--channel", default="shaded")
+    ap.add_argument("--formats", nargs="+", default=list(FORMATS), choices=list(FORMATS),
+                    help="the formats to time (default: every one the build can serve)")
     a = ap.parse_args(argv)
     print(f"machine: {machine()}")
     print(f"{'split':28s} {'format':12s} {'objects':>7s} {'files':>7s} {'MB':>8s} {'seconds':>8s} {'x split':>8s} {'x files':>8s}")
@@ -49,7 +51,7 @@ def main(argv=None) -> None:
             copy_s = time.perf_counter() - t0
             name = f"{split.parent.name}/{split.name}"
             print(f"{name:28s} {'(copy)':12s} {len(reader):7d} {'':>7s} {folder_mb(split):8.1f} {copy_s:8.2f}")
-            for fmt in FORMATS:
+            for fmt in a.formats:
                 req = ExportRequest(fmt, channel=a.channel, root=a.root, n_points=a.points,
                                     nerf_depth="metric_depth" in reader.channels, nerf_mask="mask" in reader.channels)
                 try:

@@ -124,6 +124,9 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
            channel: Optional[list[str]] = typer.Option(None, "--channel", help="An image channel beside the 8-bit "
                                                        "depth, repeatable: metric_depth (16-bit), normals, shaded, "
                                                        "mask (default: render.channels)."),
+           points: Optional[int] = typer.Option(None, min=0, help="Surface points with normals per object, the "
+                                                               "objects column points (0: none; default: "
+                                                               "render.points)."),
            strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
            backend: Optional[Backend] = typer.Option(None, help="local (joblib processes here) or dask "
                                                                 "(default: render.backend)."),
@@ -173,6 +176,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
         if channel:
             spec = replace(spec, channels=("depth", *(c for c in channel if c != "depth")))
         spec = replace(spec, **{k: v.value for k, v in (("renderer", renderer), ("format", fmt)) if v})
+        if points is not None:
+            spec = replace(spec, points=points)
         given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
                  "ship_meshes": ship_meshes, "write_shards": write_shards and write_shards.value}
         run = replace(cfg.render, **{k: v for k, v in given.items() if v is not None})
@@ -293,10 +298,14 @@ def export(split_dir: str = typer.Argument(..., help="A finished split folder (O
                                                  "(PointNet++). docs/consumers.md."),
            channel: str = typer.Option("shaded", help="The image of mvcnn, viewgcn, rotationnet and nerf: any channel "
                                                       "the build holds (shaded, depth, normals, metric_depth, mask)."),
-           root: Optional[Path] = typer.Option(None, help="points: the dataset root of the source meshes (each is "
+           root: Optional[Path] = typer.Option(None, help="points: the dataset root of the source meshes, to sample "
+                                                          "them when the build has no points column (each is "
                                                           "checked against the build's sha256)."),
-           points: int = typer.Option(10_000, min=1, help="points: samples per object (area-weighted)."),
-           seed: int = typer.Option(0, help="points: the sampling seed (with the object id)."),
+           points: Optional[int] = typer.Option(None, min=1, help="points: samples per object; default: the "
+                                                                "build's points column (render.points), copied, "
+                                                                "else 10,000 sampled from the meshes (--root)."),
+           seed: int = typer.Option(0, help="points: the sampling seed (with the mesh's sha256); another seed "
+                                            "than 0 samples the meshes anew (--root)."),
            depth: bool = typer.Option(True, "--depth/--no-depth", help="nerf: write each frame's 16-bit metric "
                                                                         "depth (needs the metric_depth channel)."),
            mask: bool = typer.Option(True, "--mask/--no-mask", help="nerf: write each frame's mask (needs the "

@@ -4,6 +4,8 @@ sort, the cameras of the views, back-projection of a NeRF frame onto the source 
 points on the mesh surface with outward normals."""
 
 import glob
+import hashlib
+import io
 import json
 import math
 from collections import Counter
@@ -23,6 +25,7 @@ from pipeline.data.shards import SplitReader
 from pipeline.geometry.meshio import load_mesh
 
 CHANNELS = ("depth", "shaded", "metric_depth", "mask")
+POINTS = 1500
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +39,9 @@ def builds(modelnet10, tmp_path_factory):
     for rig in ("circle-12", "dodecahedron-20", "grid"):
         spec = DataSpec(rig=Rig(rig=rig, image_size=64), shard_size=3, channels=CHANNELS)
         render_split(modelnet10, keep, classes, out / rig / "test", "test", spec, jobs=1, progress=False)
+    for fmt in ("parquet", "npz"):     # the points column (render.points)
+        spec = DataSpec(rig=Rig(rig="circle-12", image_size=32), shard_size=3, format=fmt, points=POINTS)
+        render_split(modelnet10, keep, classes, out / f"points-{fmt}" / "test", "test", spec, jobs=2, progress=False)
     return out
 
 
@@ -211,18 +217,128 @@ def test_points_lie_on_the_mesh_with_the_faces_normals_outward(builds, modelnet1
         cls = "_".join(name.split("_")[:-1])          # PointNet++'s loader takes the class so
         rows = np.loadtxt(root / cls / f"{name}.txt", delimiter=",")
         assert rows.shape == (2000, 6) and objs[name]["class_name"] == cls
-        o = objs[name]
-        v, f = load_mesh(modelnet10 / o["source"])
-        unit = v * o["norm_scale"] + np.asarray(o["norm_offset"])
-        assert np.all(np.abs(rows[:, :3]) <= 0.5 + 1e-6)                       # the unit cube
-        tri = containing_face(rows[:, :3], unit[f])
-        assert np.all(tri >= 0)                                              # every point on a triangle
-        t = unit[f[tri]]
-        face_n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-        cos = np.abs(np.sum(rows[:, 3:] * face_n / np.linalg.norm(face_n, axis=1, keepdims=True), axis=1))
-        assert np.median(cos) > 0.999 and np.linalg.norm(rows[:, 3:], axis=1) == pytest.approx(1, abs=1e-5)
+        on_surface(rows, objs[name], modelnet10)
     again, _ = export(builds, "circle-12", "points", tmp_path / "again", root=str(modelnet10), n_points=2000)
     assert again["files"] == m["files"]                                       # seeded: the same bytes
+
+
+def on_surface(rows, obj, modelnet10, tol=2e-6):
+    """Assert (n, 6) rows lie on the object's normalized source mesh, each normal its face's (unit)."""
+    v, f = load_mesh(modelnet10 / obj["source"])
+    unit = v * obj["norm_scale"] + np.asarray(obj["norm_offset"])
+    assert np.all(np.abs(rows[:, :3]) <= 0.5 + 1e-6)                       # the unit cube
+    tri = containing_face(rows[:, :3], unit[f], tol)
+    assert np.all(tri >= 0)                                              # every point on a triangle
+    t = unit[f[tri]]
+    face_n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    cos = np.abs(np.sum(rows[:, 3:] * face_n / np.linalg.norm(face_n, axis=1, keepdims=True), axis=1))
+    assert np.median(cos) > 0.999 and np.linalg.norm(rows[:, 3:], axis=1) == pytest.approx(1, abs=1e-5)
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "npz"])
+def test_the_points_column_holds_surface_samples_that_exports_and_datasets_read_unchanged(builds, modelnet10,
+                                                                                           tmp_path, fmt):
+    from pipeline.data.export import export_wds
+    from pipeline.data.verify import verify_split
+
+    split = builds / f"points-{fmt}" / "test"
+    assert verify_split(split) == []
+    objs = list(SplitReader(split).objects())
+    assert len(objs) == 8 and all(o["points"].shape == (POINTS, 6) and o["points"].dtype == np.float32 for o in objs)
+    for o in objs[::3]:
+        on_surface(o["points"].astype(np.float64), o, modelnet10, tol=1e-6)
+    # the points export copies the column (no meshes needed) ...
+    m, root = export(builds, f"points-{fmt}", "points", tmp_path)
+    assert m["objects"] == len(objs)
+    for o in objs:
+        rows = np.loadtxt(root / o["class_name"] / f"{o['object_id']}.txt", delimiter=",")
+        assert np.abs(rows - o["points"]).max() <= 5e-7 + 1e-7
+    # ... and sampling the meshes of a build without the column gives the same samples
+    _, sampled = export(builds, "circle-12", "points", tmp_path / "sampled", root=str(modelnet10), n_points=POINTS)
+    for o in objs[:3]:
+        rows = np.loadtxt(sampled / o["class_name"] / f"{o['object_id']}.txt", delimiter=",")
+        assert np.abs(rows - o["points"]).max() <= 2e-6
+    # WebDataset: <key>.points.npy is the column
+    import tarfile
+
+    export_wds(split, tmp_path / "wds", progress=False)
+    with tarfile.open(sorted((tmp_path / "wds").glob("*.tar.gz"))[0]) as tar:
+        got = np.load(io.BytesIO(tar.extractfile(f"{objs[0]['object_id']}.points.npy").read()))
+    assert np.array_equal(got, objs[0]["points"])
+    if fmt == "parquet":
+        datasets = pytest.importorskip("datasets")
+        ds = datasets.load_dataset(str(split), "objects", split="test", cache_dir=str(tmp_path / "hf"))
+        assert np.array_equal(np.asarray(ds[1]["points"], np.float32), objs[1]["points"])
+
+
+def test_points_are_seeded_by_the_mesh_and_checked_by_verify(builds, tmp_path):
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pipeline.data.verify import verify_split
+
+    a = {o["object_id"]: o["points"] for o in SplitReader(builds / "points-parquet" / "test").objects()}
+    b = {o["object_id"]: o["points"] for o in SplitReader(builds / "points-npz" / "test").objects()}
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)   # same mesh, same samples
+    bad = tmp_path / "bad"
+    shutil.copytree(builds / "points-parquet" / "test", bad)
+    f = sorted(bad.glob("objects-*.parquet"))[0]
+    pf = pq.ParquetFile(f)
+    t = pf.read()
+    pts = np.asarray(t.column("points").to_pylist(), np.float32)
+    pts[0, :, 3:] *= 2                                                       # normals no longer unit
+    col = pa.FixedSizeListArray.from_arrays(pa.FixedSizeListArray.from_arrays(pa.array(pts.reshape(-1)), 6), POINTS)
+    t = t.set_column(t.schema.get_field_index("points"), t.schema.field("points"), col)
+    pq.write_table(t.replace_schema_metadata({b"more_data": pf.metadata.metadata[b"more_data"]}), f)
+    manifest = json.loads((bad / "manifest.json").read_text())               # a consistent, wrong shard
+    manifest["shards"][0]["objects_sha256"] = hashlib.sha256(f.read_bytes()).hexdigest()
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    problems = verify_split(bad, deep=True)
+    assert any("normals are not unit" in p for p in problems), problems
+
+
+def test_outward_faces_winds_real_meshes_as_trimesh_does(modelnet10):
+    """Per connected part, the same winding as trimesh's fix_normals (or the whole part flipped:
+    an open part keeps its first face's winding, and the two pick another first face)."""
+    import trimesh
+    from scipy.sparse.csgraph import connected_components
+
+    from pipeline.geometry.surface import outward_faces
+
+    for path in sorted(modelnet10.glob("*/test/*.off"))[::4]:
+        v, f = load_mesh(path)
+        m = trimesh.Trimesh(v, f, process=False)
+        m.update_faces(m.nondegenerate_faces())
+        m.fix_normals(multibody=True)
+        mine = outward_faces(v, f)
+        assert len(mine) == len(m.faces)
+        ours = trimesh.Trimesh(v, mine, process=False)
+        assert ours.is_winding_consistent == m.is_winding_consistent, path
+        _, part = connected_components(m.face_adjacency_graph_sparse if hasattr(m, "face_adjacency_graph_sparse")
+                                       else _adjacency(len(m.faces), m.face_adjacency), directed=False)
+        same = np.sum(np.asarray(m.face_normals) * np.asarray(ours.face_normals), axis=1) > 0
+        for p in np.unique(part):
+            assert len(set(same[part == p])) == 1, (path, p)
+
+
+def _adjacency(n, pairs):
+    from scipy.sparse import coo_matrix
+
+    pairs = np.asarray(pairs).reshape(-1, 2)
+    return coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+
+
+def test_a_closed_mesh_wound_inside_out_is_turned_outward():
+    import trimesh
+
+    from pipeline.geometry.surface import object_rng, outward_faces, sample_surface
+
+    ball = trimesh.creation.icosphere(subdivisions=2)
+    inside_out = np.asarray(ball.faces)[:, ::-1]
+    p, n = sample_surface(ball.vertices, outward_faces(ball.vertices, inside_out), 2000, object_rng("ball"))
+    assert np.all(np.sum(n * p, axis=1) > 0)
 
 
 def test_surface_normals_point_outward_whatever_the_faces_winding():

@@ -111,6 +111,7 @@ class RenderConfig:
     solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
     write_shards: str = "driver"   # driver: tasks return objects, the driver writes; workers: a task per shard
     channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask (geometry/channels.py)
+    points: int = 0            # surface points with normals per object (objects column points); 0: none
 
     def __post_init__(self):
         _choice("render", "renderer", self.renderer, RENDERERS)
@@ -123,6 +124,8 @@ class RenderConfig:
         _choice("render", "write_shards", self.write_shards, SHARD_WRITERS)
         if self.shard_size < 0:
             raise ValueError("render.shard_size must be 0 (auto) or a positive number of objects")
+        if isinstance(self.points, bool) or not isinstance(self.points, int) or self.points < 0:
+            raise ValueError(f"render.points must be 0 (none) or a positive number of points, not {self.points!r}")
 
 
 @dataclass(frozen=True)
@@ -140,10 +143,11 @@ class DataSpec:
     shard_size: int = RenderConfig.shard_size
     format: str = RenderConfig.format
     channels: tuple = RenderConfig.channels
+    points: int = RenderConfig.points
 
     def __post_init__(self):
         checked = RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format,
-                               channels=self.channels)   # validates
+                               channels=self.channels, points=self.points)   # validates
         object.__setattr__(self, "channels", checked.channels)
 
     @property
@@ -153,20 +157,23 @@ class DataSpec:
     def params(self) -> dict:
         """The flat record stored in manifests, shard metadata and model cards."""
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
-                "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels)}
+                "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels),
+                "points": self.points}
 
     @classmethod
     def from_params(cls, p: dict) -> "DataSpec":
-        """The spec of a flat record (data made before ``normalize`` existed: ``cube``)."""
+        """The spec of a flat record (data made before ``normalize`` existed: ``cube``; before
+        ``points``: none)."""
         pick = lambda c: c(**{f.name: p[f.name] for f in fields(c) if f.name in p})  # noqa: E731
         return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=Rig.from_params(p),
                    **{k: (tuple(p[k]) if k == "channels" else p[k])
-                      for k in ("renderer", "shard_size", "format", "channels") if k in p})
+                      for k in ("renderer", "shard_size", "format", "channels", "points") if k in p})
 
     @classmethod
     def from_config(cls, cfg: "Config") -> "DataSpec":
         return cls(frame=cfg.frame, voxels=cfg.voxels, rig=cfg.views, renderer=cfg.render.renderer,
-                   shard_size=cfg.render.shard_size, format=cfg.render.format, channels=cfg.render.channels)
+                   shard_size=cfg.render.shard_size, format=cfg.render.format, channels=cfg.render.channels,
+                   points=cfg.render.points)
 
 
 # ---------------------------------------------------------------- training

@@ -24,13 +24,13 @@ from ..core.errors import DatasetError
 from ..core.fileio import atomic_write_bytes
 from ..geometry.rig import Rig
 from ..geometry.voxelize import padded_size
-from .shards import METRIC_UNIT, SCHEMA_VERSION, SplitReader, channel_columns
+from .shards import METRIC_UNIT, POINTS_COLUMN, SCHEMA_VERSION, SplitReader, channel_columns
 
 CARD = "README.md"
 
 
-def _features(kind: str, classes: list[str], n_views: int, channels=("depth",), schema: int = SCHEMA_VERSION
-              ) -> list[dict]:
+def _features(kind: str, classes: list[str], n_views: int, channels=("depth",), schema: int = SCHEMA_VERSION,
+              points: int = 0) -> list[dict]:
     """The ``datasets`` features (YAML list form) of one shard kind, column for column."""
     label = {"name": "label", "dtype": {"class_label": {"names": {str(i): c for i, c in enumerate(classes)}}}}
     if kind == "views":
@@ -50,8 +50,11 @@ def _features(kind: str, classes: list[str], n_views: int, channels=("depth",), 
             {"name": "split", "dtype": "string"}, {"name": "source", "dtype": "string"},
             {"name": "source_sha256", "dtype": "string"}, {"name": "voxels", "dtype": "binary"},
             {"name": "entropy", "list": "float32", "length": n_views}]
-    return base if schema < 2 else base + [{"name": "norm_scale", "dtype": "float64"},
-                                           {"name": "norm_offset", "list": "float64", "length": 3}]
+    if schema < 2:
+        return base
+    extra = [{"name": POINTS_COLUMN, "list": {"list": "float32", "length": 6}, "length": points}] if points else []
+    return base + [{"name": "norm_scale", "dtype": "float64"},
+                   {"name": "norm_offset", "list": "float64", "length": 3}, *extra]
 
 
 def _same(manifests: dict[str, dict]) -> dict:
@@ -96,7 +99,8 @@ def card_text(manifests: dict[str, dict], prefix: dict[str, str], sizes: dict[st
              "data_files": [{"split": s, "path": f"{prefix[s]}{kind}-*.parquet"} for s in manifests]}
             for kind in ("views", "objects")]
         front["dataset_info"] = [
-            {"config_name": kind, "features": _features(kind, classes, n_views, channels, m["schema_version"]),
+            {"config_name": kind, "features": _features(kind, classes, n_views, channels, m["schema_version"],
+                                                           int(p.get("points", 0))),
              "splits": [{"name": s, "num_bytes": sizes[s][kind],
                         "num_examples": x["counts"]["views" if kind == "views" else "objects"]}
                        for s, x in manifests.items()]}

@@ -9,6 +9,7 @@ One tar per shard of the split (same objects, same order), one sample per object
     <key>.cls               the label as text
     <key>.voxels.npy        (G, G, G) bool, grid[i, j, k] (i along x)
     <key>.entropy.npy       (n_views,) float32, view order (12·ring + azimuth)
+    <key>.points.npy        (n_points, 6) float32 x, y, z, nx, ny, nz (a build with render.points)
     <key>.00.depth.png ...  one 8-bit PNG per view, <key>.VV.depth.png with VV the view index
     <key>.00.normals.png .. one PNG per view and optional channel, <key>.VV.<channel>.png
 
@@ -106,6 +107,8 @@ def write_sample(tar: tarfile.TarFile, reader: SplitReader, obj: dict, views: li
     _member(tar, f"{key}.cls", str(int(obj["label"])).encode())
     _member(tar, f"{key}.voxels.npy", _npy(reader.unpack_voxels(obj["voxels"])))
     _member(tar, f"{key}.entropy.npy", _npy(np.asarray(obj["entropy"], np.float32)))
+    if reader.points:
+        _member(tar, f"{key}.points.npy", _npy(np.asarray(obj["points"], np.float32).reshape(-1, 6)))
     width = max(2, len(str(reader.n_views - 1)))
     for c in reader.channels:
         for v in views:

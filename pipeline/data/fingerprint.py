@@ -17,7 +17,7 @@ RENDER_CODE = ("data/build.py", "data/dataset.py", "data/objects.py", "data/plan
                "data/shards.py", "data/tasks.py", "core/jit.py",
                "geometry/cameras.py", "geometry/channels.py", "geometry/depth.py", "geometry/entropy.py", "geometry/meshio.py",
                "geometry/normalize.py",
-               "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/voxelize.py")
+               "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/surface.py", "geometry/voxelize.py")
 
 
 def code_fingerprint() -> str:

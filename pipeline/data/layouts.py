@@ -20,12 +20,14 @@
   frames are in the build's unit cube; ``more_data`` in ``transforms.json`` gives the
   object and its normalization (``source = (point - norm_offset) / norm_scale``).
 * ``points``: ``ROOT/<class>/<name>.txt``, rows ``x,y,z,nx,ny,nz`` (``%.6f``) of points
-  sampled on the normalized mesh (the unit cube of the build), with
+  sampled on the normalized mesh (the unit cube of the build): the build's ``points``
+  column when it has one (and the count asked for is its count, the seed 0), else sampled
+  from the source meshes the same way (:func:`pipeline.data.process.surface_points`), with
   ``modelnetN_shape_names.txt``, ``modelnetN_<split>.txt`` (the ``modelnet40_normal_resampled``
   layout of PointNet++ and its forks); ``<name>`` is the object id when it reads
   ``<class>_<token>`` (their loaders take the class from the name), else ``<class>_<sha8>``,
-  listed in ``names-<split>.csv``. Needs the source meshes (``root``); each is checked
-  against its ``source_sha256``.
+  listed in ``names-<split>.csv``. Sampling needs the source meshes (``root``); each is
+  checked against its ``source_sha256``.
 
 Every export is deterministic, parallel over the split's shards (joblib), resumable (a
 record per finished shard in ``ROOT/.export-<split>/``; a rerun keeps the shards whose files
@@ -53,6 +55,7 @@ from .export import _png, shard_objects
 from .shards import SplitReader
 
 LAYOUT_SCHEMA = 1
+DEFAULT_POINTS = 10_000    # points per object of a points export of a build without a points column
 
 # RotationNet's case-2 vertex order (generate_case2_rotation_candidates.m), which View-GCN's
 # graph uses too: the dodecahedron's vertices as listed there, not normalized.
@@ -93,12 +96,13 @@ FORMATS = {"mvcnn": Layout("mvcnn", "circle-12"), "viewgcn": Layout("viewgcn", "
 @dataclass(frozen=True)
 class ExportRequest:
     """One export: the format, the channel its images show, and for ``points`` the source
-    meshes' root, the number of points and the sampling seed."""
+    meshes' root, the number of points (None: the build's ``points`` column, else
+    :data:`DEFAULT_POINTS`) and the sampling seed (with the mesh's sha256)."""
 
     format: str
     channel: str = "shaded"
     root: str | None = None
-    n_points: int = 10_000
+    n_points: int | None = None
     seed: int = 0
     nerf_depth: bool = True
     nerf_mask: bool = True
@@ -107,12 +111,20 @@ class ExportRequest:
         """What the export's bytes depend on (a rerun with another key starts over)."""
         d = {"schema": LAYOUT_SCHEMA, "format": self.format, "split_config": reader.manifest["config"]}
         if self.format == "points":
-            d.update(n_points=self.n_points, seed=self.seed)
+            d.update(n_points=self.points_per_object(reader), seed=self.seed)
         else:
             d["channel"] = self.channel
         if self.format == "nerf":
             d.update(depth=self.nerf_depth, mask=self.nerf_mask)
         return d
+
+
+    def points_per_object(self, reader: SplitReader) -> int:
+        return self.n_points or reader.points or DEFAULT_POINTS
+
+    def from_column(self, reader: SplitReader) -> bool:
+        """Whether the ``points`` export copies the build's ``points`` column (else it samples the meshes)."""
+        return bool(reader.points) and self.points_per_object(reader) == reader.points and self.seed == 0
 
 
 def check_request(reader: SplitReader, req: ExportRequest) -> None:
@@ -136,11 +148,13 @@ def check_request(reader: SplitReader, req: ExportRequest) -> None:
                            f"split holds {', '.join(reader.channels)}; rebuild it with {more}"
                            + (" (or export without them: --no-depth / --no-mask)" if req.format == "nerf" else ""))
     if req.format == "points":
-        if not req.root or not Path(req.root).is_dir():
-            raise DatasetError(f"{where}: the points export samples the source meshes: give their dataset root "
-                               f"(--root), not {req.root!r}")
-        if req.n_points < 1:
+        if req.n_points is not None and req.n_points < 1:
             raise DatasetError(f"points per object must be at least 1, not {req.n_points}")
+        if not req.from_column(reader) and (not req.root or not Path(req.root).is_dir()):
+            held = f"holds {reader.points} points per object" if reader.points else "has no points column"
+            raise DatasetError(f"{where}: this split {held}, so the points export samples the source meshes: give "
+                               f"their dataset root (--root), not {req.root!r}, or rebuild with render.points: "
+                               f"{req.points_per_object(reader)}")
 
 
 # ---------------------------------------------------------------- one shard
@@ -234,9 +248,19 @@ def _json(obj) -> bytes:
     return (json.dumps(obj, indent=2) + "\n").encode()
 
 
-def _points_object(w: _Writer, req, obj) -> str:
+def _points_object(w: _Writer, reader: SplitReader, req: ExportRequest, obj: dict) -> str:
+    name = point_name(obj["object_id"], obj["class_name"])
+    rows = obj["points"] if req.from_column(reader) else _sample_points(req, obj, req.points_per_object(reader))
+    buf = io.StringIO()
+    np.savetxt(buf, rows, fmt="%.6f", delimiter=",")
+    w.put(f"{obj['class_name']}/{name}.txt", buf.getvalue().encode())
+    return name
+
+
+def _sample_points(req: ExportRequest, obj: dict, n: int) -> np.ndarray:
+    """(n, 6) surface points of an object's source mesh in the build's frame, as the build samples them."""
     from ..geometry.meshio import load_mesh
-    from ..geometry.surface import object_rng, outward_faces, sample_surface
+    from .process import surface_points
 
     path = Path(req.root) / obj["source"]
     try:
@@ -247,12 +271,7 @@ def _points_object(w: _Writer, req, obj) -> str:
         raise DatasetError(f"{path}: not the mesh {obj['object_id']} was built from (sha256 differs)")
     v, f = load_mesh(path, data)
     unit = v * float(obj["norm_scale"]) + np.asarray(obj["norm_offset"], np.float64)   # the build's frame
-    pts, nrm = sample_surface(unit, outward_faces(unit, f), req.n_points, object_rng(obj["object_id"], req.seed))
-    name = point_name(obj["object_id"], obj["class_name"])
-    buf = io.StringIO()
-    np.savetxt(buf, np.hstack([pts, nrm]), fmt="%.6f", delimiter=",")
-    w.put(f"{obj['class_name']}/{name}.txt", buf.getvalue().encode())
-    return name
+    return surface_points(unit, f, n, obj["source_sha256"], req.seed)
 
 
 def export_shard(split_dir: str, out: str, req: ExportRequest, k: int) -> dict:
@@ -263,7 +282,7 @@ def export_shard(split_dir: str, out: str, req: ExportRequest, k: int) -> dict:
     w, names = _Writer(Path(out)), []
     for obj, views in shard_objects(reader, k):
         if req.format == "points":
-            names.append([_points_object(w, req, obj), obj["object_id"]])
+            names.append([_points_object(w, reader, req, obj), obj["object_id"]])
         elif req.format == "nerf":
             _nerf_object(w, reader, req, obj, views, split)
         else:

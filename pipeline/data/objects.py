@@ -17,7 +17,7 @@ from .shards import ObjectRow, Reject
 
 
 # the rendered content of an object (what pack stores); the other columns come from its entry
-CONTENT = ("voxels", "entropy", "norm_scale", "norm_offset", "png", "depth_near", "depth_far", "channels")
+CONTENT = ("voxels", "entropy", "norm_scale", "norm_offset", "png", "depth_near", "depth_far", "channels", "points")
 
 
 def _pngs(name: str, pngs: list[bytes]) -> dict:
@@ -32,13 +32,15 @@ def _unpngs(z, name: str) -> list[bytes]:
 
 def pack(r: ObjectRow) -> dict:
     """The arrays of an object's rendered content (voxels, entropy, normalization, depth
-    ranges, the PNGs of every channel) for ``np.savez``."""
+    ranges, the PNGs of every channel, the surface points if any) for ``np.savez``."""
     out = {"voxels": np.frombuffer(r.voxels, np.uint8), "entropy": r.entropy,
            "norm": np.r_[r.norm_scale, r.norm_offset].astype(np.float64),
            "range": np.stack([r.depth_near, r.depth_far]).astype(np.float32),
            "channel_names": np.array(sorted(r.channels), dtype=str), **_pngs("png", r.png)}
     for c in sorted(r.channels):
         out.update(_pngs(f"channel_{c}", r.channels[c]))
+    if r.points is not None:
+        out["points"] = np.asarray(r.points, np.float32)
     return out
 
 
@@ -48,7 +50,8 @@ def unpack(z, **columns) -> ObjectRow:
     return ObjectRow(**columns, voxels=z["voxels"].tobytes(), entropy=z["entropy"].astype(np.float32),
                      norm_scale=float(norm[0]), norm_offset=norm[1:4].copy(), png=_unpngs(z, "png"),
                      depth_near=rng[0].copy(), depth_far=rng[1].copy(),
-                     channels={str(c): _unpngs(z, f"channel_{c}") for c in z["channel_names"]})
+                     channels={str(c): _unpngs(z, f"channel_{c}") for c in z["channel_names"]},
+                     points=z["points"].copy() if "points" in z.files else None)
 
 
 def save_partial(path: Path, r: ObjectRow | Reject) -> None:

@@ -26,6 +26,8 @@ class ObjectData:
     ``transform``: (4, 4) the normalization applied to the source vertices.
     ``near``, ``far``: (n_views,) float32 each view's depth range (:func:`pipeline.geometry.depth.depth_range`).
     ``channels``: the optional channels asked for (:mod:`pipeline.geometry.channels`), name -> images.
+    ``points``: (spec.points, 6) float32 ``x, y, z, nx, ny, nz`` on the normalized surface,
+    outward unit normals (:func:`surface_points`), or None when ``spec.points`` is 0.
     """
 
     voxels: np.ndarray
@@ -35,6 +37,7 @@ class ObjectData:
     near: np.ndarray
     far: np.ndarray
     channels: dict
+    points: np.ndarray | None = None
 
 
 def prepare_mesh(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec | None = None
@@ -47,11 +50,23 @@ def prepare_mesh(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec | None 
     return v, vox, transform
 
 
+def surface_points(vertices: np.ndarray, faces: np.ndarray, n: int, key: str, seed: int = 0) -> np.ndarray:
+    """(n, 6) float32 ``x, y, z, nx, ny, nz``: ``n`` area-weighted samples on the surface of
+    normalized ``vertices``, with their triangles' outward unit normals
+    (:mod:`pipeline.geometry.surface`), seeded by ``key`` and ``seed`` alone (the build: the
+    mesh file's sha256 and 0, so the same mesh gives the same samples in every build and export)."""
+    from ..geometry.surface import object_rng, outward_faces, sample_surface
+
+    pts, nrm = sample_surface(vertices, outward_faces(vertices, faces), n, object_rng(key, seed))
+    return np.hstack([pts, nrm]).astype(np.float32)
+
+
 def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer,
-                 spec: DataSpec | None = None) -> ObjectData:
+                 spec: DataSpec | None = None, sample_key: str = "") -> ObjectData:
     """Run the whole per-object path on a validated mesh (see :func:`pipeline.geometry.meshio.load_mesh`):
-    :func:`prepare_mesh`, all views rendered, 8-bit encoded, entropies, and the channels of
-    ``spec.channels`` from the same render."""
+    :func:`prepare_mesh`, all views rendered, 8-bit encoded, entropies, the channels of
+    ``spec.channels`` from the same render, and ``spec.points`` surface points seeded by
+    ``sample_key`` (:func:`surface_points`)."""
     spec = spec or DataSpec()
     v, vox, transform = prepare_mesh(vertices, faces, spec)
     ids = None
@@ -62,5 +77,6 @@ def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRendere
     depth8, hist, near, far = encode_depth_counts(depth, ranges=True)
     ent = entropy_from_counts(hist).astype(np.float32)
     channels = render_channels(depth, ids, v, faces, renderer.rig, spec.channels)
+    points = surface_points(v, faces, spec.points, sample_key) if spec.points else None
     return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform, near=near, far=far,
-                      channels=channels)
+                      channels=channels, points=points)

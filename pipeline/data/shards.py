@@ -15,7 +15,8 @@ same content, with the images decoded to arrays. The columns are described in
 channel columns (:data:`pipeline.geometry.channels.CHANNELS`) are the definition.
 
 Schema 2 adds the cameras (intrinsics, pose, each view's depth range) to the views and
-the normalization to the objects; a reader of schema 2 reads schema 1 too.
+the normalization to the objects; a reader of schema 2 reads schema 1 too. A build with
+``render.points`` > 0 adds the objects column ``points`` (:data:`POINTS_COLUMN`).
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ class ObjectRow:
     depth_near: np.ndarray     # (n_views,) float32: each view's nearest hit (decodes the 8-bit depth)
     depth_far: np.ndarray      # (n_views,) float32: ... and farthest
     channels: dict = field(default_factory=dict)   # optional channel -> n_views PNGs
+    points: np.ndarray | None = None   # (n_points, 6) float32 x, y, z, nx, ny, nz (render.points > 0)
 
 
 @dataclass
@@ -82,6 +84,9 @@ OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source
 # the camera of a view (the same for every object: the rig's) and its depth range
 CAMERA_COLUMNS = ("projection", "fx", "fy", "cx", "cy", "pose", "depth_near", "depth_far")
 VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy", *CAMERA_COLUMNS)
+# the optional objects column of surface samples: n_points rows of x, y, z, nx, ny, nz
+# (float32, normalized frame, outward unit normals), after OBJECT_COLUMNS
+POINTS_COLUMN = "points"
 METRIC_UNIT = "metric_depth_unit"   # beside metric_depth: object units per step
 CHANNEL_PNGS = ("metric_depth", "normals", "shaded", "mask")
 
@@ -98,9 +103,9 @@ def shard_names(index: int, count: int, fmt: str) -> tuple[str, str]:
 
 # ---------------------------------------------------------------- writing
 def write_shard(out: Path, index: int, count: int, fmt: str, rows: list[ObjectRow], meta: dict,
-                rig: Rig, channels=("depth",)) -> dict:
+                rig: Rig, channels=("depth",), points: int = 0) -> dict:
     """Write one shard pair of ``rows`` at once (:class:`ShardWriter`); return its manifest record."""
-    w = ShardWriter(out, index, count, fmt, rig, channels)
+    w = ShardWriter(out, index, count, fmt, rig, channels, points)
     try:
         for r in rows:
             w.add(r)
@@ -117,14 +122,16 @@ class ShardWriter:
     (:data:`ROW_GROUP_OBJECTS` objects) at a time into temp files, so memory holds one row
     group, not the shard; ``close(meta)`` adds the shard metadata (known only at the end: rows,
     rejects) to both files and renames them into place, views first, objects last. NPZ shards
-    are written whole at ``close``. ``abort()`` removes the temp files.
+    are written whole at ``close``. ``abort()`` removes the temp files. ``points`` > 0: every
+    row holds that many surface points (the objects column :data:`POINTS_COLUMN`).
     """
 
-    def __init__(self, out: Path, index: int, count: int, fmt: str, rig: Rig, channels=("depth",)):
+    def __init__(self, out: Path, index: int, count: int, fmt: str, rig: Rig, channels=("depth",),
+                 points: int = 0):
         if fmt not in FORMATS:
             raise ValueError(f"unknown shard format {fmt!r}; choose from {', '.join(FORMATS)}")
         self.out, self.index, self.count, self.fmt = Path(out), index, count, fmt
-        self.rig, self.n_views, self.channels = rig, rig.n_views, tuple(channels)
+        self.rig, self.n_views, self.channels, self.points = rig, rig.n_views, tuple(channels), points
         self.cameras = rig_columns(rig)
         self.obj_name, self.view_name = shard_names(index, count, fmt)
         self.rows: list[ObjectRow] = []
@@ -133,13 +140,17 @@ class ShardWriter:
             import pyarrow.parquet as pq
 
             for kind, name, schema in (("views", self.view_name, _views_schema(self.channels)),
-                                       ("objects", self.obj_name, _objects_schema(self.n_views))):
+                                       ("objects", self.obj_name, _objects_schema(self.n_views, points))):
                 af = self.files[kind] = AtomicFile(self.out / name)
                 self.writers[kind] = af.guard(lambda: pq.ParquetWriter(af.file, schema,
                                                                        compression=_compression(schema),
                                                                        write_statistics=False))
 
     def add(self, row: ObjectRow) -> None:
+        got = None if row.points is None else np.shape(row.points)
+        if got != ((self.points, 6) if self.points else None):
+            raise ValueError(f"{row.object_id}: points {got}, and this shard holds "
+                             f"{(self.points, 6) if self.points else 'none'}")
         self.rows.append(row)
         if self.fmt == "parquet" and len(self.rows) == ROW_GROUP_OBJECTS:
             self._flush()
@@ -148,7 +159,7 @@ class ShardWriter:
         if not self.rows:
             return
         tables = {"views": _views_table(self._view_columns(self.rows), self.channels),
-                  "objects": _objects_table(_object_columns(self.rows), self.n_views)}
+                  "objects": _objects_table(_object_columns(self.rows, self.points), self.n_views, self.points)}
         for kind, t in tables.items():
             self.files[kind].guard(lambda: self.writers[kind].write_table(t))
         self.rows = []
@@ -205,7 +216,7 @@ class ShardWriter:
             view_cols[c] = np.stack([png_decode(p) for p in pngs]) if pngs else \
                 np.zeros(blank.get(c, (0, size, size)), np.uint16 if c == "metric_depth" else np.uint8)
         _write_npz(self.out / self.view_name, {k: np.asarray(v) for k, v in view_cols.items()}, meta)
-        obj_cols = _object_columns(rows)
+        obj_cols = _object_columns(rows, self.points)
         arrays = {k: np.asarray(obj_cols[k]) for k in ("object_id", "class_name", "split", "source",
                                                         "source_sha256")}
         arrays["norm_scale"] = np.asarray(obj_cols["norm_scale"], np.float64)
@@ -216,11 +227,14 @@ class ShardWriter:
                             else np.zeros((0, meta["voxel_bytes"]), np.uint8))
         arrays["entropy"] = (np.stack(obj_cols["entropy"]).astype(np.float32) if rows
                              else np.zeros((0, n_views), np.float32))
+        if self.points:
+            arrays[POINTS_COLUMN] = (np.stack(obj_cols[POINTS_COLUMN]).astype(np.float32) if rows
+                                     else np.zeros((0, self.points, 6), np.float32))
         _write_npz(self.out / self.obj_name, arrays, meta)
 
 
-def _object_columns(rows: list[ObjectRow]) -> dict:
-    return {k: [getattr(r, k) for r in rows] for k in OBJECT_COLUMNS}
+def _object_columns(rows: list[ObjectRow], points: int = 0) -> dict:
+    return {k: [getattr(r, k) for r in rows] for k in OBJECT_COLUMNS + ((POINTS_COLUMN,) if points else ())}
 
 
 def rig_columns(rig: Rig) -> dict:
@@ -244,14 +258,15 @@ def shard_record(out: Path, index: int, count: int, fmt: str, sha256=None) -> di
             "views_sha256": sha256(view_name)}
 
 
-def _objects_schema(n_views: int):
+def _objects_schema(n_views: int, points: int = 0):
     import pyarrow as pa
 
+    extra = [(POINTS_COLUMN, pa.list_(pa.list_(pa.float32(), 6), points))] if points else []
     return pa.schema([
         ("object_id", pa.string()), ("class_name", pa.string()), ("label", pa.int32()), ("split", pa.string()),
         ("source", pa.string()), ("source_sha256", pa.string()), ("voxels", pa.binary()),
         ("entropy", pa.list_(pa.float32(), n_views)), ("norm_scale", pa.float64()),
-        ("norm_offset", pa.list_(pa.float64(), 3)),
+        ("norm_offset", pa.list_(pa.float64(), 3)), *extra,
     ])
 
 
@@ -281,12 +296,15 @@ def _fixed_list(rows, width: int, dtype):
     return pa.FixedSizeListArray.from_arrays(pa.array(flat), width)
 
 
-def _objects_table(cols, n_views):
+def _objects_table(cols, n_views, points: int = 0):
     import pyarrow as pa
 
     data = {**cols, "entropy": _fixed_list(cols["entropy"], n_views, np.float32),
             "norm_offset": _fixed_list(cols["norm_offset"], 3, np.float64)}
-    return pa.table(data, schema=_objects_schema(n_views))
+    if points:
+        data[POINTS_COLUMN] = pa.FixedSizeListArray.from_arrays(_fixed_list(cols[POINTS_COLUMN], 6, np.float32),
+                                                                points)
+    return pa.table(data, schema=_objects_schema(n_views, points))
 
 
 def _views_table(cols, channels):
@@ -360,6 +378,7 @@ class SplitReader:
         self.rig: Rig = Rig.from_params(p)
         self.n_views: int = self.rig.n_views
         self.channels: tuple[str, ...] = tuple(p.get("channels", ("depth",)))
+        self.points: int = int(p.get("points", 0))    # surface points per object (0: no points column)
 
     def require_grid(self, what: str) -> None:
         """A :class:`DatasetError` unless this split's views are the paper's grid: ``what``
@@ -416,7 +435,8 @@ class SplitReader:
 
     def objects(self, columns: list[str] | None = None) -> Iterator[dict]:
         """One dict per object: the object columns, ``voxels`` unpacked to (56,56,56) bool,
-        ``entropy`` a (60,) float32 array."""
+        ``entropy`` a (60,) float32 array, ``points`` (when the build has them) an
+        (n_points, 6) float32 array."""
         for batch in self.batches("objects", columns):
             for i in range(len(batch["object_id"])):
                 row = {k: batch[k][i] for k in batch}
@@ -424,6 +444,8 @@ class SplitReader:
                     row["voxels"] = self.unpack_voxels(row["voxels"])
                 if "entropy" in row:
                     row["entropy"] = np.asarray(row["entropy"], np.float32)
+                if POINTS_COLUMN in row:
+                    row[POINTS_COLUMN] = np.asarray(row[POINTS_COLUMN], np.float32).reshape(-1, 6)
                 yield row
 
     def views(self, decode: bool = True, columns: list[str] | None = None) -> Iterator[dict]:
@@ -474,9 +496,12 @@ def view_points(view: dict, obj: dict | None = None) -> dict:
 def _column(col):
     import pyarrow as pa
 
-    if pa.types.is_fixed_size_list(col.type):
-        flat = col.combine_chunks()
-        return flat.values.to_numpy().reshape(len(flat), col.type.list_size)
+    if pa.types.is_fixed_size_list(col.type):   # (rows, size) or, nested, (rows, size, inner size)
+        flat, shape = col.combine_chunks(), [len(col)]
+        while pa.types.is_fixed_size_list(flat.type):
+            shape.append(flat.type.list_size)
+            flat = flat.values
+        return flat.to_numpy().reshape(shape)
     if pa.types.is_binary(col.type) or pa.types.is_string(col.type):
         return col.to_pylist()
     return col.to_numpy()

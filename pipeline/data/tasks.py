@@ -73,7 +73,7 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
         if hashlib.sha256(data).hexdigest() != entry["sha256"]:
             return reject("file changed since the manifest was made (sha256 differs)")
         v, f = load_mesh(path, data=data)
-        obj = process_mesh(v, f, _renderer(spec, threads), spec)
+        obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"])
     except MeshError as e:
         return reject(e.reason)
     except (OSError, DatasetError) as e:
@@ -85,7 +85,8 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
                      voxels=np.packbits(obj.voxels.ravel()).tobytes(), entropy=obj.entropy.astype(np.float32),
                      norm_scale=float(obj.transform[0, 0]), norm_offset=obj.transform[:3, 3].astype(np.float64),
                      png=png_stack(obj.depth), depth_near=obj.near, depth_far=obj.far,
-                     channels={c: png_stack(images, fast=True) for c, images in obj.channels.items()})
+                     channels={c: png_stack(images, fast=True) for c, images in obj.channels.items()},
+                     points=obj.points)
 
 
 def shard_meta(chunk_meta: dict, rejects: list[Reject], rows: int) -> dict:
@@ -98,7 +99,7 @@ def write_objects(out: Path, k: int, count: int, spec: DataSpec, chunk_meta: dic
                   objects: Iterable[ObjectRow | Reject]) -> dict:
     """Write shard ``k`` of ``count`` into ``out`` from its objects, in input order (rows for
     the accepted ones, the rejects in its metadata); return the metadata."""
-    writer = ShardWriter(out, k, count, spec.format, spec.rig, spec.channels)
+    writer = ShardWriter(out, k, count, spec.format, spec.rig, spec.channels, spec.points)
     try:
         rows, rejects = 0, []
         for r in objects:

@@ -11,7 +11,7 @@ from ..core.errors import DatasetError
 from ..core.fileio import sha256_file
 from ..geometry.depth import png_decode
 from ..geometry.entropy import entropy_from_counts, histograms
-from .shards import SCHEMA_VERSION, SplitReader, read_shard_meta, rig_columns
+from .shards import POINTS_COLUMN, SCHEMA_VERSION, SplitReader, read_shard_meta, rig_columns
 
 
 def verify_split(path: str | Path, deep: bool = True, jobs: int = 1) -> list[str]:
@@ -104,6 +104,8 @@ def _check_unit(path: Path, kind: str, unit) -> tuple[list, list[str]]:
             ent = np.asarray(row["entropy"], np.float32)
             if ent.shape != (n_views,) or not np.all(np.isfinite(ent)):
                 problems.append(f"{oid}: entropy is not {n_views} finite values")
+            if reader.points:
+                problems += _check_points(oid, row.get(POINTS_COLUMN), reader.points)
             if row["class_name"] not in reader.classes or reader.classes.index(row["class_name"]) != row["label"]:
                 problems.append(f"{oid}: label {row['label']} does not match class {row['class_name']}")
             continue
@@ -121,6 +123,16 @@ def _check_unit(path: Path, kind: str, unit) -> tuple[list, list[str]]:
             if not abs(got - want) <= 1e-5:
                 problems.append(f"{oid} view {view}: stored entropy differs from its image's")
     return keys, problems
+
+
+def _check_points(oid: str, points, n: int) -> list[str]:
+    """The problems of one object's surface points: (n, 6) finite, unit normals."""
+    p = None if points is None else np.asarray(points, np.float32).reshape(-1, 6)
+    if p is None or p.shape != (n, 6) or not np.all(np.isfinite(p)):
+        return [f"{oid}: points are not {n} finite rows of x, y, z, nx, ny, nz"]
+    if not np.allclose(np.linalg.norm(p[:, 3:], axis=1), 1, atol=1e-4):
+        return [f"{oid}: point normals are not unit vectors"]
+    return []
 
 
 def _check_camera(reader: SplitReader, row: dict, depth8: np.ndarray, cameras: dict) -> list[str]:

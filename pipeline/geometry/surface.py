@@ -3,8 +3,9 @@
 Area-weighted: each point picks a triangle with probability proportional to its area,
 then a uniform point inside it (barycentric ``1 - sqrt(u)``, ``sqrt(u) (1 - v)``,
 ``sqrt(u) v``). Its normal is the triangle's unit normal, turned outward: the faces are
-first wound consistently and outward (trimesh's ``fix_normals``), since meshes such as
-ModelNet's mix windings. Seeded: the same mesh and seed give the same points.
+first wound consistently and outward (:func:`outward_faces`, trimesh's ``fix_normals``
+rule without its per-edge Python loop), since meshes such as ModelNet's mix windings.
+Seeded: the same mesh and seed give the same points.
 """
 
 from __future__ import annotations
@@ -15,14 +16,84 @@ import numpy as np
 
 
 def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F, 3) faces re-wound consistently, normals outward where the mesh has an inside
-    (trimesh ``fix_normals`` on each connected part); degenerate faces dropped."""
+    """(F', 3) faces re-wound consistently, normals outward where the mesh has an inside;
+    degenerate faces dropped (as trimesh's ``nondegenerate_faces``). The rule of trimesh's ``fix_normals(multibody=True)``, vectorized:
+
+    * two faces are neighbours when they share an edge that no other face has; a neighbour
+      is wound the same way when it runs that edge the other way round;
+    * each connected part keeps the winding of its lowest face and every face takes the
+      parity of its path to it along a breadth-first tree (the parity found by pointer jumping);
+    * a part that is then closed and consistent (every edge run once each way) and at least 4
+      faces is flipped if its signed volume is negative.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+
     import trimesh
 
-    m = trimesh.Trimesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64), process=False)
-    m.update_faces(m.nondegenerate_faces())
-    m.fix_normals(multibody=True)
-    return np.asarray(m.faces)
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    f = f[trimesh.triangles.nondegenerate(v[f], height=trimesh.tol.merge)]    # trimesh's degenerate faces
+    n = len(f)
+    if n == 0:
+        return f
+    a, b, inc = _shared_edges(f)
+    # a super-root (node n) joined to the lowest face of every part: one BFS spans them all
+    _, part = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)), directed=False)
+    roots = np.unique(part, return_index=True)[1]
+    rows = np.r_[a, b, np.full(len(roots), n)]
+    cols = np.r_[b, a, roots]
+    graph = coo_matrix((np.r_[inc, inc, np.zeros(len(roots))] + 1, (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    _, pred = breadth_first_order(graph, n, directed=True, return_predecessors=True)
+    up = np.where(pred < 0, n, pred)
+    up[n] = n
+    parity = np.zeros(n + 1, np.int8)
+    child = np.flatnonzero(up[:n] != n)
+    parity[child] = np.asarray(graph[up[child], child]).ravel().astype(np.int8) - 1
+    while np.any(up[up] != up):                                   # parity to the root, log-depth steps
+        parity, up = parity ^ parity[up], up[up]
+    flip = parity[:n].astype(bool)
+    f[flip] = f[flip, ::-1]
+    # closed, consistently wound parts of 4+ faces with negative volume: turned inside out
+    sa, sb = _shared_edge_slots(f)
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    wound = e[sa, 0] != e[sb, 0]
+    ok = np.zeros(3 * n, bool)                 # per edge slot: shared with one other slot, run the other way
+    ok[sa[wound]] = ok[sb[wound]] = True
+    open_part = np.bincount(part, weights=~ok.reshape(n, 3).all(axis=1)) > 0
+    t = v[f]
+    volume = np.bincount(part, weights=np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])))
+    invert = ~open_part & (np.bincount(part) >= 4) & (volume < 0)
+    f[invert[part]] = f[invert[part], ::-1]
+    return f
+
+
+def _shared_edge_slots(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The directed-edge slots (``3 * face + k``, edge k from corner k to k+1) of the
+    undirected edges that exactly two slots share, as two aligned arrays."""
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.sort(e, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    ks = key[order]
+    same = np.all(ks[1:] == ks[:-1], axis=1)
+    before = np.r_[False, same[:-1]]
+    after = np.r_[same[1:], False]
+    i = np.flatnonzero(same & ~before & ~after)                   # runs of exactly two
+    return order[i], order[i + 1]
+
+
+def _shared_edges(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Neighbouring faces ``(a, b)`` (a < b, each pair once) and whether ``b`` is wound
+    against ``a`` (both run their shared edge the same way)."""
+    sa, sb = _shared_edge_slots(f)
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    fa, fb = sa // 3, sb // 3
+    inc = e[sa, 0] == e[sb, 0]
+    a, b = np.minimum(fa, fb), np.maximum(fa, fb)
+    keep = a != b
+    a, b, inc = a[keep], b[keep], inc[keep]
+    _, first = np.unique(a * (len(f) + 1) + b, return_index=True)   # faces sharing two edges: once
+    return a[first], b[first], inc[first]
 
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int,

@@ -330,6 +330,19 @@ def _adjacency(n, pairs):
     return coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
 
 
+def test_a_triangle_soup_keeps_every_face_as_it_was(modelnet10):
+    """chair_0003's faces share no vertex: no neighbours, nothing to re-wind, no failure."""
+    from pipeline.geometry.surface import outward_faces
+
+    v, f = load_mesh(modelnet10 / "chair" / "train" / "chair_0003.off")
+    assert len(v) == 3 * len(f)
+    out = outward_faces(v, f)
+    import trimesh
+
+    keep = trimesh.triangles.nondegenerate(v[f], height=trimesh.tol.merge)
+    assert keep.sum() > 0.9 * len(f) and np.array_equal(out, f[keep])
+
+
 def test_a_closed_mesh_wound_inside_out_is_turned_outward():
     import trimesh
 

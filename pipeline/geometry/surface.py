@@ -26,10 +26,9 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     * a part that is then closed and consistent (every edge run once each way) and at least 4
       faces is flipped if its signed volume is negative.
     """
+    import trimesh
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import breadth_first_order, connected_components
-
-    import trimesh
 
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
@@ -43,13 +42,16 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     roots = np.unique(part, return_index=True)[1]
     rows = np.r_[a, b, np.full(len(roots), n)]
     cols = np.r_[b, a, roots]
-    graph = coo_matrix((np.r_[inc, inc, np.zeros(len(roots))] + 1, (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
     _, pred = breadth_first_order(graph, n, directed=True, return_predecessors=True)
     up = np.where(pred < 0, n, pred)
     up[n] = n
     parity = np.zeros(n + 1, np.int8)
     child = np.flatnonzero(up[:n] != n)
-    parity[child] = np.asarray(graph[up[child], child]).ravel().astype(np.int8) - 1
+    key = a * (n + 1) + b                                         # the tree edge's winding, by its pair
+    order = np.argsort(key)
+    lo, hi = np.minimum(up[child], child), np.maximum(up[child], child)
+    parity[child] = inc[order[np.searchsorted(key[order], lo * (n + 1) + hi)]]
     while np.any(up[up] != up):                                   # parity to the root, log-depth steps
         parity, up = parity ^ parity[up], up[up]
     flip = parity[:n].astype(bool)

@@ -320,6 +320,7 @@ stages:
       - train_classifier.aug_depth
       - train_classifier.aug_erase
       - train_classifier.train_fraction
+      - train_classifier.subsample
     outs:
       - data/models/classifier/model.pt
       - data/models/classifier/card.json:
@@ -339,7 +340,7 @@ stages:
       cmd: >-
         python -m stages.train_classifier --train data/shards/train --test data/shards/test
         --out data/models/classifier-f${key} --checkpoint .cache/checkpoints/classifier-f${key}.pt
-        --view-cache .cache/views --fraction ${item}
+        --view-cache .cache/views --fraction ${item} --subsample views
       deps:
         - stages/train_classifier.py
         - pipeline/__init__.py
@@ -378,7 +379,7 @@ stages:
         - stages/_args.py
         - data/shards/train
         - data/shards/test
-      params:   # train_classifier's, but train_fraction (replaced by ${item}) and threads
+      params:   # train_classifier's, but train_fraction (${item}), subsample (views) and threads
         - train_classifier.backbone
         - train_classifier.width
         - train_classifier.weights
@@ -416,6 +417,91 @@ stages:
             cache: false
       metrics:
         - data/models/classifier-f${key}/metrics.json:
+            cache: false
+
+  train_object_fraction:
+    foreach: ${fractions}
+    do:
+      cmd: >-
+        python -m stages.train_classifier --train data/shards/train --test data/shards/test
+        --out data/models/classifier-o${key} --checkpoint .cache/checkpoints/classifier-o${key}.pt
+        --view-cache .cache/views --fraction ${item} --subsample objects
+      deps:
+        - stages/train_classifier.py
+        - pipeline/__init__.py
+        - pipeline/config/__init__.py
+        - pipeline/config/evaluation.py
+        - pipeline/core/__init__.py
+        - pipeline/core/errors.py
+        - pipeline/core/fileio.py
+        - pipeline/core/heap.py
+        - pipeline/core/jit.py
+        - pipeline/core/timing.py
+        - pipeline/data/__init__.py
+        - pipeline/data/dataset.py
+        - pipeline/data/listing.py
+        - pipeline/data/shards.py
+        - pipeline/geometry/__init__.py
+        - pipeline/geometry/cameras.py
+        - pipeline/geometry/channels.py
+        - pipeline/geometry/depth.py
+        - pipeline/geometry/meshio.py
+        - pipeline/geometry/raster.py
+        - pipeline/geometry/render.py
+        - pipeline/geometry/rig.py
+        - pipeline/geometry/voxelize.py
+        - pipeline/learn/__init__.py
+        - pipeline/learn/augment.py
+        - pipeline/learn/models.py
+        - pipeline/learn/pose.py
+        - pipeline/learn/rngstate.py
+        - pipeline/learn/sparseconv.py
+        - pipeline/learn/torchdata.py
+        - pipeline/learn/train.py
+        - pipeline/learn/utility.py
+        - pipeline/learn/viewcache.py
+        - stages/__init__.py
+        - stages/_args.py
+        - data/shards/train
+        - data/shards/test
+      params:   # train_classifier's, but train_fraction (${item}), subsample (objects) and threads
+        - train_classifier.backbone
+        - train_classifier.width
+        - train_classifier.weights
+        - train_classifier.input_size
+        - train_classifier.coarse_size
+        - train_classifier.coarse_share
+        - train_classifier.epochs
+        - train_classifier.batch
+        - train_classifier.views_per_object
+        - train_classifier.lr
+        - train_classifier.schedule
+        - train_classifier.weight_decay
+        - train_classifier.lr_factor
+        - train_classifier.lr_min
+        - train_classifier.patience
+        - train_classifier.val_fraction
+        - train_classifier.val_views
+        - train_classifier.val_epochs
+        - train_classifier.test_views
+        - train_classifier.seed
+        - train_classifier.precision
+        - train_classifier.label_smoothing
+        - train_classifier.aug_scale
+        - train_classifier.aug_shift
+        - train_classifier.aug_depth
+        - train_classifier.aug_erase
+        - fractions.${key}
+      outs:
+        - data/models/classifier-o${key}/model.pt
+        - data/models/classifier-o${key}/card.json:
+            cache: false
+        - data/models/classifier-o${key}/history.csv:
+            cache: false
+        - data/models/classifier-o${key}/confusion.csv:
+            cache: false
+      metrics:
+        - data/models/classifier-o${key}/metrics.json:
             cache: false
 
   utility_labels:
@@ -459,7 +545,7 @@ stages:
       - pipeline/learn/viewcache.py
       - stages/__init__.py
       - data/shards/train
-    params:   # the fold classifiers: train_classifier's config but epochs, train_fraction and test_views (no test pass)
+    params:   # the fold classifiers: train_classifier's config but epochs, train_fraction, subsample and test_views (no test pass)
       - utility_labels
       - train_classifier.backbone
       - train_classifier.width
@@ -562,7 +648,9 @@ stages:
     cmd: >-
       python -m stages.evaluate --test data/shards/test --manifest data/manifest/test.json --models data/models
       --fraction-model third=data/models/classifier-fthird --fraction-model tenth=data/models/classifier-ftenth
-      --fraction-model twentieth=data/models/classifier-ftwentieth --out data/eval
+      --fraction-model twentieth=data/models/classifier-ftwentieth
+      --object-fraction-model third=data/models/classifier-othird --object-fraction-model tenth=data/models/classifier-otenth
+      --object-fraction-model twentieth=data/models/classifier-otwentieth --out data/eval
     deps:
       - stages/evaluate.py
       - pipeline/__init__.py
@@ -620,6 +708,9 @@ stages:
       - data/models/classifier-fthird/metrics.json
       - data/models/classifier-ftenth/metrics.json
       - data/models/classifier-ftwentieth/metrics.json
+      - data/models/classifier-othird/metrics.json
+      - data/models/classifier-otenth/metrics.json
+      - data/models/classifier-otwentieth/metrics.json
     params:
       - evaluate
       - select
@@ -632,6 +723,8 @@ stages:
       - data/eval/noise.csv:
           cache: false
       - data/eval/train_fraction.csv:
+          cache: false
+      - data/eval/train_fraction_objects.csv:
           cache: false
       - data/eval/rotation.csv:
           cache: false
@@ -674,10 +767,14 @@ plots:
       x: sigma
       y:
         data/eval/noise.csv: class_acc
-  - accuracy against training fraction:
+  - accuracy against the fraction of the training views (Table 3):
       x: fraction
       y:
         data/eval/train_fraction.csv: [class_acc, view_acc]
+  - accuracy against the fraction of the training objects:
+      x: fraction
+      y:
+        data/eval/train_fraction_objects.csv: [class_acc, view_acc]
   - adaptive views (accuracy against mean views per threshold pair):
       x: mean_views
       y:

@@ -92,7 +92,8 @@ train_classifier:
   lr_factor: 0.5
   lr_min: 1.0e-08
   patience: 2
-  train_fraction: 1.0      # 1, 1/3, 1/10, 1/20 of the training objects (Table 3)
+  train_fraction: 1.0      # the fraction of the training views (or objects) trained on; fractions: below
+  subsample: views  # what train_fraction keeps: views (the paper's Table 3, every object keeps one) or objects
   val_fraction: 0.1
   val_views: 0      # views validated per held-out object each epoch, drawn once (0: all 60)
   val_epochs: 0     # validate the last val_epochs epochs only (0: every epoch); the kept model is of them
@@ -106,7 +107,8 @@ train_classifier:
   aug_depth: 0.0    #   foreground depth codes stretched by 1 + U(-s, s),
   aug_erase: 0.0    #   one rectangle erased with this probability (all 0: none, the paper)
 
-fractions:          # extra classifiers trained on a fraction of the training objects (Table 3)
+fractions:          # extra classifiers trained on a fraction of the training views (train_fraction@*,
+                    # Table 3 as the paper measures it) and of the training objects (train_object_fraction@*)
   third: 0.3333
   tenth: 0.1
   twentieth: 0.05

@@ -1,7 +1,10 @@
 # The real-data profile: a full ModelNet10 (or any ModelNet-style folder) on a 2-core CPU,
-# the whole DAG, fraction classifiers included: 30 min 40 s with native bf16, 56 min 25 s in fp32
-# on AVX2 instructions (AMD EPYC, 2026-12-20; an Intel Xeon took 34-41 and 64 min before the
-# model stages kept their freed heap memory: docs/results.md).
+# the whole DAG, fraction classifiers included. With the three object-fraction classifiers
+# alone (before the view fractions of Table 3 joined them): 30 min 40 s with native bf16,
+# 56 min 25 s in fp32 on AVX2 instructions (AMD EPYC, 2026-12-20; an Intel Xeon took 34-41
+# and 64 min before the model stages kept their freed heap memory: docs/results.md). The
+# view-fraction classifiers add about 1.5 full classifier trainings (1/3 of the views keeps
+# 20 per object, as many as views_per_object draws); not yet measured on real data.
 # Run from the repository root:
 #
 #     more-data experiment /path/to/ModelNet10

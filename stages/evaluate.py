@@ -23,11 +23,15 @@ def main(argv=None):
     ap.add_argument("--manifest", required=True, help="test split's input manifest (the meshes to turn and noise)")
     ap.add_argument("--models", required=True, help="folder of the entropy/, classifier/ and utility/ models")
     ap.add_argument("--fraction-model", type=fraction_model, action="append", default=[], metavar="NAME=FOLDER",
-                    help="a classifier trained on the fraction fractions.NAME of the training objects")
+                    help="a classifier trained on the fraction fractions.NAME of the training views (Table 3)")
+    ap.add_argument("--object-fraction-model", type=fraction_model, action="append", default=[],
+                    metavar="NAME=FOLDER", help="a classifier trained on the fraction fractions.NAME of the "
+                                                "training objects")
     ap.add_argument("--out", required=True, help="folder for metrics.json, the CSVs and the charts")
     a = ap.parse_args(argv)
     cfg = load_config()
-    fractions = {cfg.fractions[name]: path for name, path in a.fraction_model}
+    fractions = {kind: {cfg.fractions[name]: path for name, path in given}
+                 for kind, given in (("views", a.fraction_model), ("objects", a.object_fraction_model))}
     m = evaluate(a.test, a.manifest, a.models, a.out, cfg.evaluate, fraction_models=fractions, selection=cfg.select)
     print("evaluate:", {k: m[k] for k in ("single_view", "multi_view", "rotated", "continuous_yaw")})
 

@@ -88,10 +88,18 @@ def test_repro_builds_everything(project):
     shown = sh("dvc", "metrics", "show", "--json", cwd=project)
     assert "test_mae" in shown and "test_class_acc" in shown and "multi_view" in shown
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
-    assert set(ev["train_fraction"]) == {"1", "0.3333", "0.1", "0.05"}
+    assert set(ev["train_fraction"]) == set(ev["train_fraction_objects"]) == {"1", "0.3333", "0.1", "0.05"}
+    views = {k: json.loads((project / "data" / "models" / f"classifier-{k}" / "metrics.json").read_text())
+             for k in ("fthird", "ftwentieth", "othird")}
+    assert views["fthird"]["subsample"] == "views" and views["othird"]["subsample"] == "objects"
+    assert views["ftwentieth"]["train_views"] < views["fthird"]["train_views"]
     card = (project / "data" / "shards" / "README.md").read_text()   # the `card` stage
     assert "config_name: views" in card and "path: test/views-*.parquet" in card
     assert changed_stages(project) == set()
+
+
+FRACTION_STAGES = {f"{stage}@{k}" for stage in ("train_fraction", "train_object_fraction")
+                   for k in ("third", "tenth", "twentieth")}
 
 
 def test_a_param_reruns_only_what_it_touches(project):
@@ -116,13 +124,14 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, train_classifier__train_fraction=0.5)
     assert changed_stages(project) == {"train_classifier"}
     set_params(project, train_classifier__train_fraction=1.0)
+    set_params(project, train_classifier__subsample="objects")   # the fraction stages set their own
+    assert changed_stages(project) == {"train_classifier"}
+    set_params(project, train_classifier__subsample="views")
     set_params(project, train_classifier__lr=0.002)  # shared by the fraction and the fold models
-    assert changed_stages(project) == {"train_classifier", "utility_labels"} | {f"train_fraction@{k}" for k in
-                                                                                ("third", "tenth", "twentieth")}
+    assert changed_stages(project) == {"train_classifier", "utility_labels"} | FRACTION_STAGES
     set_params(project, train_classifier__lr=0.001)
     set_params(project, train_classifier__epochs=2)  # the fold models have epochs of their own
-    assert changed_stages(project) == {"train_classifier"} | {f"train_fraction@{k}" for k in
-                                                               ("third", "tenth", "twentieth")}
+    assert changed_stages(project) == {"train_classifier"} | FRACTION_STAGES
     set_params(project, train_classifier__epochs=1)
     set_params(project, utility_labels__yaw_weight=0.25)
     assert changed_stages(project) == {"utility_labels"}

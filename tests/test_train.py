@@ -13,7 +13,8 @@ from pipeline.core.timing import TIME_LINE  # noqa: E402
 from pipeline.config import ClassifierConfig, EntropyConfig  # noqa: E402
 from pipeline.learn.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
 from pipeline.learn.torchdata import ShardStream  # noqa: E402
-from pipeline.learn.train import choose_objects, train_classifier, train_entropy  # noqa: E402
+from pipeline.learn.train import (choose_objects, epoch_views, kept_count, kept_views, train_classifier,  # noqa: E402
+                                  train_entropy)
 
 from .conftest import synthetic_shards  # noqa: E402
 
@@ -104,6 +105,45 @@ def test_training_fraction_is_chosen_by_object():
         assert choose_objects(ids, frac, 0.1, seed=0) == (train, val)
         seen[frac] = train
     assert seen[1 / 20] <= seen[1 / 10] <= seen[1 / 3] <= seen[1]
+
+
+@pytest.mark.parametrize("n_objects,fraction", [(90, 1 / 3), (90, 1 / 10), (90, 1 / 20), (500, 1 / 20), (7, 0.01)])
+def test_a_view_fraction_keeps_the_documented_number_of_views_and_every_object(n_objects, fraction):
+    keep = kept_views(n_objects, 60, fraction, [0, 3])
+    want = max(n_objects, round(fraction * n_objects * 60))           # README "Table 3"
+    assert keep.shape == (n_objects, 60) and keep.sum() == want == kept_count(n_objects, 60, fraction)
+    assert keep.any(axis=1).all()                                        # every object represented
+    assert np.array_equal(keep, kept_views(n_objects, 60, fraction, [0, 3]))   # seeded
+    assert not np.array_equal(keep, kept_views(n_objects, 60, fraction, [1, 3]))
+    if want > 2 * n_objects:   # beyond the one per object, uniform over all views: no view index favoured
+        per_view = keep.sum(0)
+        assert per_view.max() - per_view.min() < 6 * np.sqrt(want / 60) + 3
+    assert kept_views(n_objects, 60, 1.0, [0, 3]).all()
+
+
+def test_an_epoch_draws_only_kept_views_at_most_k_per_object():
+    keep = kept_views(40, 60, 1 / 10, [0, 3])
+    obj, view = epoch_views(40, 60, 4, np.random.default_rng(5), keep)
+    assert keep[obj, view].all()                                           # only kept views
+    pairs = set(zip(obj.tolist(), view.tolist()))
+    assert len(pairs) == len(obj)                                          # distinct
+    assert np.array_equal(np.bincount(obj, minlength=40), np.minimum(keep.sum(1), 4))
+    obj, view = epoch_views(40, 60, 0, np.random.default_rng(5), keep)    # k = 0: every kept view
+    assert len(obj) == keep.sum() and set(zip(obj.tolist(), view.tolist())) == set(zip(*np.nonzero(keep)))
+
+
+def test_the_view_fraction_trains_on_every_object_and_the_object_fraction_on_fewer(shards, tmp_path):
+    base = ClassifierConfig(epochs=1, input_size=32, batch=16, lr=1e-3, train_fraction=0.1, val_fraction=0.1)
+    by_views = train_classifier(shards / "train", shards / "test", tmp_path / "v", base, log=lambda *_: None)
+    by_objects = train_classifier(shards / "train", shards / "test", tmp_path / "o",
+                                  ClassifierConfig(**{**base.__dict__, "subsample": "objects"}), log=lambda *_: None)
+    full = json.loads((shards / "train" / "manifest.json").read_text())["counts"]["objects"]
+    cv = json.loads((tmp_path / "v" / "card.json").read_text())
+    co = json.loads((tmp_path / "o" / "card.json").read_text())
+    n_train = full - cv["val_objects"]
+    assert cv["train_objects"] == n_train and co["train_objects"] == int(np.ceil(0.1 * n_train)) < n_train
+    assert by_views["train_views"] == kept_count(n_train, 60, 0.1) and by_views["subsample"] == "views"
+    assert by_objects["train_views"] == co["train_objects"] * 60 and by_objects["subsample"] == "objects"
 
 
 def test_streamed_views_hold_whole_objects(shards):

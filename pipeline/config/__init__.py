@@ -26,6 +26,7 @@ from .evaluation import STRATEGIES, VOTES, EvalConfig, SelectConfig, _choice  # 
 DEFAULT_PARAMS = Path("params.yaml")
 NORMALIZE_MODES = ("cube", "yaw")
 SCHEDULES = ("plateau", "onecycle")
+SUBSAMPLES = ("views", "objects")      # what train_classifier.train_fraction keeps (pipeline.learn.train)
 PRECISIONS = ("auto", "fp32", "bf16")   # pipeline.learn.models.autocast_dtype
 FORMATS = ("parquet", "npz")            # shard formats (pipeline.data.shards)
 BACKENDS = ("local", "dask")            # where render's work runs (pipeline.data.build)
@@ -224,6 +225,8 @@ class ClassifierConfig:
     lr_min: float = 1e-8
     patience: int = 2
     train_fraction: float = 1.0
+    subsample: str = "views"         # what train_fraction keeps: views (the paper's Table 3: that fraction of
+                                     # all training views, every object keeping one) or objects (of the objects)
     val_fraction: float = 0.1
     val_views: int = 0               # views validated per held-out object, drawn once (0: all of them)
     val_epochs: int = 0              # epochs validated: the last val_epochs (0: all); the kept one is of them
@@ -240,6 +243,7 @@ class ClassifierConfig:
     def __post_init__(self):
         _choice("train_classifier", "schedule", self.schedule, SCHEDULES)
         _choice("train_classifier", "precision", self.precision, PRECISIONS)
+        _choice("train_classifier", "subsample", self.subsample, SUBSAMPLES)
         if not 0 < self.train_fraction <= 1:
             raise ValueError(f"train_classifier.train_fraction must be in (0, 1], not {self.train_fraction}")
         if not 0 <= self.coarse_share < 1:
@@ -279,7 +283,8 @@ class UtilityLabelConfig:
         resizing stays where ``cls.coarse_size`` is smaller than that size."""
         size = self.input_size or cls.input_size
         coarse = cls.coarse_size if cls.coarse_size < size else 0
-        return replace(cls, epochs=self.epochs, train_fraction=1.0, input_size=size, coarse_size=coarse,
+        return replace(cls, epochs=self.epochs, train_fraction=1.0, subsample="views", input_size=size,
+                       coarse_size=coarse,
                        coarse_share=cls.coarse_share if coarse else 0.0)
 
 

@@ -18,7 +18,8 @@ Each experiment is one function returning its table:
 * :func:`continuous`: every test mesh turned by random (seeded) angles: median yaw
   error and accuracy within 15 and 30 degrees, of the continuous yaw and of the vote;
 * :func:`noisy`: Gaussian noise of sigma on the normalized mesh's vertices (Table 5);
-* :func:`train_fraction`: accuracy against the training fraction (Table 3);
+* :func:`train_fraction`: accuracy against the fraction of the training views (Table 3, the
+  paper's experiment) or of the training objects (a harder one);
 * views chosen per class (Fig. 8), the confusion matrix, the objects called symmetric.
 
 Symmetric objects: an object is symmetric under a turn of d azimuth steps when its own
@@ -447,8 +448,8 @@ def noisy(records, variants, baseline: bool = False) -> dict:
 
 
 def train_fraction(models: Path, fraction_models: dict[float, Path] | None) -> dict:
-    """Table 3: test accuracy of the classifiers trained on fractions of the training objects
-    (those whose ``metrics.json`` exists)."""
+    """Table 3: test accuracy of the full classifier (fraction 1) and of the classifiers
+    trained on fractions ``{fraction: folder}`` (those whose ``metrics.json`` exists)."""
     found = {}
     for frac, d in [(1.0, Path(models) / "classifier")] + sorted((fraction_models or {}).items(), reverse=True):
         mpath = Path(d) / "metrics.json"
@@ -475,12 +476,14 @@ def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=prin
 
 
 def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out: str | Path, cfg: EvalConfig,
-             fraction_models: dict[float, Path] | None = None, predictor: Predictor | None = None,
+             fraction_models: dict[str, dict[float, Path]] | None = None, predictor: Predictor | None = None,
              selection=None, log=print) -> dict:
     """Run every experiment; write ``out/metrics.json`` and the plots; return the metrics.
 
     ``predictor``: default the trained models under ``models``, rendering with the
     renderer recorded in the test shards' manifest; ``selection`` its view selection.
+    ``fraction_models``: the fraction classifiers, ``{"views": {fraction: folder}, "objects":
+    {...}}`` (:func:`train_fraction`; metrics ``train_fraction`` and ``train_fraction_objects``).
     """
     reader = SplitReader(test_dir)
     reader.require_grid("the evaluation (view selection and the pose)")
@@ -527,14 +530,16 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         "end_to_end_random_views": ({"rotated": turned(records, variants, n_a, True),
                                      "continuous_yaw": continuous(records, variants, n_a, True),
                                      "noise": noisy(records, variants, True)} if cfg.random_baseline else {}),
-        "train_fraction": train_fraction(Path(models), fraction_models),
+        "train_fraction": train_fraction(Path(models), (fraction_models or {}).get("views")),
+        "train_fraction_objects": train_fraction(Path(models), (fraction_models or {}).get("objects")),
     }
     write_json(out / "metrics.json", metrics)
     write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
     write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
     write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
-    write_csv(out / "train_fraction.csv", ["fraction", "class_acc", "view_acc"],
-               [(f, m["class_acc"], m["view_acc"]) for f, m in metrics["train_fraction"].items()])
+    for name in ("train_fraction", "train_fraction_objects"):
+        write_csv(out / f"{name}.csv", ["fraction", "class_acc", "view_acc"],
+                  [(f, m["class_acc"], m["view_acc"]) for f, m in metrics[name].items()])
     write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
                [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
     write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])

@@ -8,8 +8,10 @@ validation epoch kept (:class:`BestModel`; what ``model.pt`` holds and what the 
 figures are computed on). What differs between the two models is a :class:`Task`:
 :class:`EntropyTask` streams voxel grids from the shards (:mod:`pipeline.learn.torchdata`);
 :class:`ClassifierTask` indexes views from the splits' view caches
-(:mod:`pipeline.learn.viewcache`). Objects are held out for validation and chosen for the
-training fraction by object, never by view, from a seeded permutation.
+(:mod:`pipeline.learn.viewcache`). Objects are held out for validation by object, never
+by view, from a seeded permutation. The classifier's training fraction keeps either that
+fraction of the training views (``subsample: views``, the paper's Table 3: :func:`kept_views`)
+or of the training objects (``objects``, :func:`choose_objects`).
 """
 
 from __future__ import annotations
@@ -424,10 +426,39 @@ def _eval_entropy(model, ds, cfg, dev, baseline=None) -> dict:
 
 
 # ---------------------------------------------------------------- classifier
-def epoch_views(n_objects: int, n_views: int, k: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def kept_count(n_objects: int, n_views: int, fraction: float) -> int:
+    """How many of the ``n_objects * n_views`` training views a view fraction keeps:
+    ``round(fraction * n_objects * n_views)``, and at least one per object."""
+    return min(n_objects * n_views, max(n_objects, int(round(fraction * n_objects * n_views))))
+
+
+def kept_views(n_objects: int, n_views: int, fraction: float, seed: list[int]) -> np.ndarray:
+    """(n_objects, n_views) bool: the training views a view fraction keeps (Table 3 as the
+    paper measures it: a seeded random ``fraction`` of all the training views), drawn once.
+    Every object keeps one view drawn uniformly from its own, then the rest of
+    :func:`kept_count` are drawn uniformly from all the others, so every object is represented."""
+    rng = np.random.default_rng(seed)
+    keep = np.zeros((n_objects, n_views), bool)
+    keep[np.arange(n_objects), rng.integers(0, n_views, n_objects)] = True
+    rest = np.flatnonzero(~keep.ravel())
+    more = kept_count(n_objects, n_views, fraction) - n_objects
+    keep.ravel()[rng.choice(rest, size=more, replace=False)] = True
+    return keep
+
+
+def epoch_views(n_objects: int, n_views: int, k: int, rng: np.random.Generator,
+                kept: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One epoch's training views, shuffled: ``(object_index, view)`` arrays; ``k`` distinct
-    views drawn per object (``k`` = 0 or >= ``n_views``: every view of every object)."""
-    if k <= 0 or k >= n_views:
+    views drawn per object (``k`` = 0 or >= ``n_views``: every view of every object). With
+    ``kept`` ((n_objects, n_views) bool, :func:`kept_views`), the draw is among each object's
+    kept views, all of them where it keeps ``k`` or fewer."""
+    if kept is not None:
+        keys = rng.random((n_objects, n_views)) + ~kept        # kept views first, in random order
+        k = n_views if k <= 0 else min(k, n_views)
+        pick = np.argsort(keys, axis=1)[:, :k]
+        ok = np.take_along_axis(kept, pick, axis=1)
+        obj, view = np.nonzero(ok)[0], pick[ok]
+    elif k <= 0 or k >= n_views:
         obj, view = np.repeat(np.arange(n_objects), n_views), np.tile(np.arange(n_views), n_objects)
     else:
         obj = np.repeat(np.arange(n_objects), k)
@@ -459,7 +490,14 @@ class ClassifierTask(Task):
         self.train_idx = np.array(sorted(index[o] for o in splits.train_ids), np.int64)
         val_idx = np.array(sorted(index[o] for o in splits.val_ids), np.int64)
         k = cfg.views_per_object if 0 < cfg.views_per_object < tr.n_views else tr.n_views
-        self.steps_per_epoch = math.ceil(len(self.train_idx) * k / cfg.batch)
+        self.kept = None        # the view fraction's training views (subsample: views), drawn once
+        if cfg.subsample == "views" and cfg.train_fraction < 1:
+            self.kept = kept_views(len(self.train_idx), tr.n_views, cfg.train_fraction, [cfg.seed, 3])
+            log(f"classifier: {int(self.kept.sum())} of {self.kept.size} training views kept "
+                f"(train_fraction {cfg.train_fraction:g} of the views), every object keeping 1 to "
+                f"{int(self.kept.sum(1).max())}")
+        per_epoch = len(self.train_idx) * k if self.kept is None else int(np.minimum(self.kept.sum(1), k).sum())
+        self.steps_per_epoch = math.ceil(per_epoch / cfg.batch)
         self.images, self.labels = cache.images, torch.from_numpy(cache.labels)
         self.val_labels = cache.labels[val_idx]
         self.val_views = view_subset(len(val_idx), self.n_views, cfg.val_views, [cfg.seed, 1])
@@ -471,7 +509,7 @@ class ClassifierTask(Task):
     def batches(self, epoch):
         cfg = self.cfg
         obj, view = epoch_views(len(self.train_idx), self.n_views, cfg.views_per_object,
-                                np.random.default_rng([cfg.seed, epoch]))
+                                np.random.default_rng([cfg.seed, epoch]), self.kept)
         obj = self.train_idx[obj]
         aug, gen = Augment.from_config(cfg), torch.Generator().manual_seed(cfg.seed * 100_003 + epoch)
         images = self.coarse_images if self.coarse(epoch) else self.images
@@ -511,8 +549,9 @@ class ClassifierTask(Task):
     def test(self):
         from .viewcache import load_view_cache
 
+        fraction = {"train_fraction": self.cfg.train_fraction, "subsample": self.cfg.subsample}
         if not self.run_test:
-            return {"train_fraction": self.cfg.train_fraction}
+            return fraction
         cache = load_view_cache(self.splits.test_dir, self.cfg.input_size, self.cache_dir, log=self.log)
         views = view_subset(len(cache.labels), self.n_views, self.cfg.test_views, [self.cfg.seed, 2])
         t = _eval_classifier(self.model, cache.images[np.arange(len(views))[:, None], views], cache.labels,
@@ -523,7 +562,8 @@ class ClassifierTask(Task):
                   [(classes[a], classes[p]) for a, p in t["pairs"]])
         return {"test_class_acc": t["class_acc"], "test_view_acc": t["view_acc"], "test_views": t["n"],
                 "chance_class_acc": 1 / len(classes), "chance_view_acc": 1 / self.n_views,
-                "train_fraction": self.cfg.train_fraction}
+                **fraction, "train_views": (int(self.kept.sum()) if self.kept is not None
+                                            else len(self.train_idx) * self.n_views)}
 
     def card(self):
         return {"model": "ViewClassifier", "backbone": self.cfg.backbone, "input_size": self.cfg.input_size,
@@ -538,7 +578,9 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
 
     The views come from the splits' view caches at ``cfg.input_size`` (:mod:`pipeline.learn.viewcache`,
     in ``cache_dir``, default ``out/cache``; built on first use). Each epoch draws
-    ``cfg.views_per_object`` views of every training object; validation and test classify
+    ``cfg.views_per_object`` views of every training object (with ``cfg.train_fraction`` < 1 and
+    ``subsample: views``, among the views :func:`kept_views` keeps; with ``objects``, of
+    that fraction of the objects); validation and test classify
     ``cfg.val_views`` and ``cfg.test_views`` seeded views per object (0: all of them).
     The first ``cfg.coarse_epochs`` train on views of ``cfg.coarse_size`` (a second view cache)
     and are not validated, so the kept epoch is one at ``cfg.input_size``; ``cfg.val_epochs``
@@ -550,7 +592,8 @@ def train_classifier(train_dir: str | Path, test_dir: str | Path, out: str | Pat
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     out = Path(out)
-    splits = Splits(train_dir, test_dir or train_dir, cfg.train_fraction, cfg.val_fraction, cfg.seed, exclude)
+    by_object = cfg.train_fraction if cfg.subsample == "objects" else 1.0
+    splits = Splits(train_dir, test_dir or train_dir, by_object, cfg.val_fraction, cfg.seed, exclude)
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "cache"
     with phase("classifier setup (view caches)", log):
         task = ClassifierTask(splits, cfg, device(), cache_dir, out, log, run_test=test_dir is not None)

@@ -1,10 +1,11 @@
 """How long each consumer layout's export of a split takes, beside copying the split's bytes.
 
-    python benchmarks/layouts.py SPLITS... [--root MESHES] [--jobs N] [--points 10000] [--formats points ...]
+    python benchmarks/layouts.py SPLITS... [--root MESHES] [--jobs N] [--points N] [--formats points ...]
 
 Each SPLIT is a finished split folder (OUT/<split>); every format its build can serve is
 exported once (mvcnn from a circle-12 build, viewgcn and rotationnet from a
-dodecahedron-20 build, nerf and points from any; points needs ``--root``), into a fresh
+dodecahedron-20 build, nerf and points from any; points copies the build's points column,
+or samples the meshes of ``--root``), into a fresh
 temporary folder, and timed beside two copies (``shutil.copytree``, warm page cache): of the
 split itself, and of the export's own output (as many files as it wrote: the time of copying
 its bytes). Prints objects, files, MB written, seconds and both ratios.
@@ -36,7 +37,8 @@ def main(argv=None) -> None:
     ap.add_argument("splits", nargs="+", type=Path)
     ap.add_argument("--root", default=None, help="the source meshes' dataset root (for points)")
     ap.add_argument("--jobs", type=int, default=0)
-    ap.add_argument("--points", type=int, default=10_000)
+    ap.add_argument("--points", type=int, default=None,
+                    help="points per object (default: the build's points column, copied, else 10,000 sampled)")
     ap.add_argument("--channel", default="shaded")
     ap.add_argument("--formats", nargs="+", default=list(FORMATS), choices=list(FORMATS),
                     help="the formats to time (default: every one the build can serve)")

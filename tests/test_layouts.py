@@ -381,7 +381,10 @@ def test_bad_requests_fail_before_anything_is_written(builds, tmp_path):
     assert "reads the circle-12 rig" in run(builds / "grid" / "test", "mvcnn") and "--rig circle-12" in \
         run(builds / "grid" / "test", "mvcnn")
     assert "--channel normals" in run(builds / "circle-12" / "test", "mvcnn", "--channel", "normals")
-    assert "needs the channel(s) metric_depth" not in run(builds / "grid" / "test", "points")   # no --root
+    said = run(builds / "grid" / "test", "points")                        # no column, no --root
+    assert "has no points column" in said and "--root" in said and "render.points: 10000" in said
+    said = run(builds / "points-parquet" / "test", "points", "--points", "500")   # not the column's count
+    assert f"holds {POINTS} points per object" in said and "--root" in said
     r = CliRunner().invoke(app, ["export", str(builds / "grid" / "test"), "--out", str(tmp_path / "x"),
                                  "--format", "voxnet"])
     assert r.exit_code != 0 and "voxnet" in r.output and not (tmp_path / "x").exists()

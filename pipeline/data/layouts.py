@@ -118,8 +118,8 @@ class ExportRequest:
             d.update(depth=self.nerf_depth, mask=self.nerf_mask)
         return d
 
-
     def points_per_object(self, reader: SplitReader) -> int:
+        """Points per object of a ``points`` export: as asked, else the build's column's, else :data:`DEFAULT_POINTS`."""
         return self.n_points or reader.points or DEFAULT_POINTS
 
     def from_column(self, reader: SplitReader) -> bool:

@@ -299,6 +299,18 @@ def test_points_are_seeded_by_the_mesh_and_checked_by_verify(builds, tmp_path):
     assert any("normals are not unit" in p for p in problems), problems
 
 
+def test_render_points_is_a_count_and_older_records_have_none():
+    from pipeline.config import RenderConfig
+
+    for bad in (-1, 2.5, True, "2048"):
+        with pytest.raises(ValueError, match="render.points"):
+            RenderConfig(points=bad)
+    spec = DataSpec(points=64)
+    assert spec.params()["points"] == 64 and DataSpec.from_params(spec.params()).points == 64
+    old = {k: v for k, v in spec.params().items() if k != "points"}          # a manifest from before the column
+    assert DataSpec.from_params(old).points == 0
+
+
 def test_outward_faces_winds_real_meshes_as_trimesh_does(modelnet10):
     """Per connected part, the same winding as trimesh's fix_normals (or the whole part flipped:
     an open part keeps its first face's winding, and the two pick another first face)."""

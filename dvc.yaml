@@ -644,6 +644,88 @@ stages:
       - data/models/utility/history.csv:
           cache: false
 
+  train_shape:
+    cmd: >-
+      python -m stages.train_shape --train data/shards/train --test data/shards/test
+      --manifest data/manifest/train.json --labels data/utility/labels.parquet
+      --out data/models/shape --checkpoint .cache/checkpoints/shape.pt --turn-cache .cache/turns
+    deps:
+      - stages/train_shape.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/fileio.py
+      - pipeline/core/heap.py
+      - pipeline/core/jit.py
+      - pipeline/core/timing.py
+      - pipeline/data/__init__.py
+      - pipeline/data/dataset.py
+      - pipeline/data/fingerprint.py
+      - pipeline/data/listing.py
+      - pipeline/data/process.py
+      - pipeline/data/shards.py
+      - pipeline/data/turns.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/cameras.py
+      - pipeline/geometry/channels.py
+      - pipeline/geometry/depth.py
+      - pipeline/geometry/entropy.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/normalize.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/surface.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/augment.py
+      - pipeline/learn/crossfit.py
+      - pipeline/learn/models.py
+      - pipeline/learn/pose.py
+      - pipeline/learn/rngstate.py
+      - pipeline/learn/shape.py
+      - pipeline/learn/sparseconv.py
+      - pipeline/learn/torchdata.py
+      - pipeline/learn/train.py
+      - pipeline/learn/utility.py
+      - pipeline/learn/viewcache.py
+      - stages/__init__.py
+      - stages/_args.py
+      - data/manifest/train.json
+      - data/shards/train
+      - data/shards/test
+      - data/utility/labels.parquet
+    params:   # all but jobs, which never changes the model
+      - train_shape.epochs
+      - train_shape.batch
+      - train_shape.lr
+      - train_shape.schedule
+      - train_shape.lr_factor
+      - train_shape.lr_min
+      - train_shape.patience
+      - train_shape.weight_decay
+      - train_shape.trunks
+      - train_shape.width
+      - train_shape.hidden
+      - train_shape.dropout
+      - train_shape.turns_per_object
+      - train_shape.map_weight
+      - train_shape.val_fraction
+      - train_shape.seed
+      - train_shape.precision
+    outs:
+      - data/models/shape/model.pt
+      - data/models/shape/card.json:
+          cache: false
+    metrics:
+      - data/models/shape/metrics.json:
+          cache: false
+    plots:
+      - data/models/shape/history.csv:
+          cache: false
+
   evaluate:
     cmd: >-
       python -m stages.evaluate --test data/shards/test --manifest data/manifest/test.json --models data/models
@@ -705,6 +787,7 @@ stages:
       - data/models/classifier/model.pt
       - data/models/classifier/metrics.json
       - data/models/utility/model.pt
+      - data/models/shape/model.pt
       - data/models/classifier-fthird/metrics.json
       - data/models/classifier-ftenth/metrics.json
       - data/models/classifier-ftwentieth/metrics.json
@@ -742,6 +825,10 @@ stages:
           cache: false
       - data/eval/adaptive.png:
           cache: false
+      - data/eval/shape_confusion.csv:
+          cache: false
+      - data/eval/shape_confusion.png:
+          cache: false
 
 plots:
   - entropy learning curve:
@@ -758,6 +845,15 @@ plots:
       y:
         data/models/classifier/confusion.csv: actual
 
+  - shape network learning curve:
+      x: epoch
+      y:
+        data/models/shape/history.csv: [train_loss, val_loss]
+  - shape network confusion matrix (the voxels alone):
+      template: confusion
+      x: shape
+      y:
+        data/eval/shape_confusion.csv: actual
   - multi-view confusion matrix:
       template: confusion
       x: predicted
@@ -796,6 +892,7 @@ plots:
   - data/eval/selection_curve.png
   - data/eval/views_per_class.png
   - data/eval/confusion.png
+  - data/eval/shape_confusion.png
 
 artifacts:
   shards-train:

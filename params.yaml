@@ -138,6 +138,27 @@ train_utility:      # stage: train_utility: the entropy 3D CNN trained on the ut
   workers: 0
   precision: fp32
 
+train_shape:        # stage: train_shape: the shape network (class, yaw, entropy and utility maps from the
+                    # voxels) on the training objects turned by every azimuth step (README "The shape network")
+  epochs: 6
+  batch: 32
+  lr: 0.001
+  schedule: onecycle
+  lr_factor: 0.3
+  lr_min: 1.0e-07
+  patience: 2
+  weight_decay: 0.0
+  trunks: 1         # 1: every head on one trunk; 2: the maps on one, class and yaw on another
+  width: 8          # channels of the first 3D convolution (then 2x, 4x)
+  hidden: 256
+  dropout: 0.3
+  turns_per_object: 4      # turned copies of each training object per epoch (of 12)
+  map_weight: 1.0   # of the two map heads' L1 losses, each in units of its targets' spread
+  val_fraction: 0.1 # and seed: the classifier's, so both hold out the same objects
+  seed: 0
+  jobs: 0           # processes voxelizing the turned copies (0: all cores; never changes the model)
+  precision: auto   # bf16 autocast on a CPU with native bf16, else fp32
+
 select:             # how `predict` and `evaluate` choose the views to classify (README "View selection")
   strategy: utility # utility (the predicted utility map; chosen on validation objects), peaks (local
                     # maxima of the entropy map, the paper), spread (entropy), fixed (mean utility), coverage

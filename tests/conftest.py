@@ -60,8 +60,8 @@ def box_mesh(extents=(1.0, 0.6, 0.4), centre=(0.0, 0.0, 0.0)):
 
 @pytest.fixture(scope="session")
 def trained_models(tmp_path_factory):
-    """The three models (entropy, classifier, utility: its labels cross-fitted) trained for one
-    epoch on a tiny synthetic dataset (3 classes), with its shards and manifests:
+    """The four models (entropy, classifier, utility: its labels cross-fitted, shape) trained for
+    one epoch on a tiny synthetic dataset (3 classes), with its shards and manifests:
     ``BASE/{shards,manifest,models,utility}``."""
     pytest.importorskip("torch", reason="the train extra is not installed")
     from pipeline import Rig
@@ -92,6 +92,12 @@ def trained_models(tmp_path_factory):
     utility_labels(base / "shards/train", base / "utility", cls_cfg, UtilityLabelConfig(folds=2, epochs=1), log=quiet)
     train_utility(base / "shards/train", base / "utility/labels.parquet", base / "models/utility",
                   UtilityModelConfig(epochs=1, batch=4, workers=0), log=quiet)
+    from pipeline.config import ShapeConfig
+    from pipeline.learn.shape import train_shape
+
+    train_shape(base / "shards/train", base / "shards/test", base / "manifest/train.json", base / "utility/labels.parquet",
+                base / "models/shape", ShapeConfig(epochs=1, batch=4, width=2, hidden=16, jobs=1), base / "turns",
+                progress=False, log=quiet)
     return base
 
 

@@ -295,6 +295,41 @@ class UtilityModelConfig(EntropyConfig):
 
 
 @dataclass
+class ShapeConfig:
+    """``train_shape``: the shape network (:class:`pipeline.learn.models.ShapeNet`) on the
+    voxel grids of the training objects turned about +Z by every azimuth step of the rig
+    (:mod:`pipeline.data.turns`), from scratch. Its heads: the entropy map, the utility map
+    (the utility labels), the class and the yaw."""
+
+    epochs: int = 10
+    batch: int = 32
+    lr: float = 1e-3
+    schedule: str = "onecycle"   # onecycle or plateau (ReduceLROnPlateau on the validation loss)
+    lr_factor: float = 0.3
+    lr_min: float = 1e-7
+    patience: int = 2
+    weight_decay: float = 0.0
+    trunks: int = 1              # 1: every head on one trunk; 2: the maps on one, class and yaw on another
+    width: int = 16              # channels of the first 3D convolution (then 2x, 4x)
+    hidden: int = 256
+    dropout: float = 0.3
+    turns_per_object: int = 1    # turned copies of each training object drawn per epoch (of n_azimuths)
+    map_weight: float = 1.0      # of the map heads' L1 losses (each in units of its targets' spread)
+    val_fraction: float = 0.1    # and seed: the classifier's, so both hold out the same objects
+    seed: int = 0
+    jobs: int = 0                # processes voxelizing the turned copies (0: all cores; never changes the model)
+    precision: str = "auto"      # as train_classifier.precision: bf16 autocast where native
+
+    def __post_init__(self):
+        _choice("train_shape", "schedule", self.schedule, SCHEDULES)
+        _choice("train_shape", "precision", self.precision, PRECISIONS)
+        if self.trunks not in (1, 2):
+            raise ValueError("train_shape.trunks must be 1 or 2")
+        if self.epochs < 1 or self.batch < 1 or self.width < 1 or self.turns_per_object < 1:
+            raise ValueError("train_shape: epochs, batch, width and turns_per_object must be >= 1")
+
+
+@dataclass
 class SceneConfig:
     """``more-data scene``: plane and cluster finding (command-line options, not in params.yaml)."""
 
@@ -321,6 +356,7 @@ class Config:
     fractions: dict = field(default_factory=dict)     # name -> training fraction (Table 3)
     utility_labels: UtilityLabelConfig = field(default_factory=UtilityLabelConfig)
     train_utility: UtilityModelConfig = field(default_factory=UtilityModelConfig)
+    train_shape: ShapeConfig = field(default_factory=ShapeConfig)
     select: SelectConfig = field(default_factory=SelectConfig)
     evaluate: EvalConfig = field(default_factory=EvalConfig)
 

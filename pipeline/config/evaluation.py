@@ -32,6 +32,9 @@ class SelectConfig:
                                # distributions summed or multiplied (pipeline.learn.pose.fused_yaw)
     stop_class: float = 0.0    # adaptive views: stop once the class posterior reaches this (0: never, k views)
     stop_yaw: float = 0.0      # ... and the yaw posterior this (pipeline.learn.adaptive)
+    shape_class: float = 0.0   # weight of the shape network's class log-probabilities in the views' class
+                               # posterior (0: no shape prior, the paper; pipeline.learn.adaptive.ShapePrior)
+    shape_yaw: float = 0.0     # ... and of its yaw log-probabilities in the views' yaw posterior
 
     def __post_init__(self):
         _choice("select", "strategy", self.strategy, STRATEGIES)
@@ -41,6 +44,13 @@ class SelectConfig:
             raise ValueError("select.k and select.min_distance must be >= 0")
         if not (0 <= self.stop_class <= 1 and 0 <= self.stop_yaw <= 1):
             raise ValueError("select.stop_class and select.stop_yaw must be in [0, 1] (0: no early stop)")
+        if self.shape_class < 0 or self.shape_yaw < 0:
+            raise ValueError("select.shape_class and select.shape_yaw must be >= 0 (0: no shape prior)")
+
+    @property
+    def shape_prior(self) -> bool:
+        """Whether the shape network's posteriors weigh in (either weight above 0)."""
+        return self.shape_class > 0 or self.shape_yaw > 0
 
 
 @dataclass

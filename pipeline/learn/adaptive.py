@@ -8,6 +8,13 @@ After each view the two posteriors are updated from the views so far:
 * the yaw posterior: :func:`pipeline.learn.pose.fused_yaw` of the views' viewpoint
   softmaxes (``product`` under ``select.yaw_fusion: product``, else ``sum``).
 
+With a shape prior (:class:`ShapePrior`: the shape network's class and yaw softmaxes of the
+object's voxel grid, ``select.shape_class`` and ``select.shape_yaw`` their weights) both
+posteriors start from it: the class posterior is ``softmax(w_c log q + sum log p)`` and the
+yaw posterior is the views' yaw posterior times the shape's yaw softmax to the power ``w_y``,
+normalized (:func:`class_posterior`, :func:`yaw_posterior`; each probability floored), so the
+rule may stop after one view when the shape and that view agree.
+
 The views stop at the first m (1 <= m <= k) where the class posterior's maximum is at
 least ``select.stop_class`` **and** the yaw posterior's maximum at least
 ``select.stop_yaw``; otherwise all k are taken. ``stop_class = 0`` turns it off (k views,
@@ -22,16 +29,60 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import SelectConfig
-from .pose import fused_yaw
+from .pose import YAW_FLOOR, fused_yaw
 
 LOG_FLOOR = 1e-6   # a view's class probability is floored here, so one view cannot veto a class
 
 
-def class_posterior(class_probs: np.ndarray) -> np.ndarray:
-    """(n, C) per-view class softmaxes -> (C,) ``softmax(sum_views log max(p, LOG_FLOOR))``."""
-    logp = np.log(np.maximum(np.asarray(class_probs, np.float64), LOG_FLOOR)).sum(0)
+@dataclass(frozen=True)
+class ShapePrior:
+    """One object's shape-network posteriors and their weights in the views' posteriors:
+    ``class_probs`` (C,) and ``yaw_probs`` (n_azimuths,) softmaxes (yaw ``s``: turned
+    counter-clockwise by ``s`` steps, :mod:`pipeline.learn.pose`)."""
+
+    class_probs: np.ndarray
+    yaw_probs: np.ndarray
+    class_weight: float = 1.0
+    yaw_weight: float = 1.0
+
+    def to_json(self, classes: list[str]) -> dict:
+        c, y = int(np.argmax(self.class_probs)), int(np.argmax(self.yaw_probs))
+        return {"class": classes[c], "class_prob": round(float(self.class_probs[c]), 4), "yaw_step": y,
+                "yaw_prob": round(float(self.yaw_probs[y]), 4), "class_weight": self.class_weight,
+                "yaw_weight": self.yaw_weight}
+
+
+def shape_prior(sel: SelectConfig, class_probs, yaw_probs) -> ShapePrior | None:
+    """The prior of ``sel``'s weights (None where ``sel`` has no shape prior)."""
+    if not sel.shape_prior:
+        return None
+    return ShapePrior(np.asarray(class_probs, np.float64), np.asarray(yaw_probs, np.float64), sel.shape_class,
+                      sel.shape_yaw)
+
+
+def _normalized_exp(logp: np.ndarray) -> np.ndarray:
     e = np.exp(logp - logp.max())
     return e / e.sum()
+
+
+def class_posterior(class_probs: np.ndarray, prior: ShapePrior | None = None) -> np.ndarray:
+    """(n, C) per-view class softmaxes -> (C,) ``softmax(w_c log max(q, LOG_FLOOR) + sum_views
+    log max(p, LOG_FLOOR))`` (``q``, ``w_c``: the prior's class softmax and weight; no prior: 0)."""
+    logp = np.log(np.maximum(np.asarray(class_probs, np.float64), LOG_FLOOR)).sum(0)
+    if prior is not None and prior.class_weight:
+        logp = logp + prior.class_weight * np.log(np.maximum(prior.class_probs, LOG_FLOOR))
+    return _normalized_exp(logp)
+
+
+def yaw_posterior(views, view_probs, n_azimuths: int, fusion: str, prior: ShapePrior | None = None) -> np.ndarray:
+    """(n_azimuths,) posterior over turns: the views' :func:`pipeline.learn.pose.fused_yaw` under
+    ``fusion`` times the prior's yaw softmax to the power ``w_y`` (both floored at
+    :data:`pipeline.learn.pose.YAW_FLOOR`), normalized; no prior: the views' alone."""
+    d = fused_yaw(views, view_probs, n_azimuths, fusion)
+    if prior is None or not prior.yaw_weight:
+        return d
+    return _normalized_exp(np.log(np.maximum(d, YAW_FLOOR)) +
+                           prior.yaw_weight * np.log(np.maximum(prior.yaw_probs, YAW_FLOOR)))
 
 
 def stop_fusion(sel: SelectConfig) -> str:
@@ -53,17 +104,18 @@ class StopState:
                 "yaw_posterior": round(self.yaw_conf, 4), "stop": self.stop}
 
 
-def step(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: int) -> StopState:
+def step(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: int,
+         prior: ShapePrior | None = None) -> StopState:
     """The state after the views seen so far (``views``, their softmaxes; ``k``: the most
-    views the rule may take)."""
-    c = float(class_posterior(class_probs).max())
-    y = float(fused_yaw(views, view_probs, n_azimuths, stop_fusion(sel)).max())
+    views the rule may take; ``prior``: the shape's, if any)."""
+    c = float(class_posterior(class_probs, prior).max())
+    y = float(yaw_posterior(views, view_probs, n_azimuths, stop_fusion(sel), prior).max())
     confident = sel.stop_class > 0 and c >= sel.stop_class and y >= sel.stop_yaw
     return StopState(len(views), c, y, confident or len(views) >= k)
 
 
-def views_taken(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: int | None = None
-                ) -> tuple[int, list[StopState]]:
+def views_taken(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: int | None = None,
+                prior: ShapePrior | None = None) -> tuple[int, list[StopState]]:
     """How many of the ordered ``views`` the rule takes, given all their softmaxes, and the
     state after each view taken (the same answer as taking them one at a time). ``k``: the
     most views the rule may take (default ``len(views)``; more: ``views`` are the first
@@ -71,7 +123,7 @@ def views_taken(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: i
     k = len(views) if k is None else k
     states = []
     for m in range(1, len(views) + 1):
-        states.append(step(views[:m], class_probs[:m], view_probs[:m], sel, n_azimuths, k))
+        states.append(step(views[:m], class_probs[:m], view_probs[:m], sel, n_azimuths, k, prior))
         if states[-1].stop:
             return m, states
     return len(views), states

@@ -18,6 +18,10 @@ Each experiment is one function returning its table:
 * :func:`continuous`: every test mesh turned by random (seeded) angles: median yaw
   error and accuracy within 15 and 30 degrees, of the continuous yaw and of the vote;
 * :func:`noisy`: Gaussian noise of sigma on the normalized mesh's vertices (Table 5);
+* :func:`shape_tables`: the shape network alone (class and pose from the voxels), the views
+  alone and the two fused (:class:`pipeline.learn.adaptive.ShapePrior`), over all views, the
+  chosen views and the adaptive views, overall, per class and as confusions; and its entropy and
+  utility maps against the truth, beside the entropy and utility models';
 * :func:`train_fraction`: accuracy against the fraction of the training views (Table 3, the
   paper's experiment) or of the training objects (a harder one);
 * views chosen per class (Fig. 8), the confusion matrix, the objects called symmetric.
@@ -42,8 +46,8 @@ from ..core.timing import phase
 from ..data.dataset import read_prepared, safe_join
 from ..data.shards import SplitReader
 from ..geometry.meshio import load_mesh
-from .adaptive import views_taken
-from .infer import NetworkPredictor, Prediction, Predictor, pose_step, vote_class
+from .adaptive import ShapePrior, shape_prior, views_taken
+from .infer import NetworkPredictor, Prediction, Predictor, class_step, pose_step, vote_class
 from .plots import adaptive_png, confusion_png, selection_curve_png, views_per_class_png
 from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, yaw_error
 from .selection import SCORE_MAP, choose_views, random_views, top_views
@@ -65,6 +69,12 @@ class ObjectRecord:
     symmetric: set              # azimuth turns (steps) under which the object matches itself
     umap: np.ndarray | None = None      # (rings, azimuths) predicted utility map (None: no utility model)
     utility: np.ndarray | None = None   # (n_views,) true utilities under this classifier (pipeline.learn.utility)
+    shape: dict | None = None   # the shape network's heads on the grid (class, yaw softmaxes; entropy, utility maps)
+
+
+def record_prior(rec: ObjectRecord, sel: SelectConfig) -> ShapePrior | None:
+    """The shape prior of a record under ``sel``'s weights (None: no shape network or no prior)."""
+    return None if rec.shape is None else shape_prior(sel, rec.shape["class"], rec.shape["yaw"])
 
 
 def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str], limit: int | None = None,
@@ -87,13 +97,15 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
             umaps = pred.utility_maps(vox)
         except NotImplementedError:
             umaps = [None] * len(pending)
+        sh = pred.shape_outputs(vox)
         for j, (o, depth) in enumerate(pending):
             views = slice(j * n_v, (j + 1) * n_v)
             sym = symmetry_steps(depth, n_r, n_a)
             out.append(ObjectRecord(o["object_id"], o["class_name"], int(o["label"]),
                                     sources.get(o["object_id"], ""), np.asarray(o["entropy"]), emaps[j],
                                     cp[views], vp[views], sym, umaps[j],
-                                    view_utility(cp[views], vp[views], int(o["label"]), sym, n_a, pred.yaw_weight)))
+                                    view_utility(cp[views], vp[views], int(o["label"]), sym, n_a, pred.yaw_weight),
+                                    None if sh is None else {h: a[j] for h, a in sh.items()}))
         pending.clear()
         log(f"evaluate: {len(out)} objects classified")
 
@@ -113,11 +125,12 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
     return out
 
 
-def _vote(rec: ObjectRecord, views: list[int], n_a: int, vote: str = "majority", fusion: str = "vote"
-          ) -> tuple[int, int]:
-    """(class right, yaw right) of one object's vote over ``views``, in its canonical pose."""
-    c, _, _ = vote_class(rec.class_probs[views], vote)
-    return int(c == rec.label), int(pose_step(views, rec.view_probs[views], n_a, fusion) in rec.symmetric)
+def _vote(rec: ObjectRecord, views: list[int], n_a: int, vote: str = "majority", fusion: str = "vote",
+          prior: ShapePrior | None = None) -> tuple[int, int]:
+    """(class right, yaw right) of one object's vote over ``views``, in its canonical pose
+    (``prior``: the shape's, the posteriors' start)."""
+    c = class_step(rec.class_probs[views], vote, prior)
+    return int(c == rec.label), int(pose_step(views, rec.view_probs[views], n_a, fusion, prior) in rec.symmetric)
 
 
 def single_view(records: list[ObjectRecord]) -> dict:
@@ -220,9 +233,10 @@ def adaptive(records: list[ObjectRecord], pred: Predictor, sel: SelectConfig | N
     n_a = pred.rig.n_azimuths
     rows = []
     for r, best in zip(records, chosen or [chosen_views(r, pred) for r in records]):
-        m, _ = views_taken(best, r.class_probs[best], r.view_probs[best], sel, n_a)
+        prior = record_prior(r, sel)
+        m, _ = views_taken(best, r.class_probs[best], r.view_probs[best], sel, n_a, prior=prior)
         views = best[:m]
-        c_ok, y_ok = _vote(r, views, n_a, sel.vote, sel.yaw_fusion)
+        c_ok, y_ok = _vote(r, views, n_a, sel.vote, sel.yaw_fusion, prior)
         rows.append((r.class_name, c_ok, y_ok, m))
 
     def summary(rs):
@@ -330,6 +344,65 @@ def utility_model_fit(records: list[ObjectRecord], mean_utility=None) -> dict:
     return out
 
 
+#: the tables of :func:`shape_tables` with one answer per object (their confusions: shape_confusion.csv)
+SHAPE_TABLES = ("shape", "views_all", "fused_all", "views_chosen", "fused_chosen")
+
+
+def shape_tables(records: list[ObjectRecord], pred: Predictor) -> tuple[dict, list[list[str]]]:
+    """The shape network alone, the views alone and the two fused, for class and pose.
+
+    ``shape``: the argmax of its class and yaw softmaxes; ``views_*``: the views' vote (under
+    ``select.vote`` and ``select.yaw_fusion``) over all views and over the chosen ones; ``fused_*``:
+    the posteriors that start from the shape's (:class:`ShapePrior`, the selection's weights, or 1
+    and 1 where it has none); ``views_adaptive`` / ``fused_adaptive``: the stopping rule without
+    and with the prior. Each: class and pose accuracy overall and per class. ``maps``: the shape
+    network's entropy map against the true entropies and its utility map against the true
+    utilities, beside the entropy and utility models'. Returns ``(table, confusion rows)``:
+    one row per object, its class and the class of each of :data:`SHAPE_TABLES`."""
+    from dataclasses import replace
+
+    if not records or records[0].shape is None:
+        return {}, []
+    sel = pred.selection
+    fused = sel if sel.shape_prior else replace(sel, shape_class=1.0, shape_yaw=1.0)
+    alone = replace(sel, shape_class=0.0, shape_yaw=0.0)
+    n_a, n_v = pred.rig.n_azimuths, pred.rig.n_views
+    rows = {t: [] for t in SHAPE_TABLES}
+    confusion = []
+    for r in records:
+        prior = record_prior(r, fused)
+        best, every = chosen_views(r, pred), list(range(n_v))
+        c, y = int(np.argmax(r.shape["class"])), int(np.argmax(r.shape["yaw"]))
+        got = {"shape": (c, y)}
+        for name, views, p in (("views_all", every, None), ("fused_all", every, prior),
+                               ("views_chosen", best, None), ("fused_chosen", best, prior)):
+            got[name] = (class_step(r.class_probs[views], sel.vote, p),
+                         pose_step(views, r.view_probs[views], n_a, sel.yaw_fusion, p))
+        for name, (c, y) in got.items():
+            rows[name].append((r.class_name, c == r.label, y in r.symmetric))
+        confusion.append([r.class_name] + [pred.classes[got[t][0]] for t in SHAPE_TABLES])
+
+    def summary(rs):
+        a = np.array([x[1:] for x in rs], float)
+        return {"class_acc": float(a[:, 0].mean()), "pose_acc": float(a[:, 1].mean()), "objects": len(rs)}
+
+    table = {name: {**summary(rs), "per_class": {c: summary([x for x in rs if x[0] == c])
+                                                 for c in sorted({x[0] for x in rs})}} for name, rs in rows.items()}
+    table["views_adaptive"] = adaptive(records, pred, alone)
+    table["fused_adaptive"] = adaptive(records, pred, fused)
+    table["weights"] = {"class": fused.shape_class, "yaw": fused.shape_yaw}
+    true_e = np.stack([r.entropy for r in records])
+    table["maps"] = {"entropy": {"shape": map_agreement(np.stack([r.shape["entropy"] for r in records]), true_e),
+                                 "entropy_model": map_agreement(np.stack([r.emap.ravel() for r in records]), true_e)}}
+    if records[0].utility is not None:
+        true_u = np.stack([r.utility for r in records])
+        table["maps"]["utility"] = {"shape": map_agreement(np.stack([r.shape["utility"] for r in records]), true_u)}
+        if records[0].umap is not None:
+            table["maps"]["utility"]["utility_model"] = map_agreement(np.stack([r.umap.ravel() for r in records]),
+                                                                      true_u)
+    return table, confusion
+
+
 # ------------------------------------------------------------ end to end from the mesh
 def mesh_variants(index: int, cfg: EvalConfig, n_azimuths: int) -> list[tuple[str, float]]:
     """What to do to test mesh number ``index``: ``("turn", degrees)`` for each discrete and continuous turn,
@@ -387,10 +460,11 @@ def record_prediction(rec: ObjectRecord, pred: Predictor, extra: list[int] | Non
     default :func:`chosen_views`) taken as the stopping rule says; ``extra``: as many of these
     views voted over as :attr:`Prediction.extra`."""
     best = chosen_views(rec, pred) if chosen is None else chosen
-    r = pred.decide(best, rec.class_probs[best], rec.view_probs[best])
+    prior = record_prior(rec, pred.selection)
+    r = pred.decide(best, rec.class_probs[best], rec.view_probs[best], prior=prior)
     if extra is not None:
         ex = list(extra[:len(r.views_used)])
-        r.extra = pred.decide(ex, rec.class_probs[ex], rec.view_probs[ex], adaptive=False)
+        r.extra = pred.decide(ex, rec.class_probs[ex], rec.view_probs[ex], adaptive=False, prior=prior)
     return r
 
 
@@ -510,6 +584,8 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
     with phase("turned and noisy meshes (end to end)", log):
         variants = predict_variants(records, root, pred, cfg, log=log)
+    with phase("shape network alone, views alone, fused", log):
+        shape, shape_confusion = shape_tables(records, pred)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))
                  for r in records if len(r.symmetric) > 1]
     metrics = {
@@ -530,11 +606,15 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         "end_to_end_random_views": ({"rotated": turned(records, variants, n_a, True),
                                      "continuous_yaw": continuous(records, variants, n_a, True),
                                      "noise": noisy(records, variants, True)} if cfg.random_baseline else {}),
+        "shape": shape,
         "train_fraction": train_fraction(Path(models), (fraction_models or {}).get("views")),
         "train_fraction_objects": train_fraction(Path(models), (fraction_models or {}).get("objects")),
     }
     write_json(out / "metrics.json", metrics)
     write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
+    if shape_confusion:
+        write_csv(out / "shape_confusion.csv", ["actual", *SHAPE_TABLES], shape_confusion)
+        confusion_png([(row[0], row[1]) for row in shape_confusion], reader.classes, out / "shape_confusion.png")
     write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
     write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
     for name in ("train_fraction", "train_fraction_objects"):

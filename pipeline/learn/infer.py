@@ -9,6 +9,10 @@ class probability); the pose is the yaw about +Z (:mod:`pipeline.learn.pose`) un
 ``select.yaw_fusion``: the paper's majority vote over the views' azimuth offsets
 (``vote_step``, always reported) or the mode of the views' yaw distributions summed or
 multiplied (``step``), and a continuous yaw read from the same distribution (``yaw_deg``).
+With a shape network and a shape prior (``select.shape_class``, ``select.shape_yaw``:
+:class:`pipeline.learn.adaptive.ShapePrior`) the class is the argmax of the class posterior
+that starts from the shape's, and the pose (``step``, ``yaw_deg``) is read from the yaw
+posterior that starts from the shape's (``vote_step`` stays the views' own vote).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import DataSpec, SelectConfig
-from .adaptive import LOG_FLOOR, step, views_taken
+from .adaptive import LOG_FLOOR, ShapePrior, class_posterior, shape_prior, step, views_taken, yaw_posterior
 from .pose import continuous_yaw, fused_yaw, ring_agreement, step_of, vote_yaw
 from .selection import SCORE_MAP, choose_views
 
@@ -38,7 +42,8 @@ class Prediction:
     strategy chose (the first ``len(views_used)`` were taken); ``maps`` {name: (rings,
     azimuths) nested list}, e.g. the utility map the views were chosen from. ``depth`` ((k,
     S, S) uint8, the views used) is for pictures and never in the JSON; ``extra`` is the
-    vote over extra views of the same mesh (a baseline).
+    vote over extra views of the same mesh (a baseline); ``shape`` the shape network's own
+    answer from the voxels (:meth:`pipeline.learn.adaptive.ShapePrior.to_json`; empty without one).
     """
 
     source: str
@@ -53,6 +58,7 @@ class Prediction:
     maps: dict = field(default_factory=dict)
     depth: np.ndarray | None = None
     extra: "Prediction | None" = None
+    shape: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         """The JSON form ``predict`` prints: ``class`` for :attr:`class_name`, each map under its
@@ -60,7 +66,7 @@ class Prediction:
         out = {"source": self.source, "class": self.class_name, "label": self.label,
                "confidence": self.confidence, "class_votes": self.class_votes, "pose": self.pose,
                "views_used": self.views_used, "views_planned": self.views_planned, "per_view": self.per_view,
-               **self.maps}
+               **({"shape": self.shape} if self.shape else {}), **self.maps}
         if self.extra is not None:
             out["extra"] = self.extra.to_json()
         return out
@@ -117,12 +123,23 @@ def vote_class(probs: np.ndarray, method: str = "majority") -> tuple[int, float,
     return int(best), float(score[best] / len(probs)), int(votes[best])
 
 
-def pose_step(views, view_probs: np.ndarray, n_azimuths: int, fusion: str) -> int:
+def pose_step(views, view_probs: np.ndarray, n_azimuths: int, fusion: str, prior: ShapePrior | None = None) -> int:
     """The turn in rig steps the views say under ``fusion``: the paper's vote, or the mode of
-    the fused yaw distribution (:func:`pipeline.learn.pose.fused_yaw`)."""
+    the fused yaw distribution (:func:`pipeline.learn.pose.fused_yaw`); with a shape ``prior``
+    the mode of :func:`pipeline.learn.adaptive.yaw_posterior` (``vote`` read from the sum)."""
+    if prior is not None and prior.yaw_weight:
+        return int(np.argmax(yaw_posterior(views, view_probs, n_azimuths, fusion, prior)))
     if fusion == "vote":
         return vote_yaw(views, view_probs, n_azimuths)[0]
     return int(np.argmax(fused_yaw(views, view_probs, n_azimuths, fusion)))
+
+
+def class_step(class_probs: np.ndarray, vote: str, prior: ShapePrior | None = None) -> int:
+    """The class the views say under ``vote`` (:func:`vote_class`); with a shape ``prior`` the
+    argmax of :func:`pipeline.learn.adaptive.class_posterior`."""
+    if prior is not None and prior.class_weight:
+        return int(np.argmax(class_posterior(class_probs, prior)))
+    return vote_class(class_probs, vote)[0]
 
 
 def _threaded(fn, items) -> list:
@@ -175,6 +192,18 @@ class Predictor:
         """(N, 56, 56, 56) bool -> (N, rings, azimuths) predicted utility maps."""
         raise NotImplementedError(f"{type(self).__name__} has no utility model")
 
+    def shape_outputs(self, voxels: np.ndarray) -> dict | None:
+        """(N, 56, 56, 56) bool -> the shape network's heads (:func:`pipeline.learn.shape.shape_outputs`:
+        ``class`` and ``yaw`` softmaxes, ``entropy`` and ``utility`` maps), or None without one."""
+        return None
+
+    def shape_priors(self, voxels: np.ndarray) -> list[ShapePrior | None]:
+        """One :class:`ShapePrior` per grid under :attr:`selection`'s weights (None: no prior)."""
+        out = self.shape_outputs(voxels) if self.selection.shape_prior else None
+        if out is None:
+            return [None] * len(voxels)
+        return [shape_prior(self.selection, c, y) for c, y in zip(out["class"], out["yaw"])]
+
     def selection_maps(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray]:
         """``(name, (N, rings, azimuths) maps)`` the strategy ranks views by
         (:data:`pipeline.learn.selection.SCORE_MAP`; ``coverage``: zeros, named None)."""
@@ -208,7 +237,7 @@ class Predictor:
         name, maps = self.selection_maps(vox[None])
         return self.take_views(self.best_views(maps[0]),
                                lambda views: encode_depth_counts(self.renderer(v, faces, views=views))[0],
-                               {name: maps[0]} if name else None, source)
+                               {name: maps[0]} if name else None, source, self.shape_priors(vox[None])[0])
 
     def predict_points(self, points: np.ndarray, source: str = "") -> Prediction:
         """The same path for an object given as points (a scene candidate): voxels from the
@@ -221,14 +250,15 @@ class Predictor:
         name, maps = self.selection_maps(vox[None])
         return self.take_views(self.best_views(maps[0]),
                                lambda views: encode_depth_counts(render_points(p, self.rig, views=views))[0],
-                               {name: maps[0]} if name else None, source)
+                               {name: maps[0]} if name else None, source, self.shape_priors(vox[None])[0])
 
-    def take_views(self, planned: list[int], render, maps: dict | None, source: str = "") -> Prediction:
+    def take_views(self, planned: list[int], render, maps: dict | None, source: str = "",
+                   prior: ShapePrior | None = None) -> Prediction:
         """Render and classify the planned views (``render(views) -> (n, H, W) uint8``): all at
         once without a stopping rule, else one at a time until the rule stops."""
         if self.selection.stop_class <= 0:
             depth = render(planned)
-            return self.decide(planned, *self.classify(depth), maps=maps, source=source, depth=depth)
+            return self.decide(planned, *self.classify(depth), maps=maps, source=source, depth=depth, prior=prior)
         depth, cps, vps = [], [], []
         for j, view in enumerate(planned):
             depth.append(render([view])[0])
@@ -236,9 +266,10 @@ class Predictor:
             cps.append(cp[0])
             vps.append(vp[0])
             if step(planned[:j + 1], np.array(cps), np.array(vps), self.selection, self.rig.n_azimuths,
-                    len(planned)).stop:
+                    len(planned), prior).stop:
                 break
-        return self.decide(planned, np.array(cps), np.array(vps), maps=maps, source=source, depth=np.stack(depth))
+        return self.decide(planned, np.array(cps), np.array(vps), maps=maps, source=source, depth=np.stack(depth),
+                           prior=prior)
 
     def predict_many(self, meshes: list[tuple[np.ndarray, np.ndarray]], sources: list[str] | None = None,
                      keep_depth: bool = False, extra_views: list[list[int]] | None = None) -> list[Prediction]:
@@ -256,7 +287,9 @@ class Predictor:
             return []
         prepared = _threaded(lambda m: prepare_mesh(m[0], m[1], self.spec), meshes)
         norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
-        name, maps = self.selection_maps(np.stack([p[1] for p in prepared]))
+        grids = np.stack([p[1] for p in prepared])
+        name, maps = self.selection_maps(grids)
+        priors = self.shape_priors(grids)
         planned = [self.best_views(e) for e in maps]
         seen = [_Seen() for _ in meshes]
         active = list(range(len(meshes)))
@@ -264,7 +297,7 @@ class Predictor:
                   else (max(map(len, planned)),))
         for size in rounds:
             self._see(norm, seen, {i: planned[i][len(seen[i].views):len(seen[i].views) + size] for i in active})
-            active = [i for i in active if not self._stopped(seen[i], planned[i])]
+            active = [i for i in active if not self._stopped(seen[i], planned[i], priors[i])]
             if not active:
                 break
         out = []
@@ -272,19 +305,19 @@ class Predictor:
             cp, vp = seen[i].probs()
             out.append(self.decide(vs, cp, vp, maps={name: maps[i]} if name else None,
                                    source=sources[i] if sources else "",
-                                   depth=np.stack(seen[i].depth) if keep_depth else None))
+                                   depth=np.stack(seen[i].depth) if keep_depth else None, prior=priors[i]))
         if extra_views is not None:   # as many extra views as the chosen ones took
             want = [list(x[:len(r.views_used)]) for x, r in zip(extra_views, out)]
             self._see(norm, seen, {i: [v for v in w if v not in seen[i].at] for i, w in enumerate(want)})
             for i, w in enumerate(want):
                 cp, vp = seen[i].probs(w)
-                out[i].extra = self.decide(w, cp, vp, adaptive=False)
+                out[i].extra = self.decide(w, cp, vp, adaptive=False, prior=priors[i])
         return out
 
-    def _stopped(self, seen: "_Seen", planned: list[int]) -> bool:
+    def _stopped(self, seen: "_Seen", planned: list[int], prior: ShapePrior | None = None) -> bool:
         """Whether the views seen so far (a prefix of ``planned``) end the stopping rule's walk."""
         return len(seen.views) >= len(planned) or views_taken(
-            seen.views, *seen.probs(), self.selection, self.rig.n_azimuths, len(planned))[1][-1].stop
+            seen.views, *seen.probs(), self.selection, self.rig.n_azimuths, len(planned), prior)[1][-1].stop
 
     def _see(self, norm, seen: list["_Seen"], views: dict[int, list[int]]) -> None:
         """Render and classify ``views[i]`` of mesh ``norm[i]``, all meshes' views in one batch."""
@@ -303,21 +336,27 @@ class Predictor:
             start += len(d)
 
     def decide(self, views, class_probs, view_probs, maps: dict | None = None, source="",
-               depth=None, adaptive: bool = True) -> Prediction:
+               depth=None, adaptive: bool = True, prior: ShapePrior | None = None) -> Prediction:
         """Votes over the planned views, in order, as far as the stopping rule takes them
         (``adaptive`` False: all of them; softmaxes may be given for a prefix only, the views
         taken one at a time) -> the :class:`Prediction` (``maps``: {name: (rings, azimuths)
-        map} reported beside it, e.g. the entropy map the views were chosen from)."""
+        map} reported beside it, e.g. the entropy map the views were chosen from; ``prior``:
+        the shape network's, the posteriors' start)."""
         n_a, sel = self.rig.n_azimuths, self.selection
         planned = [int(v) for v in views]
         if adaptive:
-            m, states = views_taken(planned[:len(class_probs)], class_probs, view_probs, sel, n_a)
+            m, states = views_taken(planned[:len(class_probs)], class_probs, view_probs, sel, n_a, prior=prior)
         else:
             m, states = len(class_probs), [None] * len(class_probs)
         views, class_probs, view_probs = planned[:m], class_probs[:m], view_probs[:m]
         label, conf, votes = vote_class(class_probs, sel.vote)
+        if prior is not None and prior.class_weight:
+            label = class_step(class_probs, sel.vote, prior)
+            conf = float(class_posterior(class_probs, prior)[label])
+            votes = int(np.sum(np.asarray(class_probs).argmax(1) == label))
         vote_step, vconf, pvotes = vote_yaw(views, view_probs, n_a)
-        dist = fused_yaw(views, view_probs, n_a, sel.yaw_fusion)
+        dist = yaw_posterior(views, view_probs, n_a, "sum" if sel.yaw_fusion == "vote" else sel.yaw_fusion, prior) \
+            if prior is not None and prior.yaw_weight else fused_yaw(views, view_probs, n_a, sel.yaw_fusion)
         yaw = continuous_yaw(dist)
         per_view = []
         for v, cp, vp, s in zip(views, class_probs, view_probs, states):
@@ -328,7 +367,7 @@ class Predictor:
                              "viewpoint_prob": round(float(vp[p]), 4),
                              **({"class_posterior": round(s.class_conf, 4), "yaw_posterior": round(s.yaw_conf, 4)}
                                 if s is not None else {})})
-        pose = {"step": pose_step(views, view_probs, n_a, sel.yaw_fusion), "fusion": sel.yaw_fusion,
+        pose = {"step": pose_step(views, view_probs, n_a, sel.yaw_fusion, prior), "fusion": sel.yaw_fusion,
                 "yaw_deg": round(yaw, 2), "yaw_step": step_of(yaw, n_a), "vote_step": vote_step,
                 "vote_deg": vote_step * 360.0 / n_a, "votes": pvotes, "confidence": round(vconf, 4),
                 "yaw_distribution": np.round(dist, 4).tolist(),
@@ -336,7 +375,8 @@ class Predictor:
         return Prediction(source=source, class_name=self.classes[label], label=label, confidence=round(conf, 4),
                           class_votes=votes, pose=pose, views_used=views, per_view=per_view, views_planned=planned,
                           maps={name: np.round(m_, 4).tolist() for name, m_ in (maps or {}).items()},
-                          depth=None if depth is None else depth[:m])
+                          depth=None if depth is None else depth[:m],
+                          shape=prior.to_json(self.classes) if prior is not None else {})
 
 
 class NetworkPredictor(Predictor):
@@ -369,6 +409,22 @@ class NetworkPredictor(Predictor):
         elif SCORE_MAP[self.selection.strategy] in ("utility", "mean_utility"):
             raise DatasetError(f"{models / 'utility' / 'model.pt'}: no utility model for select.strategy "
                                f"{self.selection.strategy} (run the utility_labels and train_utility stages)")
+        self.shape_model = self.shape_card = None
+        if (models / "shape" / "model.pt").is_file():
+            self.shape_model, self.shape_card = load_model(models / "shape" / "model.pt", self.classes)
+            if self.shape_card.get("data_params") != p:
+                raise DatasetError(f"{models}: the shape network was trained on data made with other params")
+        elif self.selection.shape_prior:
+            raise DatasetError(f"{models / 'shape' / 'model.pt'}: no shape network for select.shape_class / "
+                               f"select.shape_yaw (run the train_shape stage, or set both to 0)")
+
+    def shape_outputs(self, voxels: np.ndarray) -> dict | None:
+        """In the precision the shape network trained in."""
+        if self.shape_model is None:
+            return None
+        from .shape import shape_outputs
+
+        return shape_outputs(self.shape_model, voxels, self.shape_card["params"]["precision"])
 
     def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
         if self.utility_model is None:

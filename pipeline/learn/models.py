@@ -11,6 +11,9 @@
   replicated to 3 channels and normalized with the ImageNet mean/std inside the
   model, so ImageNet weights apply), or ``convnet``, a small plain CNN for CPUs
   (:func:`convnet`).
+* :class:`ShapeNet` — voxel grid (N, 1, 56, 56, 56) -> the shape network's four heads: the
+  entropy map (60), the utility map (60), class logits (C) and yaw logits over the rig's
+  azimuth steps (12), from one trunk shared by all heads or from two (maps; class and yaw).
 """
 
 from __future__ import annotations
@@ -64,6 +67,59 @@ class EntropyNet(nn.Module):
 
     def forward(self, x):
         return self.head(torch.cat([self._branch(self.b3, x), self._branch(self.b5, x)], dim=1))
+
+
+def shape_trunk(width: int = 16, hidden: int = 256, dropout: float = 0.3, grid: int = 56) -> nn.Sequential:
+    """(N, 1, G, G, G) occupancy -> (N, hidden) features: 2x2x2 max pooling (56³ -> 28³, a
+    VoxNet-sized grid), three 3³ convolutions of ``width``, 2·width and 4·width channels (batch
+    norm, ReLU; 2x2x2 max pooling after the first two: 28³ -> 14³ -> 7³), flattened (where things
+    are in the grid is kept: the yaw head needs it), a fully connected layer, ReLU and dropout.
+    About 72 M multiply-adds per object at width 16."""
+    def block(cin, cout, pool):
+        return [nn.Conv3d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm3d(cout), nn.ReLU(inplace=True)] + (
+            [nn.MaxPool3d(2)] if pool else [])
+
+    side = grid // 2 // 2 // 2
+    return nn.Sequential(nn.MaxPool3d(2), *block(1, width, True), *block(width, 2 * width, True),
+                         *block(2 * width, 4 * width, False), nn.Flatten(),
+                         nn.Linear(4 * width * side ** 3, hidden), nn.ReLU(inplace=True), nn.Dropout(dropout))
+
+
+#: the shape network's heads, in the order :meth:`ShapeNet.forward` returns them
+SHAPE_HEADS = ("entropy", "utility", "class", "yaw")
+
+
+class ShapeNet(nn.Module):
+    """The shape network: one voxel grid -> ``(entropy map (N, n_views), utility map (N,
+    n_views), class logits (N, C), yaw logits (N, n_azimuths))``.
+
+    Yaw convention (:mod:`pipeline.learn.pose`): yaw logit ``s`` is the object turned
+    counter-clockwise about +Z, seen from above, by ``s`` azimuth steps from its canonical
+    frame. ``trunks`` 1: all heads on one trunk; 2: the maps on one, class and yaw on another."""
+
+    def __init__(self, n_classes: int, n_views: int = 60, n_azimuths: int = 12, trunks: int = 1, width: int = 16,
+                 hidden: int = 256, dropout: float = 0.3, grid: int = 56):
+        super().__init__()
+        if trunks not in (1, 2):
+            raise ValueError(f"trunks must be 1 or 2, not {trunks}")
+        self.maps_trunk = shape_trunk(width, hidden, dropout, grid)
+        self.shape_trunk = self.maps_trunk if trunks == 1 else shape_trunk(width, hidden, dropout, grid)
+        self.entropy_head = nn.Linear(hidden, n_views)
+        self.utility_head = nn.Linear(hidden, n_views)
+        self.class_head = nn.Linear(hidden, n_classes)
+        self.yaw_head = nn.Linear(hidden, n_azimuths)
+
+    def start_at(self, mean_entropy, mean_utility) -> None:
+        """The map heads start from the training means (as :meth:`EntropyNet.start_at`)."""
+        with torch.no_grad():
+            for head, mean in ((self.entropy_head, mean_entropy), (self.utility_head, mean_utility)):
+                head.bias.copy_(torch.as_tensor(mean, dtype=head.bias.dtype))
+                head.weight.mul_(0.01)
+
+    def forward(self, x):
+        m = self.maps_trunk(x)
+        s = m if self.shape_trunk is self.maps_trunk else self.shape_trunk(x)
+        return self.entropy_head(m), self.utility_head(m), self.class_head(s), self.yaw_head(s)
 
 
 BACKBONES = ("convnet", "mobilenet_v2", "vgg16")
@@ -212,11 +268,14 @@ def load_model(path: str | Path, expect_classes: list[str] | None = None):
     if card["model"] == "EntropyNet":
         model = EntropyNet(card["grid"], card["n_views"], p["filters"], p["hidden"], p["conv_dropout"],
                            p["fc_dropout"], p["pool"])
+    elif card["model"] == "ShapeNet":
+        model = ShapeNet(len(card["classes"]), card["n_views"], card["n_azimuths"], p["trunks"], p["width"],
+                         p["hidden"], p["dropout"], card["grid"])
     else:
         model = ViewClassifier(len(card["classes"]), card["n_views"], card["backbone"], width=p.get("width", 32))
         card.setdefault("input_size", card.get("image_size"))   # cards written before the rename
     model.load_state_dict(blob["state_dict"])
-    if card["model"] != "EntropyNet":   # as it trained: channels-last (bf16 inference ~3x faster so)
+    if card["model"] == "ViewClassifier":   # as it trained: channels-last (bf16 inference ~3x faster so)
         model = model.to(memory_format=torch.channels_last)
     return model.eval(), card
 

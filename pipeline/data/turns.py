@@ -1,0 +1,127 @@
+"""Voxel grids of each mesh turned about +Z by every azimuth step of the rig (the shape
+network's training copies), cached by the mesh file's sha256.
+
+Turn ``s`` of a mesh is the normalized mesh turned counter-clockwise about +Z (seen from
+above) by ``s * 360 / n_azimuths`` degrees (:func:`pipeline.learn.pose.rotate_z`), then
+normalized and voxelized again as ``spec`` says (:func:`pipeline.data.process.prepare_mesh`):
+exactly what ``evaluate`` and ``predict`` voxelize for a mesh turned by that angle. Turn 0
+is the object's own grid. The grids are stored bit-packed, ``(n_azimuths, G³ / 8)`` uint8
+(``np.packbits`` of the C-order grid), one file per mesh under
+``ROOT/<turn config>/<sha[:2]>/<sha>.npz``; the turn config is a hash of the frame, the
+voxels, the number of turns and the shaping code, so any change makes new files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..config import DataSpec
+from ..core.errors import DatasetError
+from ..core.fileio import atomic_write
+
+
+def turned_grids(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec) -> np.ndarray:
+    """(n_azimuths, G, G, G) bool: the grids of the normalized mesh ``vertices`` turned by
+    each azimuth step of ``spec.rig`` (module docstring)."""
+    from ..learn.pose import rotate_z
+    from .process import prepare_mesh
+
+    step = 360.0 / spec.rig.n_azimuths
+    return np.stack([prepare_mesh(rotate_z(vertices, s * step), faces, spec)[1]
+                     for s in range(spec.rig.n_azimuths)])
+
+
+def pack_grids(grids: np.ndarray) -> np.ndarray:
+    """(T, G, G, G) bool -> (T, G³ / 8) uint8, bit-packed in C order."""
+    grids = np.asarray(grids, bool)
+    return np.packbits(grids.reshape(len(grids), -1), axis=1)
+
+
+def unpack_grids(packed: np.ndarray, grid: int) -> np.ndarray:
+    """(T, G³ / 8) uint8 -> (T, G, G, G) bool (the inverse of :func:`pack_grids`)."""
+    packed = np.asarray(packed, np.uint8)
+    return np.unpackbits(packed, axis=-1, count=grid ** 3).reshape(*packed.shape[:-1], grid, grid, grid).astype(bool)
+
+
+def turn_config(spec: DataSpec) -> str:
+    """Hash of what shapes the turned grids: frame, voxels, number of turns and the shaping code."""
+    from .fingerprint import code_fingerprint
+
+    blob = json.dumps({"frame": spec.frame.normalize, "voxels": [spec.voxels.grid, spec.voxels.pad, spec.voxels.fill],
+                       "turns": spec.rig.n_azimuths, "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class TurnCache:
+    """The packed turned grids of meshes by content (one ``.npz`` per mesh sha256)."""
+
+    def __init__(self, root: str | Path, spec: DataSpec):
+        self.spec = spec
+        self.dir = Path(root) / turn_config(spec)
+
+    def path(self, sha256: str) -> Path:
+        return self.dir / sha256[:2] / f"{sha256}.npz"
+
+    def get(self, sha256: str) -> np.ndarray | None:
+        """The packed grids of a mesh made before (None: not yet, or a damaged file: made again)."""
+        try:
+            with np.load(self.path(sha256), allow_pickle=False) as z:
+                packed = z["packed"]
+        except Exception:
+            return None
+        return packed if packed.shape[0] == self.spec.rig.n_azimuths else None
+
+    def put(self, sha256: str, packed: np.ndarray) -> None:
+        path = self.path(sha256)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, lambda f: np.savez_compressed(f, packed=packed), durable=False)
+
+
+def _make(root: Path, entry: dict, spec: DataSpec) -> np.ndarray:
+    """One manifest entry's packed turned grids, from its mesh file (checked against its sha256)."""
+    from ..geometry.meshio import load_mesh
+    from ..geometry.normalize import normalize
+    from .dataset import safe_join
+
+    path = safe_join(root, entry["path"])
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot read the mesh to turn it ({e.strerror or e})") from None
+    if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+        raise DatasetError(f"{path}: the mesh changed since the manifest was made (run the prepare stage again)")
+    v, f = load_mesh(path, data)
+    v, _ = normalize(v, f, spec.frame.normalize)
+    return pack_grids(turned_grids(v, f, spec))
+
+
+def turn_grids(root: str | Path, entries: list[dict], spec: DataSpec, cache_dir: str | Path, jobs: int = 0,
+               progress: bool = True, log=print) -> dict[str, np.ndarray]:
+    """{object_id: (n_azimuths, G³ / 8) packed grids} of manifest ``entries`` (meshes under
+    ``root``), made where the cache lacks them (``jobs`` processes, 0: all cores) and cached."""
+    import os
+
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    cache = TurnCache(cache_dir, spec)
+    out = {e["object_id"]: cache.get(e["sha256"]) for e in entries}
+    todo = [e for e in entries if out[e["object_id"]] is None]
+    log(f"turned grids: {len(entries) - len(todo)} of {len(entries)} objects cached, {len(todo)} to voxelize "
+        f"at {spec.rig.n_azimuths} turns")
+    if not todo:
+        return out
+    n_jobs = jobs or os.cpu_count() or 1
+    results = Parallel(n_jobs=n_jobs, return_as="generator", batch_size=4)(
+        delayed(_make)(Path(root), e, spec) for e in todo)
+    with tqdm(total=len(todo), desc="turned grids", unit="obj", disable=not progress or None,
+              dynamic_ncols=True) as bar:
+        for e, packed in zip(todo, results):
+            cache.put(e["sha256"], packed)
+            out[e["object_id"]] = packed
+            bar.update(1)
+    return out

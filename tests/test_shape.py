@@ -203,7 +203,8 @@ def test_the_shape_stage_writes_its_model_and_figures(shape_model, trained_model
     from pipeline.data.shards import SplitReader
     from pipeline.learn.shape import shape_outputs
 
-    objs = list(SplitReader(trained_models / "shards/test").objects(columns=["object_id", "label", "voxels", "entropy"]))
+    cols = ["object_id", "label", "voxels", "entropy"]
+    objs = list(SplitReader(trained_models / "shards/test").objects(columns=cols))
     out = shape_outputs(model, np.stack([o["voxels"] for o in objs]), card["params"]["precision"])
     labels = np.array([o["label"] for o in objs])
     assert m["test_class_acc"] == pytest.approx(float((out["class"].argmax(1) == labels).mean()))
@@ -250,3 +251,34 @@ def test_network_predictor_reads_the_shape_network_and_evaluate_reports_it(train
     shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("shape"))
     with pytest.raises(DatasetError, match="train_shape"):
         NetworkPredictor(tmp_path / "models", selection=sel)
+
+
+def test_a_grid_symmetric_under_a_half_turn_leaves_that_tie_unsplit():
+    from pipeline.learn.pose import half_turn_iou
+
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.0, 0.5, 0.3))
+    spec = DataSpec()
+    assert half_turn_iou(prepare_mesh(np.asarray(box.vertices), np.asarray(box.faces), spec)[1]) == 1.0
+    v, f = disc_and_block()
+    assert half_turn_iou(prepare_mesh(v, f, spec)[1]) < 0.9
+    # views split between a turn and its half turn: the yaw never reaches 0.7 ...
+    sel = SelectConfig(stop_class=0.9, stop_yaw=0.7, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,
+                       half_turn_iou=0.9)
+    views = [0, 14, 27]
+    cp = np.tile([0.98, 0.01, 0.01], (3, 1))
+    vp = np.full((3, 60), 0.0)
+    for j, v_ in enumerate(views):       # each view: its own azimuth (turn 0) or the opposite one (turn 6)
+        vp[j, v_] = vp[j, (v_ // 12) * 12 + (v_ % 12 + 6) % 12] = 0.5
+    flat = np.full(12, 1 / 12)
+    from pipeline.learn.adaptive import shape_prior
+
+    split = shape_prior(sel, [0.9, 0.05, 0.05], flat, half_iou=0.5)
+    assert split.ties == () and views_taken(views, cp, vp, sel, 12, prior=split)[0] == 3
+    # ... but a grid that matches its half turn leaves the tie unsplit: one view
+    tied = shape_prior(sel, [0.9, 0.05, 0.05], flat, half_iou=0.95)
+    assert tied.ties == (6,)
+    m, states = views_taken(views, cp, vp, sel, 12, prior=tied)
+    assert m == 1 and states[0].yaw_conf == pytest.approx(1.0, abs=1e-4)
+    assert shape_prior(replace(sel, half_turn_iou=0.0), [0.9, 0.05, 0.05], flat, half_iou=1.0).ties == ()

@@ -35,6 +35,9 @@ class SelectConfig:
     shape_class: float = 0.0   # weight of the shape network's class log-probabilities in the views' class
                                # posterior (0: no shape prior, the paper; pipeline.learn.adaptive.ShapePrior)
     shape_yaw: float = 0.0     # ... and of its yaw log-probabilities in the views' yaw posterior
+    half_turn_iou: float = 0.0 # with a shape prior: a grid that matches itself turned by 180 degrees with at
+                               # least this IoU leaves the tie between a turn and its half turn unsplit when
+                               # the rule stops (0: never)
 
     def __post_init__(self):
         _choice("select", "strategy", self.strategy, STRATEGIES)
@@ -44,6 +47,8 @@ class SelectConfig:
             raise ValueError("select.k and select.min_distance must be >= 0")
         if not (0 <= self.stop_class <= 1 and 0 <= self.stop_yaw <= 1):
             raise ValueError("select.stop_class and select.stop_yaw must be in [0, 1] (0: no early stop)")
+        if not 0 <= self.half_turn_iou <= 1:
+            raise ValueError("select.half_turn_iou must be in [0, 1] (0: never)")
         if self.shape_class < 0 or self.shape_yaw < 0:
             raise ValueError("select.shape_class and select.shape_yaw must be >= 0 (0: no shape prior)")
 

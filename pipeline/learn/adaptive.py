@@ -13,7 +13,11 @@ object's voxel grid, ``select.shape_class`` and ``select.shape_yaw`` their weigh
 posteriors start from it: the class posterior is ``softmax(w_c log q + sum log p)`` and the
 yaw posterior is the views' yaw posterior times the shape's yaw softmax to the power ``w_y``,
 normalized (:func:`class_posterior`, :func:`yaw_posterior`; each probability floored), so the
-rule may stop after one view when the shape and that view agree.
+rule may stop after one view when the shape and that view agree. An object whose voxel grid
+matches itself turned by half a turn (IoU at least ``select.half_turn_iou``,
+:func:`pipeline.learn.pose.half_turn_iou`) is symmetric under it, whatever the views say: for
+it the rule reads the yaw posterior's confidence with each turn and its half turn together
+(:func:`yaw_confidence`), so the split between them does not keep it taking views.
 
 The views stop at the first m (1 <= m <= k) where the class posterior's maximum is at
 least ``select.stop_class`` **and** the yaw posterior's maximum at least
@@ -44,6 +48,7 @@ class ShapePrior:
     yaw_probs: np.ndarray
     class_weight: float = 1.0
     yaw_weight: float = 1.0
+    ties: tuple = ()    # turns (steps) under which the grid matches itself: left unsplit by the stop rule
 
     def to_json(self, classes: list[str]) -> dict:
         c, y = int(np.argmax(self.class_probs)), int(np.argmax(self.yaw_probs))
@@ -52,12 +57,23 @@ class ShapePrior:
                 "yaw_weight": self.yaw_weight}
 
 
-def shape_prior(sel: SelectConfig, class_probs, yaw_probs) -> ShapePrior | None:
-    """The prior of ``sel``'s weights (None where ``sel`` has no shape prior)."""
+def shape_prior(sel: SelectConfig, class_probs, yaw_probs, half_iou: float = 0.0) -> ShapePrior | None:
+    """The prior of ``sel``'s weights (None where ``sel`` has no shape prior); ``half_iou``: the
+    grid's :func:`pipeline.learn.pose.half_turn_iou` (a half-turn tie where it reaches
+    ``sel.half_turn_iou``)."""
     if not sel.shape_prior:
         return None
-    return ShapePrior(np.asarray(class_probs, np.float64), np.asarray(yaw_probs, np.float64), sel.shape_class,
-                      sel.shape_yaw)
+    yaw_probs = np.asarray(yaw_probs, np.float64)
+    ties = (len(yaw_probs) // 2,) if sel.half_turn_iou > 0 and half_iou >= sel.half_turn_iou else ()
+    return ShapePrior(np.asarray(class_probs, np.float64), yaw_probs, sel.shape_class, sel.shape_yaw, ties)
+
+
+def yaw_confidence(posterior: np.ndarray, prior: ShapePrior | None = None) -> float:
+    """The largest mass of one turn, or with the prior's ties, of one turn and its tied turns together."""
+    p = np.asarray(posterior, np.float64)
+    if prior is None or not prior.ties:
+        return float(p.max())
+    return float(max(sum(p[(s + d) % len(p)] for d in {0, *prior.ties}) for s in range(len(p))))
 
 
 def _normalized_exp(logp: np.ndarray) -> np.ndarray:
@@ -109,7 +125,7 @@ def step(views, class_probs, view_probs, sel: SelectConfig, n_azimuths: int, k: 
     """The state after the views seen so far (``views``, their softmaxes; ``k``: the most
     views the rule may take; ``prior``: the shape's, if any)."""
     c = float(class_posterior(class_probs, prior).max())
-    y = float(yaw_posterior(views, view_probs, n_azimuths, stop_fusion(sel), prior).max())
+    y = yaw_confidence(yaw_posterior(views, view_probs, n_azimuths, stop_fusion(sel), prior), prior)
     confident = sel.stop_class > 0 and c >= sel.stop_class and y >= sel.stop_yaw
     return StopState(len(views), c, y, confident or len(views) >= k)
 

@@ -49,7 +49,7 @@ from ..geometry.meshio import load_mesh
 from .adaptive import ShapePrior, shape_prior, views_taken
 from .infer import NetworkPredictor, Prediction, Predictor, class_step, pose_step, vote_class
 from .plots import adaptive_png, confusion_png, selection_curve_png, views_per_class_png
-from .pose import ring_agreement, rotate_z, step_of, symmetry_steps, yaw_error
+from .pose import half_turn_iou, ring_agreement, rotate_z, step_of, symmetry_steps, yaw_error
 from .selection import SCORE_MAP, choose_views, random_views, top_views
 from .utility import map_agreement, view_utility
 
@@ -74,7 +74,8 @@ class ObjectRecord:
 
 def record_prior(rec: ObjectRecord, sel: SelectConfig) -> ShapePrior | None:
     """The shape prior of a record under ``sel``'s weights (None: no shape network or no prior)."""
-    return None if rec.shape is None else shape_prior(sel, rec.shape["class"], rec.shape["yaw"])
+    return None if rec.shape is None else shape_prior(sel, rec.shape["class"], rec.shape["yaw"],
+                                                      rec.shape.get("half_turn_iou", 0.0))
 
 
 def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str], limit: int | None = None,
@@ -105,7 +106,8 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
                                     sources.get(o["object_id"], ""), np.asarray(o["entropy"]), emaps[j],
                                     cp[views], vp[views], sym, umaps[j],
                                     view_utility(cp[views], vp[views], int(o["label"]), sym, n_a, pred.yaw_weight),
-                                    None if sh is None else {h: a[j] for h, a in sh.items()}))
+                                    None if sh is None else {**{h: a[j] for h, a in sh.items()},
+                                                             "half_turn_iou": half_turn_iou(vox[j])}))
         pending.clear()
         log(f"evaluate: {len(out)} objects classified")
 
@@ -541,7 +543,7 @@ def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=prin
     reader = SplitReader(train_dir)
     ids = [o["object_id"] for o in reader.objects(columns=["object_id"])]
     held_out = None
-    for card in (pred.card, pred.entropy_card, pred.utility_card):
+    for card in (pred.card, pred.entropy_card, pred.utility_card, getattr(pred, "shape_card", None)):
         if card is None:
             continue
         _, val = choose_objects(ids, 1.0, card["params"]["val_fraction"], card["params"]["seed"])

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..config import DataSpec, SelectConfig
 from .adaptive import LOG_FLOOR, ShapePrior, class_posterior, shape_prior, step, views_taken, yaw_posterior
-from .pose import continuous_yaw, fused_yaw, ring_agreement, step_of, vote_yaw
+from .pose import continuous_yaw, fused_yaw, half_turn_iou, ring_agreement, step_of, vote_yaw
 from .selection import SCORE_MAP, choose_views
 
 
@@ -202,7 +202,8 @@ class Predictor:
         out = self.shape_outputs(voxels) if self.selection.shape_prior else None
         if out is None:
             return [None] * len(voxels)
-        return [shape_prior(self.selection, c, y) for c, y in zip(out["class"], out["yaw"])]
+        halves = [half_turn_iou(g) if self.selection.half_turn_iou > 0 else 0.0 for g in voxels]
+        return [shape_prior(self.selection, c, y, h) for c, y, h in zip(out["class"], out["yaw"], halves)]
 
     def selection_maps(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray]:
         """``(name, (N, rings, azimuths) maps)`` the strategy ranks views by

@@ -134,6 +134,15 @@ def step_of(yaw_deg: float, n_azimuths: int = 12) -> int:
     return int(round(yaw_deg / (360.0 / n_azimuths))) % n_azimuths
 
 
+def half_turn_iou(grid: np.ndarray) -> float:
+    """IoU of a (G, G, G) voxel grid and the same grid turned by half a turn about +Z (exact on the
+    grid: ``i, j -> G-1-i, G-1-j``); 1: the grid matches itself turned by 180 degrees."""
+    g = np.asarray(grid, bool)
+    t = g[::-1, ::-1, :]
+    union = np.logical_or(g, t).sum()
+    return float(np.logical_and(g, t).sum() / union) if union else 1.0
+
+
 def symmetry_steps(depth: np.ndarray, n_rings: int, n_azimuths: int, iou_mean: float = 0.98,
                    iou_min: float = 0.95, diff_max: float = 3.0) -> set[int]:
     """Azimuth turns (in steps) under which an object's (n_views, H, W) uint8 views match themselves.

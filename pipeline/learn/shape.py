@@ -146,7 +146,8 @@ class ShapeTask(Task):
             got[f"{prefix}yaw_acc"] = float((out["yaw"].argmax(1) == y["yaw"]).mean())
             for m in maps:
                 got[f"{prefix}{m}_mae"] = float(np.abs(out[m] - y[m]).mean())
-                got[f"{prefix}{m}_rank_corr"] = float(np.mean([rank_correlation(a, b) for a, b in zip(out[m], y[m])]))
+                got[f"{prefix}{m}_rank_corr"] = float(np.mean([rank_correlation(a, b)
+                                                                for a, b in zip(out[m], y[m])]))
             return got
 
         m = {}
@@ -162,7 +163,8 @@ class ShapeTask(Task):
     def card(self):
         return {"model": "ShapeNet", "grid": self.grid, "n_azimuths": self.n_az, **self.splits.card(),
                 "heads": ["entropy", "utility", "class", "yaw"], "yaw_weight": self.yaw_weight,
-                "train_mean_entropy": self.mean["entropy"].tolist(), "train_mean_utility": self.mean["utility"].tolist()}
+                "train_mean_entropy": self.mean["entropy"].tolist(),
+                "train_mean_utility": self.mean["utility"].tolist()}
 
 
 def _objects(reader, ids: set, packed: dict | None, utility: dict | None) -> ObjectSet:
@@ -220,7 +222,8 @@ def train_shape(train_dir: str | Path, test_dir: str | Path, manifest: str | Pat
         test = _objects(splits.test, {o["object_id"] for o in splits.test.objects(columns=["object_id"])}, None, None)
         task = ShapeTask(splits, cfg, device(), train, val, test, yaw_weight)
     digest = hashlib.sha256(Path(labels).read_bytes()).hexdigest()
-    resumable = {k: v for k, v in asdict(cfg).items() if k != "jobs" and not (k == "epochs" and cfg.schedule == "plateau")}
+    resumable = {k: v for k, v in asdict(cfg).items()
+                 if k != "jobs" and not (k == "epochs" and cfg.schedule == "plateau")}
     h = _hash({"cfg": resumable, "data": splits.data, "model": "shape", "labels": digest})
     return fit(task, cfg, out, Path(checkpoint) if checkpoint else out / "checkpoint.pt", h, log)
 

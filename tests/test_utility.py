@@ -223,8 +223,15 @@ def test_utility_strategies_need_a_utility_model(trained_models, tmp_path):
     from pipeline.core.errors import DatasetError
     from pipeline.learn.infer import NetworkPredictor
 
-    shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("utility"))
+    shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("utility", "shape"))
     for s in ("utility", "fixed"):
         with pytest.raises(DatasetError, match="no utility model"):
             NetworkPredictor(tmp_path / "models", selection=SelectConfig(s))
     assert NetworkPredictor(tmp_path / "models", selection=SelectConfig("spread")).utility_model is None
+    # the shape network's utility head stands in for a utility model
+    shutil.copytree(trained_models / "models" / "shape", tmp_path / "models" / "shape")
+    pred = NetworkPredictor(tmp_path / "models", selection=SelectConfig("utility"))
+    grids = np.zeros((2, 56, 56, 56), bool)
+    grids[:, 20:30, 20:36, 25:30] = True
+    np.testing.assert_allclose(pred.utility_maps(grids).reshape(2, -1), pred.shape_outputs(grids)["utility"])
+    assert pred.yaw_weight == pred.shape_card["yaw_weight"]

@@ -381,7 +381,10 @@ class Predictor:
 
 
 class NetworkPredictor(Predictor):
-    """The trained models (``MODELS/entropy/model.pt``, ``MODELS/classifier/model.pt``)."""
+    """The trained models under ``MODELS``: ``classifier/model.pt`` (needed), ``entropy/`` and
+    ``utility/`` (the entropy and utility 3D CNNs) and ``shape/`` (the shape network). The
+    entropy and utility maps come from their own networks where those exist, else from the
+    shape network's heads; the shape prior needs the shape network."""
 
     def __init__(self, models: str | Path = "data/models", renderer: str | None = None,
                  selection: SelectConfig | None = None):
@@ -391,49 +394,67 @@ class NetworkPredictor(Predictor):
         from .models import load_model
 
         models = Path(models)
-        self.entropy_model, self.entropy_card = load_model(models / "entropy" / "model.pt")
         self.classifier, self.card = load_model(models / "classifier" / "model.pt")
         p = self.card.get("data_params")
-        if p is None or self.entropy_card.get("data_params") is None:
+        if p is None:
             raise DatasetError(f"{models}: model cards lack the data params (trained by an older version; retrain)")
-        if self.entropy_card["data_params"] != p:
-            raise DatasetError(f"{models}: the two models were trained on data made with different params")
         super().__init__(self.card["classes"], p, renderer=renderer, selection=selection)
         self._torch = torch
-        self.utility_model = self.utility_card = None
-        if (models / "utility" / "model.pt").is_file():
-            self.utility_model, self.utility_card = load_model(models / "utility" / "model.pt")
-            if self.utility_card.get("data_params") != p:
-                raise DatasetError(f"{models}: the utility model was trained on data made with other params")
-            self.mean_utility = np.asarray(self.utility_card["train_mean_utility"])
-            self.yaw_weight = self.utility_card["yaw_weight"]
-        elif SCORE_MAP[self.selection.strategy] in ("utility", "mean_utility"):
+        self._shape_memo: tuple | None = None
+
+        def optional(name: str):
+            path = models / name / "model.pt"
+            if not path.is_file():
+                return None, None
+            model, card = load_model(path, self.classes if name == "shape" else None)
+            if card.get("data_params") != p:
+                raise DatasetError(f"{path}: trained on data made with other params than the classifier's")
+            return model, card
+
+        self.entropy_model, self.entropy_card = optional("entropy")
+        self.utility_model, self.utility_card = optional("utility")
+        self.shape_model, self.shape_card = optional("shape")
+        maps_card = self.utility_card or self.shape_card
+        if maps_card is not None:
+            self.mean_utility = np.asarray(maps_card["train_mean_utility"])
+            self.yaw_weight = maps_card["yaw_weight"]
+        if self.entropy_model is None and self.shape_model is None:
+            raise DatasetError(f"{models}: no entropy map predictor (entropy/model.pt or shape/model.pt; run the "
+                               f"train_shape stage)")
+        if SCORE_MAP[self.selection.strategy] in ("utility", "mean_utility") and maps_card is None:
             raise DatasetError(f"{models / 'utility' / 'model.pt'}: no utility model for select.strategy "
-                               f"{self.selection.strategy} (run the utility_labels and train_utility stages)")
-        self.shape_model = self.shape_card = None
-        if (models / "shape" / "model.pt").is_file():
-            self.shape_model, self.shape_card = load_model(models / "shape" / "model.pt", self.classes)
-            if self.shape_card.get("data_params") != p:
-                raise DatasetError(f"{models}: the shape network was trained on data made with other params")
-        elif self.selection.shape_prior:
+                               f"{self.selection.strategy} (run the utility_labels and train_shape stages)")
+        if self.selection.shape_prior and self.shape_model is None:
             raise DatasetError(f"{models / 'shape' / 'model.pt'}: no shape network for select.shape_class / "
                                f"select.shape_yaw (run the train_shape stage, or set both to 0)")
 
     def shape_outputs(self, voxels: np.ndarray) -> dict | None:
-        """In the precision the shape network trained in."""
+        """In the precision the shape network trained in (the last grids' outputs are kept: the
+        maps and the prior of one batch come from one pass)."""
         if self.shape_model is None:
             return None
+        if self._shape_memo is not None and self._shape_memo[0] is voxels:
+            return self._shape_memo[1]
         from .shape import shape_outputs
 
-        return shape_outputs(self.shape_model, voxels, self.shape_card["params"]["precision"])
+        out = shape_outputs(self.shape_model, voxels, self.shape_card["params"]["precision"])
+        self._shape_memo = (voxels, out)
+        return out
+
+    def _head_maps(self, voxels: np.ndarray, head: str) -> np.ndarray:
+        return self.shape_outputs(voxels)[head].reshape(len(voxels), self.rig.n_rings, self.rig.n_azimuths)
 
     def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
-        if self.utility_model is None:
-            return super().utility_maps(voxels)
-        return self._maps(self.utility_model, self.utility_card, voxels)
+        if self.utility_model is not None:
+            return self._maps(self.utility_model, self.utility_card, voxels)
+        if self.shape_model is not None:
+            return self._head_maps(voxels, "utility")
+        return super().utility_maps(voxels)
 
     def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
         """In the precision the model was trained in (its card's ``precision``, fp32 for older cards)."""
+        if self.entropy_model is None:
+            return self._head_maps(voxels, "entropy")
         return self._maps(self.entropy_model, self.entropy_card, voxels)
 
     def _maps(self, model, card: dict, voxels: np.ndarray) -> np.ndarray:

@@ -61,6 +61,24 @@ def test_turned_grids_are_the_mesh_turned_counter_clockwise_by_each_step():
     np.testing.assert_array_equal(unpack_grids(pack_grids(grids), 56), grids)
 
 
+def test_turned_grids_are_what_predict_voxelizes_for_real_meshes_turned(modelnet10):
+    """Turns past a quarter are grids turned on the grid: the same voxels as the turned mesh
+    voxelized, on real ModelNet10 meshes."""
+    from pipeline.geometry.meshio import load_mesh
+
+    from .conftest import sample_files
+
+    spec = DataSpec()
+    for path in sample_files(every=25):
+        v, f = load_mesh(path)
+        v, _ = normalize(v, f, "cube")
+        grids = turned_grids(v, f, spec)
+        for s in (1, 4, 6, 11):
+            direct = prepare_mesh(rotate_z(v, 30 * s), f, spec)[1]
+            iou = (grids[s] & direct).sum() / (grids[s] | direct).sum()
+            assert iou > 0.999, (path.name, s, iou)
+
+
 def test_turned_map_targets_are_the_entropies_of_the_turned_meshes():
     """The target of turn s is the canonical map shifted by s azimuth steps: checked against
     the entropies of the views rendered of the mesh turned by s steps (a quarter turn and a half turn,

@@ -26,13 +26,20 @@ from ..core.fileio import atomic_write
 
 def turned_grids(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec) -> np.ndarray:
     """(n_azimuths, G, G, G) bool: the grids of the normalized mesh ``vertices`` turned by
-    each azimuth step of ``spec.rig`` (module docstring)."""
+    each azimuth step of ``spec.rig`` (module docstring).
+
+    Where a quarter turn is a whole number q of steps (12 azimuths: q = 3), only turns 0..q-1
+    are voxelized; turn ``s = k q + r`` is turn r's grid turned by k quarter turns on the grid
+    (``np.rot90`` from x towards y: counter-clockwise seen from above), which is exact, since a
+    quarter turn about +Z maps the bounding box, and so the normalization, onto itself."""
     from ..learn.pose import rotate_z
     from .process import prepare_mesh
 
-    step = 360.0 / spec.rig.n_azimuths
-    return np.stack([prepare_mesh(rotate_z(vertices, s * step), faces, spec)[1]
-                     for s in range(spec.rig.n_azimuths)])
+    n = spec.rig.n_azimuths
+    step = 360.0 / n
+    q = n // 4 if n % 4 == 0 else n
+    base = [prepare_mesh(rotate_z(vertices, r * step), faces, spec)[1] for r in range(q)]
+    return np.stack([np.rot90(base[s % q], s // q, axes=(0, 1)) for s in range(n)])
 
 
 def pack_grids(grids: np.ndarray) -> np.ndarray:
@@ -48,11 +55,13 @@ def unpack_grids(packed: np.ndarray, grid: int) -> np.ndarray:
 
 
 def turn_config(spec: DataSpec) -> str:
-    """Hash of what shapes the turned grids: frame, voxels, number of turns and the shaping code."""
-    from .fingerprint import code_fingerprint
+    """Hash of what shapes the turned grids: frame, voxels, number of turns and the shaping code
+    (the shards' and this module's syntax trees)."""
+    from .fingerprint import code_fingerprint, source_fingerprint
 
     blob = json.dumps({"frame": spec.frame.normalize, "voxels": [spec.voxels.grid, spec.voxels.pad, spec.voxels.fill],
-                       "turns": spec.rig.n_azimuths, "code": code_fingerprint()}, sort_keys=True)
+                       "turns": spec.rig.n_azimuths, "code": code_fingerprint(),
+                       "turns_code": source_fingerprint(Path(__file__).read_text())}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -666,7 +666,6 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/process.py
       - pipeline/data/shards.py
-      - pipeline/data/turns.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
@@ -689,6 +688,7 @@ stages:
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
+      - pipeline/learn/turns.py
       - pipeline/learn/utility.py
       - pipeline/learn/viewcache.py
       - stages/__init__.py
@@ -747,6 +747,7 @@ stages:
       - pipeline/core/timing.py
       - pipeline/data/__init__.py
       - pipeline/data/dataset.py
+      - pipeline/data/fingerprint.py
       - pipeline/data/listing.py
       - pipeline/data/process.py
       - pipeline/data/shards.py
@@ -767,6 +768,7 @@ stages:
       - pipeline/learn/__init__.py
       - pipeline/learn/adaptive.py
       - pipeline/learn/augment.py
+      - pipeline/learn/crossfit.py
       - pipeline/learn/evaluate.py
       - pipeline/learn/infer.py
       - pipeline/learn/models.py
@@ -774,9 +776,11 @@ stages:
       - pipeline/learn/pose.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/selection.py
+      - pipeline/learn/shape.py
       - pipeline/learn/sparseconv.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
+      - pipeline/learn/turns.py
       - pipeline/learn/utility.py
       - pipeline/learn/viewcache.py
       - stages/__init__.py

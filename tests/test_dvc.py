@@ -43,7 +43,7 @@ def tiny_project(repo):
     set_params(repo, synthetic__train_per_class=1, synthetic__test_per_class=1, views__image_size=64,
                render__shard_size=4, train_entropy__epochs=1, train_entropy__batch=4,
                train_classifier__epochs=1, train_classifier__input_size=32, utility_labels__epochs=1,
-               train_utility__epochs=1, train_utility__batch=4,
+               train_utility__epochs=1, train_utility__batch=4, train_shape__epochs=1, train_shape__batch=8,
                evaluate__max_objects=2, evaluate__rotations=[0, 6], evaluate__noise=[0.05],
                evaluate__continuous_turns=1, evaluate__curve_k=[1, 2])
     sh("dvc", "repro", cwd=repo)
@@ -86,7 +86,9 @@ def test_repro_builds_everything(project):
     metrics = json.loads((project / "data" / "metrics" / "dataset.json").read_text())
     assert metrics["test"]["problems"] == 0 and metrics["train"]["objects"] == 10
     shown = sh("dvc", "metrics", "show", "--json", cwd=project)
-    assert "test_mae" in shown and "test_class_acc" in shown and "multi_view" in shown
+    assert "test_mae" in shown and "test_class_acc" in shown and "multi_view" in shown and "val_yaw_acc" in shown
+    assert set(ev_shape := json.loads((project / "data" / "eval" / "metrics.json").read_text())["shape"]) >= {
+        "shape", "views_all", "fused_all", "fused_adaptive", "maps"}, ev_shape
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
     assert set(ev["train_fraction"]) == set(ev["train_fraction_objects"]) == {"1", "0.3333", "0.1", "0.05"}
     views = {k: json.loads((project / "data" / "models" / f"classifier-{k}" / "metrics.json").read_text())
@@ -139,6 +141,15 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, train_utility__lr=0.001)
     assert changed_stages(project) == {"train_utility"}
     set_params(project, train_utility__lr=0.0005)
+    set_params(project, train_shape__width=4)
+    assert changed_stages(project) == {"train_shape"}
+    set_params(project, train_shape__width=8)
+    set_params(project, train_shape__jobs=1)         # how many processes voxelize never changes the model
+    assert changed_stages(project) == set()
+    set_params(project, train_shape__jobs=0)
+    set_params(project, select__shape_yaw=0.5)       # the prior's weights: evaluation only
+    assert changed_stages(project) == {"evaluate"}
+    set_params(project, select__shape_yaw=1.0)
     set_params(project, train_classifier__train_fraction=1.0)
     set_params(project, synthetic__seed=1)
     assert "synthesize" in changed_stages(project) and "render@test" not in changed_stages(project)

@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.config import DataSpec, Rig, SelectConfig
 from pipeline.data.process import prepare_mesh
-from pipeline.data.turns import TurnCache, pack_grids, turned_grids, unpack_grids
+from pipeline.learn.turns import TurnCache, pack_grids, turned_grids, unpack_grids
 from pipeline.geometry.depth import encode_depth_counts
 from pipeline.geometry.entropy import entropy_from_counts
 from pipeline.geometry.normalize import normalize
@@ -134,12 +134,21 @@ def test_fused_posteriors_by_hand():
     np.testing.assert_allclose(fused_yaw([2, 16], vp, 12, "sum"), d, atol=1e-12)
     q = np.full(12, 0.7 / 11)
     q[3] = 0.3
-    expect = np.maximum(d, YAW_FLOOR) * q ** 0.5
-    post = yaw_posterior([2, 16], vp, 12, "sum", ShapePrior(np.ones(3) / 3, q, 1.0, 0.5))
-    np.testing.assert_allclose(post, expect / expect.sum(), rtol=1e-9)
-    assert post.argmax() == 2   # the views outweigh a weak prior at weight 0.5 ...
-    strong = yaw_posterior([2, 16], vp, 12, "sum", ShapePrior(np.ones(3) / 3, q, 1.0, 2.0))
+    weak = ShapePrior(np.ones(3) / 3, q, 1.0, 0.5)
+    # sum: the shape counted as w more views of the n = 2: (2 d + w q) / (2 + w)
+    post = yaw_posterior([2, 16], vp, 12, "sum", weak)
+    np.testing.assert_allclose(post, (2 * d + 0.5 * q) / 2.5, rtol=1e-9)
+    assert post.argmax() == 2   # the views outweigh a weak prior ...
+    strong = yaw_posterior([2, 16], vp, 12, "sum", replace(weak, yaw_weight=8.0))
     assert strong.argmax() == 3   # ... not a strong one
+    # product: the views' product times the shape's softmax to the power w
+    lik = np.zeros((2, 12))
+    lik[0, 2], lik[0, 1] = 0.7, 0.3
+    lik[1, 2], lik[1, 3] = 0.5, 0.5
+    prod = np.maximum(lik, YAW_FLOOR).prod(0)
+    prod /= prod.sum()
+    expect = np.maximum(prod, YAW_FLOOR) * q ** 0.5
+    np.testing.assert_allclose(yaw_posterior([2, 16], vp, 12, "product", weak), expect / expect.sum(), rtol=1e-6)
 
 
 def test_a_sure_shape_network_makes_the_rule_take_exactly_one_view():
@@ -186,7 +195,7 @@ def test_the_shape_prior_agrees_with_the_views_on_meshes_turned_by_known_angles(
     steps the prior, the views and the fused answer all give that step, and the rule stops at
     one view; a prior read the other way round would disagree with the views."""
     _, meshes, params = oracle_data
-    sel = SelectConfig(strategy="coverage", k=6, stop_class=0.95, stop_yaw=0.9, yaw_fusion="sum",
+    sel = SelectConfig(strategy="coverage", k=6, stop_class=0.95, stop_yaw=0.7, yaw_fusion="sum",
                        shape_class=1.0, shape_yaw=1.0)
     pred = ShapeOracle(meshes, params, selection=sel)
     plain = OraclePredictor(meshes, params, selection=replace(sel, shape_class=0.0, shape_yaw=0.0))
@@ -289,7 +298,8 @@ def test_a_grid_symmetric_under_a_half_turn_leaves_that_tie_unsplit():
     vp = np.full((3, 60), 0.0)
     for j, v_ in enumerate(views):       # each view: its own azimuth (turn 0) or the opposite one (turn 6)
         vp[j, v_] = vp[j, (v_ // 12) * 12 + (v_ % 12 + 6) % 12] = 0.5
-    flat = np.full(12, 1 / 12)
+    flat = np.full(12, 0.1 / 10)         # the shape network split the same way
+    flat[0] = flat[6] = 0.45
     from pipeline.learn.adaptive import shape_prior
 
     split = shape_prior(sel, [0.9, 0.05, 0.05], flat, half_iou=0.5)
@@ -298,5 +308,5 @@ def test_a_grid_symmetric_under_a_half_turn_leaves_that_tie_unsplit():
     tied = shape_prior(sel, [0.9, 0.05, 0.05], flat, half_iou=0.95)
     assert tied.ties == (6,)
     m, states = views_taken(views, cp, vp, sel, 12, prior=tied)
-    assert m == 1 and states[0].yaw_conf == pytest.approx(1.0, abs=1e-4)
+    assert m == 1 and states[0].yaw_conf == pytest.approx(0.95, abs=1e-4)
     assert shape_prior(replace(sel, half_turn_iou=0.0), [0.9, 0.05, 0.05], flat, half_iou=1.0).ties == ()

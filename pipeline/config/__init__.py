@@ -298,7 +298,7 @@ class UtilityModelConfig(EntropyConfig):
 class ShapeConfig:
     """``train_shape``: the shape network (:class:`pipeline.learn.models.ShapeNet`) on the
     voxel grids of the training objects turned about +Z by every azimuth step of the rig
-    (:mod:`pipeline.data.turns`), from scratch. Its heads: the entropy map, the utility map
+    (:mod:`pipeline.learn.turns`), from scratch. Its heads: the entropy map, the utility map
     (the utility labels), the class and the yaw."""
 
     epochs: int = 10

@@ -11,8 +11,9 @@ After each view the two posteriors are updated from the views so far:
 With a shape prior (:class:`ShapePrior`: the shape network's class and yaw softmaxes of the
 object's voxel grid, ``select.shape_class`` and ``select.shape_yaw`` their weights) both
 posteriors start from it: the class posterior is ``softmax(w_c log q + sum log p)`` and the
-yaw posterior is the views' yaw posterior times the shape's yaw softmax to the power ``w_y``,
-normalized (:func:`class_posterior`, :func:`yaw_posterior`; each probability floored), so the
+yaw posterior fuses the shape's yaw softmax with the views' as the views are fused among
+themselves, at weight ``w_y`` (``sum``: the shape counts as ``w_y`` more views; ``product``:
+its softmax to the power ``w_y``) (:func:`class_posterior`, :func:`yaw_posterior`), so the
 rule may stop after one view when the shape and that view agree. An object whose voxel grid
 matches itself turned by half a turn (IoU at least ``select.half_turn_iou``,
 :func:`pipeline.learn.pose.half_turn_iou`) is symmetric under it, whatever the views say: for
@@ -92,13 +93,18 @@ def class_posterior(class_probs: np.ndarray, prior: ShapePrior | None = None) ->
 
 def yaw_posterior(views, view_probs, n_azimuths: int, fusion: str, prior: ShapePrior | None = None) -> np.ndarray:
     """(n_azimuths,) posterior over turns: the views' :func:`pipeline.learn.pose.fused_yaw` under
-    ``fusion`` times the prior's yaw softmax to the power ``w_y`` (both floored at
-    :data:`pipeline.learn.pose.YAW_FLOOR`), normalized; no prior: the views' alone."""
+    ``fusion`` with the prior's yaw softmax q fused the same way, at weight ``w_y``: ``sum`` (and
+    ``vote``): ``(n d + w_y q) / (n + w_y)``, the shape counted as ``w_y`` more views of the n;
+    ``product``: ``d q^w_y`` normalized (both floored at :data:`pipeline.learn.pose.YAW_FLOOR`).
+    No prior: the views' alone."""
     d = fused_yaw(views, view_probs, n_azimuths, fusion)
     if prior is None or not prior.yaw_weight:
         return d
-    return _normalized_exp(np.log(np.maximum(d, YAW_FLOOR)) +
-                           prior.yaw_weight * np.log(np.maximum(prior.yaw_probs, YAW_FLOOR)))
+    q, w = np.asarray(prior.yaw_probs, np.float64), prior.yaw_weight
+    if fusion == "product":
+        return _normalized_exp(np.log(np.maximum(d, YAW_FLOOR)) + w * np.log(np.maximum(q, YAW_FLOOR)))
+    n = len(views)
+    return (n * d + w * q / q.sum()) / (n + w)
 
 
 def stop_fusion(sel: SelectConfig) -> str:

@@ -1,7 +1,7 @@
 """The shape network: class, yaw, entropy map and utility map from the voxel grid alone.
 
 It trains on the training objects turned about +Z by every azimuth step of the rig
-(:mod:`pipeline.data.turns`, voxelized once and cached), from scratch. The targets of turn
+(:mod:`pipeline.learn.turns`, voxelized once and cached), from scratch. The targets of turn
 ``s`` of an object (:func:`turned_targets`): its class; the yaw ``s`` (counter-clockwise
 steps, :mod:`pipeline.learn.pose`'s convention); its entropy and utility maps shifted by
 ``s`` azimuth steps, since the turned object's view from azimuth ``a`` is its canonical view
@@ -28,7 +28,7 @@ from torch import nn
 from ..config import DataSpec, ShapeConfig
 from ..core.errors import DatasetError
 from ..core.timing import phase
-from ..data.turns import unpack_grids
+from .turns import unpack_grids
 from .models import ShapeNet, autocast
 from .train import Splits, Task, _hash, device, fit
 
@@ -169,7 +169,7 @@ class ShapeTask(Task):
 
 def _objects(reader, ids: set, packed: dict | None, utility: dict | None) -> ObjectSet:
     """The objects ``ids`` of a split in reader order (``packed`` None: their own grids, turn 0 only)."""
-    from ..data.turns import pack_grids
+    from .turns import pack_grids
 
     keep, labels, ent, util, grids = [], [], [], [], []
     cols = ["object_id", "label", "entropy"] + ([] if packed is not None else ["voxels"])
@@ -192,11 +192,11 @@ def train_shape(train_dir: str | Path, test_dir: str | Path, manifest: str | Pat
 
     ``manifest``: the training split's input manifest (the meshes to turn, under its root);
     ``labels``: the utility labels (stage ``utility_labels``); ``turn_cache``: the folder of the
-    turned grids (:class:`pipeline.data.turns.TurnCache`)."""
+    turned grids (:class:`pipeline.learn.turns.TurnCache`)."""
     import hashlib
 
     from ..data.dataset import read_prepared
-    from ..data.turns import turn_grids
+    from .turns import turn_grids
     from .crossfit import read_utility_labels
 
     torch.manual_seed(cfg.seed)

@@ -32,8 +32,8 @@ def turned_grids(vertices: np.ndarray, faces: np.ndarray, spec: DataSpec) -> np.
     are voxelized; turn ``s = k q + r`` is turn r's grid turned by k quarter turns on the grid
     (``np.rot90`` from x towards y: counter-clockwise seen from above), which is exact, since a
     quarter turn about +Z maps the bounding box, and so the normalization, onto itself."""
-    from ..learn.pose import rotate_z
-    from .process import prepare_mesh
+    from ..data.process import prepare_mesh
+    from .pose import rotate_z
 
     n = spec.rig.n_azimuths
     step = 360.0 / n
@@ -57,7 +57,7 @@ def unpack_grids(packed: np.ndarray, grid: int) -> np.ndarray:
 def turn_config(spec: DataSpec) -> str:
     """Hash of what shapes the turned grids: frame, voxels, number of turns and the shaping code
     (the shards' and this module's syntax trees)."""
-    from .fingerprint import code_fingerprint, source_fingerprint
+    from ..data.fingerprint import code_fingerprint, source_fingerprint
 
     blob = json.dumps({"frame": spec.frame.normalize, "voxels": [spec.voxels.grid, spec.voxels.pad, spec.voxels.fill],
                        "turns": spec.rig.n_azimuths, "code": code_fingerprint(),
@@ -94,7 +94,7 @@ def _make(root: Path, entry: dict, spec: DataSpec) -> np.ndarray:
     """One manifest entry's packed turned grids, from its mesh file (checked against its sha256)."""
     from ..geometry.meshio import load_mesh
     from ..geometry.normalize import normalize
-    from .dataset import safe_join
+    from ..data.dataset import safe_join
 
     path = safe_join(root, entry["path"])
     try:

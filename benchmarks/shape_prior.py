@@ -93,7 +93,8 @@ def main():
                 stops.append({**stop, "shape_class": r["shape_class"], "shape_yaw": r["shape_yaw"],
                               "half_turn_iou": h})
                 print(f"{r['shape_class']:7g} {r['shape_yaw']:5g} {h:13g} -> {stop['stop_class']:10g} "
-                      f"{stop['stop_yaw']:8g} {stop['class_acc']:6.3f} {stop['pose_acc']:6.3f} {stop['mean_views']:10.2f}")
+                      f"{stop['stop_yaw']:8g} {stop['class_acc']:6.3f} {stop['pose_acc']:6.3f} "
+                      f"{stop['mean_views']:10.2f}")
     stop = min(stops, key=lambda r: (r["mean_views"], -r["class_acc"], -r["pose_acc"],
                                      r["shape_class"] + r["shape_yaw"], r["half_turn_iou"])) if stops else None
     chosen = None

@@ -168,11 +168,12 @@ select:             # how `predict` and `evaluate` choose the views to classify 
                     # or majority (the paper)
   yaw_fusion: sum   # pose from the views' whole yaw distributions, summed (chosen on validation:
                     # docs/selection.md "Adaptive views"), product, or vote (the paper's majority)
-  stop_class: 0.95  # adaptive views: take the chosen views in order, stop once the class posterior
-  stop_yaw: 0.7     # reaches stop_class and the yaw posterior stop_yaw (chosen on validation); 0: all k
-  shape_class: 1.0  # the shape network's class and yaw as the prior the views update: weights of its
-  shape_yaw: 1.0    #   log-probabilities (0 and 0: the views alone, the paper; README "The shape network")
-  half_turn_iou: 0.0  # grids matching their half turn with this IoU leave that tie unsplit (0: never)
+  stop_class: 0.999 # adaptive views: take the chosen views in order, stop once the class posterior
+  stop_yaw: 0.5     # reaches stop_class and the yaw posterior stop_yaw (chosen on validation); 0: all k
+  shape_class: 1.0  # the shape network's class and yaw as the prior the views update: the weight of its
+  shape_yaw: 0.0    #   class log-probabilities, of its yaw (as that many views); 0 and 0: the views alone,
+                    #   the paper. Chosen on validation with the thresholds (docs/selection.md "The shape network")
+  half_turn_iou: 0.9  # a grid matching its half turn with this IoU leaves that tie unsplit (0: never)
 
 evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
   rotations: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]   # test objects turned by k x 30 deg about +Z

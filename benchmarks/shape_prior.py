@@ -84,11 +84,14 @@ def main():
     pose_target = max(views["pose_acc"], max(r["all"]["pose_acc"] for r in rows)) - a.pose_margin
     print(f"\nadaptive views, targets: class {class_target:.3f}, pose {pose_target:.3f}")
     print("w_class w_yaw half_turn_iou -> stop_class stop_yaw  class   pose  mean views")
-    stops = []
+    stops, sweeps = [], []
     for r in rows:
         for h in HALF_TURN if r["shape_class"] or r["shape_yaw"] else (0.0,):
             pred.selection = replace(sel, shape_class=r["shape_class"], shape_yaw=r["shape_yaw"], half_turn_iou=h)
-            stop = choose_stop(adaptive_sweep(recs, pred), class_target, pose_target)
+            sweep = adaptive_sweep(recs, pred)
+            sweeps.append({"shape_class": r["shape_class"], "shape_yaw": r["shape_yaw"], "half_turn_iou": h,
+                           "sweep": sweep})
+            stop = choose_stop(sweep, class_target, pose_target)
             if stop:
                 stops.append({**stop, "shape_class": r["shape_class"], "shape_yaw": r["shape_yaw"],
                               "half_turn_iou": h})
@@ -115,7 +118,8 @@ def main():
         print("\n-> no weights and thresholds reach both targets")
     (out / "shape_prior.json").write_text(json.dumps({"weights": rows, "shape_alone": alone, "maps": tab["maps"],
                                                       "targets": {"class": class_target, "pose": pose_target},
-                                                      "stops": stops, "stop": stop, "adaptive": chosen},
+                                                      "stops": stops, "stop": stop, "adaptive": chosen,
+                                                      "sweeps": sweeps},
                                                      indent=2) + "\n")
 
 

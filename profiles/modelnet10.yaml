@@ -53,6 +53,18 @@ train_utility:          # as train_entropy: the same network on the utility labe
   workers: 0
   precision: fp32
 
+train_shape:            # the shape network on the training meshes turned by every azimuth step (cached)
+  epochs: 12            # one of the 12 turns of every object per epoch, drawn anew
+  batch: 32
+  lr: 0.001
+  schedule: onecycle
+  trunks: 1             # one trunk for all heads: better on every validation figure than two, at half the
+                        # cost (docs/results.md "The shape network")
+  width: 16
+  hidden: 256
+  turns_per_object: 1
+  # precision: by CPU, below (cpu:)
+
 evaluate:               # 4 discrete + 4 continuous turns and 5 noise levels per test mesh
   rotations: [0, 3, 6, 9]   # the turns of the paper's rig that keep the cube's scale
   continuous_turns: 4       # + 4 random (seeded) turns in [0, 360) per test mesh
@@ -64,6 +76,10 @@ cpu:
   bf16:
     train_classifier:
       precision: bf16   # bf16 autocast + channels-last (~2x fp32 on such a CPU)
+    train_shape:
+      precision: bf16   # ~1.6x fp32 (benchmarks/shape_trunks.py)
   fp32:
     train_classifier:
+      precision: fp32
+    train_shape:
       precision: fp32

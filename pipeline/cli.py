@@ -415,8 +415,8 @@ def _mesh_paths(items: list[Path]) -> list[Path]:
 @app.command()
 def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ, PLY, STL, GLB...), folders "
                                                          "(every mesh below) or quoted globs."),
-            models: Path = typer.Option(Path("data/models"), help="Folder with entropy/model.pt, "
-                                                                  "classifier/model.pt and utility/model.pt "
+            models: Path = typer.Option(Path("data/models"), help="Folder with classifier/model.pt and "
+                                                                  "entropy/, utility/ and shape/model.pt "
                                                                   "(from `dvc repro`)."),
             renderer: Optional[Renderer] = typer.Option(None, help="Depth backend for the selected views "
                                                                    "(default: the one the training data used)."),
@@ -434,6 +434,9 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
                                                        "params.yaml `select.stop_class`)."),
             stop_yaw: Optional[float] = typer.Option(None, min=0, max=1, help="The yaw posterior that must be "
                                                      "reached too (default: params.yaml `select.stop_yaw`)."),
+            shape: bool = typer.Option(True, "--shape/--no-shape", help="The shape network's class and yaw as "
+                                       "the prior the views update, at params.yaml `select.shape_class` and "
+                                       "`select.shape_yaw` (--no-shape: the views alone, the paper)."),
             png: Optional[Path] = typer.Option(None, help="Also write a PNG of the views used and their "
                                                           "predictions (one mesh only)."),
             output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the JSON here: the result "
@@ -462,7 +465,7 @@ def predict(meshes: list[Path] = typer.Argument(..., help="Mesh files (OFF, OBJ,
         _fail("--png takes one mesh")
     try:
         sel = _selection(params, strategy=strategy.value if strategy else None, k=views, stop_class=stop_class,
-                         stop_yaw=stop_yaw)
+                         stop_yaw=stop_yaw, **({} if shape else {"shape_class": 0.0, "shape_yaw": 0.0}))
         pred = NetworkPredictor(models, renderer=renderer.value if renderer else None, selection=sel)
     except (DatasetError, ValueError) as e:
         _fail(str(e))

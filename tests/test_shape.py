@@ -310,3 +310,21 @@ def test_a_grid_symmetric_under_a_half_turn_leaves_that_tie_unsplit():
     m, states = views_taken(views, cp, vp, sel, 12, prior=tied)
     assert m == 1 and states[0].yaw_conf == pytest.approx(0.95, abs=1e-4)
     assert shape_prior(replace(sel, half_turn_iou=0.0), [0.9, 0.05, 0.05], flat, half_iou=1.0).ties == ()
+
+
+def test_predict_cli_with_and_without_the_shape_prior(trained_models, tmp_path):
+    import trimesh
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    m = trimesh.creation.box(extents=(1.0, 0.5, 0.3))
+    m.export(tmp_path / "box.off")
+    base = ["predict", str(tmp_path / "box.off"), "--models", str(trained_models / "models")]
+    with_shape = CliRunner().invoke(app, base + ["-o", str(tmp_path / "a.json")])
+    assert with_shape.exit_code == 0, with_shape.output
+    out = json.loads((tmp_path / "a.json").read_text())
+    assert out["shape"]["class"] in ("chair", "monitor", "table") and out["shape"]["class_weight"] > 0
+    alone = CliRunner().invoke(app, base + ["--no-shape", "-o", str(tmp_path / "b.json")])
+    assert alone.exit_code == 0, alone.output
+    assert "shape" not in json.loads((tmp_path / "b.json").read_text())

@@ -4,7 +4,8 @@
 # 56 min 25 s in fp32 on AVX2 instructions (AMD EPYC, 2026-12-20; an Intel Xeon took 34-41
 # and 64 min before the model stages kept their freed heap memory: docs/results.md). The
 # view-fraction classifiers add about 1.5 full classifier trainings (1/3 of the views keeps
-# 20 per object, as many as views_per_object draws); not yet measured on real data.
+# 20 per object, as many as views_per_object draws). With them and the shape network:
+# 100 min 15 s with native bf16, measured beside other work (docs/results.md, 2026-12-21).
 # Run from the repository root:
 #
 #     more-data experiment /path/to/ModelNet10

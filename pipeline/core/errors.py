@@ -22,6 +22,10 @@ class DatasetError(ValueError):
     """A dataset folder, manifest or shard set that is not what it should be."""
 
 
+class SourceChangedError(DatasetError):
+    """A mesh file whose bytes no longer match the sha256 its manifest entry recorded."""
+
+
 class DiskFullError(DatasetError):
     """No space left on the device (or quota) while writing ``path``.
 

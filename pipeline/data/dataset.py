@@ -11,14 +11,15 @@ A split's input manifest (``data/manifest/<split>.json``, the ``prepare`` stage'
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..config import SPLITS
-from ..core.errors import DatasetError, MeshError
+from ..core.errors import DatasetError, MeshError, SourceChangedError
 from ..core.fileio import sha256_file
-from ..geometry.meshio import load_mesh
+from ..geometry.meshio import load_mesh, read_bytes
 from .listing import Listed, check_id, derive_id, list_tree, read_listing
 
 
@@ -175,3 +176,20 @@ def safe_join(root: str | Path, rel: str) -> Path:
     if os.path.isabs(rel) or any(part == ".." for part in Path(rel).parts):
         raise DatasetError(f"manifest path {rel!r} is not relative to the dataset root")
     return Path(root) / rel
+
+
+def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | None = None):
+    """The mesh a manifest entry names, as it was when the manifest was made:
+    ``(path, vertices (V,3) float64, faces (F,3) int64)`` of ``root / rel`` (see :func:`safe_join`).
+
+    ``data``: the file's bytes when already read. Raises :class:`SourceChangedError` when the
+    bytes' sha256 is not ``sha256`` (the file changed since), :class:`MeshError` naming the file
+    when it cannot be read or parsed.
+    """
+    path = safe_join(root, rel)
+    data = read_bytes(path) if data is None else data
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise SourceChangedError(f"{path}: the mesh changed since the manifest was made (sha256 differs; "
+                                 f"run the prepare stage again)")
+    v, f = load_mesh(path, data)
+    return path, v, f

@@ -259,17 +259,10 @@ def _points_object(w: _Writer, reader: SplitReader, req: ExportRequest, obj: dic
 
 def _sample_points(req: ExportRequest, obj: dict, n: int) -> np.ndarray:
     """(n, 6) surface points of an object's source mesh in the build's frame, as the build samples them."""
-    from ..geometry.meshio import load_mesh
+    from .dataset import read_manifest_mesh
     from .process import surface_points
 
-    path = Path(req.root) / obj["source"]
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise DatasetError(f"{path}: cannot read the source mesh of {obj['object_id']}: {e}") from None
-    if hashlib.sha256(data).hexdigest() != obj["source_sha256"]:
-        raise DatasetError(f"{path}: not the mesh {obj['object_id']} was built from (sha256 differs)")
-    v, f = load_mesh(path, data)
+    _, v, f = read_manifest_mesh(req.root, obj["source"], obj["source_sha256"])
     unit = v * float(obj["norm_scale"]) + np.asarray(obj["norm_offset"], np.float64)   # the build's frame
     return surface_points(unit, f, n, obj["source_sha256"], req.seed)
 

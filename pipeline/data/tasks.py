@@ -5,7 +5,6 @@ written by the worker (:class:`ShardTask`, :func:`render_shard`, :class:`ShardDo
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import DataSpec
-from ..core.errors import DatasetError, MeshError
+from ..core.errors import DatasetError, MeshError, SourceChangedError
 from ..geometry.depth import png_stack
-from .dataset import safe_join
+from .dataset import read_manifest_mesh
 from .objects import ObjectCache
 from .shards import ObjectRow, Reject, ShardWriter, shard_names, shard_record
 from .store import SplitUpload, is_url
@@ -58,7 +57,6 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     ``data``: the mesh file's bytes, shipped with the task (remote workers that
     cannot read the dataset root); otherwise the worker reads ``root/path``.
     """
-    from ..geometry.meshio import load_mesh, read_bytes
     from .process import process_mesh
 
     def reject(reason: str) -> Reject:
@@ -67,15 +65,12 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     if entry.get("error"):
         return reject(entry["error"])
     try:
-        path = safe_join(root, entry["path"])
-        if data is None:
-            data = read_bytes(path)
-        if hashlib.sha256(data).hexdigest() != entry["sha256"]:
-            return reject("file changed since the manifest was made (sha256 differs)")
-        v, f = load_mesh(path, data=data)
+        _, v, f = read_manifest_mesh(root, entry["path"], entry["sha256"], data)
         obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"])
     except MeshError as e:
         return reject(e.reason)
+    except SourceChangedError:
+        return reject("file changed since the manifest was made (sha256 differs)")
     except (OSError, DatasetError) as e:
         return reject(f"cannot read file: {e}")
     except Exception as e:  # a bug or a backend failure on this mesh: keep going, say what happened

@@ -36,7 +36,10 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     n = len(f)
     if n == 0:
         return f
-    a, b, inc = _shared_edges(f)
+    sa, sb = _shared_edge_slots(f)             # by the faces' corners: the same after any re-winding
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    same = e[sa, 0] == e[sb, 0]                # the two slots run their edge the same way
+    a, b, inc = _shared_edges(sa, sb, same, n)
     # a super-root (node n) joined to the lowest face of every part: one BFS spans them all
     _, part = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)), directed=False)
     roots = np.unique(part, return_index=True)[1]
@@ -57,9 +60,7 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     flip = parity[:n].astype(bool)
     f[flip] = f[flip, ::-1]
     # closed, consistently wound parts of 4+ faces with negative volume: turned inside out
-    sa, sb = _shared_edge_slots(f)
-    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    wound = e[sa, 0] != e[sb, 0]
+    wound = ~(same ^ flip[sa // 3] ^ flip[sb // 3])   # run the other way once re-wound (slots permute within a face)
     ok = np.zeros(3 * n, bool)                 # per edge slot: shared with one other slot, run the other way
     ok[sa[wound]] = ok[sb[wound]] = True
     open_part = np.bincount(part, weights=~ok.reshape(n, 3).all(axis=1)) > 0
@@ -84,17 +85,16 @@ def _shared_edge_slots(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order[i], order[i + 1]
 
 
-def _shared_edges(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Neighbouring faces ``(a, b)`` (a < b, each pair once) and whether ``b`` is wound
-    against ``a`` (both run their shared edge the same way)."""
-    sa, sb = _shared_edge_slots(f)
-    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+def _shared_edges(sa: np.ndarray, sb: np.ndarray, same: np.ndarray, n: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Neighbouring faces ``(a, b)`` (a < b, each pair once) of ``n`` faces from their shared
+    edge slots (:func:`_shared_edge_slots`) and whether ``b`` is wound against ``a`` (``same``:
+    both slots run their edge the same way)."""
     fa, fb = sa // 3, sb // 3
-    inc = e[sa, 0] == e[sb, 0]
     a, b = np.minimum(fa, fb), np.maximum(fa, fb)
     keep = a != b
-    a, b, inc = a[keep], b[keep], inc[keep]
-    _, first = np.unique(a * (len(f) + 1) + b, return_index=True)   # faces sharing two edges: once
+    a, b, inc = a[keep], b[keep], same[keep]
+    _, first = np.unique(a * (n + 1) + b, return_index=True)   # faces sharing two edges: once
     return a[first], b[first], inc[first]
 
 

@@ -93,12 +93,12 @@ def object_records(reader: SplitReader, pred: Predictor, sources: dict[str, str]
             return
         cp, vp = pred.classify(np.concatenate([d for _, d in pending]))
         vox = np.stack([np.asarray(o["voxels"]) for o, _ in pending])
-        emaps = pred.entropy_maps(vox)
+        sh = pred.shape_outputs(vox)
+        emaps = pred.grid_maps("entropy", vox, sh)
         try:
-            umaps = pred.utility_maps(vox)
+            umaps = pred.grid_maps("utility", vox, sh)
         except NotImplementedError:
             umaps = [None] * len(pending)
-        sh = pred.shape_outputs(vox)
         for j, (o, depth) in enumerate(pending):
             views = slice(j * n_v, (j + 1) * n_v)
             sym = symmetry_steps(depth, n_r, n_a)
@@ -371,9 +371,10 @@ def shape_tables(records: list[ObjectRecord], pred: Predictor) -> tuple[dict, li
     n_a, n_v = pred.rig.n_azimuths, pred.rig.n_views
     rows = {t: [] for t in SHAPE_TABLES}
     confusion = []
-    for r in records:
+    chosen = [chosen_views(r, pred) for r in records]   # the same for every table below
+    every = list(range(n_v))
+    for r, best in zip(records, chosen):
         prior = record_prior(r, fused)
-        best, every = chosen_views(r, pred), list(range(n_v))
         c, y = int(np.argmax(r.shape["class"])), int(np.argmax(r.shape["yaw"]))
         got = {"shape": (c, y)}
         for name, views, p in (("views_all", every, None), ("fused_all", every, prior),
@@ -390,8 +391,8 @@ def shape_tables(records: list[ObjectRecord], pred: Predictor) -> tuple[dict, li
 
     table = {name: {**summary(rs), "per_class": {c: summary([x for x in rs if x[0] == c])
                                                  for c in sorted({x[0] for x in rs})}} for name, rs in rows.items()}
-    table["views_adaptive"] = adaptive(records, pred, alone)
-    table["fused_adaptive"] = adaptive(records, pred, fused)
+    table["views_adaptive"] = adaptive(records, pred, alone, chosen)
+    table["fused_adaptive"] = adaptive(records, pred, fused, chosen)
     table["weights"] = {"class": fused.shape_class, "yaw": fused.shape_yaw}
     true_e = np.stack([r.entropy for r in records])
     table["maps"] = {"entropy": {"shape": map_agreement(np.stack([r.shape["entropy"] for r in records]), true_e),

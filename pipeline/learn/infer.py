@@ -166,6 +166,7 @@ class Predictor:
     """
 
     mean_utility: np.ndarray | None = None   # (n_views,) mean utility of the training objects
+    maps_from_shape: frozenset = frozenset()   # the map kinds ("entropy", "utility") read off the shape network
     yaw_weight: float = 0.5                  # of the utilities the utility model learnt (pipeline.learn.utility)
 
     def __init__(self, classes: list[str], data_params: dict, renderer: str | None = None,
@@ -197,27 +198,46 @@ class Predictor:
         ``class`` and ``yaw`` softmaxes, ``entropy`` and ``utility`` maps), or None without one."""
         return None
 
-    def shape_priors(self, voxels: np.ndarray) -> list[ShapePrior | None]:
-        """One :class:`ShapePrior` per grid under :attr:`selection`'s weights (None: no prior)."""
-        out = self.shape_outputs(voxels) if self.selection.shape_prior else None
+    def grid_maps(self, kind: str, voxels: np.ndarray, shape: dict | None = None) -> np.ndarray:
+        """(N, rings, azimuths) ``kind`` maps ("entropy" or "utility") of the grids: from
+        :meth:`entropy_maps` / :meth:`utility_maps`, or from the shape network's heads where
+        :attr:`maps_from_shape` names the kind (``shape``: its outputs for these grids, when
+        already computed)."""
+        if kind in self.maps_from_shape:
+            out = self.shape_outputs(voxels) if shape is None else shape
+            return out[kind].reshape(len(voxels), self.rig.n_rings, self.rig.n_azimuths)
+        return self.entropy_maps(voxels) if kind == "entropy" else self.utility_maps(voxels)
+
+    def shape_priors(self, voxels: np.ndarray, shape: dict | None = None) -> list[ShapePrior | None]:
+        """One :class:`ShapePrior` per grid under :attr:`selection`'s weights (None: no prior);
+        ``shape``: the shape network's outputs for these grids, when already computed."""
+        out = None
+        if self.selection.shape_prior:
+            out = self.shape_outputs(voxels) if shape is None else shape
         if out is None:
             return [None] * len(voxels)
         halves = [half_turn_iou(g) if self.selection.half_turn_iou > 0 else 0.0 for g in voxels]
         return [shape_prior(self.selection, c, y, h) for c, y, h in zip(out["class"], out["yaw"], halves)]
 
-    def selection_maps(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray]:
+    def selection_maps(self, voxels: np.ndarray, shape: dict | None = None) -> tuple[str | None, np.ndarray]:
         """``(name, (N, rings, azimuths) maps)`` the strategy ranks views by
-        (:data:`pipeline.learn.selection.SCORE_MAP`; ``coverage``: zeros, named None)."""
-        kind, shape = SCORE_MAP[self.selection.strategy], (len(voxels), self.rig.n_rings, self.rig.n_azimuths)
-        if kind == "entropy":
-            return "entropy_map", self.entropy_maps(voxels)
-        if kind == "utility":
-            return "utility_map", self.utility_maps(voxels)
+        (:data:`pipeline.learn.selection.SCORE_MAP`; ``coverage``: zeros, named None);
+        ``shape`` as for :meth:`grid_maps`."""
+        kind, dims = SCORE_MAP[self.selection.strategy], (len(voxels), self.rig.n_rings, self.rig.n_azimuths)
+        if kind in ("entropy", "utility"):
+            return f"{kind}_map", self.grid_maps(kind, voxels, shape)
         if kind == "mean_utility":
             if self.mean_utility is None:
                 raise NotImplementedError(f"{type(self).__name__} has no mean utility map (select.strategy fixed)")
-            return "mean_utility_map", np.broadcast_to(np.reshape(self.mean_utility, shape[1:]), shape)
-        return None, np.zeros(shape)
+            return "mean_utility_map", np.broadcast_to(np.reshape(self.mean_utility, dims[1:]), dims)
+        return None, np.zeros(dims)
+
+    def plan_grids(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray, list[ShapePrior | None]]:
+        """:meth:`selection_maps` and :meth:`shape_priors` of the grids, the shape network run
+        once for both."""
+        shape = self.shape_outputs(voxels) if self.selection.shape_prior or self.maps_from_shape else None
+        name, maps = self.selection_maps(voxels, shape)
+        return name, maps, self.shape_priors(voxels, shape)
 
     def best_views(self, scores: np.ndarray) -> list[int]:
         """View indices chosen from a (rings, azimuths) map of scores by :attr:`selection`, best first."""
@@ -235,10 +255,10 @@ class Predictor:
         from ..geometry.depth import encode_depth_counts
 
         v, vox, _ = prepare_mesh(vertices, faces, self.spec)
-        name, maps = self.selection_maps(vox[None])
+        name, maps, priors = self.plan_grids(vox[None])
         return self.take_views(self.best_views(maps[0]),
                                lambda views: encode_depth_counts(self.renderer(v, faces, views=views))[0],
-                               {name: maps[0]} if name else None, source, self.shape_priors(vox[None])[0])
+                               {name: maps[0]} if name else None, source, priors[0])
 
     def predict_points(self, points: np.ndarray, source: str = "") -> Prediction:
         """The same path for an object given as points (a scene candidate): voxels from the
@@ -248,10 +268,10 @@ class Predictor:
 
         p, _ = normalize_points(points, self.spec.frame.normalize)
         vox = voxelize_points(p, grid=self.spec.voxels.grid, pad=self.spec.voxels.pad)
-        name, maps = self.selection_maps(vox[None])
+        name, maps, priors = self.plan_grids(vox[None])
         return self.take_views(self.best_views(maps[0]),
                                lambda views: encode_depth_counts(render_points(p, self.rig, views=views))[0],
-                               {name: maps[0]} if name else None, source, self.shape_priors(vox[None])[0])
+                               {name: maps[0]} if name else None, source, priors[0])
 
     def take_views(self, planned: list[int], render, maps: dict | None, source: str = "",
                    prior: ShapePrior | None = None) -> Prediction:
@@ -289,8 +309,7 @@ class Predictor:
         prepared = _threaded(lambda m: prepare_mesh(m[0], m[1], self.spec), meshes)
         norm = [(p[0], f) for p, (_, f) in zip(prepared, meshes)]
         grids = np.stack([p[1] for p in prepared])
-        name, maps = self.selection_maps(grids)
-        priors = self.shape_priors(grids)
+        name, maps, priors = self.plan_grids(grids)
         planned = [self.best_views(e) for e in maps]
         seen = [_Seen() for _ in meshes]
         active = list(range(len(meshes)))
@@ -400,7 +419,6 @@ class NetworkPredictor(Predictor):
             raise DatasetError(f"{models}: model cards lack the data params (trained by an older version; retrain)")
         super().__init__(self.card["classes"], p, renderer=renderer, selection=selection)
         self._torch = torch
-        self._shape_memo: tuple | None = None
 
         def optional(name: str):
             path = models / name / "model.pt"
@@ -414,6 +432,9 @@ class NetworkPredictor(Predictor):
         self.entropy_model, self.entropy_card = optional("entropy")
         self.utility_model, self.utility_card = optional("utility")
         self.shape_model, self.shape_card = optional("shape")
+        if self.shape_model is not None:
+            self.maps_from_shape = frozenset(kind for kind, own in (("entropy", self.entropy_model),
+                                                                    ("utility", self.utility_model)) if own is None)
         maps_card = self.utility_card or self.shape_card
         if maps_card is not None:
             self.mean_utility = np.asarray(maps_card["train_mean_utility"])
@@ -429,32 +450,24 @@ class NetworkPredictor(Predictor):
                                f"select.shape_yaw (run the train_shape stage, or set both to 0)")
 
     def shape_outputs(self, voxels: np.ndarray) -> dict | None:
-        """In the precision the shape network trained in (the last grids' outputs are kept: the
-        maps and the prior of one batch come from one pass)."""
+        """In the precision the shape network trained in."""
         if self.shape_model is None:
             return None
-        if self._shape_memo is not None and self._shape_memo[0] is voxels:
-            return self._shape_memo[1]
         from .shape import shape_outputs
 
-        out = shape_outputs(self.shape_model, voxels, self.shape_card["params"]["precision"])
-        self._shape_memo = (voxels, out)
-        return out
-
-    def _head_maps(self, voxels: np.ndarray, head: str) -> np.ndarray:
-        return self.shape_outputs(voxels)[head].reshape(len(voxels), self.rig.n_rings, self.rig.n_azimuths)
+        return shape_outputs(self.shape_model, voxels, self.shape_card["params"]["precision"])
 
     def utility_maps(self, voxels: np.ndarray) -> np.ndarray:
         if self.utility_model is not None:
             return self._maps(self.utility_model, self.utility_card, voxels)
-        if self.shape_model is not None:
-            return self._head_maps(voxels, "utility")
+        if "utility" in self.maps_from_shape:
+            return self.grid_maps("utility", voxels)
         return super().utility_maps(voxels)
 
     def entropy_maps(self, voxels: np.ndarray) -> np.ndarray:
         """In the precision the model was trained in (its card's ``precision``, fp32 for older cards)."""
         if self.entropy_model is None:
-            return self._head_maps(voxels, "entropy")
+            return self.grid_maps("entropy", voxels)
         return self._maps(self.entropy_model, self.entropy_card, voxels)
 
     def _maps(self, model, card: dict, voxels: np.ndarray) -> np.ndarray:

@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from ..config import DataSpec
-from ..core.errors import DatasetError
 from ..core.fileio import atomic_write
 
 
@@ -92,18 +91,10 @@ class TurnCache:
 
 def _make(root: Path, entry: dict, spec: DataSpec) -> np.ndarray:
     """One manifest entry's packed turned grids, from its mesh file (checked against its sha256)."""
-    from ..geometry.meshio import load_mesh
+    from ..data.dataset import read_manifest_mesh
     from ..geometry.normalize import normalize
-    from ..data.dataset import safe_join
 
-    path = safe_join(root, entry["path"])
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise DatasetError(f"{path}: cannot read the mesh to turn it ({e.strerror or e})") from None
-    if hashlib.sha256(data).hexdigest() != entry["sha256"]:
-        raise DatasetError(f"{path}: the mesh changed since the manifest was made (run the prepare stage again)")
-    v, f = load_mesh(path, data)
+    _, v, f = read_manifest_mesh(root, entry["path"], entry["sha256"])
     v, _ = normalize(v, f, spec.frame.normalize)
     return pack_grids(turned_grids(v, f, spec))
 

@@ -5,7 +5,8 @@
 # and 64 min before the model stages kept their freed heap memory: docs/results.md). The
 # view-fraction classifiers add about 1.5 full classifier trainings (1/3 of the views keeps
 # 20 per object, as many as views_per_object draws). With them and the shape network:
-# 100 min 15 s with native bf16, measured beside other work (docs/results.md, 2026-12-21).
+# 71 min 06 s with native bf16, alone, on an AMD EPYC that ran the stages both runs share
+# 1.60x slower than the one of 2026-12-20 (docs/results.md, 2026-12-21).
 # Run from the repository root:
 #
 #     more-data experiment /path/to/ModelNet10

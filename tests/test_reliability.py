@@ -163,3 +163,38 @@ def test_peak_finder_properties(n_r, n_a, seed, levels):
     rolled = find_peaks(np.roll(m, 1, axis=1))
     assert sorted(m[p] for p in peaks) == sorted(np.roll(m, 1, axis=1)[p] for p in rolled)
     assert len(rolled) == len(peaks)
+
+
+def test_a_manifest_mesh_is_read_only_as_it_was_when_the_manifest_was_made(modelnet10, tmp_path):
+    """One reader serves the render, the turned grids and the points export: the bytes the
+    manifest's sha256 names, else a clear error naming the file (and a reject in the render)."""
+    import hashlib
+    import shutil
+
+    from pipeline.config import DataSpec
+    from pipeline.core.errors import DatasetError, SourceChangedError
+    from pipeline.data.dataset import read_manifest_mesh
+    from pipeline.data.tasks import process_entry
+    from pipeline.geometry.meshio import load_mesh
+    from pipeline.learn.turns import turn_grids
+
+    src = sorted(modelnet10.glob("chair/test/*.off"))[0]
+    (tmp_path / "chair").mkdir()
+    shutil.copy(src, tmp_path / "chair" / src.name)
+    rel = f"chair/{src.name}"
+    sha = hashlib.sha256(src.read_bytes()).hexdigest()
+    path, v, f = read_manifest_mesh(tmp_path, rel, sha)
+    v0, f0 = load_mesh(src)
+    assert path == tmp_path / rel and np.array_equal(v, v0) and np.array_equal(f, f0)
+    with pytest.raises(DatasetError, match="not relative"):
+        read_manifest_mesh(tmp_path, "../" + rel, sha)
+    (tmp_path / rel).write_bytes(src.read_bytes() + b"\n")   # the file changed after the manifest
+    with pytest.raises(SourceChangedError, match=f"{src.name}: the mesh changed since the manifest"):
+        read_manifest_mesh(tmp_path, rel, sha)
+    entry = {"object_id": "chair_x", "class_name": "chair", "label": 0, "split": "test", "path": rel, "sha256": sha}
+    spec = DataSpec()
+    reject = process_entry(str(tmp_path), entry, spec)
+    assert reject.reason == "file changed since the manifest was made (sha256 differs)"
+    with pytest.raises(SourceChangedError, match=src.name):
+        turn_grids(tmp_path, [entry], spec, tmp_path / "turns", jobs=1, progress=False, log=lambda *_: None)
+    assert not any((tmp_path / "turns").rglob("*.npz"))       # nothing cached for it

@@ -328,3 +328,31 @@ def test_predict_cli_with_and_without_the_shape_prior(trained_models, tmp_path):
     alone = CliRunner().invoke(app, base + ["--no-shape", "-o", str(tmp_path / "b.json")])
     assert alone.exit_code == 0, alone.output
     assert "shape" not in json.loads((tmp_path / "b.json").read_text())
+
+
+def test_maps_from_the_shape_heads_with_one_pass_of_the_shape_network(trained_models, tmp_path, monkeypatch):
+    import shutil
+
+    import pipeline.learn.shape as shape_mod
+    from pipeline.learn.infer import NetworkPredictor
+
+    shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("entropy", "utility"))
+    sel = SelectConfig(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0)
+    pred = NetworkPredictor(tmp_path / "models", selection=sel)
+    assert pred.maps_from_shape == {"entropy", "utility"}
+    import trimesh
+
+    m = trimesh.creation.box(extents=(1.0, 0.5, 0.3))
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    grid = prepare_mesh(v, f, pred.spec)[1][None]
+    out = pred.shape_outputs(grid)
+    # the maps are the shape network's heads, in the rig's (rings, azimuths) layout
+    np.testing.assert_array_equal(pred.entropy_maps(grid)[0].ravel(), out["entropy"][0])
+    np.testing.assert_array_equal(pred.utility_maps(grid)[0].ravel(), out["utility"][0])
+    calls = []
+    real = shape_mod.shape_outputs
+    monkeypatch.setattr(shape_mod, "shape_outputs", lambda *a, **k: calls.append(1) or real(*a, **k))
+    r = pred.predict(v, f)
+    assert len(calls) == 1                      # the maps and the prior from one pass
+    np.testing.assert_allclose(r.maps["utility_map"], out["utility"][0].reshape(5, 12), atol=1e-4)   # rounded
+    assert r.shape["class"] == pred.classes[int(out["class"][0].argmax())]

@@ -354,5 +354,11 @@ def test_maps_from_the_shape_heads_with_one_pass_of_the_shape_network(trained_mo
     monkeypatch.setattr(shape_mod, "shape_outputs", lambda *a, **k: calls.append(1) or real(*a, **k))
     r = pred.predict(v, f)
     assert len(calls) == 1                      # the maps and the prior from one pass
+    for strategy, prior, passes in (("coverage", 0.0, 0), ("peaks", 0.0, 1), ("coverage", 1.0, 1)):
+        pred.selection = replace(sel, strategy=strategy, shape_class=prior, shape_yaw=prior)
+        calls.clear()
+        pred.predict(v, f)
+        assert len(calls) == passes, strategy   # no map off the heads and no prior: no pass at all
+    pred.selection = sel
     np.testing.assert_allclose(r.maps["utility_map"], out["utility"][0].reshape(5, 12), atol=1e-4)   # rounded
     assert r.shape["class"] == pred.classes[int(out["class"][0].argmax())]

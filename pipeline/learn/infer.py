@@ -234,8 +234,10 @@ class Predictor:
 
     def plan_grids(self, voxels: np.ndarray) -> tuple[str | None, np.ndarray, list[ShapePrior | None]]:
         """:meth:`selection_maps` and :meth:`shape_priors` of the grids, the shape network run
-        once for both."""
-        shape = self.shape_outputs(voxels) if self.selection.shape_prior or self.maps_from_shape else None
+        once for both (and not at all when neither needs it: no prior, and a strategy that ranks
+        no map off its heads)."""
+        ranked = SCORE_MAP[self.selection.strategy]
+        shape = self.shape_outputs(voxels) if self.selection.shape_prior or ranked in self.maps_from_shape else None
         name, maps = self.selection_maps(voxels, shape)
         return name, maps, self.shape_priors(voxels, shape)
 

@@ -1,16 +1,19 @@
-"""The end-to-end part of ``evaluate`` on the first N test objects: one object at a time
-beside the batched path, in one run (prints seconds per test object).
+"""The end-to-end part of ``evaluate`` on the first N test objects: one object at a time,
+batched in one process, and batched in worker processes, in one run (prints seconds per
+test object).
 
-    python benchmarks/evaluate_speed.py [--objects 40] [--models data/models]
+    python benchmarks/evaluate_speed.py [--objects 64] [--models data/models]
 
 * per object: the networks run on one object at a time (its 60 canonical views, its
   entropy map; then its turned and noisy meshes, one ``predict_many`` each), meshes
   prepared and rendered one after the other;
-* batched (what ``evaluate`` runs): 32 objects' views and maps per network call, the
-  variants of 16 objects per ``predict_many``, meshes voxelized and rendered on every core.
+* batched: 32 objects' views and maps per network call, the variants of 16 objects per
+  ``predict_many``, meshes voxelized and rendered on every core (``evaluate.jobs: 1``);
+* workers (what ``evaluate`` runs, ``evaluate.jobs: 0``): the same batches of variants in one
+  worker process per core, each with its own copy of the networks on one core.
 
 The variants are the real-data profile's (4 discrete + 4 continuous turns, 5 noise
-levels). Both paths give the same predictions (checked here). First, the two inference
+levels). All paths give the same predictions (checked here). First, the two inference
 steps every view goes through: the classifier in the default memory layout beside
 channels-last (as it trained, and as it is loaded), and the resize to its input size in
 numpy beside the compiled block mean.
@@ -23,10 +26,12 @@ import os
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from pipeline.core.heap import retain_freed_memory  # noqa: E402
 from pipeline.learn import infer  # noqa: E402
 from pipeline.config import EvalConfig, load_config  # noqa: E402
 from pipeline.data.dataset import read_prepared  # noqa: E402
@@ -35,15 +40,19 @@ from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 from pipeline.data.shards import SplitReader  # noqa: E402
 
 
-def run(reader, pred, sources, root, cfg, n, batched: bool):
+PATHS = ("per object", "batched", "workers")
+
+
+def run(reader, pred, sources, root, cfg, n, path: str):
     serial = infer._threaded
-    if not batched:
+    if path == "per object":
         infer._threaded = lambda fn, items: [fn(x) for x in items]
     try:
         t0 = time.perf_counter()
-        recs = object_records(reader, pred, sources, n, log=lambda m: None, batch=32 if batched else 1)
+        recs = object_records(reader, pred, sources, n, log=lambda m: None, batch=1 if path == "per object" else 32)
         t1 = time.perf_counter()
-        var = predict_variants(recs, root, pred, cfg, log=lambda m: None, batch=16 if batched else 1)
+        var = predict_variants(recs, root, pred, replace(cfg, jobs=0 if path == "workers" else 1),
+                               log=lambda m: None, batch=1 if path == "per object" else 16)
         t2 = time.perf_counter()
     finally:
         infer._threaded = serial
@@ -83,7 +92,7 @@ def inference_rates(pred, n: int = 2048) -> None:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--objects", type=int, default=40)
+    ap.add_argument("--objects", type=int, default=64, help="the first N test objects (4 batches of 16 at 64)")
     ap.add_argument("--models", type=Path, default=Path("data/models"))
     ap.add_argument("--test", type=Path, default=Path("data/shards/test"))
     ap.add_argument("--manifest", type=Path, default=Path("data/manifest/test.json"))
@@ -91,6 +100,7 @@ def main():
     cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")),
                platform.processor()) if os.path.exists("/proc/cpuinfo") else platform.processor()
     print(f"machine: {cpu}, {os.cpu_count()} cores")
+    retain_freed_memory()   # as the stage does
     reader = SplitReader(a.test)
     pred = NetworkPredictor(a.models, renderer=reader.manifest["params"]["renderer"], selection=load_config().select)
     inference_rates(pred)
@@ -98,19 +108,18 @@ def main():
     root, sources = prepared.root, prepared.sources()
     cfg = EvalConfig(rotations=[0, 3, 6, 9], continuous_turns=4)
     rows = {}
-    for batched in (False, True):
-        recs, var, t_rec, t_var = run(reader, pred, sources, root, cfg, a.objects, batched)
-        rows[batched] = (recs, var, t_rec, t_var)
+    for path in PATHS:
+        recs, var, t_rec, t_var = run(reader, pred, sources, root, cfg, a.objects, path)
+        rows[path] = (recs, var, t_rec, t_var)
         n = len(recs)
-        print(f"  {'batched   ' if batched else 'per object'}: canonical views {t_rec / n:.3f} s/object, "
+        print(f"  {path:10s}: canonical views {t_rec / n:.3f} s/object, "
               f"{len(var[0])} variants {t_var / n:.3f} s/object, total {(t_rec + t_var) / n:.3f} s/object "
               f"(x {len(reader)} test objects: {(t_rec + t_var) / n * len(reader) / 60:.1f} min)", flush=True)
-    same = all(x[2].class_name == y[2].class_name and x[2].views_used == y[2].views_used
-               for va, vb in zip(rows[False][1], rows[True][1]) for x, y in zip(va, vb))
-    print(f"same classes and views on both paths: {same}")
-    old, new = (sum(rows[b][2:]) for b in (False, True))
-    print(f"speed-up: {old / new:.2f}x")
-
+    answers = {path: [[r.to_json() for _, _, r in v] for v in rows[path][1]] for path in PATHS}
+    print(f"the same predictions on every path: {all(answers[p] == answers[PATHS[0]] for p in PATHS)}")
+    total = {path: sum(rows[path][2:]) for path in PATHS}
+    print("speed-up against one object at a time: " + ", ".join(
+        f"{path} {total['per object'] / total[path]:.2f}x" for path in PATHS[1:]))
 
 if __name__ == "__main__":
     main()

@@ -424,37 +424,89 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     :meth:`Predictor.predict_many`). A turn by 0 changes nothing: its prediction is read from
     the record (the object's stored views, as :func:`record_prediction`). With
     ``cfg.random_baseline`` each prediction holds, as ``"extra"``, the vote over as many
-    random views of the same changed mesh (seeded)."""
-    from ..geometry.normalize import normalize
+    random views of the same changed mesh (seeded).
 
+    The batches run in ``cfg.jobs`` worker processes (0: one per core), each with its own copy
+    of a :class:`NetworkPredictor` (the same models and selection) computing on one core; one
+    process (or another predictor): here, on every core. The answers are the same either way."""
+    return collect_variants(start_variants(records, root, pred, cfg, batch), batch, log)
+
+
+def start_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg: EvalConfig, batch: int = 16):
+    """:func:`predict_variants`' batches, as an iterator of their answers: in worker processes
+    they are under way from here on (what this process does meanwhile runs beside them); here,
+    each is computed as it is taken."""
+    import os
+
+    starts = range(0, len(records), batch)
+    jobs = min(cfg.jobs or os.cpu_count() or 1, len(starts))
+    if jobs > 1 and pred.made_with is not None:
+        from joblib import Parallel, delayed
+
+        made = (*pred.made_with, pred.selection)
+        return Parallel(n_jobs=jobs, return_as="generator", pre_dispatch="all")(
+            delayed(_worker_variants)(made, records[b0:b0 + batch], b0, root, cfg) for b0 in starts)
+    return (_batch_variants(records[b0:b0 + batch], b0, root, pred, cfg) for b0 in starts)
+
+
+def collect_variants(parts, batch: int = 16, log=print) -> list[list[tuple[str, float, dict]]]:
+    """The answers of :func:`start_variants`, one list per record, in the records' order."""
     out = []
-    for b0 in range(0, len(records), batch):
-        todo, meshes, extra, kept = [], [], [], []
-        for i in range(b0, min(b0 + batch, len(records))):
-            v, f = None, None
-            todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
-            best = chosen_views(records[i], pred)
-            for j, (kind, x) in enumerate(todo[-1]):
-                rand = random_views(pred.rig.n_views, len(best), np.random.default_rng([cfg.seed, i, j, 1]))
-                if kind == "turn" and x == 0:
-                    kept.append(record_prediction(records[i], pred, rand if cfg.random_baseline else None, best))
-                    continue
-                if v is None:
-                    v, f = load_mesh(safe_join(root, records[i].source))
-                    v, _ = normalize(v, f, pred.spec.frame.normalize)
-                kept.append(None)
-                if kind == "noise":
-                    meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
-                else:
-                    meshes.append((rotate_z(v, x), f))
-                extra.append(rand)
-        results = iter(pred.predict_many(meshes, extra_views=extra if cfg.random_baseline else None))
-        kept = iter(kept)
-        for t in todo:
-            out.append([(kind, x, next(kept) or next(results)) for kind, x in t])
+    for part in parts:
+        out += part
         if len(out) % 100 < batch:
             log(f"evaluate: {len(out)} objects turned and noised")
     return out
+
+
+_WORKER: list = []   # a worker process's (how it was made, NetworkPredictor), made at its first batch
+
+
+def _worker_variants(made: tuple, records: list[ObjectRecord], first: int, root: Path,
+                     cfg: EvalConfig) -> list[list[tuple[str, float, dict]]]:
+    """In a worker process: :func:`_batch_variants` with the predictor ``NetworkPredictor(*made)``
+    (made once per process, on one core)."""
+    if not _WORKER or _WORKER[0] != made:
+        from ..core.heap import retain_freed_memory
+        from ..data.tasks import _keep_worker_alive   # the render workers' own guard
+        from .infer import NetworkPredictor, single_core
+
+        _keep_worker_alive()    # it holds the networks: not a leak for loky to recycle it for
+        retain_freed_memory()
+        single_core()
+        models, renderer, selection = made
+        _WORKER[:] = [made, NetworkPredictor(models, renderer=renderer, selection=selection)]
+    return _batch_variants(records, first, root, _WORKER[1], cfg)
+
+
+def _batch_variants(records: list[ObjectRecord], first: int, root: Path, pred: Predictor,
+                    cfg: EvalConfig) -> list[list[tuple[str, float, dict]]]:
+    """:func:`predict_variants` of ``records``, the ones at ``first``, ``first + 1``, ... of the
+    test objects (their index seeds their noise and random views)."""
+    from ..geometry.normalize import normalize
+
+    todo, meshes, extra, kept = [], [], [], []
+    for i, rec in enumerate(records, first):
+        v, f = None, None
+        todo.append(mesh_variants(i, cfg, pred.rig.n_azimuths))
+        best = chosen_views(rec, pred)
+        for j, (kind, x) in enumerate(todo[-1]):
+            rand = random_views(pred.rig.n_views, len(best), np.random.default_rng([cfg.seed, i, j, 1]))
+            if kind == "turn" and x == 0:
+                kept.append(record_prediction(rec, pred, rand if cfg.random_baseline else None, best))
+                continue
+            if v is None:
+                v, f = load_mesh(safe_join(root, rec.source))
+                v, _ = normalize(v, f, pred.spec.frame.normalize)
+            kept.append(None)
+            if kind == "noise":
+                meshes.append((v + np.random.default_rng([cfg.seed, i, j]).normal(0.0, x, v.shape), f))
+            else:
+                meshes.append((rotate_z(v, x), f))
+            extra.append(rand)
+    results = iter(pred.predict_many(meshes, extra_views=extra if cfg.random_baseline else None))
+    kept = iter(kept)
+    return [[(kind, x, next(kept) or next(results)) for kind, x in t] for t in todo]
 
 
 def record_prediction(rec: ObjectRecord, pred: Predictor, extra: list[int] | None = None,
@@ -580,13 +632,15 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         records = object_records(reader, pred, sources, cfg.max_objects, log=log)
     if not records:
         raise DatasetError(f"{test_dir}: no test objects")
+    # in worker processes the turned and noisy meshes are under way while this one makes the tables
+    pending = start_variants(records, root, pred, cfg)
     with phase("multi-view tables, adaptive sweep, selection curve", log):
         mv, confusion, per_class = multi_view(records, pred, cfg.seed)
         mv["adaptive"] = adaptive(records, pred)
         sweep = adaptive_sweep(records, pred)
         curve = selection_curve(records, pred.rig, cfg.curve_k, pred.selection, cfg.seed, pred.mean_utility)
     with phase("turned and noisy meshes (end to end)", log):
-        variants = predict_variants(records, root, pred, cfg, log=log)
+        variants = collect_variants(pending, log=log)
     with phase("shape network alone, views alone, fused", log):
         shape, shape_confusion = shape_tables(records, pred)
     symmetric = [(r.object_id, r.class_name, " ".join(str(s) for s in sorted(r.symmetric) if s))

@@ -142,6 +142,9 @@ def class_step(class_probs: np.ndarray, vote: str, prior: ShapePrior | None = No
     return vote_class(class_probs, vote)[0]
 
 
+_CORES = 0   # cores this process computes on (0: all of them; :func:`single_core`)
+
+
 def _threaded(fn, items) -> list:
     """``[fn(x) for x in items]`` on one thread per core: the voxelizer and the raster
     renderer are compiled loops that release the GIL, so meshes run side by side."""
@@ -149,10 +152,23 @@ def _threaded(fn, items) -> list:
     from concurrent.futures import ThreadPoolExecutor
 
     items = list(items)
-    if len(items) < 2 or (os.cpu_count() or 1) < 2:
+    cores = _CORES or os.cpu_count() or 1
+    if len(items) < 2 or cores < 2:
         return [fn(x) for x in items]
-    with ThreadPoolExecutor(max_workers=min(os.cpu_count() or 1, len(items))) as pool:
+    with ThreadPoolExecutor(max_workers=min(cores, len(items))) as pool:
         return list(pool.map(fn, items))
+
+
+def single_core() -> None:
+    """From now on this process computes on one core: PyTorch, numba's parallel kernels and
+    :func:`_threaded` (a worker process beside others, one per core)."""
+    global _CORES
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+    _CORES = 1
 
 
 class Predictor:
@@ -166,6 +182,7 @@ class Predictor:
     """
 
     mean_utility: np.ndarray | None = None   # (n_views,) mean utility of the training objects
+    made_with: tuple | None = None   # (models, renderer): NetworkPredictor's, to make it again in a worker process
     maps_from_shape: frozenset = frozenset()   # the map kinds ("entropy", "utility") read off the shape network
     yaw_weight: float = 0.5                  # of the utilities the utility model learnt (pipeline.learn.utility)
 
@@ -415,6 +432,7 @@ class NetworkPredictor(Predictor):
         from .models import load_model
 
         models = Path(models)
+        self.made_with = (str(models), renderer)
         self.classifier, self.card = load_model(models / "classifier" / "model.pt")
         p = self.card.get("data_params")
         if p is None:

@@ -184,4 +184,3 @@ evaluate:           # stage: evaluate (Tables 3-5, Fig. 8)
                                                      # many random views of each (the baseline)
   max_objects: null # evaluate only the first N test objects (null: all)
   seed: 0
-  jobs: 0           # processes for the turned and noisy meshes (0: all cores; never changes the figures)

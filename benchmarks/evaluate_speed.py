@@ -8,9 +8,9 @@ test object).
   entropy map; then its turned and noisy meshes, one ``predict_many`` each), meshes
   prepared and rendered one after the other;
 * batched: 32 objects' views and maps per network call, the variants of 16 objects per
-  ``predict_many``, meshes voxelized and rendered on every core (``evaluate.jobs: 1``);
-* workers (what ``evaluate`` runs, ``evaluate.jobs: 0``): the same batches of variants in one
-  worker process per core, each with its own copy of the networks on one core.
+  ``predict_many``, meshes voxelized and rendered on every core, in this process;
+* workers (what ``evaluate`` runs): the same batches of variants in one worker process per
+  core, each with its own copy of the networks on one core.
 
 The variants are the real-data profile's (4 discrete + 4 continuous turns, 5 noise
 levels). All paths give the same predictions (checked here). First, the two inference
@@ -22,11 +22,11 @@ numpy beside the compiled block mean.
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -51,8 +51,10 @@ def run(reader, pred, sources, root, cfg, n, path: str):
         t0 = time.perf_counter()
         recs = object_records(reader, pred, sources, n, log=lambda m: None, batch=1 if path == "per object" else 32)
         t1 = time.perf_counter()
-        var = predict_variants(recs, root, pred, replace(cfg, jobs=0 if path == "workers" else 1),
-                               log=lambda m: None, batch=1 if path == "per object" else 16)
+        here = copy.copy(pred)
+        if path != "workers":
+            here.made_with = None    # not to be made again in worker processes: this one
+        var = predict_variants(recs, root, here, cfg, log=lambda m: None, batch=1 if path == "per object" else 16)
         t2 = time.perf_counter()
     finally:
         infer._threaded = serial

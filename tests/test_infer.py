@@ -275,9 +275,10 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
 
 
 def test_the_turned_and_noisy_meshes_in_worker_processes_give_the_same_answers(trained_models):
-    """evaluate.jobs: the batches of changed meshes in two worker processes (each its own
-    NetworkPredictor on one core) answer exactly as one process on every core."""
-    from dataclasses import replace
+    """The batches of changed meshes in worker processes (each its own NetworkPredictor on one
+    core) answer exactly as one process on every core."""
+    import copy
+    import os
 
     from pipeline.data.dataset import read_prepared
     from pipeline.data.shards import SplitReader
@@ -287,16 +288,17 @@ def test_the_turned_and_noisy_meshes_in_worker_processes_give_the_same_answers(t
     sel = SelectConfig(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,
                        half_turn_iou=0.9)
     pred = NetworkPredictor(trained_models / "models", selection=sel)
+    here = copy.copy(pred)
+    here.made_with = None                 # not to be made again elsewhere: this process, every core
     prepared = read_prepared(trained_models / "manifest/test.json")
     quiet = lambda *_: None  # noqa: E731
     recs = object_records(SplitReader(trained_models / "shards/test"), pred, prepared.sources(), log=quiet)
-    cfg = EvalConfig(rotations=[0, 3, 6], continuous_turns=1, noise=[0.05], jobs=1)
-    here = predict_variants(recs, prepared.root, pred, cfg, log=quiet, batch=1)
-    there = predict_variants(recs, prepared.root, pred, replace(cfg, jobs=2), log=quiet, batch=1)
-    assert len(recs) >= 3 and len(there) == len(here) == len(recs)
+    cfg = EvalConfig(rotations=[0, 3, 6], continuous_turns=1, noise=[0.05])
+    assert len(recs) >= 3 and (os.cpu_count() or 1) >= 2
+    one = predict_variants(recs, prepared.root, here, cfg, log=quiet, batch=1)
+    workers = predict_variants(recs, prepared.root, pred, cfg, log=quiet, batch=1)
     as_json = lambda vs: [[(k, x, r.to_json(), r.extra.to_json()) for k, x, r in v] for v in vs]  # noqa: E731
-    assert as_json(there) == as_json(here)
+    assert len(workers) == len(one) == len(recs)
+    assert as_json(workers) == as_json(one)
     # the noise and the random views are the objects' own (seeded by their index), not the batch's
-    assert as_json(predict_variants(recs, prepared.root, pred, cfg, log=quiet, batch=2)) == as_json(here)
-    with pytest.raises(ValueError, match="evaluate.jobs"):
-        EvalConfig(jobs=-1)
+    assert as_json(predict_variants(recs, prepared.root, here, cfg, log=quiet, batch=2)) == as_json(one)

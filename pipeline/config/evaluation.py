@@ -69,9 +69,3 @@ class EvalConfig:
     random_baseline: bool = True       # the turned and noisy meshes: also vote over as many random views
     max_objects: int | None = None
     seed: int = 0
-    jobs: int = 0                      # processes for the turned and noisy meshes (0: all cores; never
-                                       # changes the figures)
-
-    def __post_init__(self):
-        if self.jobs < 0:
-            raise ValueError("evaluate.jobs must be >= 0 (0: all cores)")

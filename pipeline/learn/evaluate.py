@@ -426,9 +426,10 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     ``cfg.random_baseline`` each prediction holds, as ``"extra"``, the vote over as many
     random views of the same changed mesh (seeded).
 
-    The batches run in ``cfg.jobs`` worker processes (0: one per core), each with its own copy
-    of a :class:`NetworkPredictor` (the same models and selection) computing on one core; one
-    process (or another predictor): here, on every core. The answers are the same either way."""
+    With a :class:`NetworkPredictor` and more than one core, the batches run in one worker
+    process per core, each with its own copy of it (the same models and selection) computing
+    on one core; another predictor (``made_with`` None): here, on every core. The answers are
+    the same either way."""
     return collect_variants(start_variants(records, root, pred, cfg, batch), batch, log)
 
 
@@ -439,7 +440,7 @@ def start_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg
     import os
 
     starts = range(0, len(records), batch)
-    jobs = min(cfg.jobs or os.cpu_count() or 1, len(starts))
+    jobs = min(os.cpu_count() or 1, len(starts))
     if jobs > 1 and pred.made_with is not None:
         from joblib import Parallel, delayed
 

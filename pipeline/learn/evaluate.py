@@ -426,10 +426,10 @@ def predict_variants(records: list[ObjectRecord], root: Path, pred: Predictor, c
     ``cfg.random_baseline`` each prediction holds, as ``"extra"``, the vote over as many
     random views of the same changed mesh (seeded).
 
-    With a :class:`NetworkPredictor` and more than one core, the batches run in one worker
-    process per core, each with its own copy of it (the same models and selection) computing
-    on one core; another predictor (``made_with`` None): here, on every core. The answers are
-    the same either way."""
+    With a predictor that can be made again (:attr:`Predictor.made_with`: the trained models)
+    and more than one core, the batches run in one worker process per core, each with its own
+    copy of it (the same models and selection) computing on one core; another predictor: here,
+    on every core. The answers are the same either way."""
     return collect_variants(start_variants(records, root, pred, cfg, batch), batch, log)
 
 
@@ -465,18 +465,18 @@ _WORKER: list = []   # a worker process's (how it was made, NetworkPredictor), m
 
 def _worker_variants(made: tuple, records: list[ObjectRecord], first: int, root: Path,
                      cfg: EvalConfig) -> list[list[tuple[str, float, dict]]]:
-    """In a worker process: :func:`_batch_variants` with the predictor ``NetworkPredictor(*made)``
-    (made once per process, on one core)."""
+    """In a worker process: :func:`_batch_variants` with the predictor ``made`` describes
+    (``(class, models, renderer, selection)``; made once per process, on one core)."""
     if not _WORKER or _WORKER[0] != made:
         from ..core.heap import retain_freed_memory
         from ..data.tasks import _keep_worker_alive   # the render workers' own guard
-        from .infer import NetworkPredictor, single_core
+        from .infer import single_core
 
         _keep_worker_alive()    # it holds the networks: not a leak for loky to recycle it for
         retain_freed_memory()
         single_core()
-        models, renderer, selection = made
-        _WORKER[:] = [made, NetworkPredictor(models, renderer=renderer, selection=selection)]
+        cls, models, renderer, selection = made
+        _WORKER[:] = [made, cls(models, renderer=renderer, selection=selection)]
     return _batch_variants(records, first, root, _WORKER[1], cfg)
 
 

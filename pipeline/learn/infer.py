@@ -182,7 +182,7 @@ class Predictor:
     """
 
     mean_utility: np.ndarray | None = None   # (n_views,) mean utility of the training objects
-    made_with: tuple | None = None   # (models, renderer): NetworkPredictor's, to make it again in a worker process
+    made_with: tuple | None = None   # (class, models, renderer): to make it again in a worker process
     maps_from_shape: frozenset = frozenset()   # the map kinds ("entropy", "utility") read off the shape network
     yaw_weight: float = 0.5                  # of the utilities the utility model learnt (pipeline.learn.utility)
 
@@ -432,7 +432,7 @@ class NetworkPredictor(Predictor):
         from .models import load_model
 
         models = Path(models)
-        self.made_with = (str(models), renderer)
+        self.made_with = (type(self), str(models), renderer)
         self.classifier, self.card = load_model(models / "classifier" / "model.pt")
         p = self.card.get("data_params")
         if p is None:

@@ -442,12 +442,23 @@ def start_variants(records: list[ObjectRecord], root: Path, pred: Predictor, cfg
     starts = range(0, len(records), batch)
     jobs = min(os.cpu_count() or 1, len(starts))
     if jobs > 1 and pred.made_with is not None:
-        from joblib import Parallel, delayed
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
 
         made = (*pred.made_with, pred.selection)
-        return Parallel(n_jobs=jobs, return_as="generator", pre_dispatch="all")(
-            delayed(_worker_variants)(made, records[b0:b0 + batch], b0, root, cfg) for b0 in starts)
+        # spawned, not forked: this process's thread pools (PyTorch's, numba's) do not survive a fork
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"))
+        return _until_done(pool, pool.map(_worker_variants, *zip(*(
+            (made, records[b0:b0 + batch], b0, root, cfg) for b0 in starts))))
     return (_batch_variants(records[b0:b0 + batch], b0, root, pred, cfg) for b0 in starts)
+
+
+def _until_done(pool, results):
+    """``results`` (every batch submitted already), then ``pool`` shut down."""
+    try:
+        yield from results
+    finally:
+        pool.shutdown(cancel_futures=True)
 
 
 def collect_variants(parts, batch: int = 16, log=print) -> list[list[tuple[str, float, dict]]]:
@@ -460,7 +471,7 @@ def collect_variants(parts, batch: int = 16, log=print) -> list[list[tuple[str, 
     return out
 
 
-_WORKER: list = []   # a worker process's (how it was made, NetworkPredictor), made at its first batch
+_WORKER: list = []   # a worker process's (how it was made, predictor), made at its first batch
 
 
 def _worker_variants(made: tuple, records: list[ObjectRecord], first: int, root: Path,
@@ -469,10 +480,8 @@ def _worker_variants(made: tuple, records: list[ObjectRecord], first: int, root:
     (``(class, models, renderer, selection)``; made once per process, on one core)."""
     if not _WORKER or _WORKER[0] != made:
         from ..core.heap import retain_freed_memory
-        from ..data.tasks import _keep_worker_alive   # the render workers' own guard
         from .infer import single_core
 
-        _keep_worker_alive()    # it holds the networks: not a leak for loky to recycle it for
         retain_freed_memory()
         single_core()
         cls, models, renderer, selection = made

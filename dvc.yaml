@@ -19,6 +19,8 @@ stages:
       - pipeline/data/synthetic.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -46,6 +48,8 @@ stages:
       - pipeline/data/listing.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -92,8 +96,10 @@ stages:
         - pipeline/geometry/__init__.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
+        - pipeline/geometry/color.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
+        - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/normalize.py
         - pipeline/geometry/raster.py
@@ -112,6 +118,7 @@ stages:
         - render.format
         - render.channels
         - render.points
+        - render.rgb_shading
       outs:
         - data/shards/${item}:
             persist: true   # finished shards survive an interrupted run; render resumes
@@ -135,7 +142,9 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -167,8 +176,10 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -203,7 +214,9 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -272,7 +285,9 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -359,7 +374,9 @@ stages:
         - pipeline/geometry/__init__.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
+        - pipeline/geometry/color.py
         - pipeline/geometry/depth.py
+        - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
@@ -444,7 +461,9 @@ stages:
         - pipeline/geometry/__init__.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
+        - pipeline/geometry/color.py
         - pipeline/geometry/depth.py
+        - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
@@ -526,7 +545,9 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -596,7 +617,9 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
@@ -669,8 +692,10 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/normalize.py
       - pipeline/geometry/raster.py
@@ -754,8 +779,10 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
+      - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/normalize.py
       - pipeline/geometry/peaks.py

@@ -49,9 +49,11 @@ render:             # stage: render
   solo_faces: 250000  # meshes with more triangles run one at a time, alone (README "Heavy input")
   write_shards: driver  # driver (it writes every shard) or workers (a task writes a whole shard; same bytes)
   channels: [depth] # depth (the paper's 8-bit, always), and any of metric_depth (16-bit z),
-                    # normals, shaded, mask, from the same raster pass (docs/shards.md "Cameras and channels")
+                    # normals, shaded, mask, rgb (the surface's colour), from the same raster pass (docs/shards.md "Cameras and channels")
   points: 2048      # surface points with outward normals per object, the objects column points
                     # (area-weighted, seeded by the mesh's sha256; 0: none) - docs/shards.md "Points"
+  rgb_shading: none # the rgb channel's light: none (the albedo) or headlight (the shaded channel's
+                    # Lambertian term, in linear light) - docs/conventions.md "Colour"
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/config/__init__.py); the values here are the embedded default's, chosen to train on

@@ -123,7 +123,13 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                                         "(default: views.rig)."),
            channel: Optional[list[str]] = typer.Option(None, "--channel", help="An image channel beside the 8-bit "
                                                        "depth, repeatable: metric_depth (16-bit), normals, shaded, "
-                                                       "mask (default: render.channels)."),
+                                                       "mask, rgb (the surface's colour: textures, vertex colours, "
+                                                       "materials; RGBA) (default: render.channels)."),
+           rgb_shading: Optional[str] = typer.Option(None, help="The rgb channel's light: none (the albedo, "
+                                                                "under even light) or headlight (the shaded "
+                                                                "channel's Lambertian term, in linear light); a "
+                                                                "mesh with no colour is always lit "
+                                                                "(default: render.rgb_shading)."),
            points: Optional[int] = typer.Option(None, min=0, help="Surface points with normals per object, the "
                                                                "objects column points (0: none; default: "
                                                                "render.points)."),
@@ -178,6 +184,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
         spec = replace(spec, **{k: v.value for k, v in (("renderer", renderer), ("format", fmt)) if v})
         if points is not None:
             spec = replace(spec, points=points)
+        if rgb_shading is not None:
+            spec = replace(spec, rgb_shading=rgb_shading)
         given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
                  "ship_meshes": ship_meshes, "write_shards": write_shards and write_shards.value}
         run = replace(cfg.render, **{k: v for k, v in given.items() if v is not None})
@@ -296,8 +304,10 @@ def export(split_dir: str = typer.Argument(..., help="A finished split folder (O
                                                  "per object images, depth, masks and transforms.json. points: "
                                                  "<class>/<object>.txt of x,y,z,nx,ny,nz surface samples "
                                                  "(PointNet++). docs/consumers.md."),
-           channel: str = typer.Option("shaded", help="The image of mvcnn, viewgcn, rotationnet and nerf: any channel "
-                                                      "the build holds (shaded, depth, normals, metric_depth, mask)."),
+           channel: Optional[str] = typer.Option(None, help="The image of mvcnn, viewgcn, rotationnet and nerf: any "
+                                                            "channel the build holds (shaded, rgb, depth, normals, "
+                                                            "metric_depth, mask); default: rgb for nerf when the "
+                                                            "build has it, else shaded."),
            root: Optional[Path] = typer.Option(None, help="points: the dataset root of the source meshes, to sample "
                                                           "them when the build has no points column (each is "
                                                           "checked against the build's sha256)."),
@@ -353,7 +363,7 @@ def show(object_id: str = typer.Argument(..., help="Object id (in a ModelNet tre
          split: Optional[Split] = typer.Option(None, help="Only look in this split."),
          output: Optional[Path] = typer.Option(None, "--output", "-o", help="PNG to write (default: OBJECT_ID.png)."),
          channel: str = typer.Option("depth", help="The channel to show: depth, or one the split was rendered "
-                                                   "with (metric_depth, normals, shaded, mask).")):
+                                                   "with (metric_depth, normals, shaded, mask, rgb).")):
     """Write a PNG of an object's views: on the paper's grid a 5x12 contact sheet beside its
     entropy map, best views marked; on another rig (or for another channel) every view in rows."""
     import numpy as np

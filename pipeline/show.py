@@ -56,7 +56,7 @@ def contact_sheet(depth: np.ndarray, entropy: np.ndarray, path: str | Path, titl
 def view_sheet(images: np.ndarray, entropy: np.ndarray, path: str | Path, title: str = "",
                labels: list[str] | None = None, columns: int = 12) -> Path:
     """Write a PNG of every view of an object on a rig without rings and azimuths (or of any
-    channel): (n_views, H, W) grey or (n_views, H, W, 3) RGB images in rows of ``columns``,
+    channel): (n_views, H, W) grey, (n_views, H, W, 3) RGB or (n_views, H, W, 4) RGBA images in rows of ``columns``,
     each titled with its label (default: its view index) and entropy."""
     plt = pyplot()
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from ..core.errors import DatasetError
 from ..geometry.channels import check_channels
+from ..geometry.color import SHADINGS
 from ..geometry.render import RENDERERS, TRIANGLE_BACKENDS
 from ..geometry.rig import Rig
 from ..geometry.voxelize import GRID, PAD, padded_size
@@ -111,11 +112,13 @@ class RenderConfig:
     ship_meshes: bool = True
     solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
     write_shards: str = "driver"   # driver: tasks return objects, the driver writes; workers: a task per shard
-    channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask (geometry/channels.py)
+    channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask, rgb (geometry/channels.py)
     points: int = 0            # surface points with normals per object (objects column points); 0: none
+    rgb_shading: str = "none"  # the rgb channel: none (the albedo) or headlight (geometry/color.py)
 
     def __post_init__(self):
         _choice("render", "renderer", self.renderer, RENDERERS)
+        _choice("render", "rgb_shading", self.rgb_shading, SHADINGS)
         if isinstance(self.channels, str):
             raise ValueError(f"render.channels must be a list of channel names, not {self.channels!r}")
         object.__setattr__(self, "channels", check_channels(self.channels, self.renderer,
@@ -145,10 +148,12 @@ class DataSpec:
     format: str = RenderConfig.format
     channels: tuple = RenderConfig.channels
     points: int = RenderConfig.points
+    rgb_shading: str = RenderConfig.rgb_shading
 
     def __post_init__(self):
         checked = RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format,
-                               channels=self.channels, points=self.points)   # validates
+                               channels=self.channels, points=self.points,
+                               rgb_shading=self.rgb_shading)   # validates
         object.__setattr__(self, "channels", checked.channels)
 
     @property
@@ -159,22 +164,24 @@ class DataSpec:
         """The flat record stored in manifests, shard metadata and model cards."""
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
                 "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels),
-                "points": self.points}
+                "points": self.points, **({"rgb_shading": self.rgb_shading} if "rgb" in self.channels else {})}
 
     @classmethod
     def from_params(cls, p: dict) -> "DataSpec":
         """The spec of a flat record (data made before ``normalize`` existed: ``cube``; before
-        ``points``: none)."""
+        ``points``: none). ``rgb_shading`` is in the record only when ``rgb`` is a channel (it
+        shapes nothing else), so a build without ``rgb`` keeps the record it always had."""
         pick = lambda c: c(**{f.name: p[f.name] for f in fields(c) if f.name in p})  # noqa: E731
         return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=Rig.from_params(p),
                    **{k: (tuple(p[k]) if k == "channels" else p[k])
-                      for k in ("renderer", "shard_size", "format", "channels", "points") if k in p})
+                      for k in ("renderer", "shard_size", "format", "channels", "points", "rgb_shading")
+                      if k in p})
 
     @classmethod
     def from_config(cls, cfg: "Config") -> "DataSpec":
         return cls(frame=cfg.frame, voxels=cfg.voxels, rig=cfg.views, renderer=cfg.render.renderer,
                    shard_size=cfg.render.shard_size, format=cfg.render.format, channels=cfg.render.channels,
-                   points=cfg.render.points)
+                   points=cfg.render.points, rgb_shading=cfg.render.rgb_shading)
 
 
 # ---------------------------------------------------------------- training

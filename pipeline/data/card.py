@@ -139,8 +139,10 @@ duckdb.sql("SELECT label, count(*) FROM '{prefix[s0]}views-*.parquet' GROUP BY l
                    "as 16 floats, row-major) and the 8-bit depth's range (`depth_near`, `depth_far`)") if v2 else ""
     norm_cols = (", `norm_scale` and `norm_offset` (3 floats): the normalization, unit cube = "
                  "norm_scale · source + norm_offset") if v2 else ""
-    channel_text = "".join("\n  - " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit) for c in channels
-                           if c != "depth")
+    shading = RGB_SHADING_TEXT[p.get("rgb_shading", "none")] + "; a mesh with no colour at all is sRGB 231 grey " \
+        "under that headlight"
+    channel_text = "".join("\n  - " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit, shading=shading)
+                           for c in channels if c != "depth")
     body = f"""
 # MORE multi-view depth dataset
 
@@ -224,7 +226,12 @@ CHANNEL_TEXT = {
     "shaded": "`shaded`: PNG, 8-bit grey, Lambertian under a light at the camera: round(255 × (0.2 + 0.8 cos)), "
               "cos between the normal and the ray to the camera; 0 = background.",
     "mask": "`mask`: PNG, 8-bit grey, 255 where the object is, 0 elsewhere.",
+    "rgb": "`rgb`: PNG, 8-bit sRGB with alpha, the surface's base colour (textures, vertex colours, materials; "
+           "decoded from sRGB, interpolated and filtered in linear light, encoded back to sRGB), {shading}; alpha "
+           "255 where the object is, (0, 0, 0, 0) elsewhere.",
 }
+RGB_SHADING_TEXT = {"none": "unlit (the albedo)",
+                    "headlight": "lit in linear light by the headlight of `shaded` (× (0.2 + 0.8 cos))"}
 
 
 def _views_text(rig: Rig) -> tuple[str, str]:

@@ -178,11 +178,13 @@ def safe_join(root: str | Path, rel: str) -> Path:
     return Path(root) / rel
 
 
-def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | None = None):
+def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | None = None,
+                       appearance: bool = False):
     """The mesh a manifest entry names, as it was when the manifest was made:
-    ``(path, vertices (V,3) float64, faces (F,3) int64)`` of ``root / rel`` (see :func:`safe_join`).
+    ``(path, vertices (V,3) float64, faces (F,3) int64)`` of ``root / rel`` (see :func:`safe_join`),
+    with ``appearance`` also its colour (:func:`pipeline.geometry.meshio.load_mesh`).
 
-    ``data``: the file's bytes when already read. Raises :class:`SourceChangedError` when the
+    ``data``: the file's bytes when already read (textures are still read beside the file). Raises :class:`SourceChangedError` when the
     bytes' sha256 is not ``sha256`` (the file changed since), :class:`MeshError` naming the file
     when it cannot be read or parsed.
     """
@@ -191,5 +193,7 @@ def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | No
     if hashlib.sha256(data).hexdigest() != sha256:
         raise SourceChangedError(f"{path}: the mesh changed since the manifest was made (sha256 differs; "
                                  f"run the prepare stage again)")
+    if appearance:
+        return (path, *load_mesh(path, data, appearance=True))
     v, f = load_mesh(path, data)
     return path, v, f

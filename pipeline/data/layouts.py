@@ -10,7 +10,8 @@
 * ``rotationnet``: ``ROOT/<train|test>/<class>/<object>_NNN.png`` (torchvision's
   ``ImageFolder``; ``ROOT/val`` links to ``test``), NNN = 001…020 in :data:`ROTATIONNET_VERTICES`
   order, the order its case-2 table of view permutations (``vcand_case2.npy``) assumes.
-* ``nerf``: ``ROOT/<split>/<object>/`` with ``images/NNNN.png`` (RGBA, alpha = the object),
+* ``nerf``: ``ROOT/<split>/<object>/`` with ``images/NNNN.png`` (RGBA, alpha = the object;
+  the ``rgb`` channel when the build has it, else ``shaded``, unless another is asked for),
   optional ``depth/NNNN.png`` (16-bit z-depth, ``z = value * depth_unit_scale_factor``
   object units, 0 = background) and ``masks/NNNN.png``, a ``transforms.json``
   (nerfstudio, instant-ngp: ``fl_x fl_y cx cy w h camera_angle_x``, per frame ``file_path``,
@@ -95,17 +96,27 @@ FORMATS = {"mvcnn": Layout("mvcnn", "circle-12"), "viewgcn": Layout("viewgcn", "
 
 @dataclass(frozen=True)
 class ExportRequest:
-    """One export: the format, the channel its images show, and for ``points`` the source
+    """One export: the format, the channel its images show (None: :meth:`for_build` picks
+    ``rgb`` for ``nerf`` when the build has it, else ``shaded``), and for ``points`` the source
     meshes' root, the number of points (None: the build's ``points`` column, else
     :data:`DEFAULT_POINTS`) and the sampling seed (with the mesh's sha256)."""
 
     format: str
-    channel: str = "shaded"
+    channel: str | None = None
     root: str | None = None
     n_points: int | None = None
     seed: int = 0
     nerf_depth: bool = True
     nerf_mask: bool = True
+
+    def for_build(self, reader: SplitReader) -> "ExportRequest":
+        """This request with its channel chosen: as asked, else ``rgb`` for a ``nerf`` export
+        of a build that has it (NeRF tools fit colour), else ``shaded``."""
+        if self.channel is not None:
+            return self
+        from dataclasses import replace
+
+        return replace(self, channel="rgb" if self.format == "nerf" and "rgb" in reader.channels else "shaded")
 
     def key(self, reader: SplitReader) -> dict:
         """What the export's bytes depend on (a rerun with another key starts over)."""
@@ -217,7 +228,10 @@ def _nerf_object(w: _Writer, reader, req, obj, views, split) -> None:
     for v in views:
         k = int(v["view"])
         image = _decode(v[req.channel])
-        alpha = _decode(v["mask"]) if "mask" in reader.channels else np.where(_decode(v["depth"]) > 0, 255, 0)
+        if image.ndim == 3 and image.shape[2] == 4:      # rgb: its alpha is the mask already
+            image, alpha = image[..., :3], image[..., 3]
+        else:
+            alpha = _decode(v["mask"]) if "mask" in reader.channels else np.where(_decode(v["depth"]) > 0, 255, 0)
         w.put(f"{base}/images/{k:04d}.png", _rgba(image, alpha))
         frame = {"file_path": f"images/{k:04d}.png",
                  "transform_matrix": np.asarray(v["pose"], np.float64).reshape(4, 4).tolist()}
@@ -292,6 +306,7 @@ def export_layout(split_dir: str | Path, out: str | Path, req: ExportRequest, jo
     from tqdm.auto import tqdm
 
     reader = SplitReader(split_dir)
+    req = req.for_build(reader)
     check_request(reader, req)
     out = Path(out)
     split, n = reader.manifest["split"], len(reader.manifest["shards"])

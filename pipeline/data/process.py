@@ -62,11 +62,12 @@ def surface_points(vertices: np.ndarray, faces: np.ndarray, n: int, key: str, se
 
 
 def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer,
-                 spec: DataSpec | None = None, sample_key: str = "") -> ObjectData:
+                 spec: DataSpec | None = None, sample_key: str = "", appearance=None) -> ObjectData:
     """Run the whole per-object path on a validated mesh (see :func:`pipeline.geometry.meshio.load_mesh`):
     :func:`prepare_mesh`, all views rendered, 8-bit encoded, entropies, the channels of
-    ``spec.channels`` from the same render, and ``spec.points`` surface points seeded by
-    ``sample_key`` (:func:`surface_points`)."""
+    ``spec.channels`` from the same render (``rgb`` from the mesh's ``appearance``, an
+    :class:`~pipeline.geometry.color.Appearance`; None: no colour), and ``spec.points``
+    surface points seeded by ``sample_key`` (:func:`surface_points`)."""
     spec = spec or DataSpec()
     v, vox, transform = prepare_mesh(vertices, faces, spec)
     ids = None
@@ -76,7 +77,8 @@ def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRendere
         depth = renderer(v, faces)
     depth8, hist, near, far = encode_depth_counts(depth, ranges=True)
     ent = entropy_from_counts(hist).astype(np.float32)
-    channels = render_channels(depth, ids, v, faces, renderer.rig, spec.channels)
+    channels = render_channels(depth, ids, v, faces, renderer.rig, spec.channels, appearance=appearance,
+                               rgb_shading=spec.rgb_shading)
     points = surface_points(v, faces, spec.points, sample_key) if spec.points else None
     return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform, near=near, far=far,
                       channels=channels, points=points)

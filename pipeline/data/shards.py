@@ -88,7 +88,7 @@ VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entro
 # (float32, normalized frame, outward unit normals), after OBJECT_COLUMNS
 POINTS_COLUMN = "points"
 METRIC_UNIT = "metric_depth_unit"   # beside metric_depth: object units per step
-CHANNEL_PNGS = ("metric_depth", "normals", "shaded", "mask")
+CHANNEL_PNGS = ("metric_depth", "normals", "shaded", "mask", "rgb")
 
 
 def channel_columns(channels) -> tuple[str, ...]:
@@ -210,7 +210,7 @@ class ShardWriter:
         rows, n_views = self.rows, self.n_views
         view_cols = self._view_columns(rows)
         size = meta["image_size"]
-        blank = {"normals": (0, size, size, 3), "metric_depth": (0, size, size)}
+        blank = {"normals": (0, size, size, 3), "rgb": (0, size, size, 4), "metric_depth": (0, size, size)}
         for c in self.channels:      # images decoded to arrays
             pngs = view_cols[c]
             view_cols[c] = np.stack([png_decode(p) for p in pngs]) if pngs else \

@@ -65,8 +65,10 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     if entry.get("error"):
         return reject(entry["error"])
     try:
-        _, v, f = read_manifest_mesh(root, entry["path"], entry["sha256"], data)
-        obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"])
+        _, v, f, *look = read_manifest_mesh(root, entry["path"], entry["sha256"], data,
+                                            appearance="rgb" in spec.channels)
+        obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"],
+                           appearance=look[0] if look else None)
     except MeshError as e:
         return reject(e.reason)
     except SourceChangedError:

@@ -7,6 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+# each optional channel's decoded image: shape and dtype from the view's (H, W) (else (H, W) uint8)
+CHANNEL_SHAPES = {"normals": lambda s: ((*s, 3), np.uint8), "rgb": lambda s: ((*s, 4), np.uint8),
+                  "metric_depth": lambda s: (s, np.uint16)}
+
 from ..core.errors import DatasetError
 from ..core.fileio import sha256_file
 from ..geometry.depth import png_decode
@@ -153,11 +157,15 @@ def _check_camera(reader: SplitReader, row: dict, depth8: np.ndarray, cameras: d
         if c == "depth":
             continue
         img = png_decode(row[c]) if isinstance(row[c], bytes) else np.asarray(row[c])
-        want = ((*size, 3), np.uint8) if c == "normals" else (size, np.uint16 if c == "metric_depth" else np.uint8)
+        want = CHANNEL_SHAPES.get(c, lambda s: (s, np.uint8))(size)
         if img.shape != want[0] or img.dtype != want[1]:
             out.append(f"{where}: {c} image {img.shape} {img.dtype}, want {want[0]} {np.dtype(want[1])}")
         elif c == "mask" and not np.array_equal(img > 0, depth8 > 0):
             out.append(f"{where}: mask differs from the depth's foreground")
+        elif c == "rgb" and not np.array_equal(img[..., 3] > 0, depth8 > 0):
+            out.append(f"{where}: rgb alpha differs from the depth's foreground")
+        elif c == "rgb" and (img[..., 3][depth8 > 0] != 255).any() or c == "rgb" and img[depth8 == 0].any():
+            out.append(f"{where}: rgb is not opaque on the object and (0, 0, 0, 0) elsewhere")
     return out
 
 

@@ -17,8 +17,11 @@ Rounding is half up (``floor(x + 0.5)``).
   kind): ``round(255 * (AMBIENT + (1 - AMBIENT) * cos))``, ``cos = -n . ray`` (unit ray
   from the camera through the pixel centre), 0 = background (every hit is >= 51).
 * ``mask``: 255 where the ray hits the object, 0 elsewhere.
+* ``rgb``: the surface's base colour, 8-bit sRGB with alpha = the mask, (N, H, W, 4): the
+  textures, vertex colours and materials of the mesh, unlit or under the same headlight
+  (:mod:`pipeline.geometry.color`, which defines the colour pipeline).
 
-``normals`` and ``shaded`` need the triangle behind each pixel, which only a backend that
+``normals``, ``shaded`` and ``rgb`` need the triangle behind each pixel, which only a backend that
 reports it can give (:data:`TRIANGLE_CHANNELS`; the ``raster`` backend does, in the same pass
 as the depth).
 """
@@ -32,8 +35,8 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .rig import Rig
 
-CHANNELS = ("depth", "metric_depth", "normals", "shaded", "mask")
-TRIANGLE_CHANNELS = ("normals", "shaded")
+CHANNELS = ("depth", "metric_depth", "normals", "shaded", "mask", "rgb")
+TRIANGLE_CHANNELS = ("normals", "shaded", "rgb")
 AMBIENT = 0.2
 
 
@@ -74,15 +77,26 @@ def decode_normals(image: np.ndarray) -> np.ndarray:
 
 
 def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndarray, faces: np.ndarray,
-                    rig: Rig, channels: tuple[str, ...], views=None) -> dict[str, np.ndarray]:
+                    rig: Rig, channels: tuple[str, ...], views=None, appearance=None,
+                    rgb_shading: str = "none") -> dict[str, np.ndarray]:
     """Every channel of ``channels`` but ``depth``, from one render of the normalized mesh:
     z-depth (N, H, W) of views ``views`` of ``rig`` (default: all, in order) and the triangle
     behind each pixel, (N, H, W) int32, -1 for none (None if no channel needs it). One
     compiled pass over the pixels: uint16 ``metric_depth``, uint8 (N, H, W, 3) ``normals``,
-    uint8 ``shaded`` and ``mask``, as the module docstring defines them."""
-    want = [c for c in channels if c != "depth"]
+    uint8 ``shaded`` and ``mask``, as the module docstring defines them; ``rgb`` (N, H, W, 4)
+    from the mesh's ``appearance`` (None: no colour) lit by ``rgb_shading``
+    (:func:`pipeline.geometry.color.render_rgb`)."""
+    want = [c for c in channels if c not in ("depth", "rgb")]
+    rgb = {}
+    if "rgb" in channels:
+        from .color import Appearance, render_rgb
+
+        if ids is None:
+            raise ValueError("rgb needs the triangle ids")
+        rgb = {"rgb": render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
+                                 rgb_shading, views)}
     if not want:
-        return {}
+        return rgb
     d = np.ascontiguousarray(depth, np.float32)
     n, h, w = d.shape
     need_ids = any(c in want for c in TRIANGLE_CHANNELS)
@@ -100,7 +114,7 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
                        out.get("metric_depth", np.zeros((0, 0, 0), np.uint16)),
                        out.get("normals", np.zeros((0, 0, 0, 3), np.uint8)), out.get("shaded", none),
                        out.get("mask", none))
-    return out
+    return {**out, **rgb} if rgb else out
 
 
 def _channels_loop(d, ids, fn, rot, fx, fy, cx, cy, perspective, unit, ambient, metric, normals, shaded,

@@ -119,7 +119,8 @@ _encode_kernel = lazy_njit(_encode_loop, error_model="numpy")   # span is never 
 
 
 def png_bytes(image: np.ndarray, level: int = 3, fast: bool = False) -> bytes:
-    """Encode an image as PNG bytes: (H, W) uint8 (8-bit grey), (H, W, 3) uint8 (8-bit RGB)
+    """Encode an image as PNG bytes: (H, W) uint8 (8-bit grey), (H, W, 3) uint8 (8-bit RGB),
+    (H, W, 4) uint8 (8-bit RGBA)
     or (H, W) uint16 (16-bit grey, big-endian as PNG stores it).
 
     Deterministic: every row uses PNG's "Up" filter, then zlib at ``level`` with the
@@ -140,10 +141,10 @@ def png_stack(images: np.ndarray, level: int = 3, fast: bool = False) -> list[by
         bits, colour, data = 16, 0, np.ascontiguousarray(im, ">u2").view(np.uint8)
     elif im.dtype == np.uint8 and im.ndim == 3:
         bits, colour, data = 8, 0, np.ascontiguousarray(im)
-    elif im.dtype == np.uint8 and im.ndim == 4 and im.shape[3] == 3:
-        bits, colour, data = 8, 2, np.ascontiguousarray(im).reshape(*im.shape[:2], -1)
+    elif im.dtype == np.uint8 and im.ndim == 4 and im.shape[3] in (3, 4):
+        bits, colour, data = 8, 2 if im.shape[3] == 3 else 6, np.ascontiguousarray(im).reshape(*im.shape[:2], -1)
     else:
-        raise ValueError(f"expected (H, W) uint8 or uint16 or (H, W, 3) uint8 images, got {im.dtype} "
+        raise ValueError(f"expected (H, W) uint8 or uint16 or (H, W, 3 or 4) uint8 images, got {im.dtype} "
                          f"{im.shape[1:]}")
     n, h, w = im.shape[:3]
     raw = np.empty((n, h, data.shape[2] + 1), np.uint8)
@@ -185,7 +186,8 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def png_decode(data: bytes) -> np.ndarray:
-    """PNG bytes -> (H, W) uint8 (8-bit grey), (H, W, 3) uint8 (RGB) or (H, W) uint16 (16-bit grey).
+    """PNG bytes -> (H, W) uint8 (8-bit grey), (H, W, 3) uint8 (RGB), (H, W, 4) uint8 (RGBA) or
+    (H, W) uint16 (16-bit grey).
 
     PNGs as :func:`png_bytes` writes them (no interlace, every row "Up") are decoded here
     directly: inflate, then a running sum down the columns (mod 256), with the CRC of every
@@ -198,8 +200,8 @@ def png_decode(data: bytes) -> np.ndarray:
     with Image.open(io.BytesIO(data)) as im:
         if im.mode in ("I;16", "I;16B", "I"):
             return np.asarray(im).astype(np.uint16)
-        if im.mode not in ("L", "RGB"):
-            raise ValueError(f"expected a grey or RGB PNG, got mode {im.mode}")
+        if im.mode not in ("L", "RGB", "RGBA"):
+            raise ValueError(f"expected a grey, RGB or RGBA PNG, got mode {im.mode}")
         return np.asarray(im, dtype=np.uint8).copy()
 
 
@@ -216,7 +218,7 @@ def _decode_own_png(data: bytes) -> np.ndarray | None:
             return None
         if kind == b"IHDR":
             w, h, bits, colour, _, _, interlace = struct.unpack(">IIBBBBB", body)
-            if (bits, colour) not in ((8, 0), (8, 2), (16, 0)) or interlace:
+            if (bits, colour) not in ((8, 0), (8, 2), (8, 6), (16, 0)) or interlace:
                 return None
             size, kind_ = (h, w), (bits, colour)
         elif kind == b"IDAT":
@@ -227,7 +229,7 @@ def _decode_own_png(data: bytes) -> np.ndarray | None:
     if size is None or not idat:
         return None
     h, w = size
-    row = w * {(8, 0): 1, (8, 2): 3, (16, 0): 2}[kind_]
+    row = w * {(8, 0): 1, (8, 2): 3, (8, 6): 4, (16, 0): 2}[kind_]
     try:
         raw = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
     except zlib.error:
@@ -240,4 +242,6 @@ def _decode_own_png(data: bytes) -> np.ndarray | None:
     img = np.cumsum(raw[:, 1:], axis=0, dtype=np.uint8)
     if kind_ == (16, 0):
         return img.view(">u2").astype(np.uint16)
-    return img.reshape(h, w, 3) if kind_ == (8, 2) else img
+    if kind_ in ((8, 2), (8, 6)):
+        return img.reshape(h, w, 3 if kind_ == (8, 2) else 4)
+    return img

@@ -35,13 +35,15 @@ def read_bytes(path: Path) -> bytes:
         raise MeshError(path, f"cannot read file: {e.strerror or e}") from None
 
 
-def parse_off(data: bytes, path: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+def parse_off(data: bytes, path: str | Path | None = None, colours: bool = False):
     """Parse OFF text into ``(vertices (V,3) float64, faces (F,3) int64)``.
 
     Accepts ModelNet's glued header (``OFF3514 3546 0``), comments, blank lines,
-    scientific notation, trailing spaces, per-vertex/per-face colours (ignored)
-    and polygons (fan-triangulated). Header counts are checked against the file
-    before anything is allocated.
+    scientific notation, trailing spaces, per-vertex/per-face colours and polygons
+    (fan-triangulated). Header counts are checked against the file before anything is
+    allocated. With ``colours`` also the colours, each (N, 3) uint8 or None: the vertices'
+    (the three numbers after x y z) and the triangles' (those after a face's indices, on
+    each triangle of its fan); integers are 0..255, numbers with a point 0..1.
     """
     if b"\0" in data[:4096]:
         raise MeshError(path, "binary data, not an OFF text file")
@@ -55,7 +57,7 @@ def parse_off(data: bytes, path: str | Path | None = None) -> tuple[np.ndarray, 
         text = re.sub(r"#[^\n]*", "", text)
     fast = _parse_plain_off(text)
     if fast is not None:
-        return fast
+        return (*fast, None, None) if colours else fast
     lines = [ln for ln in (s.strip() for s in text.splitlines()) if ln]
     head = lines[0]
     rest_of_head = head[head.index("OFF") + 3:].split()
@@ -88,7 +90,39 @@ def parse_off(data: bytes, path: str | Path | None = None) -> tuple[np.ndarray, 
     except (ValueError, OverflowError):
         raise MeshError(path, "vertex lines must hold three numbers each") from None
     faces = _parse_faces(body[nv:nv + nf], path)
-    return vertices, faces
+    if not colours:
+        return vertices, faces
+    return vertices, faces, _off_vertex_colours(body[:nv]), _off_face_colours(body[nv:nv + nf])
+
+
+def _colour8(tokens: list[str]) -> tuple[int, int, int] | None:
+    """An OFF colour's first three numbers as 8-bit values (None: not a colour)."""
+    try:
+        if any("." in t or "e" in t.lower() for t in tokens[:3]):
+            return tuple(int(min(max(float(t), 0.0), 1.0) * 255 + 0.5) for t in tokens[:3])
+        return tuple(min(max(int(t), 0), 255) for t in tokens[:3])
+    except ValueError:
+        return None
+
+
+def _off_vertex_colours(lines: list[str]) -> np.ndarray | None:
+    """(V, 3) uint8 when every vertex line holds a colour after x y z, else None."""
+    cols = [_colour8(ln.split()[3:]) if len(ln.split()) >= 6 else None for ln in lines]
+    return None if any(c is None for c in cols) else np.array(cols, np.uint8)
+
+
+def _off_face_colours(lines: list[str]) -> np.ndarray | None:
+    """(triangles, 3) uint8, each polygon's colour on each triangle of its fan, when every face
+    line holds one after its indices, else None."""
+    cols = []
+    for ln in lines:
+        tok = ln.split()
+        n = int(tok[0])
+        c = _colour8(tok[n + 1:]) if len(tok) >= n + 4 else None
+        if c is None:
+            return None
+        cols.extend([c] * (n - 2))
+    return np.array(cols, np.uint8).reshape(-1, 3)
 
 
 _PLAIN_HEAD = re.compile(r"\s*OFF[ \t]*(?:\r?\n\s*)?(\d+)[ \t]+(\d+)(?:[ \t]+\d+)?[ \t]*\r?\n")
@@ -175,35 +209,66 @@ def validate(vertices: np.ndarray, faces: np.ndarray, path=None) -> tuple[np.nda
     raise MeshError(path, "zero surface area: every triangle is degenerate")
 
 
-def load_mesh(path: str | Path, data: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
+def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = False):
     """Load and validate a mesh file: ``(vertices (V,3) float64, faces (F,3) int64)``.
 
     ``.off`` goes through :func:`parse_off`; other formats (OBJ, PLY, STL, GLB...)
-    through trimesh, with scenes concatenated into one mesh. With ``data`` the
-    file's bytes are given (``path`` then only names it and gives its format).
+    through trimesh, with scenes concatenated into one mesh, each part placed by its
+    node's transform. With ``data`` the file's bytes are given (``path`` then only names it
+    and gives its format; textures are read from its folder). With ``appearance`` also the
+    mesh's colour, an :class:`~pipeline.geometry.color.Appearance`
+    (:mod:`pipeline.geometry.materials`): a texture that is missing or cannot be decoded is a
+    :class:`MeshError` naming the mesh and the file.
     """
+    from .color import Appearance
+
     path = Path(path)
     data = read_bytes(path) if data is None else data
     if path.suffix.lower() == ".off":
-        v, f = parse_off(data, path)
+        if not appearance:
+            return validate(*parse_off(data, path), path)
+        v, f, vc, fc = parse_off(data, path, colours=True)
+        look = _off_appearance(f, vc, fc)
     else:
-        v, f = _load_trimesh(data, path)
-    return validate(v, f, path)
+        v, f, look = _load_trimesh(data, path, appearance)
+    v, f = validate(v, f, path)
+    return (v, f, look or Appearance.plain()) if appearance else (v, f)
 
 
-def _load_trimesh(data: bytes, path: Path):
+def _off_appearance(faces: np.ndarray, vertex_colours, face_colours):
+    """The Appearance of an OFF file's colours (vertex colours first), or None."""
+    from .color import SRGB8_TO_LINEAR, Appearance
+
+    if vertex_colours is not None:
+        return Appearance(colors=SRGB8_TO_LINEAR[vertex_colours], color_index=faces.astype(np.int32))
+    if face_colours is not None:
+        rows = np.repeat(np.arange(len(faces), dtype=np.int32)[:, None], 3, axis=1)
+        return Appearance(colors=SRGB8_TO_LINEAR[face_colours], color_index=rows)
+    return None
+
+
+def _load_trimesh(data: bytes, path: Path, appearance: bool = False):
+    """``(vertices, faces, Appearance or None)`` of a file trimesh reads, as one mesh."""
     import io
 
     import trimesh
 
+    from . import materials
+
+    fmt = path.suffix.lower().lstrip(".")
+    resolver = trimesh.resolvers.FilePathResolver(path.parent) if path.parent.is_dir() else None
+    header = materials.gltf_header(data, path) if fmt in ("glb", "gltf") else {}
+    if appearance and fmt in ("glb", "gltf"):
+        materials.check_gltf_images(header, data, path, resolver)
+    elif appearance and fmt == "obj":
+        materials.check_mtl_textures(data, path, resolver)
     try:
-        mesh = trimesh.load(io.BytesIO(data), file_type=path.suffix.lower().lstrip("."), force="mesh",
-                            process=False)
+        scene = trimesh.load(io.BytesIO(data), file_type=fmt, force="scene", process=False, resolver=resolver)
     except Exception as e:  # trimesh raises many kinds; all mean "unreadable"
         raise MeshError(path, f"trimesh cannot read it: {type(e).__name__}: {e}") from None
-    if not hasattr(mesh, "faces") or mesh.faces is None or len(mesh.faces) == 0:
-        raise MeshError(path, "no triangles in file")
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    v, f, look = materials.scene_mesh(scene, path, linear_vertex_colors=fmt in ("glb", "gltf"),
+                                      wrap=materials.gltf_wrap(header), colours=appearance)
+    return v, f, look
 
 
 def write_off(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:

@@ -123,6 +123,51 @@ class PyrenderRenderer(DepthRenderer):
             out = _undo_perspective_linearization(out, self.rig.near, self.rig.far)
         return out
 
+    def flat_colour(self, vertices, faces, appearance, views=None) -> np.ndarray:
+        """(n_views, H, W, 4) uint8: the mesh's base colour through OpenGL, unlit (pyrender's
+        flat shader), the independent check of :func:`pipeline.geometry.color.render_rgb`.
+        The triangles are unrolled to their corners: the corner colours as 8-bit sRGB vertex
+        colours, the UVs, one primitive per texture, bilinear filtering without mipmaps, the
+        textures' wrap modes. The flat shader multiplies colour and texel as stored (sRGB),
+        where ``render_rgb`` multiplies them in linear light: the two agree exactly where one
+        of them is white (a textured mesh without a colour factor, a flat-coloured one).
+        pyrender draws colour with 4x multisampling: pixels on a silhouette edge have a
+        partial alpha (the comparison leaves them out)."""
+        from .color import linear_to_srgb8
+
+        pr = self._pr
+        f = np.asarray(faces, np.int64)
+        look = appearance
+        corners = np.asarray(vertices, np.float32)[f].reshape(-1, 3)
+        rows = look.color_index if len(look.color_index) else np.zeros_like(f)
+        colour = np.concatenate([linear_to_srgb8(look.colors[rows]).reshape(-1, 3),
+                                 np.full((3 * len(f), 1), 255, np.uint8)], axis=1)
+        tex = look.face_texture if len(look.face_texture) else np.full(len(f), -1)
+        scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
+        wrap = (pr.constants.GLTF.REPEAT, pr.constants.GLTF.CLAMP_TO_EDGE, pr.constants.GLTF.MIRRORED_REPEAT)
+        prims = []
+        for k in np.unique(tex):
+            sel = np.repeat(tex == k, 3)
+            kw = {}
+            if k >= 0:
+                ws, wt = look.wraps[k]
+                sampler = pr.Sampler(magFilter=pr.constants.GLTF.LINEAR, minFilter=pr.constants.GLTF.LINEAR,
+                                     wrapS=wrap[ws], wrapT=wrap[wt])
+                kw["baseColorTexture"] = pr.Texture(source=look.textures[k], source_channels="RGB", sampler=sampler)
+                uv = look.uvs[look.uv_index].reshape(-1, 2)[sel]
+            material = pr.MetallicRoughnessMaterial(doubleSided=True, baseColorFactor=np.ones(4), **kw)
+            prims.append(pr.Primitive(positions=corners[sel], color_0=colour[sel], material=material,
+                                      texcoord_0=uv if k >= 0 else None, mode=pr.constants.GLTF.TRIANGLES))
+        scene.add(pr.Mesh(prims))
+        poses = self._poses if views is None else self._poses[list(views)]
+        cam = scene.add(self._camera, pose=poses[0])
+        out = np.empty((len(poses), self.rig.image_size, self.rig.image_size, 4), np.uint8)
+        for i, pose in enumerate(poses):
+            scene.set_pose(cam, pose)
+            out[i] = self._renderer.render(scene, flags=pr.RenderFlags.FLAT | pr.RenderFlags.RGBA)[0]
+        return out
+
+
 
 
 def _undo_perspective_linearization(depth: np.ndarray, near: float, far: float) -> np.ndarray:

@@ -8,6 +8,7 @@ numpy, so they share nothing with the raster's barycentrics, UV interpolation or
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pytest
@@ -186,8 +187,8 @@ def test_vertex_colours_from_a_ply_interpolate_in_linear_light(tmp_path):
     assert err.max() <= 1, err.max()
 
 
-def write_obj_cube(folder, texture=TEXTURE, texture_name="checker.png"):
-    """The checker cube as OBJ + MTL + PNG in ``folder`` (v = 0 at the image's bottom, as OBJ has it)."""
+def write_obj_cube(folder, texture=TEXTURE, texture_name="checker.png", stem="cube"):
+    """The checker cube as ``stem``.obj + MTL + PNG in ``folder`` (v = 0 at the image's bottom, as OBJ has it)."""
     from PIL import Image
 
     v, f, uvs = checker_cube()
@@ -195,11 +196,11 @@ def write_obj_cube(folder, texture=TEXTURE, texture_name="checker.png"):
     lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v]
     lines += [f"vt {a:.6f} {b:.6f}" for a, b in uvs]
     lines += [f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}" for a, b, c in f]
-    (folder / "cube.obj").write_text("\n".join(lines) + "\n")
+    (folder / f"{stem}.obj").write_text("\n".join(lines) + "\n")
     (folder / "cube.mtl").write_text(f"newmtl checker\nKd 1 1 1\nmap_Kd {texture_name}\n")
     if texture is not None:
         Image.fromarray(texture).save(folder / "checker.png")
-    return folder / "cube.obj"
+    return folder / f"{stem}.obj"
 
 
 def test_an_obj_with_its_mtl_and_texture_gives_the_closed_form(tmp_path):
@@ -361,3 +362,125 @@ def test_png_rgba_round_trip():
         pngs = png_stack(img, fast=fast)
         assert all(np.array_equal(png_decode(p), im) for p, im in zip(pngs, img))
         assert all(np.array_equal(np.asarray(Image.open(io.BytesIO(p))), im) for p, im in zip(pngs, img))
+
+
+@pytest.fixture(scope="module")
+def colour_build(tmp_path_factory):
+    """A split of coloured meshes made here (the checker cube as OBJ + MTL + PNG, the two-box
+    GLB scene, a vertex-coloured PLY), one OBJ whose texture is missing, and a ModelNet chair,
+    on the MVCNN rig at 64 px with rgb, mask and metric depth."""
+    import shutil
+
+    import trimesh
+
+    from pipeline.config import DataSpec
+    from pipeline.data.build import render_split
+    from pipeline.data.dataset import scan
+
+    root = tmp_path_factory.mktemp("colour")
+    for name in ("cube", "boxes", "broken", "chair"):
+        (root / name / "test").mkdir(parents=True)
+    write_obj_cube(root / "cube" / "test")
+    glb_two_boxes(root / "boxes" / "test")
+    v, f, _ = checker_cube()
+    trimesh.Trimesh(v, f, vertex_colors=np.random.default_rng(1).integers(0, 256, (len(v), 4)).astype(np.uint8),
+                    process=False).export(root / "boxes" / "test" / "painted.ply")
+    write_obj_cube(root / "broken" / "test", texture=None, texture_name="gone.png", stem="broken_cube")
+    chair = MN10 / "chair" / "test" / "chair_0890.off"
+    if chair.is_file():
+        shutil.copy(chair, root / "chair" / "test")
+    classes, entries = scan(root, "test")
+    spec = DataSpec(rig=Rig(rig="circle-12", image_size=64), shard_size=2, channels=("depth", "rgb", "mask",
+                                                                                      "metric_depth", "shaded"))
+    out = tmp_path_factory.mktemp("colour-shards") / "test"
+    manifest = render_split(root, entries, classes, out, "test", spec, jobs=1, progress=False)
+    return root, out, manifest, spec
+
+
+def test_a_build_with_rgb_holds_each_objects_colours_and_rejects_a_missing_texture(colour_build):
+    from pipeline.data.process import process_mesh
+    from pipeline.data.shards import SplitReader
+    from pipeline.data.verify import verify_split
+
+    root, out, manifest, spec = colour_build
+    rejects = {r["object_id"]: r["reason"] for r in manifest["rejects"]}
+    assert list(rejects) == ["broken_cube"] and re.search(r"texture gone\.png: not found", rejects["broken_cube"])
+    assert verify_split(out) == []
+    reader = SplitReader(out)
+    assert "rgb" in reader.channels and reader.manifest["params"]["rgb_shading"] == "none"
+    rows = {}
+    for view in reader.views():
+        rows.setdefault(view["object_id"], []).append(view)
+    ids = {o["object_id"]: o["source"] for o in reader.objects(columns=["object_id", "source"])}
+    for oid, source in ids.items():
+        v, f, look = load_mesh(root / source, appearance=True)
+        want = process_mesh(v, f, make_renderer("raster", spec.rig), spec, appearance=look).channels["rgb"]
+        got = np.stack([r["rgb"] for r in sorted(rows[oid], key=lambda r: r["view"])])
+        assert np.array_equal(got, want), oid
+        assert np.array_equal(got[..., 3] > 0, np.stack([r["mask"] for r in rows[oid]]) > 0)
+
+
+def test_verify_catches_an_rgb_alpha_that_is_not_the_object(colour_build):
+    from pipeline.data.shards import SplitReader
+    from pipeline.data.verify import _check_camera, rig_columns
+
+    from pipeline.geometry.depth import png_bytes
+
+    _, out, _, _ = colour_build
+    reader = SplitReader(out)
+    row = next(reader.views())
+    row["pose"] = np.asarray(row["pose"]).reshape(16)
+    cams = rig_columns(reader.rig)
+    assert _check_camera(reader, row, row["depth"], cams) == []
+    opaque = row["rgb"].copy()
+    opaque[..., 3] = 255
+    row["rgb"] = png_bytes(opaque)
+    assert any("rgb alpha differs" in p for p in _check_camera(reader, row, row["depth"], cams))
+
+
+def test_nerf_takes_rgb_when_the_build_has_it_and_mvcnn_on_request(colour_build, tmp_path):
+    from PIL import Image
+
+    from pipeline.data.layouts import ExportRequest, export_layout
+    from pipeline.data.shards import SplitReader
+
+    _, out, _, _ = colour_build
+    reader = SplitReader(out)
+    export_layout(out, tmp_path / "nerf", ExportRequest("nerf"), jobs=1, progress=False)
+    export_layout(out, tmp_path / "mvcnn", ExportRequest("mvcnn", channel="rgb"), jobs=1, progress=False)
+    for view in reader.views():
+        if view["object_id"] != "cube":
+            continue
+        k = int(view["view"])
+        frame = np.asarray(Image.open(tmp_path / "nerf" / "test" / "cube" / "images" / f"{k:04d}.png"))
+        assert frame.shape == (64, 64, 4) and np.array_equal(frame, view["rgb"])     # colour, alpha = mask
+        assert np.array_equal(frame[..., 3], view["mask"])
+        mv = np.asarray(Image.open(tmp_path / "mvcnn" / "cube" / "test" / f"cube_rgb_v{k + 1:03d}.png"))
+        assert np.array_equal(mv, view["rgb"])
+    grey = type("R", (), {"channels": ("depth", "shaded", "mask")})()
+    assert ExportRequest("nerf").for_build(grey).channel == "shaded"       # a grey build exports as before
+    assert ExportRequest("nerf").for_build(reader).channel == "rgb"
+    assert ExportRequest("mvcnn").for_build(reader).channel == "shaded"
+
+
+def test_show_and_the_pytorch_stacks_read_rgb(colour_build, tmp_path):
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+    from pipeline.learn.torchdata import ObjectViews
+
+    _, out, _, _ = colour_build
+    png = tmp_path / "cube.png"
+    r = CliRunner().invoke(app, ["show", "cube", "--data", str(out.parent), "--channel", "rgb", "-o", str(png)])
+    assert r.exit_code == 0, r.output
+    from PIL import Image
+
+    sheet = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    assert (sheet.max(-1) - sheet.min(-1) > 60).mean() > 0.01      # colours, not greys
+    stacks = dict((oid, views) for views, oid in ((v, i) for v, i in _stacks(ObjectViews(out, channel="rgb"))))
+    assert all(s.shape == (12, 64, 64, 4) for s in stacks.values())
+
+
+def _stacks(dataset):
+    for views, label in dataset:
+        yield np.asarray(views), label

@@ -1,9 +1,12 @@
 """What the optional channels cost: the per-object path (load, normalize, voxelize, render,
 8-bit encode, entropy, every channel, PNG encode) with the default channels (the paper's
-8-bit depth alone) and with every channel, per mesh in one process, then an end-to-end
-``render_split`` of each.
+8-bit depth alone), with ``rgb`` beside it, and with every channel (``rgb`` and the others),
+per mesh in one process, then an end-to-end ``render_split`` of each.
 
     python benchmarks/channels.py ../shared/modelnet-sample/ModelNet10 --split train --jobs 2
+    python benchmarks/channels.py TEXTURED --split train     # a <class>/<split>/ tree of .glb, .obj + .mtl ...
+
+The per-object figures load each mesh anew every time (its textures decoded once per load).
 """
 
 import argparse
@@ -50,6 +53,7 @@ def main():
     classes, entries = scan(a.root, a.split)
     entries = [e for e in entries if not e.error]
     specs = {"default (depth)": DataSpec(rig=Rig(rig=a.rig)),
+             "depth + rgb": DataSpec(rig=Rig(rig=a.rig), channels=("depth", "rgb")),
              "all channels": DataSpec(rig=Rig(rig=a.rig), channels=CHANNELS)}
     print(f"{len(entries)} meshes of {a.root} ({a.split}), rig {a.rig}, {Rig(rig=a.rig).n_views} views of "
           f"{Rig().image_size} px; channels: {', '.join(CHANNELS)}")
@@ -58,9 +62,11 @@ def main():
     print("|---|---|---|")
     for name, t in times.items():
         print(f"| {name} | {np.median(t):.1f} | {t.mean():.1f} |")
-    base, every = times["default (depth)"], times["all channels"]
-    ratio = every / base
-    print(f"| all / default, per mesh | {np.median(ratio):.2f}x | {every.sum() / base.sum():.2f}x (of the sums) |")
+    base = times["default (depth)"]
+    for name in ("depth + rgb", "all channels"):
+        ratio = times[name] / base
+        print(f"| {name} / default, per mesh | {np.median(ratio):.2f}x (max {ratio.max():.2f}x) | "
+              f"{times[name].sum() / base.sum():.2f}x (of the sums) |")
     print(f"\nrender_split --jobs {a.jobs}, fresh workers, start-up included:")
     for name, spec in specs.items():
         with tempfile.TemporaryDirectory() as tmp:

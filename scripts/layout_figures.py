@@ -5,7 +5,8 @@
         --rotationnet DIR --nerf DIR --points DIR
 
 Each DIR is an export root (``more-data export --format ...``); writes
-``OUT_IMG/layout-<format>.png`` for each one given.
+``OUT_IMG/layout-<format><TAG>.png`` for each one given (``--tag -rgb``: another set, e.g.
+of a textured object's ``rgb`` exports).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def strip(files: list[str], title: str, out: Path, per_row: int) -> None:
     for ax in axes.ravel():
         ax.axis("off")
     for ax, f in zip(axes.ravel(), files):
-        ax.imshow(np.asarray(Image.open(f)), cmap="gray")
+        ax.imshow(np.asarray(Image.open(f)), cmap="gray", interpolation="nearest")
         ax.set_title(Path(f).name.rsplit("_", 1)[-1], fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
@@ -87,12 +88,14 @@ def main(argv=None) -> None:
     for fmt in ("mvcnn", "viewgcn", "rotationnet", "nerf", "points"):
         ap.add_argument(f"--{fmt}", type=Path)
     ap.add_argument("--split", default="test")
+    ap.add_argument("--tag", default="", help="appended to each picture's name")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     o, c, s = a.object_id, a.class_name, a.split
     if a.mvcnn:
-        strip(sorted(glob.glob(f"{a.mvcnn}/{c}/{s}/{o}_*_v*.png")), f"mvcnn: {c}/{s}/{o}_shaded_v001..012.png",
-              a.out / "layout-mvcnn.png", 12)
+        files = sorted(glob.glob(f"{a.mvcnn}/{c}/{s}/{o}_*_v*.png"))
+        channel = Path(files[0]).name[len(o) + 1:].rsplit("_v", 1)[0]
+        strip(files, f"mvcnn: {c}/{s}/{o}_{channel}_v001..012.png", a.out / f"layout-mvcnn{a.tag}.png", 12)
     if a.viewgcn:
         strip(sorted(glob.glob(f"{a.viewgcn}/{c}/{s}/{o}_*_v*.png")),
               f"viewgcn: {c}/{s}/{o}_shaded_v001..020.png (RotationNet's vertex order)", a.out / "layout-viewgcn.png", 10)
@@ -100,7 +103,7 @@ def main(argv=None) -> None:
         strip(sorted(glob.glob(f"{a.rotationnet}/{s}/{c}/{o}_*.png")),
               f"rotationnet: {s}/{c}/{o}_001..020.png (case-2 vertex order)", a.out / "layout-rotationnet.png", 10)
     if a.nerf:
-        nerf(a.nerf / s / o, a.out / "layout-nerf.png")
+        nerf(a.nerf / s / o, a.out / f"layout-nerf{a.tag}.png")
     if a.points:
         points(a.points / c / f"{o}.txt", a.out / "layout-points.png")
 

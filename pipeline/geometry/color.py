@@ -53,6 +53,26 @@ def linear_to_srgb8(x) -> np.ndarray:
 
 
 SRGB8_TO_LINEAR = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)   # (256,) the decoding table
+# the encoding without a power per pixel, exactly linear_to_srgb8: 8-bit value k from linear x >= _ENCODE_FROM[k]
+# (the linear value of the sRGB level k - 1/2), found from the value at the start of x's bucket of _BUCKETS
+_BUCKETS = 65536   # finer than any level's width: at most one step up
+def _level_thresholds() -> np.ndarray:
+    """(257,) ``t[k]``: the smallest float64 that :func:`linear_to_srgb8` takes to level k (k = 1..255;
+    -inf, +inf at the ends), from the transfer function's inverse, nudged to the exact float."""
+    t = srgb_to_linear((np.arange(1, 256) - 0.5) / 255.0)
+    k = np.arange(1, 256)
+    for _ in range(64):
+        low = linear_to_srgb8(t) < k
+        t = np.where(low, np.nextafter(t, np.inf), t)
+        high = linear_to_srgb8(np.nextafter(t, -np.inf)) >= k
+        t = np.where(high & ~low, np.nextafter(t, -np.inf), t)
+        if not (low.any() or high.any()):
+            break
+    return np.concatenate([[-np.inf], t, [np.inf]])
+
+
+_ENCODE_FROM = _level_thresholds()
+_ENCODE_START = linear_to_srgb8(np.arange(_BUCKETS) / (_BUCKETS - 1.0) * (1 - 1e-12)).astype(np.int64)
 
 
 @dataclass
@@ -112,16 +132,35 @@ def render_rgb(depth: np.ndarray, ids: np.ndarray, vertices: np.ndarray, faces: 
     texels, meta = appearance.packed_textures()
     out = np.zeros((n, h, w, 4), np.uint8)
     lit = shading == "headlight" or not appearance.colored
-    _rgb_kernel()(d, np.ascontiguousarray(ids, np.int32), np.ascontiguousarray(vertices, np.float64),
-                  np.ascontiguousarray(faces, np.int64), face_normals(vertices, faces) if lit else np.zeros((0, 3)),
+    ids = np.ascontiguousarray(ids, np.int32)
+    slot, bary = barycentric_rows(vertices, faces, ids)
+    _rgb_kernel()(d, ids, slot, bary, face_normals(vertices, faces) if lit else np.zeros((0, 3)),
                   np.ascontiguousarray(poses[:, :3, :3]), np.ascontiguousarray(poses[:, :3, 3]),
                   float(fx), float(fy), float(cx), float(cy), rig.projection == "perspective",
                   np.ascontiguousarray(appearance.colors, np.float32),
                   np.ascontiguousarray(appearance.color_index, np.int32),
                   np.ascontiguousarray(appearance.uvs, np.float32), np.ascontiguousarray(appearance.uv_index, np.int32),
                   np.ascontiguousarray(appearance.face_texture, np.int32), texels, meta, SRGB8_TO_LINEAR,
-                  lit, float(AMBIENT), out)
+                  _ENCODE_START, _ENCODE_FROM, lit, float(AMBIENT), out)
     return out
+
+
+def barycentric_rows(vertices: np.ndarray, faces: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For the triangles that ``ids`` shows: ``slot`` (F,) int32, each triangle's row (-1: not
+    shown), and ``rows`` (S, 9) float64: the corner ``a`` and the two vectors ``m1``, ``m2``
+    with ``w1 = m1 . (p - a)``, ``w2 = m2 . (p - a)`` the barycentric weights of corners b, c
+    for a point p on the triangle's plane (the least-squares solution; 0 for a degenerate one)."""
+    v, f = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
+    shown = np.flatnonzero(np.bincount(ids[ids >= 0], minlength=len(f)))
+    slot = np.full(len(f), -1, np.int32)
+    slot[shown] = np.arange(len(shown), dtype=np.int32)
+    a = v[f[shown, 0]]
+    e0, e1 = v[f[shown, 1]] - a, v[f[shown, 2]] - a
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    den = d00 * d11 - d01 * d01
+    inv = np.divide(1.0, den, out=np.zeros_like(den), where=den > 0)[:, None]
+    rows = np.hstack([a, (d11[:, None] * e0 - d01[:, None] * e1) * inv, (d00[:, None] * e1 - d01[:, None] * e0) * inv])
+    return slot, np.ascontiguousarray(rows)
 
 
 def rgb_agreement(ours: np.ndarray, reference: np.ndarray, edge: int = 1) -> dict:
@@ -145,6 +184,8 @@ def rgb_agreement(ours: np.ndarray, reference: np.ndarray, edge: int = 1) -> dic
 
 def _wrap(i, size, mode):  # pragma: no cover - runs compiled
     """Texel index ``i`` (any integer) into [0, size) by wrap mode (0 repeat, 1 clamp, 2 mirror)."""
+    if 0 <= i < size:        # most samples: no wrapping, no division
+        return i
     if mode == 1:
         return min(max(i, 0), size - 1)
     if mode == 2:
@@ -154,18 +195,26 @@ def _wrap(i, size, mode):  # pragma: no cover - runs compiled
     return i % size
 
 
-def _encode(x):  # pragma: no cover - runs compiled
-    """Linear [0, 1] -> 8-bit sRGB, rounded half up (:func:`linear_to_srgb8`)."""
+def _encode(x, start, threshold):  # pragma: no cover - runs compiled
+    """Linear [0, 1] -> 8-bit sRGB, rounded half up (:func:`linear_to_srgb8`): the level at the
+    start of x's bucket, stepped up past every level threshold x reaches."""
     x = min(max(x, 0.0), 1.0)
-    s = 12.92 * x if x <= 0.0031308 else 1.055 * x ** (1.0 / 2.4) - 0.055
-    return int(255.0 * s + 0.5)
+    k = start[int(x * (start.shape[0] - 1))]
+    if x >= threshold[k + 1]:
+        k += 1
+    return k
 
 
-def _rgb_loop(d, ids, verts, faces, fn, rot, centre, fx, fy, cx, cy, perspective, colors, color_index, uvs,
-              uv_index, face_texture, texels, meta, lut, lit, ambient, out):  # pragma: no cover - runs compiled
+def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, colors, color_index, uvs,
+              uv_index, face_texture, texels, meta, lut, start, threshold, lit, ambient,
+              out):  # pragma: no cover - runs compiled
     n, h, w = d.shape
     per_corner, has_uv, has_tex = color_index.shape[0] > 0, uv_index.shape[0] > 0, face_texture.shape[0] > 0
     for v in range(n):
+        # the view's camera in locals (the compiler cannot tell that the output does not alias it)
+        r00, r01, r02, r10, r11, r12 = rot[v, 0, 0], rot[v, 0, 1], rot[v, 0, 2], rot[v, 1, 0], rot[v, 1, 1], rot[v, 1, 2]
+        r20, r21, r22 = rot[v, 2, 0], rot[v, 2, 1], rot[v, 2, 2]
+        ox, oy, oz = centre[v, 0], centre[v, 1], centre[v, 2]
         for r in range(h):
             for c in range(w):
                 z = np.float64(d[v, r, c])
@@ -177,25 +226,14 @@ def _rgb_loop(d, ids, verts, faces, fn, rot, centre, fx, fy, cx, cy, perspective
                     x, y = (c + 0.5 - cx) / fx * z, -(r + 0.5 - cy) / fy * z
                 else:
                     x, y = (c + 0.5 - cx) / fx, -(r + 0.5 - cy) / fy
-                px = rot[v, 0, 0] * x + rot[v, 0, 1] * y - rot[v, 0, 2] * z + centre[v, 0]
-                py = rot[v, 1, 0] * x + rot[v, 1, 1] * y - rot[v, 1, 2] * z + centre[v, 1]
-                pz = rot[v, 2, 0] * x + rot[v, 2, 1] * y - rot[v, 2, 2] * z + centre[v, 2]
+                px = r00 * x + r01 * y - r02 * z + ox
+                py = r10 * x + r11 * y - r12 * z + oy
+                pz = r20 * x + r21 * y - r22 * z + oz
                 # barycentric coordinates of the point in its triangle (3D: perspective-correct)
-                a, b, e = faces[t, 0], faces[t, 1], faces[t, 2]
-                e0x, e0y, e0z = verts[b, 0] - verts[a, 0], verts[b, 1] - verts[a, 1], verts[b, 2] - verts[a, 2]
-                e1x, e1y, e1z = verts[e, 0] - verts[a, 0], verts[e, 1] - verts[a, 1], verts[e, 2] - verts[a, 2]
-                qx, qy, qz = px - verts[a, 0], py - verts[a, 1], pz - verts[a, 2]
-                d00 = e0x * e0x + e0y * e0y + e0z * e0z
-                d01 = e0x * e1x + e0y * e1y + e0z * e1z
-                d11 = e1x * e1x + e1y * e1y + e1z * e1z
-                d20 = qx * e0x + qy * e0y + qz * e0z
-                d21 = qx * e1x + qy * e1y + qz * e1z
-                den = d00 * d11 - d01 * d01
-                if den > 0:
-                    w1 = min(max((d11 * d20 - d01 * d21) / den, 0.0), 1.0)
-                    w2 = min(max((d00 * d21 - d01 * d20) / den, 0.0), 1.0 - w1)
-                else:
-                    w1 = w2 = 0.0
+                b = bary[slot[t]]
+                qx, qy, qz = px - b[0], py - b[1], pz - b[2]
+                w1 = min(max(b[3] * qx + b[4] * qy + b[5] * qz, 0.0), 1.0)
+                w2 = min(max(b[6] * qx + b[7] * qy + b[8] * qz, 0.0), 1.0 - w1)
                 w0 = 1.0 - w1 - w2
                 if per_corner:
                     i0, i1, i2 = color_index[t, 0], color_index[t, 1], color_index[t, 2]
@@ -227,15 +265,15 @@ def _rgb_loop(d, ids, verts, faces, fn, rot, centre, fx, fy, cx, cy, perspective
                     cr, cg, cb = cr * tr, cg * tg, cb * tb
                 if lit:
                     # the shaded channel's term: the unit ray from the camera through the pixel centre
-                    rx, ry, rz = px - centre[v, 0], py - centre[v, 1], pz - centre[v, 2]
+                    rx, ry, rz = px - ox, py - oy, pz - oz
                     if not perspective:
-                        rx, ry, rz = -rot[v, 0, 2], -rot[v, 1, 2], -rot[v, 2, 2]
+                        rx, ry, rz = -r02, -r12, -r22
                     cos = abs(fn[t, 0] * rx + fn[t, 1] * ry + fn[t, 2] * rz) / math.sqrt(rx * rx + ry * ry + rz * rz)
                     s = ambient + (1.0 - ambient) * min(cos, 1.0)
                     cr, cg, cb = cr * s, cg * s, cb * s
-                out[v, r, c, 0] = _encode(cr)
-                out[v, r, c, 1] = _encode(cg)
-                out[v, r, c, 2] = _encode(cb)
+                out[v, r, c, 0] = _encode(cr, start, threshold)
+                out[v, r, c, 1] = _encode(cg, start, threshold)
+                out[v, r, c, 2] = _encode(cb, start, threshold)
                 out[v, r, c, 3] = 255
 
 
@@ -245,5 +283,5 @@ def _rgb_kernel():
     from numba import njit
 
     global _wrap, _encode
-    _wrap, _encode = (njit(cache=True, nogil=True)(f) for f in (_wrap, _encode))
+    _wrap, _encode = (njit(cache=True, nogil=True, inline="always")(f) for f in (_wrap, _encode))
     return njit(cache=True, nogil=True, error_model="numpy")(_rgb_loop)

@@ -62,7 +62,7 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
             key = id(image)
             if key not in textures:
                 textures[key] = len(images)
-                images.append(_texture_array(image, path))
+                images.append(_texture_array(image, path, getattr(getattr(g.visual, "material", None), "name", None)))
             uvs.append(np.asarray(uv, np.float32))
             uv_index.append(f + nu)
             face_texture.append(np.full(len(f), textures[key], np.int32))
@@ -132,9 +132,10 @@ def _vertex_colours(c, linear: bool) -> np.ndarray:
     return (c8.astype(np.float32) / 255.0) if linear else SRGB8_TO_LINEAR[c8]
 
 
-def _texture_array(image, path: Path) -> np.ndarray:
-    """(H, W, 3) uint8 sRGB of a PIL image; a :class:`MeshError` naming the texture when it cannot be decoded."""
-    name = getattr(image, "filename", "") or "an embedded image"
+def _texture_array(image, path: Path, material: str | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 sRGB of a PIL image (decoded here, once per mesh); a :class:`MeshError`
+    naming the texture (its file, else its material) when it cannot be decoded."""
+    name = getattr(image, "filename", "") or f"of material {material!r}"
     try:
         return np.ascontiguousarray(np.asarray(image.convert("RGB"), np.uint8))
     except Exception as e:   # PIL raises many kinds on a broken file
@@ -229,12 +230,14 @@ def _glb_view(header: dict, data: bytes, index: int, path: Path, name: str) -> b
 
 
 def _decode_check(blob: bytes, name: str, path: Path) -> None:
+    """The image's header and structure read (PNG: every chunk's CRC) without decoding its
+    pixels, which :func:`_texture_array` does once, later."""
     import io
 
     from PIL import Image
 
     try:
         with Image.open(io.BytesIO(blob)) as im:
-            im.load()
+            im.verify()
     except Exception as e:
         raise MeshError(path, f"texture {name}: cannot decode it ({type(e).__name__}: {e})") from None

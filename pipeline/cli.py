@@ -49,12 +49,17 @@ def _fail(msg: str, code: int = 1):
 
 
 def _config(params_path: Path):
+    """The params of ``params_path``, saying on stderr which file that was, or that there was
+    none (then every setting is its built-in default, the config dataclasses')."""
     from .config import load_config
 
     try:
-        return load_config(params_path)
+        cfg = load_config(params_path)
     except DatasetError as e:
         _fail(str(e))
+    typer.echo(f"params: {params_path.resolve()}" if params_path.is_file() else
+               f"params: none ({params_path} not found): the built-in defaults", err=True)
+    return cfg
 
 
 def _join(out: str, name: str):

@@ -88,3 +88,54 @@ def test_the_readme_python_example_works(modelnet10):
     from pipeline import entropy_map, find_peaks
 
     assert find_peaks(entropy_map(obj.entropy))[0] == divmod(int(obj.entropy.argmax()), 12)   # the highest peak
+
+
+DATA_SECTIONS = ("dataset", "synthetic", "frame", "voxels", "views", "render")
+
+
+def test_params_yaml_states_the_dataclass_default_of_every_data_setting():
+    """One default per setting: each key of the sections that shape the data is in its
+    config dataclass with the value params.yaml gives it (so a build from a folder without
+    params.yaml is the same build)."""
+    import dataclasses
+
+    import yaml
+
+    from pipeline import config as C
+    from pipeline.geometry.rig import Rig
+
+    from .conftest import ROOT
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    classes = {"dataset": C.DatasetConfig, "synthetic": C.SyntheticConfig, "frame": C.FrameConfig,
+               "voxels": C.VoxelConfig, "views": Rig, "render": C.RenderConfig}
+    assert set(classes) == set(DATA_SECTIONS)
+    for name, cls in classes.items():
+        default = cls()
+        fields = {f.name for f in dataclasses.fields(cls)}
+        # every key is a field; the fields params.yaml leaves out: the camera file's cameras (copied from the file)
+        assert set(params[name]) <= fields and fields - set(params[name]) <= {"cameras"}, (name, set(params[name]) ^ fields)
+        for key, value in params[name].items():
+            have = getattr(default, key)
+            have = list(have) if isinstance(have, tuple) else have
+            assert have == value, f"{name}.{key}: the dataclass says {have!r}, params.yaml {value!r}"
+
+
+def test_render_writes_the_same_bytes_in_the_repository_and_in_an_empty_folder(modelnet10, tmp_path, monkeypatch):
+    import hashlib
+
+    from .conftest import ROOT
+
+    def build(cwd, out):
+        monkeypatch.chdir(cwd)
+        r = CliRunner().invoke(app, ["render", "--split", "test", "--root", str(modelnet10), "--out", str(out),
+                                     "--limit", "3", "--jobs", "1", "--no-card", "-q"])
+        assert r.exit_code == 0, r.output
+        return r.output, {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted((out / "test").iterdir())}
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    said_here, here = build(ROOT, tmp_path / "here")
+    said_there, there = build(empty, tmp_path / "there")
+    assert f"params: {ROOT / 'params.yaml'}" in said_here and "params: none" in said_there
+    assert here == there and len(here) >= 3

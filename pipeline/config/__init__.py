@@ -113,7 +113,7 @@ class RenderConfig:
     solo_faces: int = 250_000  # meshes with more triangles run one at a time, alone (memory bound)
     write_shards: str = "driver"   # driver: tasks return objects, the driver writes; workers: a task per shard
     channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask, rgb (geometry/channels.py)
-    points: int = 0            # surface points with normals per object (objects column points); 0: none
+    points: int = 2048         # surface points with normals per object (objects column points); 0: none
     rgb_shading: str = "none"  # the rgb channel: none (the albedo) or headlight (geometry/color.py)
 
     def __post_init__(self):
@@ -174,8 +174,8 @@ class DataSpec:
         pick = lambda c: c(**{f.name: p[f.name] for f in fields(c) if f.name in p})  # noqa: E731
         return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=Rig.from_params(p),
                    **{k: (tuple(p[k]) if k == "channels" else p[k])
-                      for k in ("renderer", "shard_size", "format", "channels", "points", "rgb_shading")
-                      if k in p})
+                      for k in ("renderer", "shard_size", "format", "channels", "rgb_shading") if k in p},
+                   points=p.get("points", 0))
 
     @classmethod
     def from_config(cls, cfg: "Config") -> "DataSpec":

@@ -5,6 +5,13 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# pyrender's EGL context (Mesa's llvmpipe, with its own LLVM) and triton (torch's compiler, which
+# torch imports with its first optimizer) cannot both load in one process in that order: the
+# second LLVM crashes. The suite makes both, so torch's compiler stack comes first.
+try:
+    import torch._dynamo  # noqa: F401,E402
+except ImportError:      # no torch: the training tests skip
+    pass
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT.parent / "shared" / "modelnet-sample"

@@ -84,9 +84,17 @@ def _wait_for_lock(split, proc, timeout=60):
 
 
 def _first_line(stream, timeout=60):
-    """The first line a running process writes to ``stream``, or "" after ``timeout`` seconds."""
+    """The first line a running process writes to ``stream`` after the params file it read
+    (the CLI's first line), or "" after ``timeout`` seconds."""
     lines = []
-    reader = threading.Thread(target=lambda: lines.append(stream.readline()), daemon=True)
+
+    def read():
+        line = stream.readline()
+        while line.startswith("params: "):
+            line = stream.readline()
+        lines.append(line)
+
+    reader = threading.Thread(target=read, daemon=True)
     reader.start()
     reader.join(timeout)
     return lines[0] if lines else ""

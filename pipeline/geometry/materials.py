@@ -54,7 +54,7 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         nv += len(v)
         if not colours:
             continue
-        col, rows, has_colour, image, uv = _part_colour(g, path, linear_vertex_colors)
+        col, rows, has_colour, image, uv = _part_colour(g, linear_vertex_colors)
         colored |= has_colour
         colors.append(col)
         color_index.append(rows + nc)
@@ -89,7 +89,7 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
     return v, f, look
 
 
-def _part_colour(g, path: Path, linear_vertex_colors: bool):
+def _part_colour(g, linear_vertex_colors: bool):
     """One geometry's ``(colours (C, 3) float32 linear, corner rows (F, 3) into them,
     coloured?, texture image or None, uv (V, 2) or None)``."""
     vis, f = g.visual, np.asarray(g.faces, np.int64)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..core.errors import MeshError
 from ..core.fileio import atomic_write_bytes
+from ..core.jit import lazy_njit
 
 # The largest OFF file we accept; ModelNet's biggest is ~40 MB.
 MAX_FILE_BYTES = 512 * 1024 * 1024
@@ -140,16 +141,71 @@ def _parse_plain_off(text: str) -> tuple[np.ndarray, np.ndarray] | None:
     nv, nf = int(m.group(1)), int(m.group(2))
     if nv == 0 or nf == 0 or 3 * nv + 4 * nf > len(text) - m.end():   # cannot hold them: let the parser say
         return None
-    try:
-        nums = np.fromstring(text[m.end():], sep=" ")  # whitespace-separated; newlines are whitespace
-    except ValueError:   # a token that is not a number
-        return None
+    nums = plain_numbers(text[m.end():].encode("ascii"), 3 * nv + 4 * nf)
+    if nums is None:
+        try:
+            nums = np.fromstring(text[m.end():], sep=" ")  # whitespace-separated; newlines are whitespace
+        except ValueError:   # a token that is not a number
+            return None
     if len(nums) != 3 * nv + 4 * nf:
         return None
     f = nums[3 * nv:].reshape(nf, 4)
     if not np.all(f[:, 0] == 3) or not np.all((f[:, 1:] == np.floor(f[:, 1:])) & (np.abs(f[:, 1:]) < 2 ** 53)):
         return None
     return nums[:3 * nv].reshape(nv, 3), f[:, 1:].astype(np.int64)
+
+
+_POW10 = np.array([10.0 ** k for k in range(16)])   # exact doubles
+
+
+def plain_numbers(body: bytes, expect: int) -> np.ndarray | None:
+    """The ``expect`` whitespace-separated numbers of ``body`` when each is a plain decimal
+    (an optional minus, at most 15 digits, at most one point, no exponent), in one compiled
+    pass; None for anything else (more or fewer numbers, an exponent, a stray character).
+    Each value is its digits as an integer divided by a power of ten, both exact doubles, so
+    the one rounding of the division gives the correctly rounded value, as ``strtod`` does."""
+    out = np.empty(expect, np.float64)
+    n = _numbers_kernel()(np.frombuffer(body, np.uint8), out, _POW10)
+    return out if n == expect else None
+
+
+def _numbers_loop(buf, out, pow10):  # pragma: no cover - runs compiled
+    """Parse ``buf`` (ASCII bytes) into ``out``; the count, or -1 at anything not plain."""
+    n, i, size = 0, 0, buf.shape[0]
+    while i < size:
+        c = buf[i]
+        if c == 32 or c == 10 or c == 13 or c == 9:
+            i += 1
+            continue
+        neg = c == 45
+        if neg:
+            i += 1
+        mant, digits, frac, dot = 0, 0, 0, False
+        while i < size:
+            c = buf[i]
+            if 48 <= c <= 57:
+                digits += 1
+                if digits > 15:
+                    return -1
+                mant = mant * 10 + (c - 48)
+                if dot:
+                    frac += 1
+            elif c == 46 and not dot:
+                dot = True
+            elif c == 32 or c == 10 or c == 13 or c == 9:
+                break
+            else:
+                return -1
+            i += 1
+        if digits == 0 or n >= out.shape[0]:
+            return -1
+        value = mant / pow10[frac]
+        out[n] = -value if neg else value
+        n += 1
+    return n
+
+
+_numbers_kernel = lazy_njit(_numbers_loop)
 
 
 def used_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:

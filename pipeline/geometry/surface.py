@@ -14,6 +14,8 @@ import hashlib
 
 import numpy as np
 
+from ..core.jit import lazy_njit
+
 
 def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F', 3) faces re-wound consistently, normals outward where the mesh has an inside;
@@ -46,17 +48,17 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     rows = np.r_[a, b, np.full(len(roots), n)]
     cols = np.r_[b, a, roots]
     graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
-    _, pred = breadth_first_order(graph, n, directed=True, return_predecessors=True)
+    visit, pred = breadth_first_order(graph, n, directed=True, return_predecessors=True)
     up = np.where(pred < 0, n, pred)
     up[n] = n
-    parity = np.zeros(n + 1, np.int8)
+    step = np.zeros(n + 1, np.int8)                               # each face's winding against its parent
     child = np.flatnonzero(up[:n] != n)
     key = a * (n + 1) + b                                         # the tree edge's winding, by its pair
     order = np.argsort(key)
     lo, hi = np.minimum(up[child], child), np.maximum(up[child], child)
-    parity[child] = inc[order[np.searchsorted(key[order], lo * (n + 1) + hi)]]
-    while np.any(up[up] != up):                                   # parity to the root, log-depth steps
-        parity, up = parity ^ parity[up], up[up]
+    step[child] = inc[order[np.searchsorted(key[order], lo * (n + 1) + hi)]]
+    parity = np.zeros(n + 1, np.int8)
+    _parity_kernel()(visit, up, step, parity)                     # parity to the root, parents first
     flip = parity[:n].astype(bool)
     f[flip] = f[flip, ::-1]
     # closed, consistently wound parts of 4+ faces with negative volume: turned inside out
@@ -71,14 +73,25 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return f
 
 
+def _parity_loop(visit, up, step, parity):  # pragma: no cover - runs compiled
+    """In breadth-first order (every parent before its children): a face's parity is its
+    parent's XOR its own step."""
+    for node in visit:
+        parity[node] = parity[up[node]] ^ step[node]
+
+
+_parity_kernel = lazy_njit(_parity_loop)
+
+
 def _shared_edge_slots(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The directed-edge slots (``3 * face + k``, edge k from corner k to k+1) of the
     undirected edges that exactly two slots share, as two aligned arrays."""
     e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    key = np.sort(e, axis=1)
-    order = np.lexsort((key[:, 1], key[:, 0]))
+    lo, hi = e.min(axis=1), e.max(axis=1)
+    key = lo * (int(hi.max(initial=0)) + 1) + hi       # the undirected edge as one integer
+    order = np.argsort(key, kind="stable")            # the order of lexsort((hi, lo)), in one pass
     ks = key[order]
-    same = np.all(ks[1:] == ks[:-1], axis=1)
+    same = ks[1:] == ks[:-1]
     before = np.r_[False, same[:-1]]
     after = np.r_[same[1:], False]
     i = np.flatnonzero(same & ~before & ~after)                   # runs of exactly two

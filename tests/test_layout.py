@@ -27,9 +27,12 @@ stage_deps = _stage_deps()
 LAYERS = ["core", "geometry", "config", "data", "learn", "apps"]
 
 
+APPS = ("cli",)   # the packages of applications (beside the modules pipeline/*.py)
+
+
 def layer(path):
     rel = path.relative_to(ROOT / "pipeline").parts
-    return rel[0] if len(rel) > 1 else "apps"
+    return rel[0] if len(rel) > 1 and rel[0] not in APPS else "apps"
 
 
 def test_pipeline_modules_import_only_their_layer_and_below():

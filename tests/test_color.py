@@ -484,3 +484,36 @@ def test_show_and_the_pytorch_stacks_read_rgb(colour_build, tmp_path):
 def _stacks(dataset):
     for views, label in dataset:
         yield np.asarray(views), label
+
+
+def test_datasets_webdataset_and_the_card_carry_rgb(colour_build, tmp_path, monkeypatch):
+    import tarfile
+
+    from PIL import Image
+
+    from pipeline.data.card import write_root_card
+    from pipeline.data.export import export_wds
+    from pipeline.data.shards import SplitReader
+
+    _, out, _, _ = colour_build
+    reader = SplitReader(out)
+    mine = {(v["object_id"], int(v["view"])): v["rgb"] for v in reader.views()}
+    card = write_root_card(out.parent).read_text()
+    assert "`rgb`: PNG, 8-bit sRGB with alpha" in card and "unlit (the albedo)" in card
+    monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    datasets = pytest.importorskip("datasets")
+    views = datasets.load_dataset(str(out.parent), "views", split="test", cache_dir=str(tmp_path / "hf"))
+    assert isinstance(views.features["rgb"], datasets.Image)
+    for i in (0, len(views) - 1):
+        row = views[i]
+        img = np.asarray(row["rgb"])
+        assert img.shape == (64, 64, 4) and np.array_equal(img, mine[(row["object_id"], row["view"])])
+    m = export_wds(out, tmp_path / "wds", compress=False, progress=False)
+    with tarfile.open(tmp_path / "wds" / m["shards"][0]["name"]) as tar:
+        members = {t.name: t for t in tar.getmembers()}
+        name = next(n for n in members if n.endswith(".00.rgb.png"))
+        key = name[: -len(".00.rgb.png")]
+        img = np.asarray(Image.open(tar.extractfile(members[name])))
+    oid = next(o for o, v in mine if o.replace("/", "__") == key or o == key)
+    assert np.array_equal(img, mine[(oid, 0)])

@@ -84,7 +84,7 @@ def trained_models(tmp_path_factory):
     base = tmp_path_factory.mktemp("e2e")
     root = base / "root"
     write_dataset(root, per_split={"train": 2, "test": 1}, classes=["chair", "monitor", "table"])
-    s = DataSpec(rig=Rig(image_size=64), shard_size=4)
+    s = DataSpec(rig=Rig(image_size=64), shard_size=4, points=0)
     (base / "manifest").mkdir()
     for split in ("train", "test"):
         classes, entries = scan(root, split)

@@ -37,7 +37,7 @@ def builds(modelnet10, tmp_path_factory):
     keep = [e for e in entries if not e.error and e.class_name in ("bed", "chair", "monitor", "table")
             and (seen.update([e.class_name]) or seen[e.class_name] <= 2)]
     for rig in ("circle-12", "dodecahedron-20", "grid"):
-        spec = DataSpec(rig=Rig(rig=rig, image_size=64), shard_size=3, channels=CHANNELS)
+        spec = DataSpec(rig=Rig(rig=rig, image_size=64), shard_size=3, channels=CHANNELS, points=0)   # no column
         render_split(modelnet10, keep, classes, out / rig / "test", "test", spec, jobs=1, progress=False)
     for fmt in ("parquet", "npz"):     # the points column (render.points)
         spec = DataSpec(rig=Rig(rig="circle-12", image_size=32), shard_size=3, format=fmt, points=POINTS)

@@ -477,14 +477,8 @@ def test_show_and_the_pytorch_stacks_read_rgb(colour_build, tmp_path):
 
     sheet = np.asarray(Image.open(png).convert("RGB")).astype(int)
     assert (sheet.max(-1) - sheet.min(-1) > 60).mean() > 0.01      # colours, not greys
-    stacks = dict((oid, views) for views, oid in ((v, i) for v, i in _stacks(ObjectViews(out, channel="rgb"))))
-    assert all(s.shape == (12, 64, 64, 4) for s in stacks.values())
-
-
-def _stacks(dataset):
-    for views, label in dataset:
-        yield np.asarray(views), label
-
+    stacks = [np.asarray(views) for views, _ in ObjectViews(out, channel="rgb")]
+    assert all(s.shape == (12, 64, 64, 4) for s in stacks)
 
 def test_datasets_webdataset_and_the_card_carry_rgb(colour_build, tmp_path, monkeypatch):
     import tarfile

@@ -313,7 +313,7 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False):
 
     fmt = path.suffix.lower().lstrip(".")
     resolver = trimesh.resolvers.FilePathResolver(path.parent) if path.parent.is_dir() else None
-    header = materials.gltf_header(data, path) if appearance and fmt in ("glb", "gltf") else {}
+    header = materials.gltf_header(data, path) if fmt in ("glb", "gltf") else {}
     if appearance and fmt in ("glb", "gltf"):
         materials.check_gltf_images(header, data, path, resolver)
     elif appearance and fmt == "obj":

@@ -754,10 +754,7 @@ stages:
   evaluate:
     cmd: >-
       python -m stages.evaluate --test data/shards/test --manifest data/manifest/test.json --models data/models
-      --fraction-model third=data/models/classifier-fthird --fraction-model tenth=data/models/classifier-ftenth
-      --fraction-model twentieth=data/models/classifier-ftwentieth
-      --object-fraction-model third=data/models/classifier-othird --object-fraction-model tenth=data/models/classifier-otenth
-      --object-fraction-model twentieth=data/models/classifier-otwentieth --out data/eval
+      --out data/eval
     deps:
       - stages/evaluate.py
       - pipeline/__init__.py
@@ -819,12 +816,6 @@ stages:
       - data/models/classifier/metrics.json
       - data/models/utility/model.pt
       - data/models/shape/model.pt
-      - data/models/classifier-fthird/metrics.json
-      - data/models/classifier-ftenth/metrics.json
-      - data/models/classifier-ftwentieth/metrics.json
-      - data/models/classifier-othird/metrics.json
-      - data/models/classifier-otenth/metrics.json
-      - data/models/classifier-otwentieth/metrics.json
     params:
       - evaluate
       - select
@@ -835,10 +826,6 @@ stages:
       - data/eval/confusion.csv:
           cache: false
       - data/eval/noise.csv:
-          cache: false
-      - data/eval/train_fraction.csv:
-          cache: false
-      - data/eval/train_fraction_objects.csv:
           cache: false
       - data/eval/rotation.csv:
           cache: false
@@ -859,6 +846,57 @@ stages:
       - data/eval/shape_confusion.csv:
           cache: false
       - data/eval/shape_confusion.png:
+          cache: false
+
+  # Table 3 (the fraction classifiers' test figures): not upstream of evaluate, so that
+  # `more-data experiment ROOT` runs without it and `--table3` (or `dvc exp run table3`) adds it
+  table3:
+    cmd: >-
+      python -m stages.table3 --full data/models/classifier
+      --fraction-model third=data/models/classifier-fthird --fraction-model tenth=data/models/classifier-ftenth
+      --fraction-model twentieth=data/models/classifier-ftwentieth
+      --object-fraction-model third=data/models/classifier-othird --object-fraction-model tenth=data/models/classifier-otenth
+      --object-fraction-model twentieth=data/models/classifier-otwentieth --out data/table3
+    deps:
+      - stages/table3.py
+      - pipeline/__init__.py
+      - pipeline/config/__init__.py
+      - pipeline/config/evaluation.py
+      - pipeline/core/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/figures.py
+      - pipeline/core/fileio.py
+      - pipeline/core/jit.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/channels.py
+      - pipeline/geometry/color.py
+      - pipeline/geometry/materials.py
+      - pipeline/geometry/meshio.py
+      - pipeline/geometry/raster.py
+      - pipeline/geometry/render.py
+      - pipeline/geometry/rig.py
+      - pipeline/geometry/voxelize.py
+      - pipeline/learn/__init__.py
+      - pipeline/learn/table3.py
+      - stages/__init__.py
+      - data/models/classifier/metrics.json
+      - data/models/classifier-fthird/metrics.json
+      - data/models/classifier-ftenth/metrics.json
+      - data/models/classifier-ftwentieth/metrics.json
+      - data/models/classifier-othird/metrics.json
+      - data/models/classifier-otenth/metrics.json
+      - data/models/classifier-otwentieth/metrics.json
+    params:
+      - fractions
+    metrics:
+      - data/table3/metrics.json:
+          cache: false
+    plots:
+      - data/table3/train_fraction.csv:
+          cache: false
+      - data/table3/train_fraction_objects.csv:
+          cache: false
+      - data/table3/table3.png:
           cache: false
 
 plots:
@@ -897,11 +935,11 @@ plots:
   - accuracy against the fraction of the training views (Table 3):
       x: fraction
       y:
-        data/eval/train_fraction.csv: [class_acc, view_acc]
+        data/table3/train_fraction.csv: [class_acc, view_acc]
   - accuracy against the fraction of the training objects:
       x: fraction
       y:
-        data/eval/train_fraction_objects.csv: [class_acc, view_acc]
+        data/table3/train_fraction_objects.csv: [class_acc, view_acc]
   - adaptive views (accuracy against mean views per threshold pair):
       x: mean_views
       y:

@@ -22,6 +22,20 @@ from .core.timing import TIME_LINE
 
 STAGE_LINE = re.compile(r"^(?:Running stage|Stage) '([^']+)'")
 
+#: what ``more-data experiment`` runs: the paper's system (the data, its card and checks, the
+#: entropy, utility and shape networks, the classifier, ``evaluate``) ...
+SYSTEM_TARGETS = ("card", "verify", "evaluate")
+#: ... and, with ``--table3``, Table 3 (the six fraction classifiers and their figures)
+TABLE3_TARGETS = ("table3",)
+
+
+def experiment_targets(table3: bool, given: list[str] | None = None) -> list[str]:
+    """The ``dvc exp run`` targets: ``given`` where any, else :data:`SYSTEM_TARGETS` (+
+    :data:`TABLE3_TARGETS` with ``table3``)."""
+    if given:
+        return list(given)
+    return list(SYSTEM_TARGETS) + (list(TABLE3_TARGETS) if table3 else [])
+
 
 def overrides(profile: dict, prefix: str = "") -> list[str]:
     """``{"a": {"b": 1, "c": [0, 6]}}`` -> ``["a.b=1", "a.c=[0, 6]"]`` (values as YAML flow)."""
@@ -117,7 +131,7 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
     """``dvc exp run [-n NAME] -S ... [TARGETS]``, its output passed through; returns and writes
     ``{"stages": {stage: seconds}, "phases": {stage: {phase: seconds}}, "total_s": ..., "machine": ...,
     "cpu": this CPU's kind, "profile_cpu": the kind whose profile keys were applied, "isa_limits":
-    :func:`isa_limits`, "command": [...]}``: the phases are the stages' ``time <phase>: <s> s`` lines
+    :func:`isa_limits`, "table3": true or why not, "command": [...]}``: the phases are the stages' ``time <phase>: <s> s`` lines
     (:mod:`pipeline.core.timing`), summed per stage. Raises on failure."""
     cmd = ["dvc", "exp", "run"] + (["-n", name] if name else []) + [a for s in sets for a in ("-S", s)] + targets
     echo("$ " + " ".join(cmd))
@@ -145,8 +159,10 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
     from .bench import machine
 
     kind = cpu_kind()
+    table3 = "table3" in stages or any(s.startswith(("train_fraction", "train_object_fraction")) for s in stages)
     result = {"command": cmd, "machine": machine(), "cpu": kind, "profile_cpu": profile_cpu or kind,
-              "isa_limits": isa_limits(), "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
+              "isa_limits": isa_limits(), "table3": table3 or "not run (more-data experiment --table3 adds it)",
+              "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
     Path(times_path).parent.mkdir(parents=True, exist_ok=True)
     Path(times_path).write_text(json.dumps(result, indent=2) + "\n")
     times_png(result, Path(times_path).with_suffix(".png"))

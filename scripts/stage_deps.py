@@ -19,7 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("pipeline", "stages")
-CMD = re.compile(r"python -m (stages\.[a-z_]+)")
+CMD = re.compile(r"python -m (stages\.[a-z_0-9]+)")
 
 
 def module_file(dotted: str, root: Path = ROOT) -> Path | None:

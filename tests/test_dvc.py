@@ -90,7 +90,15 @@ def test_repro_builds_everything(project):
     assert set(ev_shape := json.loads((project / "data" / "eval" / "metrics.json").read_text())["shape"]) >= {
         "shape", "views_all", "fused_all", "fused_adaptive", "maps"}, ev_shape
     ev = json.loads((project / "data" / "eval" / "metrics.json").read_text())
-    assert set(ev["train_fraction"]) == set(ev["train_fraction_objects"]) == {"1", "0.3333", "0.1", "0.05"}
+    assert "train_fraction" not in ev                      # Table 3 is a stage of its own
+    t3 = json.loads((project / "data" / "table3" / "metrics.json").read_text())
+    assert t3["ran"] is True
+    assert set(t3["train_fraction"]) == set(t3["train_fraction_objects"]) == {"1", "0.3333", "0.1", "0.05"}
+    full = json.loads((project / "data" / "models" / "classifier" / "metrics.json").read_text())
+    assert t3["train_fraction"]["1"] == {"class_acc": full["test_class_acc"], "view_acc": full["test_view_acc"]}
+    third = json.loads((project / "data" / "models" / "classifier-othird" / "metrics.json").read_text())
+    assert t3["train_fraction_objects"]["0.3333"]["class_acc"] == third["test_class_acc"]
+    assert (project / "data" / "table3" / "table3.png").read_bytes()[:4] == b"\x89PNG"
     views = {k: json.loads((project / "data" / "models" / f"classifier-{k}" / "metrics.json").read_text())
              for k in ("fthird", "ftwentieth", "othird")}
     assert views["fthird"]["subsample"] == "views" and views["othird"]["subsample"] == "objects"
@@ -135,6 +143,9 @@ def test_a_param_reruns_only_what_it_touches(project):
     set_params(project, train_classifier__epochs=2)  # the fold models have epochs of their own
     assert changed_stages(project) == {"train_classifier"} | FRACTION_STAGES
     set_params(project, train_classifier__epochs=1)
+    set_params(project, fractions__tenth=0.2)        # one fraction: its two classifiers and Table 3
+    assert changed_stages(project) == {"train_fraction@tenth", "train_object_fraction@tenth", "table3"}
+    set_params(project, fractions__tenth=0.1)
     set_params(project, utility_labels__yaw_weight=0.25)
     assert changed_stages(project) == {"utility_labels"}
     set_params(project, utility_labels__yaw_weight=0.5)
@@ -273,3 +284,15 @@ def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
     assert set(ev["continuous_yaw"]) >= {"median_yaw_error_deg", "within_15", "within_30"}
     shown = json.loads(sh("dvc", "exp", "show", "--json", cwd=project))
     assert "tiny-cnn" in json.dumps(shown)
+    # Table 3 is not part of the default run: its classifiers wait (their params changed), and it says so
+    assert times["table3"].startswith("not run") and "Table 3: not run" in out
+    assert not any(s.startswith(("train_fraction", "train_object_fraction", "table3")) for s in times["stages"])
+    assert {"train_fraction@third", "table3"} <= changed_stages(project)
+    out = sh("python3", "-m", "pipeline", "experiment", str(root), "--profile", str(prof), "--table3", cwd=project)
+    times = json.loads((project / "data" / "experiment-times.json").read_text())
+    assert times["table3"] is True and "Table 3: not run" not in out
+    assert {"train_fraction@third", "train_object_fraction@twentieth", "table3"} <= set(times["stages"])
+    assert "Stage 'train_classifier' didn't change, skipping" in out   # the system's stages are done already
+    t3 = json.loads((project / "data" / "table3" / "metrics.json").read_text())
+    width4 = json.loads((project / "data" / "models" / "classifier" / "metrics.json").read_text())
+    assert t3["train_fraction"]["1"]["class_acc"] == width4["test_class_acc"]

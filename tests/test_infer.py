@@ -195,8 +195,8 @@ def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, ora
     rows = (tmp_path / "selection_curve.csv").read_text().splitlines()
     assert rows[0].split(",")[:3] == ["k", "peaks_class", "peaks_pose"] and [r.split(",")[0] for r in rows[1:]] == ["1", "3", "60"]
     assert all(float(x) == 1.0 for r in rows[1:] for x in r.split(",")[1:])
-    for name in ("metrics.json", "confusion.csv", "symmetric.csv", "noise.csv", "train_fraction.csv",
-                 "rotation.csv", "selection_curve.png", "views_per_class.png", "confusion.png"):
+    for name in ("metrics.json", "confusion.csv", "symmetric.csv", "noise.csv", "rotation.csv",
+                 "selection_curve.png", "views_per_class.png", "confusion.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert json.loads((tmp_path / "metrics.json").read_text()) == json.loads(json.dumps(m))
 

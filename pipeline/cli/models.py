@@ -201,20 +201,26 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
                                             "profile)."),
                name: Optional[str] = typer.Option(None, help="Experiment name in `dvc exp show` "
                                                              "(default: DVC picks one)."),
+               table3: bool = typer.Option(False, "--table3", help="Add Table 3: the six classifiers "
+                                           "trained on fractions of the training views and objects, and their "
+                                           "figures (data/table3/; about half the default run's time again)."),
                target: Optional[list[str]] = typer.Option(None, help="Run only up to these stages "
-                                                                     "(repeatable; default: the whole DAG)."),
+                                                                     "(repeatable; default: card, verify, "
+                                                                     "evaluate, and table3 with --table3)."),
                cpu: Optional[str] = typer.Option(None, help="Apply the profile's keys for this kind of CPU: "
                                                  "bf16 (native bf16) or fp32 (default: this machine's kind)."),
                dry_run: bool = typer.Option(False, "--dry-run", help="Print the dvc command and stop."),
                params_path: Path = PARAMS_OPT):
-    """Build ROOT and train and evaluate both models with a params profile, as one `dvc exp run`.
+    """Build ROOT, train the paper's system and evaluate it with a params profile, as one `dvc exp run`.
 
     Run from the repository root. The outputs land where the default DAG puts them
-    (data/shards, data/models, data/eval/metrics.json); `dvc exp show` lists the runs
-    side by side; per-stage wall times go to data/experiment-times.json.
+    (data/shards, data/models, data/eval/metrics.json, with --table3 data/table3/metrics.json);
+    `dvc exp show` lists the runs side by side; per-stage wall times go to
+    data/experiment-times.json, which also says whether Table 3 ran.
     """
     from ..config import read_params
-    from ..experiment import cpu_kind, isa_limits, limits_text, load_profile, overrides, run_experiment
+    from ..experiment import (cpu_kind, experiment_targets, isa_limits, limits_text, load_profile, overrides,
+                              run_experiment)
 
     if not root.is_dir():
         _fail(f"{root}: not a folder")
@@ -225,14 +231,17 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
         if caps := isa_limits():
             typer.echo(f"instruction sets capped: {limits_text(caps)}")
         sets = [f"dataset.root={root.resolve()}"] + overrides(load_profile(profile, read_params(params_path), kind))
+        targets = experiment_targets(table3, target)
         if dry_run:
             typer.echo(" ".join(["dvc", "exp", "run"] + (["-n", name] if name else [])
-                                + [f"-S '{s}'" for s in sets] + list(target or [])))
+                                + [f"-S '{s}'" for s in sets] + targets))
             return
-        result = run_experiment(sets, name, list(target or []), echo=typer.echo, profile_cpu=kind)
+        result = run_experiment(sets, name, targets, echo=typer.echo, profile_cpu=kind)
     except DatasetError as e:
         _fail(str(e))
     typer.echo("\nstage wall times (s): " + ", ".join(f"{k} {v:g}" for k, v in result["stages"].items())
                + f"; total {result['total_s']:g}")
     for stage, phases in result["phases"].items():
         typer.echo(f"  {stage}: " + ", ".join(f"{k} {v:g}" for k, v in phases.items()))
+    if result["table3"] is not True:
+        typer.echo(f"Table 3: {result['table3']}")

@@ -22,8 +22,6 @@ Each experiment is one function returning its table:
   alone and the two fused (:class:`pipeline.learn.adaptive.ShapePrior`), over all views, the
   chosen views and the adaptive views, overall, per class and as confusions; and its entropy and
   utility maps against the truth, beside the entropy and utility models';
-* :func:`train_fraction`: accuracy against the fraction of the training views (Table 3, the
-  paper's experiment) or of the training objects (a harder one);
 * views chosen per class (Fig. 8), the confusion matrix, the objects called symmetric.
 
 Symmetric objects: an object is symmetric under a turn of d azimuth steps when its own
@@ -34,7 +32,6 @@ A yaw counts as correct when it differs from the true turn by such a d (d = 0 al
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -586,17 +583,6 @@ def noisy(records, variants, baseline: bool = False) -> dict:
     return {f"{s:g}": float(np.mean(v)) for s, v in per.items()}
 
 
-def train_fraction(models: Path, fraction_models: dict[float, Path] | None) -> dict:
-    """Table 3: test accuracy of the full classifier (fraction 1) and of the classifiers
-    trained on fractions ``{fraction: folder}`` (those whose ``metrics.json`` exists)."""
-    found = {}
-    for frac, d in [(1.0, Path(models) / "classifier")] + sorted((fraction_models or {}).items(), reverse=True):
-        mpath = Path(d) / "metrics.json"
-        if mpath.is_file():
-            found[f"{frac:g}"] = json.loads(mpath.read_text())
-    return {f: {"class_acc": m["test_class_acc"], "view_acc": m["test_view_acc"]} for f, m in found.items()}
-
-
 def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=print) -> list[ObjectRecord]:
     """Records of the training objects that every model held out for validation (their cards'
     ``val_fraction`` and ``seed``): the data to choose a view selection on without the test split.
@@ -615,14 +601,12 @@ def validation_records(train_dir: str | Path, pred: "NetworkPredictor", log=prin
 
 
 def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out: str | Path, cfg: EvalConfig,
-             fraction_models: dict[str, dict[float, Path]] | None = None, predictor: Predictor | None = None,
-             selection=None, log=print) -> dict:
+             predictor: Predictor | None = None, selection=None, log=print) -> dict:
     """Run every experiment; write ``out/metrics.json`` and the plots; return the metrics.
 
     ``predictor``: default the trained models under ``models``, rendering with the
     renderer recorded in the test shards' manifest; ``selection`` its view selection.
-    ``fraction_models``: the fraction classifiers, ``{"views": {fraction: folder}, "objects":
-    {...}}`` (:func:`train_fraction`; metrics ``train_fraction`` and ``train_fraction_objects``).
+    Table 3 (the fraction classifiers) is not among them: :mod:`pipeline.learn.table3`.
     """
     reader = SplitReader(test_dir)
     reader.require_grid("the evaluation (view selection and the pose)")
@@ -674,8 +658,6 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
                                      "continuous_yaw": continuous(records, variants, n_a, True),
                                      "noise": noisy(records, variants, True)} if cfg.random_baseline else {}),
         "shape": shape,
-        "train_fraction": train_fraction(Path(models), (fraction_models or {}).get("views")),
-        "train_fraction_objects": train_fraction(Path(models), (fraction_models or {}).get("objects")),
     }
     write_json(out / "metrics.json", metrics)
     write_csv(out / "confusion.csv", ["actual", "predicted"], confusion)
@@ -684,9 +666,6 @@ def evaluate(test_dir: str | Path, manifest: str | Path, models: str | Path, out
         confusion_png([(row[0], row[1]) for row in shape_confusion], reader.classes, out / "shape_confusion.png")
     write_csv(out / "symmetric.csv", ["object_id", "class", "steps"], symmetric)
     write_csv(out / "noise.csv", ["sigma", "class_acc"], sorted((float(s), a) for s, a in metrics["noise"].items()))
-    for name in ("train_fraction", "train_fraction_objects"):
-        write_csv(out / f"{name}.csv", ["fraction", "class_acc", "view_acc"],
-                  [(f, m["class_acc"], m["view_acc"]) for f, m in metrics[name].items()])
     write_csv(out / "rotation.csv", ["rotation_deg", "pose_acc"],
                [(d, a) for d, a in metrics["rotated"].get("per_rotation_pose_acc", {}).items()])
     write_csv(out / "selection_curve.csv", list(curve[0]), [list(r.values()) for r in curve])

@@ -224,10 +224,13 @@ stages:
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
+      - pipeline/learn/checkpoints.py
+      - pipeline/learn/loop.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
+      - pipeline/learn/splits.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
       - pipeline/learn/utility.py
@@ -295,10 +298,13 @@ stages:
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
+      - pipeline/learn/checkpoints.py
+      - pipeline/learn/loop.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
+      - pipeline/learn/splits.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
       - pipeline/learn/utility.py
@@ -384,10 +390,13 @@ stages:
         - pipeline/geometry/voxelize.py
         - pipeline/learn/__init__.py
         - pipeline/learn/augment.py
+        - pipeline/learn/checkpoints.py
+        - pipeline/learn/loop.py
         - pipeline/learn/models.py
         - pipeline/learn/pose.py
         - pipeline/learn/rngstate.py
         - pipeline/learn/sparseconv.py
+        - pipeline/learn/splits.py
         - pipeline/learn/torchdata.py
         - pipeline/learn/train.py
         - pipeline/learn/utility.py
@@ -471,10 +480,13 @@ stages:
         - pipeline/geometry/voxelize.py
         - pipeline/learn/__init__.py
         - pipeline/learn/augment.py
+        - pipeline/learn/checkpoints.py
+        - pipeline/learn/loop.py
         - pipeline/learn/models.py
         - pipeline/learn/pose.py
         - pipeline/learn/rngstate.py
         - pipeline/learn/sparseconv.py
+        - pipeline/learn/splits.py
         - pipeline/learn/torchdata.py
         - pipeline/learn/train.py
         - pipeline/learn/utility.py
@@ -555,11 +567,14 @@ stages:
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
+      - pipeline/learn/checkpoints.py
       - pipeline/learn/crossfit.py
+      - pipeline/learn/loop.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
+      - pipeline/learn/splits.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
       - pipeline/learn/utility.py
@@ -627,11 +642,14 @@ stages:
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
+      - pipeline/learn/checkpoints.py
       - pipeline/learn/crossfit.py
+      - pipeline/learn/loop.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/sparseconv.py
+      - pipeline/learn/splits.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
       - pipeline/learn/utility.py
@@ -705,12 +723,15 @@ stages:
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
+      - pipeline/learn/checkpoints.py
       - pipeline/learn/crossfit.py
+      - pipeline/learn/loop.py
       - pipeline/learn/models.py
       - pipeline/learn/pose.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/shape.py
       - pipeline/learn/sparseconv.py
+      - pipeline/learn/splits.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
       - pipeline/learn/turns.py
@@ -792,20 +813,26 @@ stages:
       - pipeline/learn/__init__.py
       - pipeline/learn/adaptive.py
       - pipeline/learn/augment.py
+      - pipeline/learn/checkpoints.py
       - pipeline/learn/crossfit.py
+      - pipeline/learn/end_to_end.py
       - pipeline/learn/evaluate.py
       - pipeline/learn/infer.py
+      - pipeline/learn/loop.py
       - pipeline/learn/models.py
       - pipeline/learn/plots.py
       - pipeline/learn/pose.py
+      - pipeline/learn/records.py
       - pipeline/learn/rngstate.py
       - pipeline/learn/selection.py
       - pipeline/learn/shape.py
       - pipeline/learn/sparseconv.py
+      - pipeline/learn/splits.py
       - pipeline/learn/torchdata.py
       - pipeline/learn/train.py
       - pipeline/learn/turns.py
       - pipeline/learn/utility.py
+      - pipeline/learn/view_tables.py
       - pipeline/learn/viewcache.py
       - stages/__init__.py
       - ${dataset.root}

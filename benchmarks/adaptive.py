@@ -8,7 +8,7 @@ and `select.stop_yaw` are chosen without looking at the test split.
 
 Prints the pose accuracy of each yaw fusion (vote, sum, product) over the chosen views and
 over all views, and picks the best over the chosen views; then, under it, the class and pose
-accuracy and mean views of every pair of thresholds (pipeline.learn.evaluate.adaptive_sweep),
+accuracy and mean views of every pair of thresholds (pipeline.learn.view_tables.adaptive_sweep),
 and picks the pair of fewest mean views whose class accuracy is within --class-margin of the
 all-views vote and whose pose accuracy is within --pose-margin of the fixed-k vote. Writes
 adaptive_sweep.csv and adaptive.png there.
@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pipeline.bench import machine  # noqa: E402
 from pipeline.config import load_config  # noqa: E402
 from pipeline.core.fileio import write_csv  # noqa: E402
-from pipeline.learn.evaluate import (adaptive, adaptive_sweep, choose_stop, multi_view, pose_fusions,  # noqa: E402
-                                     validation_records)
+from pipeline.learn.records import validation_records  # noqa: E402
+from pipeline.learn.view_tables import adaptive, adaptive_sweep, choose_stop, multi_view, pose_fusions  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 from pipeline.learn.plots import adaptive_png  # noqa: E402
 

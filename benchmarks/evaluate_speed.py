@@ -35,7 +35,8 @@ from pipeline.core.heap import retain_freed_memory  # noqa: E402
 from pipeline.learn import infer  # noqa: E402
 from pipeline.config import EvalConfig, load_config  # noqa: E402
 from pipeline.data.dataset import read_prepared  # noqa: E402
-from pipeline.learn.evaluate import object_records, predict_variants  # noqa: E402
+from pipeline.learn.end_to_end import predict_variants  # noqa: E402
+from pipeline.learn.records import object_records  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 from pipeline.data.shards import SplitReader  # noqa: E402
 

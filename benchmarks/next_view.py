@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pipeline.bench import machine  # noqa: E402
 from pipeline.config import load_config  # noqa: E402
 from pipeline.learn.adaptive import class_posterior, step, stop_fusion  # noqa: E402
-from pipeline.learn.evaluate import _vote, chosen_views, validation_records  # noqa: E402
+from pipeline.learn.records import validation_records  # noqa: E402
+from pipeline.learn.view_tables import _vote, chosen_views  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 from pipeline.learn.pose import fused_yaw  # noqa: E402
 from pipeline.learn.selection import view_distance  # noqa: E402

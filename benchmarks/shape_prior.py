@@ -10,7 +10,7 @@ looking at the test split.
 Prints the shape network alone, the views alone and, for each pair of weights (WEIGHTS x
 WEIGHTS), the fused class and pose over all views and over the chosen views. Then, for each
 pair and each `half_turn_iou` of HALF_TURN, the stopping thresholds of fewest mean views
-(pipeline.learn.evaluate.adaptive_sweep) whose class accuracy is within --class-margin of
+(pipeline.learn.view_tables.adaptive_sweep) whose class accuracy is within --class-margin of
 the best all-views class (views alone or fused, any weights) and whose pose accuracy is
 within --pose-margin of the best all-views pose; the setting of fewest mean views of all
 wins (ties: higher accuracy, smaller weights). Writes shape_prior.json there.
@@ -28,8 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.bench import machine  # noqa: E402
 from pipeline.config import load_config  # noqa: E402
-from pipeline.learn.evaluate import (adaptive, adaptive_sweep, choose_stop, shape_tables,  # noqa: E402
-                                     validation_records)
+from pipeline.learn.records import validation_records  # noqa: E402
+from pipeline.learn.view_tables import adaptive, adaptive_sweep, choose_stop, shape_tables  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 
 WEIGHTS = (0.0, 1.0, 2.0, 4.0)

@@ -33,7 +33,9 @@ from pipeline.learn.crossfit import read_utility_labels  # noqa: E402
 from pipeline.learn.models import EntropyNet, autocast  # noqa: E402
 from pipeline.data.shards import SplitReader  # noqa: E402
 from pipeline.learn.torchdata import loader  # noqa: E402
-from pipeline.learn.train import EntropyTask, Splits, device, fit  # noqa: E402
+from pipeline.learn.loop import device, fit  # noqa: E402
+from pipeline.learn.splits import Splits  # noqa: E402
+from pipeline.learn.train import EntropyTask  # noqa: E402
 from pipeline.learn.utility import rank_correlation  # noqa: E402
 
 ENTROPY_SCALE = 8.0  # bits: the largest entropy of an 8-bit image

@@ -21,7 +21,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.config import STRATEGIES, SelectConfig  # noqa: E402
-from pipeline.learn.evaluate import curve_strategies, selection_curve, validation_records  # noqa: E402
+from pipeline.learn.records import validation_records  # noqa: E402
+from pipeline.learn.view_tables import curve_strategies, selection_curve  # noqa: E402
 from pipeline.core.fileio import write_csv  # noqa: E402
 from pipeline.learn.infer import NetworkPredictor  # noqa: E402
 from pipeline.learn.plots import selection_curve_png  # noqa: E402

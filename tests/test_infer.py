@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from pipeline.config import EvalConfig, SelectConfig
-from pipeline.learn.evaluate import evaluate, mesh_variants, symmetry_steps
+from pipeline.learn.end_to_end import mesh_variants
+from pipeline.learn.evaluate import evaluate
+from pipeline.learn.pose import symmetry_steps
 from pipeline.geometry.depth import encode_depth_counts
 from pipeline.learn.infer import vote_class
 from pipeline.data.process import prepare_mesh
@@ -157,7 +159,8 @@ def test_a_turn_by_zero_read_from_the_record_is_the_end_to_end_answer(oracle_dat
     """evaluate reads the untouched mesh's prediction from the record of its stored views: the
     same views, class, pose and random baseline as rendering it again, with and without a stop."""
     from pipeline.data.shards import SplitReader
-    from pipeline.learn.evaluate import object_records, record_prediction
+    from pipeline.learn.end_to_end import record_prediction
+    from pipeline.learn.records import object_records
 
     base, meshes, params = oracle_data
     extra = [5, 17, 40, 2, 33, 59, 8, 21, 44, 12, 30, 50]
@@ -284,7 +287,8 @@ def test_the_turned_and_noisy_meshes_in_worker_processes_give_the_same_answers(t
 
     from pipeline.data.dataset import read_prepared
     from pipeline.data.shards import SplitReader
-    from pipeline.learn.evaluate import object_records, predict_variants
+    from pipeline.learn.end_to_end import predict_variants
+    from pipeline.learn.records import object_records
     from pipeline.learn.infer import NetworkPredictor
 
     sel = SelectConfig(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,

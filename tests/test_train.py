@@ -13,8 +13,8 @@ from pipeline.core.timing import TIME_LINE  # noqa: E402
 from pipeline.config import ClassifierConfig, EntropyConfig  # noqa: E402
 from pipeline.learn.models import EntropyNet, ViewClassifier, load_model, preprocess_views  # noqa: E402
 from pipeline.learn.torchdata import ShardStream  # noqa: E402
-from pipeline.learn.train import (choose_objects, epoch_views, kept_count, kept_views, train_classifier,  # noqa: E402
-                                  train_entropy)
+from pipeline.learn.splits import choose_objects  # noqa: E402
+from pipeline.learn.train import epoch_views, kept_count, kept_views, train_classifier, train_entropy  # noqa: E402
 
 from .conftest import synthetic_shards  # noqa: E402
 
@@ -237,7 +237,7 @@ def test_epoch_views_draws_k_distinct_views_of_every_object():
 
 
 def test_best_model_keeps_the_lowest_validation_score():
-    from pipeline.learn.train import BestModel
+    from pipeline.learn.checkpoints import BestModel
 
     net = torch.nn.Linear(2, 1)
     best = BestModel()
@@ -315,7 +315,9 @@ def test_the_test_pass_scores_each_drawn_view_as_that_view(shards, tmp_path, mon
     from pipeline.learn.viewcache import load_view_cache
 
     cfg = ClassifierConfig(backbone="convnet", width=8, epochs=1, input_size=32, test_views=5, val_views=5)
-    splits = train.Splits(shards / "train", shards / "test", 1.0, cfg.val_fraction, cfg.seed)
+    from pipeline.learn.splits import Splits
+
+    splits = Splits(shards / "train", shards / "test", 1.0, cfg.val_fraction, cfg.seed)
     task = train.ClassifierTask(splits, cfg, torch.device("cpu"), tmp_path / "cache", tmp_path / "out",
                                 log=lambda *_: None)
     seen = {}
@@ -339,7 +341,8 @@ def test_coarse_epochs_train_on_the_same_views_at_the_coarse_size(shards, tmp_pa
     objects and views as they would at input_size, as the coarse cache's views (each pixel
     the 2x2 mean of the fine one's, within rounding), are not validated, and the kept epoch
     is one at input_size."""
-    from pipeline.learn.train import ClassifierTask, Splits
+    from pipeline.learn.splits import Splits
+    from pipeline.learn.train import ClassifierTask
 
     cfg = ClassifierConfig(backbone="convnet", width=8, epochs=3, input_size=32, coarse_size=16, coarse_share=0.5,
                            batch=8, lr=0.01, val_fraction=0.3, views_per_object=6)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from pipeline.config import STRATEGIES, ClassifierConfig, SelectConfig, UtilityLabelConfig, UtilityModelConfig
-from pipeline.learn.evaluate import ObjectRecord, curve_margins, selection_curve
+from pipeline.learn.records import ObjectRecord
+from pipeline.learn.view_tables import curve_margins, selection_curve
 from pipeline.geometry.rig import Rig
 from pipeline.learn.selection import SCORE_MAP, choose_views, coverage_views
 from pipeline.learn.utility import assign_folds, object_utilities, rank_correlation, view_utility
@@ -145,7 +146,7 @@ def fitted(trained_models, tmp_path_factory):
     """Cross-fitted utility labels of the tiny synthetic train split, and the models folder
     with a utility model trained on the ring-2 pattern."""
     from pipeline.learn.crossfit import _write_labels, train_utility, utility_labels
-    from pipeline.learn.train import object_ids
+    from pipeline.learn.splits import object_ids
     from pipeline.data.shards import SplitReader
 
     base = trained_models
@@ -172,7 +173,7 @@ def test_cross_fitted_labels_never_come_from_a_model_that_trained_on_the_object(
 
     from pipeline.learn.models import load_model
     from pipeline.data.shards import SplitReader
-    from pipeline.learn.train import choose_objects, ids_digest, object_ids
+    from pipeline.learn.splits import choose_objects, ids_digest, object_ids
 
     base, out, metrics, cls_cfg = fitted
     ids = object_ids(SplitReader(base / "shards/train"))

@@ -20,7 +20,10 @@ from ..core.errors import DatasetError
 from ..core.fileio import atomic_write, write_json
 from ..core.timing import phase
 from ..data.shards import SplitReader
-from .train import EntropyTask, Splits, _hash, _resumable, device, fit, object_ids, train_classifier
+from .checkpoints import _hash, _resumable
+from .loop import device, fit
+from .splits import Splits, object_ids
+from .train import EntropyTask, train_classifier
 
 
 def utility_labels(train_dir: str | Path, out: str | Path, cls_cfg: ClassifierConfig, cfg: UtilityLabelConfig,

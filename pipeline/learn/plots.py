@@ -13,7 +13,7 @@ from ..core.figures import pyplot, save_figure
 
 def selection_curve_png(rows: list[dict], path: str | Path, objects: str = "test split") -> Path:
     """Class and pose accuracy against the number of views, one line per strategy (rows of
-    :func:`pipeline.learn.evaluate.selection_curve`), the all-views vote dashed; ``objects`` names
+    :func:`pipeline.learn.view_tables.selection_curve`), the all-views vote dashed; ``objects`` names
     the objects on the y axis."""
     plt = pyplot()
 
@@ -35,7 +35,7 @@ def selection_curve_png(rows: list[dict], path: str | Path, objects: str = "test
 def adaptive_png(sweep: list[dict], path: str | Path, objects: str = "test split", chosen: dict | None = None,
                  all_views: dict | None = None) -> Path:
     """Class and pose accuracy against the mean number of views, one point per pair of
-    thresholds of :func:`pipeline.learn.evaluate.adaptive_sweep` (one line per yaw threshold),
+    thresholds of :func:`pipeline.learn.view_tables.adaptive_sweep` (one line per yaw threshold),
     the ``chosen`` thresholds starred and the all-views vote dashed."""
     plt = pyplot()
 

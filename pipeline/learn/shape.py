@@ -30,7 +30,9 @@ from ..core.errors import DatasetError
 from ..core.timing import phase
 from .turns import unpack_grids
 from .models import ShapeNet, autocast
-from .train import Splits, Task, _hash, device, fit
+from .checkpoints import _hash
+from .loop import Task, device, fit
+from .splits import Splits
 
 
 def turned_targets(maps: np.ndarray, turns: np.ndarray, n_azimuths: int) -> np.ndarray:

@@ -1,19 +1,13 @@
-# The real-data profile: a full ModelNet10 (or any ModelNet-style folder) on a 2-core CPU,
-# the whole DAG, fraction classifiers included. With the three object-fraction classifiers
-# alone (before the view fractions of Table 3 joined them): 30 min 40 s with native bf16,
-# 56 min 25 s in fp32 on AVX2 instructions (AMD EPYC, 2026-12-20; an Intel Xeon took 34-41
-# and 64 min before the model stages kept their freed heap memory: docs/results.md). The
-# view-fraction classifiers add about 1.5 full classifier trainings (1/3 of the views keeps
-# 20 per object, as many as views_per_object draws). With them and the shape network:
-# 71 min 06 s with native bf16, alone, on an AMD EPYC that ran the stages both runs share
-# 1.60x slower than the one of 2026-12-20 (docs/results.md, 2026-12-21).
+# The real-data profile: a full ModelNet10 (or any ModelNet-style folder) on a 2-core CPU.
 # Run from the repository root:
 #
-#     more-data experiment /path/to/ModelNet10
+#     more-data experiment /path/to/ModelNet10            # the paper's system, evaluated
+#     more-data experiment /path/to/ModelNet10 --table3   # and Table 3 (six fraction classifiers)
 #
 # = dvc exp run -S dataset.root=/path/to/ModelNet10 -S <every key below>. The keys are
-# params.yaml's; anything not named here keeps its params.yaml value. Chosen on a
-# validation part (10%) of the train split only.
+# params.yaml's; anything not named here keeps its params.yaml value. Every choice below was
+# made on a validation part (10%) of the train split only, never on the test split; what each
+# run measured is in docs/results.md (the current run) and docs/history.md (the earlier ones).
 
 train_entropy:          # the sparse first layers + fused Adam: ~3x the objects/s of plain layers
   epochs: 4
@@ -37,7 +31,7 @@ train_classifier:
   test_views: 12        # of 60 per test object, drawn once (Table 3's figures); evaluate tests all 60
   lr: 0.003
   schedule: onecycle
-  weight_decay: 0.0     # validation: 0.05 (AdamW) 0.922, 0 0.924 (README "Real ModelNet10")
+  weight_decay: 0.0     # validation: 0.05 (AdamW) 0.922, 0 0.924 (docs/history.md)
   # precision: by CPU, below (cpu:)
   # augmentation and label smoothing lost on validation (mild 0.913, strong 0.901, none 0.924):
   # left at params.yaml's 0
@@ -61,7 +55,7 @@ train_shape:            # the shape network on the training meshes turned by eve
   lr: 0.001
   schedule: onecycle
   trunks: 1             # one trunk for all heads: better on every validation figure than two, at half the
-                        # cost (docs/results.md "The shape network")
+                        # cost (docs/history.md)
   width: 16
   hidden: 256
   turns_per_object: 1

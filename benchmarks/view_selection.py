@@ -38,7 +38,8 @@ def main():
     out = a.out or a.data / "eval" / "validation"
     out.mkdir(parents=True, exist_ok=True)
     t = time.time()
-    pred = NetworkPredictor(a.data / "models")
+    pred = NetworkPredictor(a.data / "models", selection=SelectConfig(yaw_fusion="vote", stop_class=0.0, stop_yaw=0.0,
+                                                                      shape_class=0.0, half_turn_iou=0.0))  # the paper's rule
     recs = validation_records(a.data / "shards" / "train", pred, log=lambda *_: None)
     print(f"{len(recs)} validation objects, {platform.processor() or platform.machine()}, "
           f"classified in {time.time() - t:.0f} s")

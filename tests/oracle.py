@@ -14,12 +14,22 @@ import numpy as np
 
 from pipeline.geometry.depth import encode_depth_counts
 from pipeline.geometry.entropy import entropy_from_counts
+from pipeline.config import SelectConfig
 from pipeline.learn.infer import Predictor
 from pipeline.data.process import prepare_mesh
 from pipeline.learn.utility import view_utility
 from pipeline.learn.viewcache import resize_views
 
 SIZE = 32
+
+#: the paper's rule of the view selection: every chosen view, the class by its vote, the yaw by the
+#: views' majority, no shape prior (SelectConfig's defaults are params.yaml's adaptive rule)
+PAPER_SELECT = {"yaw_fusion": "vote", "stop_class": 0.0, "stop_yaw": 0.0, "shape_class": 0.0, "half_turn_iou": 0.0}
+
+
+def paper_select(*args, **kw) -> SelectConfig:
+    """``SelectConfig(*args, **kw)`` with :data:`PAPER_SELECT` for the keys not given."""
+    return SelectConfig(*args, **{**PAPER_SELECT, **kw})
 
 
 class OraclePredictor(Predictor):

@@ -11,7 +11,7 @@ from pipeline.learn.adaptive import LOG_FLOOR, class_posterior, views_taken
 from pipeline.learn.infer import Predictor, pose_step
 from pipeline.learn.pose import fused_yaw, yaw_likelihoods
 
-from .oracle import OraclePredictor
+from .oracle import OraclePredictor, paper_select
 
 N_C, N_V, N_A = 4, 60, 12
 
@@ -57,7 +57,7 @@ def test_fused_yaw_of_stub_distributions_by_hand():
 
 
 def test_a_classifier_certain_on_every_view_stops_after_one():
-    sel = SelectConfig(stop_class=0.9, stop_yaw=0.8)
+    sel = paper_select(stop_class=0.9, stop_yaw=0.8)
     views = [12 * 2 + a for a in range(0, 12, 2)]
     cp = onehot([1] * 6, N_C, 0.99)
     vp = onehot(views, N_V, 0.99)               # the right viewpoint, sure: turn 0
@@ -69,7 +69,7 @@ def test_an_uncertain_classifier_takes_exactly_the_views_the_rule_implies():
     """Class evidence of 0.4 against 0.2 per view: the posterior of class 1 after m views is
     2^m / (2^m + 3); it reaches 0.9 first at m = 5 (32/35 = 0.914; 16/19 = 0.842 at m = 4).
     The yaw is sure from the first view, so the class alone decides."""
-    sel = SelectConfig(stop_class=0.9, stop_yaw=0.5)
+    sel = paper_select(stop_class=0.9, stop_yaw=0.5)
     views = list(range(12))
     cp = np.tile([0.2, 0.4, 0.2, 0.2], (12, 1))
     vp = onehot(views, N_V, 0.95)
@@ -83,7 +83,7 @@ def test_an_uncertain_classifier_takes_exactly_the_views_the_rule_implies():
     half[np.arange(12), [(v + 6) % 12 for v in views]] = 0.5
     m, _ = views_taken(views, cp, half, replace(sel, stop_yaw=0.6), N_A)
     assert m == 12
-    assert views_taken(views, cp, vp, SelectConfig(), N_A)[0] == 12   # stop_class 0: all k views
+    assert views_taken(views, cp, vp, paper_select(), N_A)[0] == 12   # stop_class 0: all k views
 
 
 class _Stub(Predictor):
@@ -123,7 +123,7 @@ def test_predict_renders_only_the_views_it_takes(modelnet10):
 
     mesh = load_mesh(modelnet10 / "chair" / "test" / "chair_0890.off")
     params = DataSpec(rig=Rig(image_size=32)).params()
-    sel = SelectConfig(strategy="utility", k=8, stop_class=0.95, stop_yaw=0.9)
+    sel = paper_select(strategy="utility", k=8, stop_class=0.95, stop_yaw=0.9)
     stub = _Stub(params, sure_at=3, selection=sel)
     r = stub.predict(*mesh)
     planned = stub.best_views(stub.utility_maps(np.zeros((1, 1, 1, 1)))[0])
@@ -151,7 +151,7 @@ def test_predict_many_renders_in_rounds_and_the_baseline_only_what_it_lacks(mode
     assert ROUNDS[:4] == (1, 1, 1, 2)
     mesh = load_mesh(modelnet10 / "chair" / "test" / "chair_0890.off")
     params = DataSpec(rig=Rig(image_size=32)).params()
-    sel = SelectConfig(strategy="utility", k=8, stop_class=0.95, stop_yaw=0.9)
+    sel = paper_select(strategy="utility", k=8, stop_class=0.95, stop_yaw=0.9)
     stub = _Stub(params, sure_at=4, selection=sel)
     planned = stub.best_views(stub.utility_maps(np.zeros((1, 1, 1, 1)))[0])
     extra = [planned[0], 59, 58, 57, 56]
@@ -168,7 +168,7 @@ def test_the_oracle_stops_early_and_stays_right(oracle_data):
     """A predictor whose every canonical view is recognized stops after one view per object
     at thresholds its first view already meets, with the class and pose it has over 12."""
     _, meshes, params = oracle_data
-    sel = SelectConfig(strategy="utility", k=12, stop_class=0.5, stop_yaw=0.3, yaw_fusion="sum")
+    sel = paper_select(strategy="utility", k=12, stop_class=0.5, stop_yaw=0.3, yaw_fusion="sum")
     oracle = OraclePredictor(meshes, params, selection=sel)
     fixed = OraclePredictor(meshes, params, selection=replace(sel, stop_class=0.0))
     for name, (v, f) in meshes.items():
@@ -191,7 +191,7 @@ def test_evaluate_reports_adaptive_views_and_the_fusions(oracle_data, tmp_path):
     from pipeline.learn.evaluate import evaluate
 
     base, meshes, params = oracle_data
-    sel = SelectConfig(strategy="utility", k=6, stop_class=0.5, stop_yaw=0.3, yaw_fusion="product")
+    sel = paper_select(strategy="utility", k=6, stop_class=0.5, stop_yaw=0.3, yaw_fusion="product")
     oracle = OraclePredictor(meshes, params, selection=sel)
     cfg = EvalConfig(rotations=[0, 3], continuous_turns=1, noise=[], curve_k=[1])
     m = evaluate(base / "shards/test", base / "manifest/test.json", base / "models", tmp_path, cfg,

@@ -93,25 +93,26 @@ def test_the_readme_python_example_works(modelnet10):
 DATA_SECTIONS = ("dataset", "synthetic", "frame", "voxels", "views", "render")
 
 
-def test_params_yaml_states_the_dataclass_default_of_every_data_setting():
-    """One default per setting: each key of the sections that shape the data is in its
-    config dataclass with the value params.yaml gives it (so a build from a folder without
-    params.yaml is the same build)."""
+def test_params_yaml_states_the_dataclass_default_of_every_setting():
+    """One default per setting: each key of every params.yaml section is a field of its
+    config dataclass with the value params.yaml gives it (so a build, a training or a
+    prediction from a folder without params.yaml is the same as in the repository)."""
     import dataclasses
 
     import yaml
 
     from pipeline import config as C
-    from pipeline.geometry.rig import Rig
 
     from .conftest import ROOT
 
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    classes = {"dataset": C.DatasetConfig, "synthetic": C.SyntheticConfig, "frame": C.FrameConfig,
-               "voxels": C.VoxelConfig, "views": Rig, "render": C.RenderConfig}
-    assert set(classes) == set(DATA_SECTIONS)
-    for name, cls in classes.items():
-        default = cls()
+    assert set(params) == {f.name for f in dataclasses.fields(C.Config)}
+    assert set(DATA_SECTIONS) <= set(params)
+    defaults = C.Config()
+    assert defaults.fractions == params["fractions"] and C.load_config(ROOT / "missing.yaml") == defaults
+    for name in set(params) - {"fractions"}:
+        default = getattr(defaults, name)
+        cls = type(default)
         fields = {f.name for f in dataclasses.fields(cls)}
         # every key is a field; the fields params.yaml leaves out: the camera file's cameras (copied from the file)
         assert set(params[name]) <= fields and fields - set(params[name]) <= {"cameras"}, (name, set(params[name]) ^ fields)

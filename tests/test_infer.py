@@ -17,7 +17,7 @@ from pipeline.learn.pose import (angle_diff, azimuth_offsets, continuous_yaw, ro
                            yaw_distribution, yaw_error)
 from pipeline.learn.selection import random_views, spread_views, top_views, view_distance
 
-from .oracle import ConstantPredictor, OraclePredictor
+from .oracle import ConstantPredictor, OraclePredictor, paper_select
 
 
 def onehot(idx, n, p=0.9):
@@ -112,10 +112,10 @@ def test_spread_views_keep_their_distance():
 @pytest.fixture(scope="module")
 def oracle(oracle_data):
     _, meshes, params = oracle_data
-    return OraclePredictor(meshes, params)
+    return OraclePredictor(meshes, params, selection=paper_select())
 
 
-@pytest.mark.parametrize("selection", [SelectConfig("peaks", 0), SelectConfig("spread", 6, 2)])
+@pytest.mark.parametrize("selection", [paper_select("peaks", 0), paper_select("spread", 6, 2)])
 def test_oracle_predict_names_class_and_yaw_of_turned_meshes(oracle_data, oracle, selection):
     _, meshes, _ = oracle_data
     oracle.selection = selection
@@ -133,7 +133,7 @@ def test_oracle_predict_names_class_and_yaw_of_turned_meshes(oracle_data, oracle
             err.append(angle_diff(r.pose["yaw_deg"], deg))
             vote_err.append(angle_diff(r.pose["vote_deg"], deg))
         assert max(err) < 12 and np.mean(err) < np.mean(vote_err) == 15, (name, err)
-    oracle.selection = SelectConfig()
+    oracle.selection = paper_select()
 
 
 def test_predict_many_equals_predict(oracle_data, oracle):
@@ -164,7 +164,7 @@ def test_a_turn_by_zero_read_from_the_record_is_the_end_to_end_answer(oracle_dat
 
     base, meshes, params = oracle_data
     extra = [5, 17, 40, 2, 33, 59, 8, 21, 44, 12, 30, 50]
-    for sel in (SelectConfig("utility", 6, 2), SelectConfig("utility", 6, 2, stop_class=0.5, stop_yaw=0.3)):
+    for sel in (paper_select("utility", 6, 2), paper_select("utility", 6, 2, stop_class=0.5, stop_yaw=0.3)):
         oracle = OraclePredictor(meshes, params, selection=sel)
         recs = object_records(SplitReader(base / "shards/test"), oracle, {}, log=lambda *_: None)
         assert len(recs) == len(meshes)
@@ -206,7 +206,7 @@ def test_evaluate_with_a_perfect_predictor_gives_one_everywhere(oracle_data, ora
 
 def test_evaluate_with_a_constant_predictor_gives_chance(oracle_data, tmp_path):
     base, meshes, params = oracle_data
-    const = ConstantPredictor(list(meshes), params, selection=SelectConfig("peaks", 0))
+    const = ConstantPredictor(list(meshes), params, selection=paper_select("peaks", 0))
     cfg = EvalConfig(rotations=list(range(12)), continuous_turns=4, noise=[], curve_k=[2])
     m = evaluate(base / "shards/test", base / "manifest/test.json", base / "models", tmp_path, cfg,
                  predictor=const, log=lambda *_: None)
@@ -244,7 +244,7 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     from pipeline.geometry.peaks import find_peaks
     from pipeline.data.process import prepare_mesh
 
-    pred = NetworkPredictor(trained_models / "models")
+    pred = NetworkPredictor(trained_models / "models", selection=paper_select())
     mesh = load_mesh(tmp_path / "chair.off")
     direct = pred.predict(*mesh, source=str(tmp_path / "chair.off"))
     assert out == json.loads(json.dumps(direct.to_json()))
@@ -291,7 +291,7 @@ def test_the_turned_and_noisy_meshes_in_worker_processes_give_the_same_answers(t
     from pipeline.learn.records import object_records
     from pipeline.learn.infer import NetworkPredictor
 
-    sel = SelectConfig(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,
+    sel = paper_select(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,
                        half_turn_iou=0.9)
     pred = NetworkPredictor(trained_models / "models", selection=sel)
     here = copy.copy(pred)

@@ -7,7 +7,7 @@ import pytest
 
 from pipeline import Rig, make_renderer, normalize
 from pipeline.geometry.points import normalize_points, render_points, voxelize_points
-from pipeline.config import SceneConfig, SelectConfig
+from pipeline.config import SceneConfig
 from pipeline.learn.scene import plane_frame, segment
 
 from .scenes import make_scene
@@ -88,12 +88,12 @@ def test_an_oracle_recognizes_every_object_of_the_scene_with_its_yaw(scene):
     from pipeline.learn.scene import recognize
     from pipeline.data.synthetic import make_shape
 
-    from .oracle import OraclePredictor
+    from .oracle import OraclePredictor, paper_select
 
     pts, placed = scene
     meshes = {c: make_shape(c, np.random.default_rng([0, i])) for i, (c, _, _) in enumerate(OBJECTS)}
     # the paper's peaks: 12 spread views of a one-sided point cloud include views of its unseen back
-    oracle = OraclePredictor(meshes, DataSpec().params(), selection=SelectConfig("peaks", 0))
+    oracle = OraclePredictor(meshes, DataSpec().params(), selection=paper_select("peaks", 0))
     out = recognize(pts, oracle, SceneConfig())
     assert len(out["candidates"]) == len(OBJECTS)
     for c in out["candidates"]:

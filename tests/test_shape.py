@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pipeline.config import DataSpec, Rig, SelectConfig
+from pipeline.config import DataSpec, Rig
 from pipeline.data.process import prepare_mesh
 from pipeline.learn.turns import TurnCache, pack_grids, turned_grids, unpack_grids
 from pipeline.geometry.depth import encode_depth_counts
@@ -19,7 +19,7 @@ from pipeline.learn.adaptive import LOG_FLOOR, ShapePrior, class_posterior, view
 from pipeline.learn.pose import YAW_FLOOR, fused_yaw, rotate_z
 from pipeline.learn.shape import turned_targets
 
-from .oracle import OraclePredictor
+from .oracle import OraclePredictor, paper_select
 
 
 def disc_and_block(n=72, post=True):
@@ -152,7 +152,7 @@ def test_fused_posteriors_by_hand():
 
 
 def test_a_sure_shape_network_makes_the_rule_take_exactly_one_view():
-    sel = SelectConfig(stop_class=0.95, stop_yaw=0.7, yaw_fusion="sum")
+    sel = paper_select(stop_class=0.95, stop_yaw=0.7, yaw_fusion="sum")
     views = [0, 14, 27, 40]
     # every view says class 0 at 0.6 and its own azimuth at 0.6: not enough alone ...
     cp = np.tile([0.6, 0.2, 0.2], (4, 1))
@@ -195,7 +195,7 @@ def test_the_shape_prior_agrees_with_the_views_on_meshes_turned_by_known_angles(
     steps the prior, the views and the fused answer all give that step, and the rule stops at
     one view; a prior read the other way round would disagree with the views."""
     _, meshes, params = oracle_data
-    sel = SelectConfig(strategy="coverage", k=6, stop_class=0.95, stop_yaw=0.7, yaw_fusion="sum",
+    sel = paper_select(strategy="coverage", k=6, stop_class=0.95, stop_yaw=0.7, yaw_fusion="sum",
                        shape_class=1.0, shape_yaw=1.0)
     pred = ShapeOracle(meshes, params, selection=sel)
     plain = OraclePredictor(meshes, params, selection=replace(sel, shape_class=0.0, shape_yaw=0.0))
@@ -248,7 +248,7 @@ def test_network_predictor_reads_the_shape_network_and_evaluate_reports_it(train
     from pipeline.learn.evaluate import evaluate
     from pipeline.learn.infer import NetworkPredictor
 
-    sel = SelectConfig(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0)
+    sel = paper_select(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0)
     pred = NetworkPredictor(trained_models / "models", selection=sel)
     import trimesh
 
@@ -291,7 +291,7 @@ def test_a_grid_symmetric_under_a_half_turn_leaves_that_tie_unsplit():
     v, f = disc_and_block()
     assert half_turn_iou(prepare_mesh(v, f, spec)[1]) < 0.9
     # views split between a turn and its half turn: the yaw never reaches 0.7 ...
-    sel = SelectConfig(stop_class=0.9, stop_yaw=0.7, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,
+    sel = paper_select(stop_class=0.9, stop_yaw=0.7, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0,
                        half_turn_iou=0.9)
     views = [0, 14, 27]
     cp = np.tile([0.98, 0.01, 0.01], (3, 1))
@@ -337,7 +337,7 @@ def test_maps_from_the_shape_heads_with_one_pass_of_the_shape_network(trained_mo
     from pipeline.learn.infer import NetworkPredictor
 
     shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("entropy", "utility"))
-    sel = SelectConfig(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0)
+    sel = paper_select(k=4, stop_class=0.9, stop_yaw=0.5, yaw_fusion="sum", shape_class=1.0, shape_yaw=1.0)
     pred = NetworkPredictor(tmp_path / "models", selection=sel)
     assert pred.maps_from_shape == {"entropy", "utility"}
     import trimesh

@@ -7,12 +7,14 @@ import shutil
 import numpy as np
 import pytest
 
-from pipeline.config import STRATEGIES, ClassifierConfig, SelectConfig, UtilityLabelConfig, UtilityModelConfig
+from pipeline.config import STRATEGIES, ClassifierConfig, UtilityLabelConfig, UtilityModelConfig
 from pipeline.learn.records import ObjectRecord
 from pipeline.learn.view_tables import curve_margins, selection_curve
 from pipeline.geometry.rig import Rig
 from pipeline.learn.selection import SCORE_MAP, choose_views, coverage_views
 from pipeline.learn.utility import assign_folds, object_utilities, rank_correlation, view_utility
+
+from .oracle import paper_select
 
 N_R, N_A, N_V, N_C = 5, 12, 60, 3
 GOOD_RING = 2
@@ -92,10 +94,10 @@ def test_the_new_strategies_pick_what_they_promise():
     m = np.zeros((N_R, N_A))
     m[GOOD_RING] = np.linspace(1.0, 0.5, N_A)
     for s in ("utility", "fixed", "spread"):   # the same greedy rule over whichever map
-        assert choose_views(m, SelectConfig(s, 12, 1)) == RING2
+        assert choose_views(m, paper_select(s, 12, 1)) == RING2
     cov = coverage_views(Rig(), 12)
     assert len(set(cov)) == 12 and cov[0] == 12 * (N_R // 2)
-    assert choose_views(np.zeros((N_R, N_A)), SelectConfig("coverage", 6)) == cov[:6]
+    assert choose_views(np.zeros((N_R, N_A)), paper_select("coverage", 6)) == cov[:6]
     # farthest point: the second view is the one opposite the first
     assert cov[1] == 12 * (N_R // 2) + N_A // 2
 
@@ -128,7 +130,7 @@ def _expected(views: list[int]) -> tuple[float, float]:
 def test_the_curve_of_a_stub_classifier_equals_the_values_computed_here():
     recs = _records()
     mean_u = np.mean([r.utility for r in recs], axis=0)
-    sel = SelectConfig("utility", 12, 1, "logprob")
+    sel = paper_select("utility", 12, 1, "logprob")
     curve = selection_curve(recs, Rig(), [1, 3, 4, 6], sel, mean_utility=mean_u)
     for row in curve[:-1]:
         k = row["k"]
@@ -214,7 +216,7 @@ def test_a_utility_model_fed_one_ring_selects_that_ring(fitted, tmp_path):
     base, out, _, _ = fitted
     mesh = load_mesh(next((base / "root").rglob("*.off")))
     for strategy in ("utility", "fixed"):
-        pred = NetworkPredictor(out / "models", selection=SelectConfig(strategy, 12, 1))
+        pred = NetworkPredictor(out / "models", selection=paper_select(strategy, 12, 1))
         r = pred.predict(*mesh)
         assert sorted(r.views_used) == RING2, strategy
         assert {"utility": "utility_map", "fixed": "mean_utility_map"}[strategy] in r.maps
@@ -227,11 +229,11 @@ def test_utility_strategies_need_a_utility_model(trained_models, tmp_path):
     shutil.copytree(trained_models / "models", tmp_path / "models", ignore=shutil.ignore_patterns("utility", "shape"))
     for s in ("utility", "fixed"):
         with pytest.raises(DatasetError, match="no utility model"):
-            NetworkPredictor(tmp_path / "models", selection=SelectConfig(s))
-    assert NetworkPredictor(tmp_path / "models", selection=SelectConfig("spread")).utility_model is None
+            NetworkPredictor(tmp_path / "models", selection=paper_select(s))
+    assert NetworkPredictor(tmp_path / "models", selection=paper_select("spread")).utility_model is None
     # the shape network's utility head stands in for a utility model
     shutil.copytree(trained_models / "models" / "shape", tmp_path / "models" / "shape")
-    pred = NetworkPredictor(tmp_path / "models", selection=SelectConfig("utility"))
+    pred = NetworkPredictor(tmp_path / "models", selection=paper_select("utility"))
     grids = np.zeros((2, 56, 56, 56), bool)
     grids[:, 20:30, 20:36, 25:30] = True
     np.testing.assert_allclose(pred.utility_maps(grids).reshape(2, -1), pred.shape_outputs(grids)["utility"])

@@ -28,6 +28,7 @@ DEFAULT_PARAMS = Path("params.yaml")
 NORMALIZE_MODES = ("cube", "yaw")
 SCHEDULES = ("plateau", "onecycle")
 SUBSAMPLES = ("views", "objects")      # what train_classifier.train_fraction keeps (pipeline.learn.train)
+FRACTIONS = {"third": 0.3333, "tenth": 0.1, "twentieth": 0.05}   # Table 3's fractions of the training data
 PRECISIONS = ("auto", "fp32", "bf16")   # pipeline.learn.models.autocast_dtype
 FORMATS = ("parquet", "npz")            # shard formats (pipeline.data.shards)
 BACKENDS = ("local", "dask")            # where render's work runs (pipeline.data.build)
@@ -187,11 +188,12 @@ class DataSpec:
 # ---------------------------------------------------------------- training
 @dataclass
 class EntropyConfig:
-    """``train_entropy``; the defaults are the paper's."""
+    """``train_entropy``; the defaults are params.yaml's (the embedded default dataset's); where
+    the paper differs, its value is in the comment."""
 
-    epochs: int = 30
+    epochs: int = 8             # the paper: 30
     batch: int = 16
-    lr: float = 5e-5
+    lr: float = 5e-4            # the paper: 5e-5 (needs far more epochs)
     schedule: str = "plateau"   # plateau: ReduceLROnPlateau on the validation MAE (the paper); onecycle
     lr_factor: float = 0.3
     lr_min: float = 3e-7
@@ -203,7 +205,7 @@ class EntropyConfig:
     pool: int = 4
     val_fraction: float = 0.1
     seed: int = 0
-    workers: int = 2
+    workers: int = 0            # DataLoader worker processes (the objects are small)
     precision: str = "fp32"     # or auto: bf16 autocast on a CPU with native bf16, fp16 on a GPU; or bf16.
                                 # fp32: with the sparse first layers, bf16 is slower here (README "Training")
 
@@ -214,18 +216,19 @@ class EntropyConfig:
 
 @dataclass
 class ClassifierConfig:
-    """``train_classifier``; the defaults are the paper's."""
+    """``train_classifier``; the defaults are params.yaml's (the embedded default dataset's); where
+    the paper differs, its value is in the comment."""
 
     backbone: str = "mobilenet_v2"   # mobilenet_v2, vgg16 (the paper's) or convnet (small, for CPUs)
     width: int = 32                  # convnet: channels of its first stage
     weights: str | None = None
-    input_size: int = 224            # the classifier's input size (views are resized once, viewcache)
+    input_size: int = 64             # the classifier's input size (views are resized once, viewcache); paper: 224
     coarse_size: int = 0             # the first epochs train on views of this size (0: none; see coarse_epochs)
     coarse_share: float = 0.0        # ... the first floor(coarse_share * epochs) of them, not validated
-    epochs: int = 10
+    epochs: int = 3                  # the paper: 10
     batch: int = 32
     views_per_object: int = 0        # views drawn per training object each epoch (0: all of them)
-    lr: float = 1e-4
+    lr: float = 1e-3                 # the paper: 1e-4
     schedule: str = "plateau"        # plateau: ReduceLROnPlateau on the validation loss (the paper); onecycle
     weight_decay: float = 0.0
     lr_factor: float = 0.5
@@ -275,7 +278,7 @@ class UtilityLabelConfig:
     validation objects) and labelling its own fold."""
 
     folds: int = 2
-    epochs: int = 8
+    epochs: int = 3
     input_size: int = 0         # the fold classifiers' view size, to train and to label (0: train_classifier's)
     yaw_weight: float = 0.5     # utility = (1 - w) P(true class) + w P(right yaw)
     seed: int = 0
@@ -308,7 +311,7 @@ class ShapeConfig:
     (:mod:`pipeline.learn.turns`), from scratch. Its heads: the entropy map, the utility map
     (the utility labels), the class and the yaw."""
 
-    epochs: int = 10
+    epochs: int = 6
     batch: int = 32
     lr: float = 1e-3
     schedule: str = "onecycle"   # onecycle or plateau (ReduceLROnPlateau on the validation loss)
@@ -317,10 +320,10 @@ class ShapeConfig:
     patience: int = 2
     weight_decay: float = 0.0
     trunks: int = 1              # 1: every head on one trunk; 2: the maps on one, class and yaw on another
-    width: int = 16              # channels of the first 3D convolution (then 2x, 4x)
+    width: int = 8               # channels of the first 3D convolution (then 2x, 4x)
     hidden: int = 256
     dropout: float = 0.3
-    turns_per_object: int = 1    # turned copies of each training object drawn per epoch (of n_azimuths)
+    turns_per_object: int = 4    # turned copies of each training object drawn per epoch (of n_azimuths)
     map_weight: float = 1.0      # of the map heads' L1 losses (each in units of its targets' spread)
     val_fraction: float = 0.1    # and seed: the classifier's, so both hold out the same objects
     seed: int = 0
@@ -360,7 +363,7 @@ class Config:
     render: RenderConfig = field(default_factory=RenderConfig)
     train_entropy: EntropyConfig = field(default_factory=EntropyConfig)
     train_classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
-    fractions: dict = field(default_factory=dict)     # name -> training fraction (Table 3)
+    fractions: dict = field(default_factory=lambda: dict(FRACTIONS))   # name -> training fraction (Table 3)
     utility_labels: UtilityLabelConfig = field(default_factory=UtilityLabelConfig)
     train_utility: UtilityModelConfig = field(default_factory=UtilityModelConfig)
     train_shape: ShapeConfig = field(default_factory=ShapeConfig)
@@ -409,8 +412,8 @@ def load_config(path: str | Path = DEFAULT_PARAMS) -> Config:
         raise DatasetError(f"{path}: unknown params sections {', '.join(sorted(unknown))}")
     kw = {}
     for f in fields(Config):
-        if f.name == "fractions":
-            kw[f.name] = {str(k): float(v) for k, v in (raw.get(f.name) or {}).items()}
+        if f.name == "fractions" and f.name in raw:
+            kw[f.name] = {str(k): float(v) for k, v in (raw[f.name] or {}).items()}
         elif f.name in raw:
             cls = f.default_factory().__class__
             kw[f.name] = section(cls, raw[f.name], f.name)

@@ -28,14 +28,14 @@ class SelectConfig:
     k: int = 12                # views to use; 0 = the number of peaks of the predicted map
     min_distance: int = 2      # spread, utility, fixed: rig steps between chosen views
     vote: str = "logprob"      # class from the views: logprob (summed log-probabilities) or majority (the paper)
-    yaw_fusion: str = "vote"   # pose from the views: vote (the paper's majority), or the views' whole yaw
-                               # distributions summed or multiplied (pipeline.learn.pose.fused_yaw)
-    stop_class: float = 0.0    # adaptive views: stop once the class posterior reaches this (0: never, k views)
-    stop_yaw: float = 0.0      # ... and the yaw posterior this (pipeline.learn.adaptive)
-    shape_class: float = 0.0   # weight of the shape network's class log-probabilities in the views' class
+    yaw_fusion: str = "sum"    # pose from the views' whole yaw distributions summed, or multiplied
+                               # (pipeline.learn.pose.fused_yaw), or vote (the paper's majority)
+    stop_class: float = 0.999  # adaptive views: stop once the class posterior reaches this (0: never, k views:
+    stop_yaw: float = 0.5      # ... the paper) and the yaw posterior this (pipeline.learn.adaptive)
+    shape_class: float = 1.0   # weight of the shape network's class log-probabilities in the views' class
                                # posterior (0: no shape prior, the paper; pipeline.learn.adaptive.ShapePrior)
     shape_yaw: float = 0.0     # ... and of its yaw log-probabilities in the views' yaw posterior
-    half_turn_iou: float = 0.0 # with a shape prior: a grid that matches itself turned by 180 degrees with at
+    half_turn_iou: float = 0.9 # with a shape prior: a grid that matches itself turned by 180 degrees with at
                                # least this IoU leaves the tie between a turn and its half turn unsplit when
                                # the rule stops (0: never)
 

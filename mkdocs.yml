@@ -14,6 +14,7 @@ nav:
   - Shards and their consumers: shards.md
   - Other multi-view methods: consumers.md
   - Results: results.md
+  - History: history.md
   - Performance: performance.md
   - Reliability: reliability.md
   - Scenes: scenes.md

@@ -5,7 +5,7 @@
 Times training steps (forward, backward, Adam) and inference on batches of real-looking
 grids (5% occupied) for ``trunks`` 1 and 2 in the precision ``auto`` picks on this CPU, and
 prints objects per second, parameters and multiply-adds per object. Which of the two does
-better is measured on validation objects by training both (docs/results.md).
+better is measured on validation objects by training both (docs/history.md).
 """
 
 import argparse

@@ -176,8 +176,9 @@ def times_png(result: dict, path: str | Path) -> Path:
 
     plt = pyplot()
     stages = list(result["stages"])
-    fig, ax = plt.subplots(figsize=(9, 0.35 * len(stages) + 1.6))
-    colors, names = plt.get_cmap("tab20").colors, []     # one color per phase name, models alike
+    fig, ax = plt.subplots(figsize=(10, 0.35 * len(stages) + 1.6))
+    colors = [c for c in plt.get_cmap("tab20").colors if len(set(c)) > 1]   # no greys: grey is the rest
+    names = []                                             # one color per phase name, models alike
     for y, stage in enumerate(stages):
         left = 0.0
         for name, s in (result.get("phases") or {}).get(stage, {}).items():
@@ -198,5 +199,7 @@ def times_png(result: dict, path: str | Path) -> Path:
     ax.set_title(f"where the time goes: {result['total_s'] / 60:.1f} min in all ({result.get('machine', '')}; "
                  f"{result.get('profile_cpu', '?')} profile)" + (f"\ninstruction sets capped: {caps}" if caps else ""),
                  fontsize=9)
+    longest = max(result["stages"].values(), default=60) / 60
+    ax.set_xlim(0, 1.65 * longest)                         # the right third is the legend's, never over a bar
     ax.legend(fontsize=7, loc="upper right")
     return save_figure(fig, path)

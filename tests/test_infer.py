@@ -244,13 +244,14 @@ def test_predict_cli_gives_what_the_predictor_gives(trained_models, tmp_path):  
     from pipeline.geometry.peaks import find_peaks
     from pipeline.data.process import prepare_mesh
 
-    pred = NetworkPredictor(trained_models / "models", selection=paper_select())
+    pred = NetworkPredictor(trained_models / "models", selection=SelectConfig())   # what the CLI reads: the defaults
     mesh = load_mesh(tmp_path / "chair.off")
     direct = pred.predict(*mesh, source=str(tmp_path / "chair.off"))
     assert out == json.loads(json.dumps(direct.to_json()))
     assert "extra" not in out and "depth" not in out and out["class"] == direct.class_name
     umap = pred.utility_maps(prepare_mesh(*mesh, pred.spec)[1][None])[0]
-    assert out["views_used"] == spread_views(umap, 12, 2)   # the default selection: utility, 2 steps apart
+    chosen = spread_views(umap, 12, 2)   # the default selection: utility, 2 steps apart, taken in order until sure
+    assert 1 <= len(out["views_used"]) <= 12 and out["views_used"] == chosen[:len(out["views_used"])]
     assert np.allclose(out["utility_map"], umap, atol=1e-4)
     assert (tmp_path / "p.png").stat().st_size > 1000
     r = CliRunner().invoke(app, args[:-4] + ["--strategy", "peaks", "--views", "0", "-o", str(tmp_path / "s.json")])

@@ -203,7 +203,7 @@ def experiment(root: Path = typer.Argument(..., help="A ModelNet-style folder RO
                                                              "(default: DVC picks one)."),
                table3: bool = typer.Option(False, "--table3", help="Add Table 3: the six classifiers "
                                            "trained on fractions of the training views and objects, and their "
-                                           "figures (data/table3/; about half the default run's time again)."),
+                                           "figures (data/table3/; 46 min more in fp32 on 2 cores)."),
                target: Optional[list[str]] = typer.Option(None, help="Run only up to these stages "
                                                                      "(repeatable; default: card, verify, "
                                                                      "evaluate, and table3 with --table3)."),

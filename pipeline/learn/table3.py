@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..core.errors import DatasetError
 from ..core.fileio import write_csv, write_json
 from ..core.figures import pyplot, save_figure
 
@@ -27,8 +28,6 @@ def fraction_rows(full: Path, fraction_models: dict[float, Path]) -> dict[str, d
     for frac, folder in [(1.0, Path(full))] + sorted(fraction_models.items(), reverse=True):
         path = Path(folder) / "metrics.json"
         if not path.is_file():
-            from ..core.errors import DatasetError
-
             raise DatasetError(f"{path}: no metrics (train that classifier first)")
         m = json.loads(path.read_text())
         rows[f"{frac:g}"] = {"class_acc": m["test_class_acc"], "view_acc": m["test_view_acc"]}

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import platform
 import sys
 import tempfile
 import time
@@ -26,6 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from pipeline.bench import machine  # noqa: E402
 from pipeline.config import SUBSAMPLES, load_config  # noqa: E402
 from pipeline.core.heap import retain_freed_memory  # noqa: E402
 from pipeline.learn.train import train_classifier  # noqa: E402
@@ -47,7 +47,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     retain_freed_memory()
     base = replace(load_config().train_classifier, train_fraction=a.fraction, subsample=a.subsample)
-    print(f"{platform.processor() or platform.machine()}, fraction {a.fraction:g} of the {a.subsample}, "
+    print(f"{machine()}, fraction {a.fraction:g} of the {a.subsample}, "
           f"base: {base.epochs} epochs, {base.views_per_object} views per object, {base.precision}")
     for recipe in a.recipe:
         epochs, views = (int(x) for x in recipe.split(":"))

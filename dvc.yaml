@@ -20,6 +20,10 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -49,6 +53,10 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -97,6 +105,10 @@ stages:
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
+        - pipeline/geometry/antialias.py
+        - pipeline/geometry/shading.py
+        - pipeline/geometry/srgb.py
+        - pipeline/geometry/texture.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
         - pipeline/geometry/materials.py
@@ -119,6 +131,7 @@ stages:
         - render.channels
         - render.points
         - render.rgb_shading
+        - render.antialias
       outs:
         - data/shards/${item}:
             persist: true   # finished shards survive an interrupted run; render resumes
@@ -143,6 +156,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
@@ -177,6 +194,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -215,6 +236,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
@@ -289,6 +314,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
@@ -381,6 +410,10 @@ stages:
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
+        - pipeline/geometry/antialias.py
+        - pipeline/geometry/shading.py
+        - pipeline/geometry/srgb.py
+        - pipeline/geometry/texture.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
@@ -471,6 +504,10 @@ stages:
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
+        - pipeline/geometry/antialias.py
+        - pipeline/geometry/shading.py
+        - pipeline/geometry/srgb.py
+        - pipeline/geometry/texture.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
@@ -558,6 +595,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
@@ -633,6 +674,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
@@ -711,6 +756,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -798,6 +847,10 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -897,6 +950,10 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/antialias.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py

@@ -54,6 +54,8 @@ render:             # stage: render
                     # (area-weighted, seeded by the mesh's sha256; 0: none) - docs/shards.md "Points"
   rgb_shading: none # the rgb channel's light: none (the albedo) or headlight (the shaded channel's
                     # Lambertian term, in linear light) - docs/conventions.md "Colour"
+  antialias: true   # rgb and shaded as area averages (mip-mapped textures, 8x8 samples where an edge
+                    # crosses, alpha = coverage); false: one point sample per pixel - docs/conventions.md "Colour"
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/config/__init__.py); the values here are the embedded default's, chosen to train on

@@ -97,9 +97,10 @@ def interior(face: np.ndarray) -> np.ndarray:
     return same & (face >= 0)
 
 
-def rgb_of(v, f, look, rig=RIG, shading="none"):
+def rgb_of(v, f, look, rig=RIG, shading="none", antialias=False):
+    """The point-sampled rgb (``antialias`` False: the closed forms sample the pixel centre)."""
     depth, ids = make_renderer("raster", rig).render_ids(v, f)
-    return render_rgb(depth, ids, v, f, look, rig, shading), depth
+    return render_rgb(depth, ids, v, f, look, rig, shading, antialias=antialias), depth
 
 
 def test_a_uv_checker_cube_shows_the_closed_form_colours():
@@ -205,7 +206,7 @@ def write_obj_cube(folder, texture=TEXTURE, texture_name="checker.png", stem="cu
 
 def test_an_obj_with_its_mtl_and_texture_gives_the_closed_form(tmp_path):
     lv, lf, look = load_mesh(write_obj_cube(tmp_path), appearance=True)
-    assert len(look.textures) == 1 and np.array_equal(look.textures[0], TEXTURE)
+    assert len(look.textures) == 1 and np.array_equal(look.textures[0][..., :3], TEXTURE)
     rgb, depth = rgb_of(lv, lf, look)
     hit, uv, face = cube_by_rays(RIG)
     inner = interior(face)
@@ -275,7 +276,8 @@ def test_a_mesh_without_colour_is_the_default_grey_under_the_headlight():
     assert not look.colored
     vn, _ = normalize(v, f)
     depth, ids = make_renderer("raster", RIG).render_ids(vn, f)
-    ch = render_channels(depth, ids, vn, f, RIG, ("depth", "shaded", "rgb"), appearance=look, rgb_shading="none")
+    ch = render_channels(depth, ids, vn, f, RIG, ("depth", "shaded", "rgb"), appearance=look, rgb_shading="none",
+                         antialias=False)
     on = depth > 0
     # shaded = round(255 s); rgb = srgb(DEFAULT_COLOR * s): the same s up to the shade's rounding
     s = ch["shaded"][on] / 255.0
@@ -335,7 +337,7 @@ def test_the_raster_agrees_with_pyrender_on_textured_meshes(smooth_sphere, pyren
     cube_v, cube_f, cube_uv = checker_cube()
     for verts, faces, look in ((v, f, textured(uv, f, tex)), (cube_v, cube_f, textured(cube_uv, cube_f, tex))):
         depth, ids = make_renderer("raster", rig).render_ids(verts, faces)
-        ours = render_rgb(depth, ids, verts, faces, look, rig)
+        ours = render_rgb(depth, ids, verts, faces, look, rig, antialias=False)
         ref = pyrender_renderer.flat_colour(verts, faces, look)
         a = rgb_agreement(ours, ref)
         assert a["mae"] <= 2 and a["within8"] >= 0.99 and a["mask"] >= 0.999, a
@@ -345,10 +347,10 @@ def test_the_agreement_fails_on_a_texture_flipped_or_sampled_as_linear(smooth_sp
     v, f, uv, tex = smooth_sphere
     depth, ids = make_renderer("raster", rig).render_ids(v, f)
     ref = pyrender_renderer.flat_colour(v, f, textured(uv, f, tex))
-    flipped = render_rgb(depth, ids, v, f, textured(uv * [1, -1] + [0, 1], f, tex), rig)
+    flipped = render_rgb(depth, ids, v, f, textured(uv * [1, -1] + [0, 1], f, tex), rig, antialias=False)
     assert rgb_agreement(flipped, ref)["within8"] < 0.9
     # a texture taken as linear (no sRGB decoding) then encoded: every texel brighter
-    as_linear = render_rgb(depth, ids, v, f, textured(uv, f, linear_to_srgb8(tex / 255.0)), rig)
+    as_linear = render_rgb(depth, ids, v, f, textured(uv, f, linear_to_srgb8(tex / 255.0)), rig, antialias=False)
     assert rgb_agreement(as_linear, ref)["mae"] > 8
 
 

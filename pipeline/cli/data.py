@@ -57,6 +57,11 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                                        "depth, repeatable: metric_depth (16-bit), normals, shaded, "
                                                        "mask, rgb (the surface's colour: textures, vertex colours, "
                                                        "materials; RGBA) (default: render.channels)."),
+           antialias: Optional[bool] = typer.Option(None, "--antialias/--no-antialias",
+                                                    help="rgb and shaded as area averages: mip-mapped textures, "
+                                                         "8x8 samples where an edge crosses, alpha = coverage; "
+                                                         "--no-antialias: one point sample per pixel, texel-exact "
+                                                         "(default: render.antialias)."),
            rgb_shading: Optional[str] = typer.Option(None, help="The rgb channel's light: none (the albedo, "
                                                                 "under even light) or headlight (the shaded "
                                                                 "channel's Lambertian term, in linear light); a "
@@ -118,6 +123,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             spec = replace(spec, points=points)
         if rgb_shading is not None:
             spec = replace(spec, rgb_shading=rgb_shading)
+        if antialias is not None:
+            spec = replace(spec, antialias=antialias)
         given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
                  "ship_meshes": ship_meshes, "write_shards": write_shards and write_shards.value}
         run = replace(cfg.render, **{k: v for k, v in given.items() if v is not None})

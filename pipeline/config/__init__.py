@@ -116,8 +116,11 @@ class RenderConfig:
     channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask, rgb (geometry/channels.py)
     points: int = 2048         # surface points with normals per object (objects column points); 0: none
     rgb_shading: str = "none"  # the rgb channel: none (the albedo) or headlight (geometry/color.py)
+    antialias: bool = True     # rgb and shaded as area averages (geometry/antialias.py); false: one point sample per pixel
 
     def __post_init__(self):
+        if not isinstance(self.antialias, bool):
+            raise ValueError(f"render.antialias must be true or false, not {self.antialias!r}")
         _choice("render", "renderer", self.renderer, RENDERERS)
         _choice("render", "rgb_shading", self.rgb_shading, SHADINGS)
         if isinstance(self.channels, str):
@@ -150,11 +153,12 @@ class DataSpec:
     channels: tuple = RenderConfig.channels
     points: int = RenderConfig.points
     rgb_shading: str = RenderConfig.rgb_shading
+    antialias: bool = RenderConfig.antialias
 
     def __post_init__(self):
         checked = RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format,
                                channels=self.channels, points=self.points,
-                               rgb_shading=self.rgb_shading)   # validates
+                               rgb_shading=self.rgb_shading, antialias=self.antialias)   # validates
         object.__setattr__(self, "channels", checked.channels)
 
     @property
@@ -165,7 +169,8 @@ class DataSpec:
         """The flat record stored in manifests, shard metadata and model cards."""
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
                 "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels),
-                "points": self.points, **({"rgb_shading": self.rgb_shading} if "rgb" in self.channels else {})}
+                "points": self.points, **({"rgb_shading": self.rgb_shading} if "rgb" in self.channels else {}),
+                **({"antialias": self.antialias} if {"rgb", "shaded"} & set(self.channels) else {})}
 
     @classmethod
     def from_params(cls, p: dict) -> "DataSpec":
@@ -176,13 +181,15 @@ class DataSpec:
         return cls(frame=pick(FrameConfig), voxels=pick(VoxelConfig), rig=Rig.from_params(p),
                    **{k: (tuple(p[k]) if k == "channels" else p[k])
                       for k in ("renderer", "shard_size", "format", "channels", "rgb_shading") if k in p},
-                   points=p.get("points", 0))
+                   points=p.get("points", 0),   # a record of rgb or shaded without the key: point sampled
+                   antialias=p.get("antialias", RenderConfig.antialias if not {"rgb", "shaded"} & set(p.get(
+                       "channels", ())) else False))
 
     @classmethod
     def from_config(cls, cfg: "Config") -> "DataSpec":
         return cls(frame=cfg.frame, voxels=cfg.voxels, rig=cfg.views, renderer=cfg.render.renderer,
                    shard_size=cfg.render.shard_size, format=cfg.render.format, channels=cfg.render.channels,
-                   points=cfg.render.points, rgb_shading=cfg.render.rgb_shading)
+                   points=cfg.render.points, rgb_shading=cfg.render.rgb_shading, antialias=cfg.render.antialias)
 
 
 # ---------------------------------------------------------------- training

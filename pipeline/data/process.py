@@ -71,14 +71,17 @@ def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRendere
     spec = spec or DataSpec()
     v, vox, transform = prepare_mesh(vertices, faces, spec)
     ids = None
-    if any(c in spec.channels for c in TRIANGLE_CHANNELS):
+    cutout = appearance.cutout() if appearance is not None and renderer.makes_ids else None
+    if cutout is not None:   # MASK materials: holes in every channel (the raster backend's alpha test)
+        depth, ids = renderer.render_ids(v, faces, cutout=cutout)
+    elif any(c in spec.channels for c in TRIANGLE_CHANNELS):
         depth, ids = renderer.render_ids(v, faces)
     else:
         depth = renderer(v, faces)
     depth8, hist, near, far = encode_depth_counts(depth, ranges=True)
     ent = entropy_from_counts(hist).astype(np.float32)
     channels = render_channels(depth, ids, v, faces, renderer.rig, spec.channels, appearance=appearance,
-                               rgb_shading=spec.rgb_shading)
+                               rgb_shading=spec.rgb_shading, antialias=spec.antialias)
     points = surface_points(v, faces, spec.points, sample_key) if spec.points else None
     return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform, near=near, far=far,
                       channels=channels, points=points)

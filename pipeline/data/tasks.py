@@ -23,6 +23,12 @@ from .store import SplitUpload, is_url
 _RENDERERS: dict = {}
 
 
+def cutouts_possible(path: str) -> bool:
+    """Whether the mesh's format can hold ``MASK`` materials (glTF), whose holes every channel
+    shows: its colour is then read for the depth too."""
+    return path.lower().endswith((".glb", ".gltf"))
+
+
 def _renderer(spec: DataSpec, threads: int):
     from ..geometry.render import make_renderer
 
@@ -66,7 +72,7 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
         return reject(entry["error"])
     try:
         _, v, f, *look = read_manifest_mesh(root, entry["path"], entry["sha256"], data,
-                                            appearance="rgb" in spec.channels)
+                                            appearance="rgb" in spec.channels or cutouts_possible(entry["path"]))
         obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"],
                            appearance=look[0] if look else None)
     except MeshError as e:

@@ -33,11 +33,13 @@ import math
 import numpy as np
 
 from ..core.jit import lazy_njit
+from .antialias import area_channels
+from .color import Appearance, render_rgb
 from .rig import Rig
+from .shading import AMBIENT, face_normals, headlight
 
 CHANNELS = ("depth", "metric_depth", "normals", "shaded", "mask", "rgb")
 TRIANGLE_CHANNELS = ("normals", "shaded", "rgb")
-AMBIENT = 0.2
 
 
 def check_channels(channels, renderer: str, makes_ids: bool) -> tuple[str, ...]:
@@ -58,15 +60,6 @@ def check_channels(channels, renderer: str, makes_ids: bool) -> tuple[str, ...]:
     return tuple(c for c in CHANNELS if c in chosen)
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F, 3) unit normals of the triangles by their winding (0 for a degenerate one)."""
-    v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces, np.int64)
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
-
-
 def decode_normals(image: np.ndarray) -> np.ndarray:
     """The inverse of the ``normals`` encoding: uint8 (..., 3) -> float (..., 3) unit vectors
     (0 at the background)."""
@@ -78,46 +71,50 @@ def decode_normals(image: np.ndarray) -> np.ndarray:
 
 def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndarray, faces: np.ndarray,
                     rig: Rig, channels: tuple[str, ...], views=None, appearance=None,
-                    rgb_shading: str = "none") -> dict[str, np.ndarray]:
+                    rgb_shading: str = "none", antialias: bool = True) -> dict[str, np.ndarray]:
     """Every channel of ``channels`` but ``depth``, from one render of the normalized mesh:
     z-depth (N, H, W) of views ``views`` of ``rig`` (default: all, in order) and the triangle
     behind each pixel, (N, H, W) int32, -1 for none (None if no channel needs it). One
     compiled pass over the pixels: uint16 ``metric_depth``, uint8 (N, H, W, 3) ``normals``,
     uint8 ``shaded`` and ``mask``, as the module docstring defines them; ``rgb`` (N, H, W, 4)
     from the mesh's ``appearance`` (None: no colour) lit by ``rgb_shading``
-    (:func:`pipeline.geometry.color.render_rgb`)."""
-    want = [c for c in channels if c not in ("depth", "rgb")]
-    rgb = {}
+    (:func:`pipeline.geometry.color.render_rgb`). ``antialias``: ``rgb`` and ``shaded`` are
+    area averages (:mod:`pipeline.geometry.antialias`), else one sample at the pixel centre
+    like the others. The face normals are computed once, for every channel that needs them."""
+    need_ids = any(c in channels for c in TRIANGLE_CHANNELS)
+    if need_ids and ids is None:
+        raise ValueError(f"{', '.join(c for c in channels if c in TRIANGLE_CHANNELS)} need the triangle ids")
+    fn = face_normals(vertices, faces) if need_ids else np.zeros((0, 3))
+    poses = rig.poses() if views is None else rig.poses()[list(views)]
+    extra = {}
     if "rgb" in channels:
-        from .color import Appearance, render_rgb
-
-        if ids is None:
-            raise ValueError("rgb needs the triangle ids")
-        rgb = {"rgb": render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
-                                 rgb_shading, views)}
+        extra["rgb"] = render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
+                                  rgb_shading, views, antialias=antialias, normals=fn)
+    if "shaded" in channels and antialias:
+        extra["shaded"] = area_channels(ids, vertices, faces, fn, Appearance.plain(), rig, poses, True,
+                                        False, True)[1]
+    want = [c for c in channels if c not in ("depth", *extra)]
     if not want:
-        return rgb
+        return {c: extra[c] for c in channels if c in extra}
     d = np.ascontiguousarray(depth, np.float32)
     n, h, w = d.shape
-    need_ids = any(c in want for c in TRIANGLE_CHANNELS)
-    if need_ids and ids is None:
-        raise ValueError(f"{', '.join(c for c in want if c in TRIANGLE_CHANNELS)} need the triangle ids")
-    poses = rig.poses() if views is None else rig.poses()[list(views)]
     fx, fy, cx, cy = rig.intrinsics()
     out = {c: np.zeros((n, h, w, 3) if c == "normals" else (n, h, w),
                        np.uint16 if c == "metric_depth" else np.uint8) for c in want}
     none = np.zeros((0, 0, 0), np.uint8)
-    _channels_kernel()(d, np.ascontiguousarray(ids if need_ids else np.zeros((0, 0, 0), np.int32), np.int32),
-                       face_normals(vertices, faces) if need_ids else np.zeros((0, 3)),
+    tri = any(c in want for c in TRIANGLE_CHANNELS)
+    _channels_kernel()(d, np.ascontiguousarray(ids if tri else np.zeros((0, 0, 0), np.int32), np.int32),
+                       fn if tri else np.zeros((0, 3)),
                        np.ascontiguousarray(poses[:, :3, :3]), float(fx), float(fy), float(cx), float(cy),
-                       rig.projection == "perspective", float(rig.depth16_unit), float(AMBIENT),
+                       rig.projection == "perspective", float(rig.depth16_unit),
                        out.get("metric_depth", np.zeros((0, 0, 0), np.uint16)),
                        out.get("normals", np.zeros((0, 0, 0, 3), np.uint8)), out.get("shaded", none),
                        out.get("mask", none))
-    return {**out, **rgb} if rgb else out
+    out.update(extra)
+    return {c: out[c] for c in channels if c in out}
 
 
-def _channels_loop(d, ids, fn, rot, fx, fy, cx, cy, perspective, unit, ambient, metric, normals, shaded,
+def _channels_loop(d, ids, fn, rot, fx, fy, cx, cy, perspective, unit, metric, normals, shaded,
                    mask):  # pragma: no cover - runs compiled
     """Each hit pixel (d > 0) of each view: the metric depth, the normal of its triangle turned
     to the camera (against the unit ray through the pixel centre), its headlight shade and the
@@ -159,7 +156,7 @@ def _channels_loop(d, ids, fn, rot, fx, fy, cx, cy, perspective, unit, ambient, 
                     normals[v, r, c, 1] = int((ny + 1.0) * 127.5 + 0.5)
                     normals[v, r, c, 2] = int((nz + 1.0) * 127.5 + 0.5)
                 if want_s:
-                    shaded[v, r, c] = int(255.0 * (ambient + (1.0 - ambient) * min(-dot, 1.0)) + 0.5)
+                    shaded[v, r, c] = int(255.0 * headlight(dot) + 0.5)
 
 
-_channels_kernel = lazy_njit(_channels_loop, error_model="numpy")   # every division is guarded
+_channels_kernel = lazy_njit(_channels_loop, helpers=(headlight,), error_model="numpy")   # every division is guarded

@@ -26,12 +26,16 @@ ModelNet OFF) gets :data:`DEFAULT_COLOR` and is always lit by the headlight, wha
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.jit import lazy_njit
+from .antialias import area_channels
+from .shading import face_normals, headlight
+from .srgb import ENCODE_FROM, ENCODE_START, SRGB8_TO_LINEAR, encode8, linear_to_srgb8, srgb_to_linear  # noqa: F401
+from .texture import wrap_index
 
 SHADINGS = ("none", "headlight")
 WRAPS = ("repeat", "clamp", "mirror")   # glTF's REPEAT (10497), CLAMP_TO_EDGE (33071), MIRRORED_REPEAT (33648)
@@ -39,40 +43,7 @@ GL_WRAPS = {10497: 0, 33071: 1, 33648: 2}
 DEFAULT_COLOR = (0.8, 0.8, 0.8)         # linear RGB of a mesh without colour (sRGB 231)
 
 
-def srgb_to_linear(c):
-    """The sRGB transfer function's inverse (IEC 61966-2-1): values in [0, 1] -> linear [0, 1]."""
-    c = np.asarray(c, np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def linear_to_srgb8(x) -> np.ndarray:
-    """Linear [0, 1] -> 8-bit sRGB, ``floor(255 * srgb(x) + 0.5)`` (clipped to [0, 1] first)."""
-    x = np.clip(np.asarray(x, np.float64), 0.0, 1.0)
-    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
-    return np.floor(255.0 * s + 0.5).astype(np.uint8)
-
-
-SRGB8_TO_LINEAR = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)   # (256,) the decoding table
-# the encoding without a power per pixel, exactly linear_to_srgb8: 8-bit value k from linear x >= _ENCODE_FROM[k]
-# (the linear value of the sRGB level k - 1/2), found from the value at the start of x's bucket of _BUCKETS
-_BUCKETS = 65536   # finer than any level's width: at most one step up
-def _level_thresholds() -> np.ndarray:
-    """(257,) ``t[k]``: the smallest float64 that :func:`linear_to_srgb8` takes to level k (k = 1..255;
-    -inf, +inf at the ends), from the transfer function's inverse, nudged to the exact float."""
-    t = srgb_to_linear((np.arange(1, 256) - 0.5) / 255.0)
-    k = np.arange(1, 256)
-    for _ in range(64):
-        low = linear_to_srgb8(t) < k
-        t = np.where(low, np.nextafter(t, np.inf), t)
-        high = linear_to_srgb8(np.nextafter(t, -np.inf)) >= k
-        t = np.where(high & ~low, np.nextafter(t, -np.inf), t)
-        if not (low.any() or high.any()):
-            break
-    return np.concatenate([[-np.inf], t, [np.inf]])
-
-
-_ENCODE_FROM = _level_thresholds()
-_ENCODE_START = linear_to_srgb8(np.arange(_BUCKETS) / (_BUCKETS - 1.0) * (1 - 1e-12)).astype(np.int64)
+ALPHA_MODES = ("opaque", "mask", "blend")   # glTF's alphaMode: OPAQUE, MASK, BLEND (face_mode values 0, 1, 2)
 
 
 @dataclass
@@ -80,11 +51,14 @@ class Appearance:
     """The base colour of a triangle mesh with F faces, as arrays.
 
     ``colors`` (C, 3) float32 linear RGB; ``color_index`` (F, 3) int32: each corner's row of
-    ``colors`` (empty (0, 3): every pixel is ``colors[0]``). ``uvs`` (U, 2) float32 and
+    ``colors`` (empty (0, 3): every pixel is ``colors[0]``); ``alphas`` (C,) float32 the rows'
+    alpha (factor alpha × ``COLOR_0`` alpha; empty: 1). ``uvs`` (U, 2) float32 and
     ``uv_index`` (F, 3) int32 (empty: no UVs). ``face_texture`` (F,) int32: the texture of
-    each face, -1 none (empty: none at all). ``textures``: (H, W, 3) uint8 sRGB images;
-    ``wraps``: their ``(wrap_s, wrap_t)`` as indices of :data:`WRAPS`. ``colored``: whether
-    the source had any colour (else :data:`DEFAULT_COLOR`, lit by the headlight).
+    each face, -1 none (empty: none at all). ``face_mode`` (F,) int8: each face's alpha mode,
+    an index of :data:`ALPHA_MODES`, and ``cutoff`` (F,) float32 its ``MASK`` cutoff (both
+    empty: every face opaque). ``textures``: (H, W, 4) uint8 images, sRGB colour and linear
+    alpha; ``wraps``: their ``(wrap_s, wrap_t)`` as indices of :data:`WRAPS`. ``colored``:
+    whether the source had any colour (else :data:`DEFAULT_COLOR`, lit by the headlight).
     """
 
     colors: np.ndarray
@@ -95,53 +69,89 @@ class Appearance:
     textures: tuple = ()
     wraps: tuple = ()
     colored: bool = True
+    alphas: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    face_mode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+    cutoff: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+
+    def __post_init__(self):
+        self.textures = tuple(rgba(t) for t in self.textures)
 
     @classmethod
     def plain(cls) -> "Appearance":
         """A mesh without colour: :data:`DEFAULT_COLOR` everywhere."""
         return cls(colors=np.array([DEFAULT_COLOR], np.float32), colored=False)
 
+    def cutout(self) -> tuple | None:
+        """The rasterizer's alpha test of the ``MASK`` faces (:func:`pipeline.geometry.raster.rasterize`):
+        ``(cutoff (F,) (-1: not cut), corner UVs (F, 6), corner alphas (F, 3), texture (F,),
+        RGBA bytes, (T, 3) offset, height, width)``, or None when no face is ``MASK``."""
+        if not len(self.face_mode) or not (self.face_mode == 1).any():
+            return None
+        n = len(self.face_mode)
+        cut = np.where(self.face_mode == 1, self.cutoff, -1.0).astype(np.float64)
+        cuv = (self.uvs[self.uv_index].reshape(n, 6).astype(np.float64) if len(self.uv_index)
+               else np.zeros((n, 6)))
+        rows = self.color_index if len(self.color_index) else np.zeros((n, 3), np.int64)
+        calpha = (self.alphas[rows] if len(self.alphas) else np.ones((n, 3))).astype(np.float64)
+        tex = (self.face_texture if len(self.face_texture) else np.full(n, -1)).astype(np.int64)
+        texels, meta = self.packed_textures()
+        return (cut, cuv, calpha, tex, texels, np.ascontiguousarray(meta[:, :3]))
+
     def packed_textures(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(texels, meta)``: every texture's sRGB bytes in one flat uint8 array, and (T, 5)
+        """``(texels, meta)``: every texture's RGBA bytes in one flat uint8 array, and (T, 5)
         int64 rows ``offset, height, width, wrap_s, wrap_t`` (the kernel's layout)."""
         meta = np.zeros((len(self.textures), 5), np.int64)
         offset = 0
         for i, (tex, wrap) in enumerate(zip(self.textures, self.wraps)):
             h, w = tex.shape[:2]
             meta[i] = offset, h, w, wrap[0], wrap[1]
-            offset += h * w * 3
+            offset += h * w * 4
         texels = (np.concatenate([np.ascontiguousarray(t, np.uint8).reshape(-1) for t in self.textures])
                   if self.textures else np.zeros(0, np.uint8))
         return texels, meta
 
 
+def rgba(texture: np.ndarray) -> np.ndarray:
+    """(H, W, 4) uint8 of an (H, W, 3) or (H, W, 4) uint8 texture (alpha 255 when it has none)."""
+    t = np.ascontiguousarray(texture, np.uint8)
+    if t.ndim == 3 and t.shape[2] == 4:
+        return t
+    return np.ascontiguousarray(np.dstack([t[..., :3], np.full(t.shape[:2], 255, np.uint8)]))
+
+
 def render_rgb(depth: np.ndarray, ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
-               appearance: Appearance, rig, shading: str = "none", views=None) -> np.ndarray:
+               appearance: Appearance, rig, shading: str = "none", views=None, antialias: bool = True,
+               normals: np.ndarray | None = None) -> np.ndarray:
     """(N, H, W, 4) uint8 sRGB + alpha: the ``rgb`` channel of views ``views`` of ``rig``
     (default: all), from their z-depth (N, H, W) and the triangle behind each pixel (N, H, W)
     int32 (-1: none) of the normalized mesh ``vertices`` (V, 3), ``faces`` (F, 3); the colour
-    pipeline of the module docstring."""
-    from .channels import AMBIENT, face_normals
-
+    pipeline of the module docstring. ``antialias``: each pixel the area average of what it
+    sees, alpha its coverage (:mod:`pipeline.geometry.antialias`); False: one sample at the
+    pixel centre, the texture bilinear there, alpha the mask. ``normals``: the mesh's
+    :func:`~pipeline.geometry.shading.face_normals`, when the caller has them."""
     if shading not in SHADINGS:
         raise ValueError(f"unknown rgb shading {shading!r}; choose one of {', '.join(SHADINGS)}")
+    poses = rig.poses() if views is None else rig.poses()[list(views)]
+    lit = shading == "headlight" or not appearance.colored
+    if normals is None and (lit or antialias):
+        normals = face_normals(vertices, faces)
+    if antialias:
+        return area_channels(ids, vertices, faces, normals, appearance, rig, poses, lit, True, False)[0]
     d = np.ascontiguousarray(depth, np.float32)
     n, h, w = d.shape
-    poses = rig.poses() if views is None else rig.poses()[list(views)]
     fx, fy, cx, cy = rig.intrinsics()
     texels, meta = appearance.packed_textures()
     out = np.zeros((n, h, w, 4), np.uint8)
-    lit = shading == "headlight" or not appearance.colored
     ids = np.ascontiguousarray(ids, np.int32)
     slot, bary = barycentric_rows(vertices, faces, ids)
-    _rgb_kernel()(d, ids, slot, bary, face_normals(vertices, faces) if lit else np.zeros((0, 3)),
+    _rgb_kernel()(d, ids, slot, bary, normals if lit else np.zeros((0, 3)),
                   np.ascontiguousarray(poses[:, :3, :3]), np.ascontiguousarray(poses[:, :3, 3]),
                   float(fx), float(fy), float(cx), float(cy), rig.projection == "perspective",
                   np.ascontiguousarray(appearance.colors, np.float32),
                   np.ascontiguousarray(appearance.color_index, np.int32),
                   np.ascontiguousarray(appearance.uvs, np.float32), np.ascontiguousarray(appearance.uv_index, np.int32),
                   np.ascontiguousarray(appearance.face_texture, np.int32), texels, meta, SRGB8_TO_LINEAR,
-                  _ENCODE_START, _ENCODE_FROM, lit, float(AMBIENT), out)
+                  ENCODE_START, ENCODE_FROM, lit, out)
     return out
 
 
@@ -182,31 +192,8 @@ def rgb_agreement(ours: np.ndarray, reference: np.ndarray, edge: int = 1) -> dic
             "mask": float(same.mean()), "pixels": int(inner.sum())}
 
 
-def _wrap(i, size, mode):  # pragma: no cover - runs compiled
-    """Texel index ``i`` (any integer) into [0, size) by wrap mode (0 repeat, 1 clamp, 2 mirror)."""
-    if 0 <= i < size:        # most samples: no wrapping, no division
-        return i
-    if mode == 1:
-        return min(max(i, 0), size - 1)
-    if mode == 2:
-        period = 2 * size
-        k = i % period
-        return k if k < size else period - 1 - k
-    return i % size
-
-
-def _encode(x, start, threshold):  # pragma: no cover - runs compiled
-    """Linear [0, 1] -> 8-bit sRGB, rounded half up (:func:`linear_to_srgb8`): the level at the
-    start of x's bucket, stepped up past every level threshold x reaches."""
-    x = min(max(x, 0.0), 1.0)
-    k = start[int(x * (start.shape[0] - 1))]
-    if x >= threshold[k + 1]:
-        k += 1
-    return k
-
-
 def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, colors, color_index, uvs,
-              uv_index, face_texture, texels, meta, lut, start, threshold, lit, ambient,
+              uv_index, face_texture, texels, meta, lut, start, threshold, lit,
               out):  # pragma: no cover - runs compiled
     n, h, w = d.shape
     per_corner, has_uv, has_tex = color_index.shape[0] > 0, uv_index.shape[0] > 0, face_texture.shape[0] > 0
@@ -252,10 +239,10 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
                     fxq, fyq = u * tw - 0.5, (1.0 - vv) * th - 0.5
                     x0, y0 = math.floor(fxq), math.floor(fyq)
                     ax, ay = fxq - x0, fyq - y0
-                    xa, xb = _wrap(int(x0), tw, ws), _wrap(int(x0) + 1, tw, ws)
-                    ya, yb = _wrap(int(y0), th, wt), _wrap(int(y0) + 1, th, wt)
-                    p00, p01 = off + (ya * tw + xa) * 3, off + (ya * tw + xb) * 3
-                    p10, p11 = off + (yb * tw + xa) * 3, off + (yb * tw + xb) * 3
+                    xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
+                    ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
+                    p00, p01 = off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4
+                    p10, p11 = off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4
                     tr = (1 - ay) * ((1 - ax) * lut[texels[p00]] + ax * lut[texels[p01]]) + \
                         ay * ((1 - ax) * lut[texels[p10]] + ax * lut[texels[p11]])
                     tg = (1 - ay) * ((1 - ax) * lut[texels[p00 + 1]] + ax * lut[texels[p01 + 1]]) + \
@@ -268,20 +255,12 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
                     rx, ry, rz = px - ox, py - oy, pz - oz
                     if not perspective:
                         rx, ry, rz = -r02, -r12, -r22
-                    cos = abs(fn[t, 0] * rx + fn[t, 1] * ry + fn[t, 2] * rz) / math.sqrt(rx * rx + ry * ry + rz * rz)
-                    s = ambient + (1.0 - ambient) * min(cos, 1.0)
+                    s = headlight((fn[t, 0] * rx + fn[t, 1] * ry + fn[t, 2] * rz) / math.sqrt(rx * rx + ry * ry + rz * rz))
                     cr, cg, cb = cr * s, cg * s, cb * s
-                out[v, r, c, 0] = _encode(cr, start, threshold)
-                out[v, r, c, 1] = _encode(cg, start, threshold)
-                out[v, r, c, 2] = _encode(cb, start, threshold)
+                out[v, r, c, 0] = encode8(cr, start, threshold)
+                out[v, r, c, 1] = encode8(cg, start, threshold)
+                out[v, r, c, 2] = encode8(cb, start, threshold)
                 out[v, r, c, 3] = 255
 
 
-@functools.cache
-def _rgb_kernel():
-    """The compiled :func:`_rgb_loop`, its helpers compiled first (numba calls them compiled)."""
-    from numba import njit
-
-    global _wrap, _encode
-    _wrap, _encode = (njit(cache=True, nogil=True, inline="always")(f) for f in (_wrap, _encode))
-    return njit(cache=True, nogil=True, error_model="numpy")(_rgb_loop)
+_rgb_kernel = lazy_njit(_rgb_loop, helpers=(headlight, wrap_index, encode8), error_model="numpy")

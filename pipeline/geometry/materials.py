@@ -27,19 +27,25 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import MeshError
-from .color import DEFAULT_COLOR, GL_WRAPS, SRGB8_TO_LINEAR, Appearance
+from .color import DEFAULT_COLOR, GL_WRAPS, Appearance
+from .srgb import SRGB8_TO_LINEAR
+
+
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])   # (x, y, z) -> (x, -z, y), Blender's
 
 
 def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tuple = (0, 0),
-               colours: bool = True):
+               colours: bool = True, no_kd: frozenset = frozenset()):
     """``(vertices (V, 3) float64, faces (F, 3) int64, Appearance)`` of a trimesh ``Scene``:
     every triangle geometry placed by its node's transform, in the graph's order.
     ``linear_vertex_colors``: the file's vertex colours are linear (glTF), not sRGB;
     ``wrap``: the textures' ``(wrap_s, wrap_t)``; ``colours`` False: the geometry alone
-    (the Appearance is None)."""
+    (the Appearance is None); ``no_kd``: the names of OBJ materials whose MTL has no ``Kd``
+    (their texture as it is, not trimesh's default diffuse 0.4)."""
     import trimesh
 
     verts, faces, colors, color_index, uvs, uv_index, face_texture = [], [], [], [], [], [], []
+    alphas, modes, cutoffs = [], [], []
     textures: dict[int, int] = {}    # id of a trimesh image -> its index
     images, colored, nv, nc, nu = [], False, 0, 0, 0
     for node in scene.graph.nodes_geometry:
@@ -54,9 +60,12 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         nv += len(v)
         if not colours:
             continue
-        col, rows, has_colour, image, uv = _part_colour(g, linear_vertex_colors)
-        colored |= has_colour
+        col, rows, has_colour, image, uv, alpha, mode, cutoff = _part_colour(g, linear_vertex_colors, no_kd)
+        colored |= has_colour or mode != 0
         colors.append(col)
+        alphas.append(alpha)
+        modes.append(np.full(len(f), mode, np.int8))
+        cutoffs.append(np.full(len(f), cutoff, np.float32))
         color_index.append(rows + nc)
         if image is not None and uv is not None:
             key = id(image)
@@ -80,6 +89,10 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         return v, f, Appearance.plain()
     look = Appearance(colors=np.concatenate(colors).astype(np.float32),
                       color_index=np.concatenate(color_index).astype(np.int32), colored=True)
+    mode = np.concatenate(modes)
+    if mode.any():
+        look.alphas = np.concatenate(alphas).astype(np.float32)
+        look.face_mode, look.cutoff = mode, np.concatenate(cutoffs)
     if images:
         look.uvs = np.concatenate(uvs) if uvs else np.zeros((1, 2), np.float32)
         look.uv_index = np.concatenate(uv_index).astype(np.int32)
@@ -89,40 +102,61 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
     return v, f, look
 
 
-def _part_colour(g, linear_vertex_colors: bool):
+def _part_colour(g, linear_vertex_colors: bool, no_kd: frozenset = frozenset()):
     """One geometry's ``(colours (C, 3) float32 linear, corner rows (F, 3) into them,
-    coloured?, texture image or None, uv (V, 2) or None)``."""
+    coloured?, texture image or None, uv (V, 2) or None, alphas (C,), alpha mode, cutoff)``."""
     vis, f = g.visual, np.asarray(g.faces, np.int64)
     kind = getattr(vis, "kind", None)
     flat = np.zeros_like(f)
+
+    def ones(c):
+        return np.ones(len(c), np.float32)
+
     if kind == "vertex":
-        return _vertex_colours(vis.vertex_colors, linear_vertex_colors), f, True, None, None
+        c = _vertex_colours(vis.vertex_colors, linear_vertex_colors)
+        return c, f, True, None, None, ones(c), 0, 0.5
     if kind == "face":
         per_face = np.repeat(np.arange(len(f))[:, None], 3, axis=1)
-        return _vertex_colours(vis.face_colors, linear_vertex_colors), per_face, True, None, None
+        c = _vertex_colours(vis.face_colors, linear_vertex_colors)
+        return c, per_face, True, None, None, ones(c), 0, 0.5
     mat = getattr(vis, "material", None)
     if mat is None:
-        return np.array([DEFAULT_COLOR], np.float32), flat, False, None, None
-    factor, image = _material(mat)
+        return np.array([DEFAULT_COLOR], np.float32), flat, False, None, None, np.ones(1, np.float32), 0, 0.5
+    factor, image, alpha, mode, cutoff = _material(mat, no_kd)
     uv = getattr(vis, "uv", None)
     vc = vis.vertex_attributes.get("color") if hasattr(vis, "vertex_attributes") else None
     if vc is not None and len(vc) == len(g.vertices):   # glTF COLOR_0 beside a material
-        return (factor * _vertex_colours(vc, linear_vertex_colors)).astype(np.float32), f, True, image, uv
-    if image is not None and uv is not None or not np.allclose(factor, 1.0):
-        return factor[None, :].astype(np.float32), flat, True, image, uv
-    return np.array([DEFAULT_COLOR], np.float32), flat, False, None, None   # white, untextured: no colour
+        vca = np.asarray(vc)
+        a = (vca[:, 3] / 255.0 if vca.dtype == np.uint8 else vca[:, 3]) if vca.shape[1] == 4 else np.ones(len(vca))
+        return ((factor * _vertex_colours(vc, linear_vertex_colors)).astype(np.float32), f, True, image, uv,
+                (alpha * a).astype(np.float32), mode, cutoff)
+    if image is not None and uv is not None or not np.allclose(factor, 1.0) or mode != 0:
+        return factor[None, :].astype(np.float32), flat, True, image, uv, np.array([alpha], np.float32), mode, cutoff
+    return (np.array([DEFAULT_COLOR], np.float32), flat, False, None, None, np.ones(1, np.float32), 0,
+            0.5)   # white, untextured: no colour
 
 
-def _material(mat):
-    """``(factor (3,) float64 linear, image or None)`` of a trimesh material (PBR or simple)."""
+def _material(mat, no_kd: frozenset = frozenset()):
+    """``(factor (3,) float64 linear, image or None, alpha, alpha mode, cutoff)`` of a trimesh
+    material (PBR or simple). glTF: ``alphaMode`` (OPAQUE 0, MASK 1, BLEND 2) and
+    ``alphaCutoff`` (0.5 by default), the factor's alpha; OBJ: opaque, and a material in
+    ``no_kd`` (a ``map_Kd`` without ``Kd``) the texture as it is."""
     if mat is None:
-        return np.ones(3), None
+        return np.ones(3), None, 1.0, 0, 0.5
+    alpha, mode, cutoff = 1.0, 0, 0.5
     if hasattr(mat, "baseColorFactor"):
         factor, image = mat.baseColorFactor, mat.baseColorTexture
+        mode = {"MASK": 1, "BLEND": 2}.get(str(getattr(mat, "alphaMode", None) or "OPAQUE").upper(), 0)
+        if getattr(mat, "alphaCutoff", None) is not None:
+            cutoff = float(mat.alphaCutoff)
     else:
         factor, image = getattr(mat, "diffuse", None), getattr(mat, "image", None)
+        if getattr(mat, "name", None) in no_kd:
+            factor = None
+    if factor is not None and len(factor) == 4:
+        alpha = float(np.asarray(factor, np.float64)[3] / 255.0)
     factor = np.ones(3) if factor is None else np.asarray(factor, np.float64)[:3] / 255.0
-    return factor, image
+    return factor, image, alpha, mode, cutoff
 
 
 def _vertex_colours(c, linear: bool) -> np.ndarray:
@@ -133,11 +167,11 @@ def _vertex_colours(c, linear: bool) -> np.ndarray:
 
 
 def _texture_array(image, path: Path, material: str | None = None) -> np.ndarray:
-    """(H, W, 3) uint8 sRGB of a PIL image (decoded here, once per mesh); a :class:`MeshError`
+    """(H, W, 4) uint8 RGBA (sRGB colour, linear alpha) of a PIL image (decoded here, once per mesh); a :class:`MeshError`
     naming the texture (its file, else its material) when it cannot be decoded."""
     name = getattr(image, "filename", "") or f"of material {material!r}"
     try:
-        return np.ascontiguousarray(np.asarray(image.convert("RGB"), np.uint8))
+        return np.ascontiguousarray(np.asarray(image.convert("RGBA"), np.uint8))
     except Exception as e:   # PIL raises many kinds on a broken file
         raise MeshError(path, f"texture {name}: cannot decode it ({type(e).__name__}: {e})") from None
 
@@ -186,15 +220,22 @@ def check_gltf_images(header: dict, data: bytes, path: Path, resolver) -> None:
         _decode_check(blob, name, path)
 
 
-def check_mtl_textures(data: bytes, path: Path, resolver) -> None:
+def check_mtl_textures(data: bytes, path: Path, resolver) -> frozenset:
     """Every material library an OBJ names (``mtllib``) and every ``map_Kd`` texture in them
-    is beside the mesh and decodes; else a :class:`MeshError` naming the mesh and the file."""
+    is beside the mesh and decodes; else a :class:`MeshError` naming the mesh and the file.
+    Returns the names of the materials with a ``map_Kd`` and no ``Kd``."""
     text = data.decode("utf-8", "replace")
+    no_kd = set()
     for lib in re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
         mtl = _read_beside(lib, path, resolver).decode("utf-8", "replace")
+        for block in re.split(r"^\s*newmtl\s+", mtl, flags=re.M)[1:]:
+            name = block.split("\n", 1)[0].strip()
+            if re.search(r"^\s*map_Kd\s", block, re.M) and not re.search(r"^\s*Kd\s", block, re.M):
+                no_kd.add(name)
         for tex in re.findall(r"^\s*map_Kd\s+(.+?)\s*$", mtl, re.M):
             name = tex.split()[-1] if not _exists(tex, resolver) else tex   # options (-s 1 1 1 ...) before the name
             _decode_check(_read_beside(name, path, resolver), name, path)
+    return frozenset(no_kd)
 
 
 def _exists(name: str, resolver) -> bool:

@@ -314,16 +314,19 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False):
     fmt = path.suffix.lower().lstrip(".")
     resolver = trimesh.resolvers.FilePathResolver(path.parent) if path.parent.is_dir() else None
     header = materials.gltf_header(data, path) if fmt in ("glb", "gltf") else {}
+    no_kd = frozenset()
     if appearance and fmt in ("glb", "gltf"):
         materials.check_gltf_images(header, data, path, resolver)
     elif appearance and fmt == "obj":
-        materials.check_mtl_textures(data, path, resolver)
+        no_kd = materials.check_mtl_textures(data, path, resolver)
     try:
         scene = trimesh.load(io.BytesIO(data), file_type=fmt, force="scene", process=False, resolver=resolver)
     except Exception as e:  # trimesh raises many kinds; all mean "unreadable"
         raise MeshError(path, f"trimesh cannot read it: {type(e).__name__}: {e}") from None
     v, f, look = materials.scene_mesh(scene, path, linear_vertex_colors=fmt in ("glb", "gltf"),
-                                      wrap=materials.gltf_wrap(header), colours=appearance)
+                                      wrap=materials.gltf_wrap(header), colours=appearance, no_kd=no_kd)
+    if fmt in ("glb", "gltf"):   # glTF is +Y up; the project's frame is +Z up (Blender's importer turns it so)
+        v = v @ materials.Y_UP_TO_Z_UP.T
     return v, f, look
 
 

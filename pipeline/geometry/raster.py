@@ -20,12 +20,44 @@ import numpy as np
 from ..core.jit import lazy_njit
 
 
-def _raster_loop(verts, faces, rot, centre, focal, pixel, perspective, n, out, ids):
+def _cut_alpha(t, w0, w1, w2, za, zb, zc, perspective, cuv, calpha, ctex, texels, meta):  # pragma: no cover
+    """The alpha of triangle ``t`` at the point whose edge functions are ``w0..w2`` (corner
+    camera depths ``za..zc``, > 0): perspective-correct weights, per-corner alpha × the texture's
+    alpha (bilinear, repeat wrap)."""
+    if perspective:
+        w0, w1, w2 = w0 / za, w1 / zb, w2 / zc
+    s = w0 + w1 + w2
+    if s == 0.0:
+        return 1.0
+    b0, b1, b2 = w0 / s, w1 / s, w2 / s
+    a = b0 * calpha[t, 0] + b1 * calpha[t, 1] + b2 * calpha[t, 2]
+    k = ctex[t]
+    if k < 0:
+        return a
+    u = b0 * cuv[t, 0] + b1 * cuv[t, 2] + b2 * cuv[t, 4]
+    v = b0 * cuv[t, 1] + b1 * cuv[t, 3] + b2 * cuv[t, 5]
+    off, th, tw = meta[k, 0], meta[k, 1], meta[k, 2]
+    fx, fy = u * tw - 0.5, (1.0 - v) * th - 0.5
+    x0, y0 = math.floor(fx), math.floor(fy)
+    ax, ay = fx - x0, fy - y0
+    xa, xb = int(x0) % tw, (int(x0) + 1) % tw
+    ya, yb = int(y0) % th, (int(y0) + 1) % th
+    t00, t01 = texels[off + (ya * tw + xa) * 4 + 3], texels[off + (ya * tw + xb) * 4 + 3]
+    t10, t11 = texels[off + (yb * tw + xa) * 4 + 3], texels[off + (yb * tw + xb) * 4 + 3]
+    return a * ((1 - ay) * ((1 - ax) * t00 + ax * t01) + ay * ((1 - ax) * t10 + ax * t11)) / 255.0
+
+
+def _raster_loop(verts, faces, rot, centre, focal, pixel, perspective, n, out, ids, cut, cuv, calpha, ctex, texels,
+                 meta):
     """Rasterize ``faces`` of ``verts`` (V, 3) into ``out`` (views, n, n) float32, preset to 0
     (left 0 where nothing is hit), from cameras ``rot`` (views, 3, 3) at ``centre`` (views, 3). ``focal``: pixels
     per unit of x/depth (perspective); ``pixel``: object units per pixel (orthographic).
     ``ids`` (views, n, n) int32 preset to -1 (or an empty array: not wanted) gets the index
-    of the triangle each pixel shows.
+    of the triangle each pixel shows. ``cut`` (F,) (or empty: none): each triangle's ``MASK``
+    cutoff, < 0 for an opaque one; a fragment of a cut-out triangle whose alpha
+    (:func:`_cut_alpha` from ``cuv`` (F, 6) corner UVs, ``calpha`` (F, 3) corner alphas,
+    ``ctex`` (F,) texture, -1 none, ``texels`` RGBA bytes with ``meta`` rows offset, height,
+    width) is below it is not drawn.
 
     Per row of a triangle the three edge functions and the depth key are linear in the
     column: ``w = base + slope * col``. The key is 1/depth (perspective: linear in screen
@@ -37,6 +69,7 @@ def _raster_loop(verts, faces, rot, centre, focal, pixel, perspective, n, out, i
     key = np.full((n, n), -np.inf)      # kept at -inf outside the region a view touched
     tri = np.full((n, n), -1, np.int32)
     want_ids = ids.shape[0] > 0
+    has_cut = cut.shape[0] > 0
     for view in range(rot.shape[0]):
         tr0, tr1, tc0, tc1 = n, -1, n, -1     # the rows and columns this view's triangles touch
         for i in range(nv):
@@ -120,7 +153,10 @@ def _raster_loop(verts, faces, rot, centre, focal, pixel, perspective, n, out, i
                 fc = float(first)
                 w0, w1, w2, q = a0 * fc + w0r, a1 * fc + w1r, a2 * fc + w2r, kc * fc + kr * r + k0
                 for col in range(first, last + 1):
-                    if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0 and q > key[r, col]:
+                    if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0 and q > key[r, col] and not (
+                            has_cut and cut[t] >= 0.0 and _cut_alpha(t, w0, w1, w2, -cam[a, 2], -cam[b, 2], -cam[c, 2],
+                                                                     perspective, cuv, calpha, ctex, texels,
+                                                                     meta) < cut[t]):
                         key[r, col] = q
                         tri[r, col] = t
                     w0 += a0
@@ -139,19 +175,27 @@ def _raster_loop(verts, faces, rot, centre, focal, pixel, perspective, n, out, i
                     tri[r, col] = -1
 
 
-_raster_kernel = lazy_njit(_raster_loop, error_model="numpy")   # every division is guarded
+_raster_kernel = lazy_njit(_raster_loop, helpers=(_cut_alpha,), error_model="numpy")   # every division is guarded
+
+
+NO_CUTOUT = (np.zeros(0), np.zeros((0, 6)), np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0, np.uint8),
+             np.zeros((0, 3), np.int64))
 
 
 def rasterize(vertices: np.ndarray, faces: np.ndarray, poses: np.ndarray, image_size: int,
-              focal_px: float | None = None, pixel_size: float | None = None, return_ids: bool = False):
+              focal_px: float | None = None, pixel_size: float | None = None, return_ids: bool = False,
+              cutout: tuple | None = None):
     """(views, n, n) float32 z-depth of the mesh from each camera-to-world pose (views, 4, 4);
     0 where nothing is hit. Give ``focal_px`` (perspective) or ``pixel_size`` (orthographic).
-    With ``return_ids`` also (views, n, n) int32: the triangle each pixel shows, -1 for none."""
+    With ``return_ids`` also (views, n, n) int32: the triangle each pixel shows, -1 for none.
+    ``cutout``: the alpha test of ``MASK`` triangles
+    (:meth:`pipeline.geometry.color.Appearance.cutout`), None for none."""
     if (focal_px is None) == (pixel_size is None):
         raise ValueError("give exactly one of focal_px (perspective) and pixel_size (orthographic)")
     out = np.zeros((len(poses), image_size, image_size), np.float32)
     ids = np.full(out.shape if return_ids else (0, 0, 0), -1, np.int32)
     _raster_kernel()(np.ascontiguousarray(vertices, np.float64), np.ascontiguousarray(faces, np.int64),
                      np.ascontiguousarray(poses[:, :3, :3], np.float64), np.ascontiguousarray(poses[:, :3, 3]),
-                     float(focal_px or 0.0), float(pixel_size or 0.0), focal_px is not None, image_size, out, ids)
+                     float(focal_px or 0.0), float(pixel_size or 0.0), focal_px is not None, image_size, out, ids,
+                     *(cutout or NO_CUTOUT))
     return (out, ids) if return_ids else out

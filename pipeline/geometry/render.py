@@ -68,18 +68,21 @@ class RasterRenderer(DepthRenderer):
     def __call__(self, vertices, faces, views=None):
         return self._rasterize(vertices, faces, views, False)
 
-    def render_ids(self, vertices, faces, views=None):
-        return self._rasterize(vertices, faces, views, True)
+    def render_ids(self, vertices, faces, views=None, cutout=None):
+        """``(depth, ids)``; ``cutout``: the alpha test of the mesh's ``MASK`` faces
+        (:meth:`pipeline.geometry.color.Appearance.cutout`: holes in every channel)."""
+        return self._rasterize(vertices, faces, views, True, cutout)
 
-    def _rasterize(self, vertices, faces, views, ids):
+    def _rasterize(self, vertices, faces, views, ids, cutout=None):
         from .raster import rasterize
 
         poses = self._poses if views is None else self._poses[list(views)]
         rig = self.rig
         if rig.projection == "perspective":
-            return rasterize(vertices, faces, poses, rig.image_size, focal_px=rig.focal_px(), return_ids=ids)
+            return rasterize(vertices, faces, poses, rig.image_size, focal_px=rig.focal_px(), return_ids=ids,
+                             cutout=cutout)
         pixel = rig.ortho_half_extent / (rig.image_size / 2)
-        return rasterize(vertices, faces, poses, rig.image_size, pixel_size=pixel, return_ids=ids)
+        return rasterize(vertices, faces, poses, rig.image_size, pixel_size=pixel, return_ids=ids, cutout=cutout)
 
 
 class PyrenderRenderer(DepthRenderer):

@@ -1,0 +1,462 @@
+"""Area-averaged ``rgb`` and ``shaded``: each pixel the average of what its square sees.
+
+The default (``render.antialias: true``; docs/conventions.md "Colour"). The geometric
+channels (depth, metric depth, normals, mask) stay one sample at the pixel centre; these two
+image channels are, per pixel:
+
+* **inside a surface** (the pixel's triangle and its 8 neighbours' are one triangle or
+  triangles that continue it: sharing an edge, the same texture and alpha mode, the same
+  corner colours and texture coordinates along that edge, and, lit, a shade within 1/510):
+  one sample at the pixel centre, its texture filtered over the pixel's footprint
+  (:func:`pipeline.geometry.texture.filtered`: mip-mapped, anisotropic);
+* **where an edge crosses** (a silhouette, an occlusion, a crease under the headlight, a
+  texture seam, a cut-out): ``SAMPLES × SAMPLES`` samples on a regular grid inside the
+  pixel square, each the nearest of the candidate triangles (those the 3×3 neighbourhood's
+  centres see, the triangles across their edges and the triangles across those) that covers it and passes
+  its ``MASK`` alpha test; a sample that no candidate covers (triangles smaller than a
+  pixel that no centre sees) is the pixel's own triangle when the four pixel centres around
+  it all hit, else background; each triangle that covers samples is shaded once, at the
+  centroid of its samples, with the pixel's footprint; the pixel is their average weighted
+  by count, in linear light.
+
+``rgb``: colour = the average over the covered samples (straight alpha, as PNG stores it),
+alpha = ``round(255 * covered / samples)``. ``shaded``: ``round(255 * sum(shade) / samples)``,
+the grey over a black background.
+
+All in screen space: a triangle's corners are projected with the rig's intrinsics (pixel
+(row, col) centre at screen ``(col, row)``), its screen barycentrics are linear there, and
+``1 / z`` (perspective) or ``z`` (orthographic) with them; the perspective-correct barycentric
+weights of a point are ``λ_i q_i / Σ λ_j q_j`` (``q = 1 / z``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.jit import lazy_njit
+from . import texture
+from .shading import headlight
+from .srgb import ENCODE_FROM, ENCODE_START, encode8
+from .texture import HELPERS, bilinear, filtered
+
+SAMPLES = 8          # per axis at an edge pixel: 64 samples
+MAX_CANDIDATES = 96  # triangles tested per edge pixel, at most
+
+
+def edge_neighbours(faces: np.ndarray) -> np.ndarray:
+    """(F, 3) int32: the triangle across each edge (edge ``e`` joins corners ``e`` and
+    ``(e + 1) % 3``) sharing both corner indices, -1 for none (a border, or an edge of more
+    than two triangles: its first other one)."""
+    f = np.asarray(faces, np.int64)
+    n = len(f)
+    a = f[:, [0, 1, 2]].reshape(-1)
+    b = f[:, [1, 2, 0]].reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * (int(f.max(initial=0)) + 1) + hi
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    same = np.flatnonzero(k[1:] == k[:-1])
+    out = np.full(3 * n, -1, np.int64)
+    first, second = order[same], order[same + 1]
+    out[first] = second // 3
+    out[second] = first // 3
+    return out.reshape(n, 3).astype(np.int32)
+
+
+def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, look, rig,
+                  poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None):
+    """``(rgb (N, H, W, 4) uint8 or None, shaded (N, H, W) uint8 or None)`` of the views
+    ``poses`` (N, 4, 4) of ``rig``, from the triangle behind each pixel centre ``ids`` (N, H, W)
+    (-1: none) of the normalized mesh, its unit face ``normals`` (F, 3) and its colour
+    ``look`` (an :class:`~pipeline.geometry.color.Appearance`), lit by the headlight or not;
+    the module docstring's rule. ``cutout``: the packed pyramids of ``look`` (computed here
+    when None)."""
+    n, h, w = ids.shape
+    v = np.ascontiguousarray(vertices, np.float64)
+    f = np.ascontiguousarray(faces, np.int64)
+    adjacent = edge_neighbours(f)
+    texels, levels, meta = texture.pack_pyramids(look.textures, look.wraps) if cutout is None else cutout
+    fx, fy, cx, cy = rig.intrinsics()
+    rgb = np.zeros((n, h, w, 4) if want_rgb else (0, 0, 0, 4), np.uint8)
+    shaded = np.zeros((n, h, w) if want_shaded else (0, 0, 0), np.uint8)
+    nf = len(f)
+    empty_f = np.zeros(0, np.int32)
+    _area_kernel()(np.ascontiguousarray(ids, np.int32), v, f, np.ascontiguousarray(normals, np.float64), adjacent,
+                   np.ascontiguousarray(poses[:, :3, :3], np.float64),
+                   np.ascontiguousarray(poses[:, :3, 3], np.float64), float(fx), float(fy), float(cx), float(cy),
+                   rig.projection == "perspective", lit,
+                   np.ascontiguousarray(look.colors, np.float32), np.ascontiguousarray(look.color_index, np.int32),
+                   _alphas(look), np.ascontiguousarray(look.uvs, np.float32),
+                   np.ascontiguousarray(look.uv_index, np.int32),
+                   np.ascontiguousarray(look.face_texture if len(look.face_texture) else empty_f, np.int32),
+                   np.ascontiguousarray(look.face_mode if len(look.face_mode) else np.zeros(0, np.int8), np.int8),
+                   np.ascontiguousarray(look.cutoff if len(look.cutoff) else np.zeros(0, np.float32), np.float32),
+                   texels, levels, meta, ENCODE_START, ENCODE_FROM, SAMPLES, MAX_CANDIDATES, rgb, shaded)
+    del nf
+    return (rgb if want_rgb else None), (shaded if want_shaded else None)
+
+
+def _alphas(look) -> np.ndarray:
+    a = getattr(look, "alphas", None)
+    return np.ascontiguousarray(a if a is not None and len(a) else np.zeros(0, np.float32), np.float32)
+
+
+def _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective, col,
+             row, coef):  # pragma: no cover - runs compiled
+    """Triangle ``t``'s screen barycentrics relative to pixel (row, col)'s centre into ``coef``
+    (16,): ``λ_i = coef[3i] x + coef[3i+1] y + coef[3i+2]`` for i = 0, 1, 2, then ``q_0..q_2``
+    (1 / -z, or z orthographic: larger is nearer), then its screen box relative to the centre
+    (x min, x max, y min, y max). False when it cannot be drawn (a corner behind the camera, or
+    no area on screen)."""
+    sx0 = sy0 = sx1 = sy1 = sx2 = sy2 = 0.0
+    for i in range(3):
+        k = f[t, i]
+        dx, dy, dz = v[k, 0] - ox, v[k, 1] - oy, v[k, 2] - oz
+        x = dx * r00 + dy * r10 + dz * r20
+        y = dx * r01 + dy * r11 + dz * r21
+        z = dx * r02 + dy * r12 + dz * r22
+        if z >= 0.0:
+            return False
+        if perspective:
+            q = 1.0 / -z
+            px, py = cx + x * fx * q - 0.5 - col, cy - y * fy * q - 0.5 - row
+        else:
+            q = z
+            px, py = cx + x * fx - 0.5 - col, cy - y * fy - 0.5 - row
+        coef[9 + i] = q
+        if i == 0:
+            sx0, sy0 = px, py
+        elif i == 1:
+            sx1, sy1 = px, py
+        else:
+            sx2, sy2 = px, py
+    area = (sx1 - sx0) * (sy2 - sy0) - (sy1 - sy0) * (sx2 - sx0)
+    if area == 0.0:
+        return False
+    inv = 1.0 / area
+    # λ_i: the edge function of the edge opposite corner i, over the area (1 at corner i)
+    coef[0], coef[1], coef[2] = -(sy2 - sy1) * inv, (sx2 - sx1) * inv, ((sy2 - sy1) * sx1 - (sx2 - sx1) * sy1) * inv
+    coef[3], coef[4], coef[5] = -(sy0 - sy2) * inv, (sx0 - sx2) * inv, ((sy0 - sy2) * sx2 - (sx0 - sx2) * sy2) * inv
+    coef[6], coef[7], coef[8] = -(sy1 - sy0) * inv, (sx1 - sx0) * inv, ((sy1 - sy0) * sx0 - (sx1 - sx0) * sy0) * inv
+    coef[12], coef[13] = min(sx0, sx1, sx2), max(sx0, sx1, sx2)
+    coef[14], coef[15] = min(sy0, sy1, sy2), max(sy0, sy1, sy2)
+    return True
+
+
+def _weights(coef, x, y, perspective):  # pragma: no cover - runs compiled
+    """The perspective-correct barycentric weights at screen offset (x, y) of a projected triangle."""
+    l0 = coef[0] * x + coef[1] * y + coef[2]
+    l1 = coef[3] * x + coef[4] * y + coef[5]
+    l2 = 1.0 - l0 - l1
+    if not perspective:
+        return l0, l1, l2
+    a0, a1, a2 = l0 * coef[9], l1 * coef[10], l2 * coef[11]
+    s = a0 + a1 + a2
+    if s == 0.0:
+        return l0, l1, l2
+    return a0 / s, a1 / s, a2 / s
+
+
+def _surface_alpha(t, b0, b1, b2, alphas, color_index, uvs, uv_index, face_texture, texels, levels,
+                   meta):  # pragma: no cover - runs compiled
+    """The alpha (factor × COLOR_0 × texture, level 0 bilinear) of triangle ``t`` at weights ``b``."""
+    a = 1.0
+    if alphas.shape[0] > 0:
+        if color_index.shape[0] > 0:
+            a = b0 * alphas[color_index[t, 0]] + b1 * alphas[color_index[t, 1]] + b2 * alphas[color_index[t, 2]]
+        else:
+            a = alphas[0]
+    k = face_texture[t] if face_texture.shape[0] > 0 else -1
+    if k >= 0 and uv_index.shape[0] > 0:
+        j0, j1, j2 = uv_index[t, 0], uv_index[t, 1], uv_index[t, 2]
+        u = b0 * uvs[j0, 0] + b1 * uvs[j1, 0] + b2 * uvs[j2, 0]
+        vv = b0 * uvs[j0, 1] + b1 * uvs[j1, 1] + b2 * uvs[j2, 1]
+        a *= bilinear(texels, levels, meta[k, 0], meta[k, 2], meta[k, 3], u, vv)[3]
+    return a
+
+
+def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals, lit, colors,
+                 color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
+    """Linear ``(r, g, b, shade)`` of projected triangle ``t`` at screen offset (x, y) from its
+    pixel's centre: corner colours × the texture filtered over the pixel's footprint (the UV
+    step to the next column and row), × the headlight when ``lit`` (``shade``: the headlight
+    term, 1 unlit)."""
+    b0, b1, b2 = _weights(coef, x, y, perspective)
+    b0, b1 = min(max(b0, 0.0), 1.0), min(max(b1, 0.0), 1.0)
+    b2 = 1.0 - b0 - b1
+    if b2 < 0.0:
+        b1 += b2
+        b2 = 0.0
+    if color_index.shape[0] > 0:
+        i0, i1, i2 = color_index[t, 0], color_index[t, 1], color_index[t, 2]
+        cr = b0 * colors[i0, 0] + b1 * colors[i1, 0] + b2 * colors[i2, 0]
+        cg = b0 * colors[i0, 1] + b1 * colors[i1, 1] + b2 * colors[i2, 1]
+        cb = b0 * colors[i0, 2] + b1 * colors[i1, 2] + b2 * colors[i2, 2]
+    else:
+        cr, cg, cb = np.float64(colors[0, 0]), np.float64(colors[0, 1]), np.float64(colors[0, 2])
+    k = face_texture[t] if face_texture.shape[0] > 0 else -1
+    if k >= 0 and uv_index.shape[0] > 0:
+        j0, j1, j2 = uv_index[t, 0], uv_index[t, 1], uv_index[t, 2]
+        u0, u1, u2 = uvs[j0, 0], uvs[j1, 0], uvs[j2, 0]
+        v0, v1, v2 = uvs[j0, 1], uvs[j1, 1], uvs[j2, 1]
+        u = b0 * u0 + b1 * u1 + b2 * u2
+        vv = b0 * v0 + b1 * v1 + b2 * v2
+        # the footprint: where the next column's and the next row's rays meet the plane
+        e0, e1, e2 = _weights(coef, x + 1.0, y, perspective)
+        dux, dvx = e0 * u0 + e1 * u1 + e2 * u2 - u, e0 * v0 + e1 * v1 + e2 * v2 - vv
+        e0, e1, e2 = _weights(coef, x, y + 1.0, perspective)
+        duy, dvy = e0 * u0 + e1 * u1 + e2 * u2 - u, e0 * v0 + e1 * v1 + e2 * v2 - vv
+        tr, tg, tb, _ = filtered(texels, levels, meta, k, u, vv, dux, dvx, duy, dvy)
+        cr, cg, cb = cr * tr, cg * tg, cb * tb
+    s = 1.0
+    if lit:
+        rx, ry, rz = dx0 + x * dcx + y * drx, dy0 + x * dcy + y * dry, dz0 + x * dcz + y * drz
+        s = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) /
+                      math.sqrt(rx * rx + ry * ry + rz * rz))
+        cr, cg, cb = cr * s, cg * s, cb * s
+    return cr, cg, cb, s
+
+
+def _continues(t, q, f, color_index, uv_index, face_texture, face_mode):  # pragma: no cover - runs compiled
+    """Whether triangle ``q`` continues ``t``'s colour: ``q >= 0`` shares a corner with ``t``, with
+    the same colour and UV rows there, the same texture and the same alpha mode."""
+    if q < 0:
+        return False
+    if face_texture.shape[0] > 0 and face_texture[q] != face_texture[t]:
+        return False
+    if face_mode.shape[0] > 0 and face_mode[q] != face_mode[t]:
+        return False
+    for i in range(3):
+        for j in range(3):
+            if f[t, i] != f[q, j]:
+                continue
+            if color_index.shape[0] > 0 and color_index[t, i] != color_index[q, j]:
+                continue
+            if uv_index.shape[0] > 0 and uv_index[t, i] != uv_index[q, j]:
+                continue
+            return True
+    return False
+
+
+def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, lit, colors,
+               color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta, start,
+               threshold, ns, max_cand, rgb, shaded):  # pragma: no cover - runs compiled
+    n, h, w = ids.shape
+    want_rgb, want_s = rgb.shape[0] > 0, shaded.shape[0] > 0
+    has_mode = face_mode.shape[0] > 0
+    coef = np.empty(16)
+    cand = np.empty(max_cand, np.int64)
+    ccoef = np.empty((max_cand, 16))
+    count = np.empty(max_cand, np.int64)
+    sumx = np.empty(max_cand)
+    sumy = np.empty(max_cand)
+    total = ns * ns
+    best_key = np.empty(total)
+    best_of = np.empty(total, np.int64)
+    for view in range(n):
+        r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
+        r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
+        r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
+        ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
+        # the ray (unnormalized) through pixel (row, col) + (y, x): d0 + col * dc + row * dr (+ x dc + y dr)
+        if perspective:
+            bx = (0.5 - cx) / fx * r00 - (0.5 - cy) / fy * r01 - r02
+            by = (0.5 - cx) / fx * r10 - (0.5 - cy) / fy * r11 - r12
+            bz = (0.5 - cx) / fx * r20 - (0.5 - cy) / fy * r21 - r22
+            dcx, dcy, dcz = r00 / fx, r10 / fx, r20 / fx
+            drx, dry, drz = -r01 / fy, -r11 / fy, -r21 / fy
+        else:
+            bx, by, bz = -r02, -r12, -r22
+            dcx = dcy = dcz = drx = dry = drz = 0.0
+        # the rows and columns that hold hits, and one more around them
+        r_lo, r_hi, c_lo, c_hi = h, -1, w, -1
+        for r in range(h):
+            for c in range(w):
+                if ids[view, r, c] >= 0:
+                    r_lo, r_hi = min(r_lo, r), max(r_hi, r)
+                    c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+        last_t, last_r, last_c, last_ok = -1, 0, 0, False
+        for r in range(max(r_lo - 1, 0), min(r_hi + 2, h)):
+            for c in range(max(c_lo - 1, 0), min(c_hi + 2, w)):
+                t = ids[view, r, c]
+                # the 3x3 neighbourhood: any object? one continuous surface?
+                uniform = t >= 0 and not (has_mode and face_mode[t] != 0)
+                seen = t >= 0
+                for rr in range(r - 1, r + 2):
+                    for cc in range(c - 1, c + 2):
+                        q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
+                        if q >= 0:
+                            seen = True
+                        if uniform and q != t and not _continues(t, q, f, color_index, uv_index, face_texture,
+                                                                 face_mode):
+                            uniform = False
+                        elif uniform and q != t and lit:
+                            rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
+                            norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+                            s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
+                            s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
+                            if abs(s1 - s2) > 1.0 / 510.0:
+                                uniform = False
+                if not seen:
+                    continue
+                dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
+                if uniform and t == last_t and last_ok:
+                    # the same triangle as the last uniform pixel: its coefficients moved to this centre
+                    mx, my = float(c - last_c), float(r - last_r)
+                    for e in range(3):
+                        coef[3 * e + 2] += coef[3 * e] * mx + coef[3 * e + 1] * my
+                    coef[12] -= mx
+                    coef[13] -= mx
+                    coef[14] -= my
+                    coef[15] -= my
+                    last_r, last_c = r, c
+                elif uniform:
+                    last_t, last_r, last_c = t, r, c
+                    last_ok = _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                                       fx, fy, cx, cy, perspective, c, r, coef)
+                if uniform and last_ok:
+                    cr, cg, cb, s = _shade_point(t, coef, 0.0, 0.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
+                                                 drx, dry, drz, normals, lit, colors, color_index, uvs, uv_index,
+                                                 face_texture, texels, levels, meta)
+                    if want_rgb:
+                        rgb[view, r, c, 0] = encode8(cr, start, threshold)
+                        rgb[view, r, c, 1] = encode8(cg, start, threshold)
+                        rgb[view, r, c, 2] = encode8(cb, start, threshold)
+                        rgb[view, r, c, 3] = 255
+                    if want_s:
+                        shaded[view, r, c] = int(255.0 * s + 0.5)
+                    continue
+                # an edge pixel: the candidates, then SAMPLES x SAMPLES samples
+                last_t = -1      # coef is overwritten below
+                m = 0
+                for rr in range(r - 1, r + 2):
+                    for cc in range(c - 1, c + 2):
+                        q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
+                        if q < 0:
+                            continue
+                        for e in range(-1, 12):
+                            # q, the triangles across its edges, and the triangles across theirs
+                            if e < 0:
+                                p = q
+                            elif e < 3:
+                                p = adjacent[q, e]
+                            else:
+                                p1 = adjacent[q, (e - 3) // 3]
+                                p = adjacent[p1, (e - 3) % 3] if p1 >= 0 else -1
+                            if p < 0:
+                                continue
+                            dup = False
+                            for i in range(m):
+                                if cand[i] == p:
+                                    dup = True
+                                    break
+                            if dup or m >= max_cand:
+                                continue
+                            if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                                            fx, fy, cx, cy, perspective, c, r, coef):
+                                continue
+                            if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
+                                continue      # off the pixel square
+                            cand[m] = p
+                            ccoef[m, :] = coef
+                            count[m] = 0
+                            sumx[m] = 0.0
+                            sumy[m] = 0.0
+                            m += 1
+                if m == 0:
+                    continue
+                for k in range(total):
+                    best_key[k] = -np.inf
+                    best_of[k] = -1
+                for k in range(m):
+                    cf = ccoef[k]
+                    p = cand[k]
+                    masked = has_mode and face_mode[p] == 1
+                    for j in range(ns):
+                        y = (j + 0.5) / ns - 0.5
+                        # the samples of this row inside the triangle: lambda_i = a_i x + b_i >= 0
+                        lo, hi = -0.5, 0.5
+                        b0, b1 = cf[1] * y + cf[2], cf[4] * y + cf[5]
+                        for e in range(3):
+                            if e == 0:
+                                a, b = cf[0], b0
+                            elif e == 1:
+                                a, b = cf[3], b1
+                            else:
+                                a, b = -cf[0] - cf[3], 1.0 - b0 - b1
+                            if a > 0.0:
+                                lo = max(lo, -b / a)
+                            elif a < 0.0:
+                                hi = min(hi, -b / a)
+                            elif b < 0.0:
+                                hi = -1.0
+                        if lo > hi:
+                            continue
+                        i0 = max(int(math.ceil((lo + 0.5) * ns - 0.5 - 1e-9)), 0)
+                        i1 = min(int(math.floor((hi + 0.5) * ns - 0.5 + 1e-9)), ns - 1)
+                        for i in range(i0, i1 + 1):
+                            x = (i + 0.5) / ns - 0.5
+                            l0, l1 = cf[0] * x + b0, cf[3] * x + b1
+                            l2 = 1.0 - l0 - l1
+                            if l0 < 0.0 or l1 < 0.0 or l2 < 0.0:
+                                continue
+                            kk = l0 * cf[9] + l1 * cf[10] + l2 * cf[11]
+                            slot = j * ns + i
+                            if kk <= best_key[slot]:
+                                continue
+                            if masked:
+                                w0, w1, w2 = _weights(cf, x, y, perspective)
+                                if _surface_alpha(p, w0, w1, w2, alphas, color_index, uvs, uv_index,
+                                                  face_texture, texels, levels, meta) < cutoff[p]:
+                                    continue
+                            best_key[slot] = kk
+                            best_of[slot] = k
+                # a sample no candidate covers (geometry finer than the pixels) is covered when the
+                # four pixel centres around it all hit, by the pixel's own triangle
+                own = -1
+                for k in range(m):
+                    if cand[k] == t:
+                        own = k
+                covered = 0
+                for j in range(ns):
+                    for i in range(ns):
+                        k = best_of[j * ns + i]
+                        if k < 0 and own >= 0 and not (has_mode and face_mode[t] != 0):
+                            rr = r + 1 if j >= ns // 2 else r - 1
+                            cc = c + 1 if i >= ns // 2 else c - 1
+                            if 0 <= rr < h and 0 <= cc < w and ids[view, rr, c] >= 0 and ids[view, r, cc] >= 0 \
+                                    and ids[view, rr, cc] >= 0:
+                                k = own
+                        if k >= 0:
+                            count[k] += 1
+                            sumx[k] += (i + 0.5) / ns - 0.5
+                            sumy[k] += (j + 0.5) / ns - 0.5
+                            covered += 1
+                if covered == 0:
+                    continue
+                ar = ag = ab = asum = 0.0
+                for k in range(m):
+                    if count[k] == 0:
+                        continue
+                    cr, cg, cb, s = _shade_point(cand[k], ccoef[k], sumx[k] / count[k], sumy[k] / count[k],
+                                                 perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals,
+                                                 lit, colors, color_index, uvs, uv_index, face_texture, texels,
+                                                 levels, meta)
+                    ar += count[k] * cr
+                    ag += count[k] * cg
+                    ab += count[k] * cb
+                    asum += count[k] * s
+                if want_rgb:
+                    rgb[view, r, c, 0] = encode8(ar / covered, start, threshold)
+                    rgb[view, r, c, 1] = encode8(ag / covered, start, threshold)
+                    rgb[view, r, c, 2] = encode8(ab / covered, start, threshold)
+                    rgb[view, r, c, 3] = int(255.0 * covered / total + 0.5)
+                if want_s:
+                    shaded[view, r, c] = int(255.0 * asum / total + 0.5)
+
+
+_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _weights, _surface_alpha, _shade_point,
+                                              _continues, encode8),
+                         inline=(headlight, HELPERS[0], _project, _weights, _continues, encode8), error_model="numpy")

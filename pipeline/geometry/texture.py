@@ -1,0 +1,158 @@
+"""Textures as the colour kernels read them: mip pyramids in linear light, and their lookups.
+
+A texture is stored as files hold it, (H, W, 4) uint8: sRGB colour, linear alpha. For the
+area-averaged channels (``render.antialias``) it becomes a **mip pyramid in linear light**,
+built once per texture and load: level 0 the texels decoded with the sRGB transfer function,
+each next level the 2×2 box average of the one before (an odd row or column first repeated
+by the texture's wrap mode), down to 1×1; stored as uint16 (``round(65535 * linear)``: 1.5e-5,
+finer than the darkest sRGB step, 3.0e-4).
+
+A lookup at texture coordinates ``(u, v)`` (v = 0 at the image's bottom row, texel centres at
+``((i + 0.5) / W, 1 - (j + 0.5) / H)``) with a pixel's footprint — the UV derivatives along
+the pixel's column and row, ``J = (du/dx, dv/dx), (du/dy, dv/dy)``, in texels of level 0 —
+is anisotropic trilinear filtering (:func:`filtered`): the footprint's major axis is split
+into ``N = min(ceil(major / minor), MAX_ANISO)`` probes along it, each a trilinear sample
+(bilinear in the two levels around ``log2(major / N)``, blended), averaged. Magnified
+(footprint under a texel) it is the bilinear sample of level 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .srgb import srgb_to_linear
+
+MAX_ANISO = 16      # probes along the footprint's major axis, at most
+LOD_BIAS = 0.5      # levels: half a level coarser than log2(footprint) (chosen against the suite's reference)
+LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
+
+
+def mip_pyramid(texture: np.ndarray, wrap: tuple = (0, 0)) -> list[np.ndarray]:
+    """The levels of an (H, W, 4) uint8 texture (sRGB colour, linear alpha), as (h, w, 4)
+    uint16 linear light, from H × W down to 1 × 1; ``wrap`` ``(wrap_s, wrap_t)``
+    (:data:`pipeline.geometry.color.WRAPS` indices) says how an odd row or column is padded."""
+    t = np.asarray(texture, np.uint8)
+    level = np.empty(t.shape[:2] + (4,), np.float32)
+    level[..., :3] = LINEAR16[t[..., :3]]
+    level[..., 3] = t[..., 3].astype(np.float32) * 257.0
+    levels = [level]
+    while level.shape[0] > 1 or level.shape[1] > 1:
+        level = _halve(level, wrap)
+        levels.append(level)
+    return [np.round(x).astype(np.uint16) for x in levels]
+
+
+def _halve(level: np.ndarray, wrap: tuple) -> np.ndarray:
+    """The next level: 2×2 box averages (a side of 1 stays 1; an odd side padded first)."""
+    for axis, mode in ((0, wrap[1]), (1, wrap[0])):
+        n = level.shape[axis]
+        if n > 1 and n % 2:
+            extra = np.take(level, [0 if mode == 0 else n - 1], axis=axis)   # repeat: the first; clamp, mirror: the last
+            level = np.concatenate([level, extra], axis=axis)
+    h, w = level.shape[:2]
+    if h > 1:
+        level = 0.5 * (level[0::2] + level[1::2])
+    if w > 1:
+        level = 0.5 * (level[:, 0::2] + level[:, 1::2])
+    return level
+
+
+def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(texels, levels, meta)`` for the kernels: every level of every texture's pyramid in one
+    flat uint16 array; ``levels`` (L, 3) int64 rows ``offset, height, width``; ``meta`` (T, 4)
+    int64 rows ``first level row, number of levels, wrap_s, wrap_t``."""
+    flat, rows, meta, offset = [], [], np.zeros((len(textures), 4), np.int64), 0
+    for k, (tex, wrap) in enumerate(zip(textures, wraps)):
+        pyramid = mip_pyramid(tex, wrap)
+        meta[k] = len(rows), len(pyramid), wrap[0], wrap[1]
+        for lv in pyramid:
+            rows.append((offset, lv.shape[0], lv.shape[1]))
+            flat.append(lv.reshape(-1))
+            offset += lv.size
+    texels = np.concatenate(flat) if flat else np.zeros(0, np.uint16)
+    return texels, np.asarray(rows, np.int64).reshape(-1, 3), meta
+
+
+def wrap_index(i, size, mode):  # pragma: no cover - runs compiled
+    """Texel index ``i`` (any integer) into [0, size) by wrap mode (0 repeat, 1 clamp, 2 mirror)."""
+    if 0 <= i < size:        # most samples: no wrapping, no division
+        return i
+    if mode == 1:
+        return min(max(i, 0), size - 1)
+    if mode == 2:
+        period = 2 * size
+        k = i % period
+        return k if k < size else period - 1 - k
+    return i % size
+
+
+def bilinear(texels, levels, row, ws, wt, u, v):  # pragma: no cover - runs compiled
+    """Linear RGBA (each in [0, 1]) of pyramid level ``levels[row]`` at ``(u, v)``, bilinear."""
+    off, th, tw = levels[row, 0], levels[row, 1], levels[row, 2]
+    fx, fy = u * tw - 0.5, (1.0 - v) * th - 0.5
+    x0, y0 = math.floor(fx), math.floor(fy)
+    ax, ay = fx - x0, fy - y0
+    xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
+    ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
+    p00, p01 = off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4
+    p10, p11 = off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4
+    w00, w01, w10, w11 = (1 - ay) * (1 - ax), (1 - ay) * ax, ay * (1 - ax), ay * ax
+    s = 1.0 / 65535.0
+    r = (w00 * texels[p00] + w01 * texels[p01] + w10 * texels[p10] + w11 * texels[p11]) * s
+    g = (w00 * texels[p00 + 1] + w01 * texels[p01 + 1] + w10 * texels[p10 + 1] + w11 * texels[p11 + 1]) * s
+    b = (w00 * texels[p00 + 2] + w01 * texels[p01 + 2] + w10 * texels[p10 + 2] + w11 * texels[p11 + 2]) * s
+    a = (w00 * texels[p00 + 3] + w01 * texels[p01 + 3] + w10 * texels[p10 + 3] + w11 * texels[p11 + 3]) * s
+    return r, g, b, a
+
+
+def trilinear(texels, levels, meta, k, u, v, lam):  # pragma: no cover - runs compiled
+    """Linear RGBA of texture ``k`` at ``(u, v)`` and level of detail ``lam`` (0: level 0)."""
+    first, count, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3]
+    if not lam > 0.0:
+        return bilinear(texels, levels, first, ws, wt, u, v)
+    if lam >= count - 1:
+        return bilinear(texels, levels, first + count - 1, ws, wt, u, v)
+    lo = int(lam)
+    t = lam - lo
+    r0, g0, b0, a0 = bilinear(texels, levels, first + lo, ws, wt, u, v)
+    if t == 0.0:
+        return r0, g0, b0, a0
+    r1, g1, b1, a1 = bilinear(texels, levels, first + lo + 1, ws, wt, u, v)
+    return r0 + t * (r1 - r0), g0 + t * (g1 - g0), b0 + t * (b1 - b0), a0 + t * (a1 - a0)
+
+
+def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no cover - runs compiled
+    """Linear RGBA of texture ``k`` averaged over a pixel's footprint: at ``(u, v)``, with the
+    UV derivatives along the pixel's column (``dux, dvx``) and row (``duy, dvy``); anisotropic
+    trilinear (the module docstring)."""
+    first = meta[k, 0]
+    h0, w0 = levels[first, 1], levels[first, 2]
+    # the footprint's two axes in texels of level 0
+    ax, ay, bx, by = dux * w0, dvx * h0, duy * w0, dvy * h0
+    la, lb = math.sqrt(ax * ax + ay * ay), math.sqrt(bx * bx + by * by)
+    if la >= lb:
+        major, minor, mu, mv = la, lb, dux, dvx
+    else:
+        major, minor, mu, mv = lb, la, duy, dvy
+    if not major > 1.0:
+        return trilinear(texels, levels, meta, k, u, v, 0.0)
+    n = MAX_ANISO if minor * MAX_ANISO <= major else int(math.ceil(major / minor))
+    if n < 1:
+        n = 1
+    lam = math.log2(major / n) + LOD_BIAS
+    if n == 1:
+        return trilinear(texels, levels, meta, k, u, v, lam)
+    r = g = b = a = 0.0
+    for i in range(n):
+        f = (i + 0.5) / n - 0.5
+        ri, gi, bi, ai = trilinear(texels, levels, meta, k, u + f * mu, v + f * mv, lam)
+        r += ri
+        g += gi
+        b += bi
+        a += ai
+    return r / n, g / n, b / n, a / n
+
+
+HELPERS = (wrap_index, bilinear, trilinear, filtered)   # innermost first (jit.lazy_njit's helpers)

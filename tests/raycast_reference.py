@@ -1,0 +1,207 @@
+"""The suite's reference for the area-averaged rgb: a supersampled ray cast, shared with nothing
+the renderer does.
+
+Open3D's ``RaycastingScene`` casts ``rays × rays`` rays through a regular grid inside every
+pixel square of the rig's cameras (the stored intrinsics and poses); each hit gives its
+triangle and barycentric coordinates, the colour is looked up here (corner colours, and the
+texture bilinear at level 0 in linear light, decoded with the sRGB formula written out
+below), an alpha-tested (``MASK``) hit below its cutoff counts as a miss (the assets put
+nothing behind a cut-out), and each pixel is the average of its rays: alpha = the share of
+rays that hit, colour = the average of the hits, in linear light, encoded to 8-bit sRGB.
+Also the procedural assets the suite and ``benchmarks/rgb_area.py`` check it on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.geometry.color import Appearance
+
+
+def _decode(c8: np.ndarray) -> np.ndarray:
+    c = c8.astype(np.float64) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _encode(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    return np.floor(255.0 * s + 0.5).astype(np.uint8)
+
+
+def _texture_lookup(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(N, 4) linear RGBA (alpha as stored / 255), bilinear at level 0, repeat wrap."""
+    h, w = tex.shape[:2]
+    lin = np.concatenate([_decode(tex[..., :3]), tex[..., 3:4] / 255.0], axis=-1)
+    x, y = u * w - 0.5, (1.0 - v) * h - 0.5
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    ax, ay = (x - x0)[:, None], (y - y0)[:, None]
+    xa, xb, ya, yb = x0 % w, (x0 + 1) % w, y0 % h, (y0 + 1) % h
+    return ((1 - ay) * ((1 - ax) * lin[ya, xa] + ax * lin[ya, xb]) + ay * ((1 - ax) * lin[yb, xa] + ax * lin[yb, xb]))
+
+
+def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """``(rgba (N, H, W, 4) uint8, coverage (N, H, W) float64)`` of views ``views`` of ``rig``,
+    unlit, by the module docstring's ray cast."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
+                        o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    n = rig.image_size
+    fx, fy, cx, cy = rig.intrinsics()
+    poses = rig.poses()[list(views)]
+    sub = (np.arange(rays) + 0.5) / rays
+    cols = (np.arange(n)[:, None] + sub[None, :]).reshape(-1)       # n * rays screen x of the rays
+    rows = cols.copy()
+    X, Y = np.meshgrid(cols, rows)                                   # (n*rays, n*rays)
+    out = np.zeros((len(poses), n, n, 4), np.uint8)
+    cover = np.zeros((len(poses), n, n))
+    for k, pose in enumerate(poses):
+        rot, centre = pose[:3, :3], pose[:3, 3]
+        xc, yc = (X - cx) / fx, -(Y - cy) / fy
+        if rig.projection == "perspective":
+            d = np.stack([xc, yc, -np.ones_like(xc)], -1) @ rot.T
+            o = np.broadcast_to(centre, d.shape)
+        else:
+            o = centre + np.stack([xc, yc, np.zeros_like(xc)], -1) @ rot.T
+            d = np.broadcast_to(-rot[:, 2], o.shape)
+        r = np.concatenate([o, d], -1).reshape(-1, 6).astype(np.float32)
+        hit = scene.cast_rays(o3d.core.Tensor(r))
+        tri = hit["primitive_ids"].numpy().astype(np.int64)
+        ok = np.isfinite(hit["t_hit"].numpy())
+        bw = hit["primitive_uvs"].numpy().astype(np.float64)
+        colour = np.zeros((len(r), 3))
+        t, b1, b2 = tri[ok], bw[ok, 0], bw[ok, 1]
+        b0 = 1.0 - b1 - b2
+        w = np.stack([b0, b1, b2], 1)
+        ci = look.color_index[t] if len(look.color_index) else np.zeros((len(t), 3), np.int64)
+        c = (w[:, :, None] * look.colors[ci]).sum(1)
+        alpha = np.ones(len(t))
+        if len(look.alphas):
+            alpha = (w * look.alphas[ci]).sum(1)
+        if len(look.face_texture):
+            k_tex = look.face_texture[t]
+            for kt in set(k_tex.tolist()) - {-1}:
+                m = k_tex == kt
+                uv = (w[m, :, None] * look.uvs[look.uv_index[t[m]]]).sum(1)
+                s = _texture_lookup(look.textures[kt], uv[:, 0], uv[:, 1])
+                c[m] *= s[:, :3]
+                alpha[m] *= s[:, 3]
+        if len(look.face_mode):
+            cut = (look.face_mode[t] == 1) & (alpha < look.cutoff[t])
+            keep = np.flatnonzero(ok)[cut]
+            ok[keep] = False
+            c = c[~cut]
+        colour[ok] = c
+        ok2 = ok.reshape(n, rays, n, rays)
+        cnt = ok2.sum(axis=(1, 3))
+        summed = (colour.reshape(n, rays, n, rays, 3) * ok2[..., None]).sum(axis=(1, 3))
+        mean = summed / np.maximum(cnt, 1)[..., None]
+        cover[k] = cnt / rays ** 2
+        out[k, ..., :3] = np.where(cnt[..., None] > 0, _encode(mean), 0)
+        out[k, ..., 3] = np.floor(255.0 * cover[k] + 0.5).astype(np.uint8)
+    return out, cover
+
+
+def agreement(ours: np.ndarray, ref: np.ndarray, cover: np.ndarray) -> dict:
+    """Interior pixels (the reference covers them and their 8 neighbours fully): ``mae`` (8-bit,
+    R, G, B) and ``within8`` (share whose three differences are all <= 8); silhouette pixels
+    (partly covered by the reference, or by ours): ``alpha_err``, mean |alpha / 255 - coverage|."""
+    from scipy import ndimage
+
+    full = cover >= 1.0
+    inner = np.stack([ndimage.binary_erosion(m, structure=np.ones((3, 3)), border_value=0) for m in full])
+    diff = np.abs(ours[..., :3].astype(np.int16) - ref[..., :3].astype(np.int16))[inner]
+    a = ours[..., 3] / 255.0
+    edge = ((cover > 0) & (cover < 1)) | ((a > 0) & (a < 1))
+    return {"mae": float(diff.mean()) if diff.size else 0.0,
+            "within8": float((diff.max(axis=1) <= 8).mean()) if diff.size else 1.0,
+            "alpha_err": float(np.abs(a - cover)[edge].mean()) if edge.any() else 0.0,
+            "interior": int(inner.sum()), "silhouette": int(edge.sum())}
+
+
+# ---------------------------------------------------------------- procedural assets
+def uv_sphere(segments: int = 96, rings: int = 48) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(vertices, faces, uvs)``: a unit-diameter sphere, u around (+Z up), v from pole to pole,
+    a seam column of its own vertices so the UVs do not wrap inside a triangle."""
+    th = np.linspace(0, np.pi, rings + 1)
+    ph = np.linspace(0, 2 * np.pi, segments + 1)
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    v = 0.5 * np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1).reshape(-1, 3)
+    uv = np.stack([P / (2 * np.pi), 1.0 - T / np.pi], -1).reshape(-1, 2)
+    idx = np.arange((rings + 1) * (segments + 1)).reshape(rings + 1, segments + 1)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+    f = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+    area = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    return v, f[area > 1e-12], uv.astype(np.float32)
+
+
+def cylinder(segments: int = 128) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An open cylinder, diameter 1 and height 1 about +Z, u around it, v up."""
+    ph = np.linspace(0, 2 * np.pi, segments + 1)
+    ring = np.stack([0.5 * np.cos(ph), 0.5 * np.sin(ph)], -1)
+    v = np.concatenate([np.column_stack([ring, np.full(len(ph), -0.5)]), np.column_stack([ring, np.full(len(ph), 0.5)])])
+    uv = np.concatenate([np.column_stack([ph / (2 * np.pi), np.zeros(len(ph))]),
+                         np.column_stack([ph / (2 * np.pi), np.ones(len(ph))])]).astype(np.float32)
+    k = np.arange(segments)
+    m = len(ph)
+    f = np.concatenate([np.stack([k, k + 1, k + m], 1), np.stack([k + 1, k + 1 + m, k + m], 1)])
+    return v, f, uv
+
+
+def card(tilt_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A unit square in the XZ plane (normal -Y... +Y), turned ``tilt_deg`` about Z; u along X, v along Z."""
+    v = np.array([[-0.5, 0, -0.5], [0.5, 0, -0.5], [0.5, 0, 0.5], [-0.5, 0, 0.5]])
+    a = np.radians(tilt_deg)
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32)
+    return v @ rz.T, np.array([[0, 1, 2], [0, 2, 3]]), uv
+
+
+def textured(faces, uvs, texture, mode: int = 0, cutoff: float = 0.5) -> Appearance:
+    """One texture over every face (uv rows = vertex rows), white factor, the alpha mode ``mode``."""
+    n = len(faces)
+    return Appearance(colors=np.ones((1, 3), np.float32), color_index=np.zeros((n, 3), np.int32), uvs=uvs,
+                      uv_index=np.asarray(faces, np.int32), face_texture=np.zeros(n, np.int32), textures=(texture,),
+                      wraps=((0, 0),), face_mode=np.full(n, mode, np.int8), cutoff=np.full(n, cutoff, np.float32))
+
+
+def one_texel_checker(size: int = 2048) -> np.ndarray:
+    """Black and white texels alternating: the area average is linear 0.5, sRGB 188."""
+    i = np.add.outer(np.arange(size), np.arange(size)) % 2
+    return np.repeat((255 * i).astype(np.uint8)[..., None], 3, -1)
+
+
+def stripes(width: int = 2048, height: int = 8, texels: int = 1) -> np.ndarray:
+    """Red and blue vertical stripes ``texels`` wide."""
+    red = (np.arange(width) // texels) % 2 == 0
+    row = np.where(red[:, None], [255, 0, 0], [0, 0, 255]).astype(np.uint8)
+    return np.ascontiguousarray(np.broadcast_to(row, (height, width, 3)))
+
+
+def squares(size: int = 512, cell: int = 8) -> np.ndarray:
+    """A checker of ``cell``-texel squares, orange and dark blue."""
+    i = ((np.arange(size)[:, None] // cell + np.arange(size)[None, :] // cell) % 2).astype(bool)
+    return np.where(i[..., None], [240, 140, 20], [20, 40, 120]).astype(np.uint8)
+
+
+def disc_cutout(size: int = 256, radius: float = 0.3) -> np.ndarray:
+    """A texture with alpha 0 inside the disc of ``radius`` (in UV units) about (0.5, 0.5), 255 outside."""
+    c = (np.arange(size) + 0.5) / size
+    inside = (c[None, :] - 0.5) ** 2 + (c[:, None] - 0.5) ** 2 < radius ** 2
+    tex = np.zeros((size, size, 4), np.uint8)
+    tex[..., :3] = [200, 60, 60]
+    tex[..., 3] = np.where(inside, 0, 255)
+    return tex
+
+
+def assets() -> dict:
+    """{name: (vertices, faces, Appearance)}: the suite's procedural textured assets."""
+    sv, sf, suv = uv_sphere()
+    cv, cf, cuv = cylinder()
+    gv, gf, guv = card(tilt_deg=0.0)
+    return {"one-texel checker sphere": (sv, sf, textured(sf, suv, one_texel_checker())),
+            "fine stripes cylinder": (cv, cf, textured(cf, cuv, stripes())),
+            "squares card": (gv, gf, textured(gf, guv, squares())),
+            "cut-out card": (gv, gf, textured(gf, guv, disc_cutout(), mode=1))}

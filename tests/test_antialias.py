@@ -1,0 +1,131 @@
+"""The area-averaged rgb against the suite's own supersampled ray cast (tests/raycast_reference.py),
+and what reading files as the reference importers do gives: glTF upright, MTL without Kd, MASK holes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from pipeline.data.process import process_mesh
+from pipeline.config import DataSpec
+from pipeline.geometry.channels import render_channels
+from pipeline.geometry.color import render_rgb
+from pipeline.geometry.meshio import load_mesh
+from pipeline.geometry.render import make_renderer
+from pipeline.geometry.rig import Rig
+
+from pipeline.geometry.normalize import normalize
+
+from .conftest import sample_files
+from .raycast_reference import agreement, assets, card, disc_cutout, reference_rgba, textured
+
+RIG = Rig(image_size=128)
+VIEWS = [0, 10, 25, 40]
+
+
+@pytest.fixture(scope="module")
+def procedural():
+    return assets()
+
+
+@pytest.mark.parametrize("name", ["one-texel checker sphere", "fine stripes cylinder", "cut-out card"])
+def test_the_default_rgb_is_the_area_average_of_the_reference(procedural, name):
+    v, f, look = procedural[name]
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS, cutout=look.cutout())
+    ours = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS), ref, cover)
+    point = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS, antialias=False), ref, cover)
+    assert ours["mae"] <= 2.0 and ours["within8"] >= 0.95 and ours["alpha_err"] <= 0.06, ours
+    assert point["alpha_err"] > 0.15, point          # the check can fail: point samples do not pass it
+    if name != "cut-out card":
+        assert point["mae"] > 5.0, point
+
+
+def test_a_one_texel_checker_averages_to_srgb_188(procedural):
+    v, f, look = procedural["one-texel checker sphere"]
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    rgb = render_rgb(depth, ids, v, f, look, RIG, views=VIEWS)
+    inner = rgb[..., 3] == 255
+    assert abs(np.median(rgb[..., 0][inner].astype(float)) - 188) <= 1
+
+
+def test_the_squares_card_from_every_side_is_near_the_reference(procedural):
+    """Grazing views included; the measured figure (docs/conventions.md "Colour") is kept as a bound."""
+    v, f, look = procedural["squares card"]
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    g = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS), ref, cover)
+    assert g["mae"] <= 3.0 and g["within8"] >= 0.85 and g["alpha_err"] <= 0.06, g
+
+
+def test_a_mask_cutout_is_a_hole_in_every_channel():
+    v, f, uv = card()
+    radius = 0.3
+    look = textured(f, uv, disc_cutout(radius=radius), mode=1)
+    rig = Rig(image_size=96)
+    spec = DataSpec(rig=rig, channels=("depth", "metric_depth", "normals", "mask", "rgb"), points=0)
+    obj = process_mesh(v, f, make_renderer("raster", rig), spec, appearance=look)
+    plain = process_mesh(v, f, make_renderer("raster", rig), spec, appearance=None)
+    # the analytic hole: each pixel centre's ray meets the card's plane y = 0 at (x, z); inside the disc -> no hit
+    poses, (fx, fy, cx, cy) = rig.poses(), rig.intrinsics()
+    holes = 0
+    for k in range(rig.n_views):
+        rot, o = poses[k, :3, :3], poses[k, :3, 3]
+        c, r = np.meshgrid(np.arange(96) + 0.5, np.arange(96) + 0.5)
+        d = np.stack([(c - cx) / fx, -(r - cy) / fy, -np.ones_like(c)], -1) @ rot.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -o[1] / d[..., 1]
+        p = o + t[..., None] * d
+        uvp = np.stack([p[..., 0] + 0.5, p[..., 2] + 0.5], -1)
+        on = (t > 0) & (np.abs(p[..., 0]) < 0.5) & (np.abs(p[..., 2]) < 0.5)
+        inside = on & (np.hypot(uvp[..., 0] - 0.5, uvp[..., 1] - 0.5) < radius - 0.02)
+        solid = on & (np.hypot(uvp[..., 0] - 0.5, uvp[..., 1] - 0.5) > radius + 0.02) & \
+            (np.abs(p[..., 0]) < 0.48) & (np.abs(p[..., 2]) < 0.48)
+        ch = {c2: obj.channels[c2][k] for c2 in ("metric_depth", "mask", "rgb")}
+        assert not obj.depth[k][inside].any() and not ch["metric_depth"][inside].any()
+        deep = ndimage.binary_erosion(inside, iterations=2)    # rgb's alpha is coverage: a pixel's square inside
+        assert not ch["mask"][inside].any() and not ch["rgb"][..., 3][deep].any()
+        assert (ch["mask"][solid] == 255).all()
+        assert plain.channels["mask"][k][inside].all()       # without the material: a solid quad
+        holes += int(inside.sum())
+    assert holes > 1000
+
+
+def test_geometric_channels_keep_their_pixels_with_antialiasing(modelnet10):
+    """depth, metric depth, normals and mask: one sample at the pixel centre whatever antialias says."""
+    rig = Rig(image_size=160)
+    for path in sample_files(every=17)[:3]:
+        v, f = load_mesh(path)
+        v, _ = normalize(v, f)
+        depth, ids = make_renderer("raster", rig).render_ids(v, f)
+        chans = ("depth", "metric_depth", "normals", "mask", "shaded", "rgb")
+        on = render_channels(depth, ids, v, f, rig, chans, antialias=True)
+        off = render_channels(depth, ids, v, f, rig, chans, antialias=False)
+        for c in ("metric_depth", "normals", "mask"):
+            assert np.array_equal(on[c], off[c]), c
+        assert (on["rgb"][..., 3] != off["rgb"][..., 3]).any()       # the silhouettes are antialiased
+        # where a pixel and its 8 neighbours see one triangle (no edge crosses it): the same centre sample
+        one = np.stack([(ndimage.maximum_filter(m, 3) == m) & (ndimage.minimum_filter(m, 3) == m) & (m >= 0)
+                        for m in ids])
+        assert one.sum() > 200
+        assert np.abs(on["shaded"][one].astype(int) - off["shaded"][one]).max() <= 1
+
+
+def test_gltf_stands_upright_and_a_map_kd_without_kd_is_the_texture(tmp_path):
+    import trimesh
+
+    box = trimesh.creation.box((1.0, 3.0, 1.0))      # tall along +Y: glTF's up
+    path = tmp_path / "tall.glb"
+    box.export(path)
+    v, f = load_mesh(path)
+    extent = v.max(0) - v.min(0)
+    assert extent[2] == pytest.approx(3.0) and extent[1] == pytest.approx(1.0)   # now tall along +Z
+    tex = np.random.default_rng(1).integers(0, 256, (8, 8, 3)).astype(np.uint8)
+    from PIL import Image
+    Image.fromarray(tex).save(tmp_path / "t.png")
+    (tmp_path / "m.mtl").write_text("newmtl m\nmap_Kd t.png\n")
+    (tmp_path / "q.obj").write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nusemtl m\n"
+                                    "f 1/1 2/2 3/3\n")
+    _, _, look = load_mesh(tmp_path / "q.obj", appearance=True)
+    assert np.allclose(look.colors[0], 1.0)          # not trimesh's default diffuse 0.4

@@ -32,8 +32,10 @@ def builds(modelnet10, tmp_path_factory):
     out = tmp_path_factory.mktemp("cameras")
     classes, entries = _some(modelnet10)
     specs = {"default": DataSpec(rig=Rig(image_size=SIZE)),
-             "all": DataSpec(rig=Rig(image_size=SIZE), channels=ALL),
-             "ortho": DataSpec(rig=Rig(image_size=SIZE, projection="orthographic"), channels=ALL)}
+             # point-sampled shaded (antialias false): the formulas below are the pixel centre's
+             "all": DataSpec(rig=Rig(image_size=SIZE), channels=ALL, antialias=False),
+             "ortho": DataSpec(rig=Rig(image_size=SIZE, projection="orthographic"), channels=ALL,
+                               antialias=False)}
     for name, spec in specs.items():
         render_split(modelnet10, entries, classes, out / name / "test", "test", spec, jobs=1, progress=False)
     return out, entries

@@ -419,7 +419,9 @@ def test_a_build_with_rgb_holds_each_objects_colours_and_rejects_a_missing_textu
         want = process_mesh(v, f, make_renderer("raster", spec.rig), spec, appearance=look).channels["rgb"]
         got = np.stack([r["rgb"] for r in sorted(rows[oid], key=lambda r: r["view"])])
         assert np.array_equal(got, want), oid
-        assert np.array_equal(got[..., 3] > 0, np.stack([r["mask"] for r in rows[oid]]) > 0)
+        mask = np.stack([r["mask"] for r in sorted(rows[oid], key=lambda r: r["view"])]) > 0
+        assert (got[..., 3][mask] > 0).mean() > 0.99      # coverage alpha: the object, antialiased at its edge
+        assert not got[..., 3][~np.stack([ndimage.binary_dilation(m, np.ones((3, 3))) for m in mask])].any()
 
 
 def test_verify_catches_an_rgb_alpha_that_is_not_the_object(colour_build):
@@ -437,7 +439,7 @@ def test_verify_catches_an_rgb_alpha_that_is_not_the_object(colour_build):
     opaque = row["rgb"].copy()
     opaque[..., 3] = 255
     row["rgb"] = png_bytes(opaque)
-    assert any("rgb alpha differs" in p for p in _check_camera(reader, row, row["depth"], cams))
+    assert any("rgb alpha covers pixels beyond" in p for p in _check_camera(reader, row, row["depth"], cams))
 
 
 def test_nerf_takes_rgb_when_the_build_has_it_and_mvcnn_on_request(colour_build, tmp_path):
@@ -455,8 +457,8 @@ def test_nerf_takes_rgb_when_the_build_has_it_and_mvcnn_on_request(colour_build,
             continue
         k = int(view["view"])
         frame = np.asarray(Image.open(tmp_path / "nerf" / "test" / "cube" / "images" / f"{k:04d}.png"))
-        assert frame.shape == (64, 64, 4) and np.array_equal(frame, view["rgb"])     # colour, alpha = mask
-        assert np.array_equal(frame[..., 3], view["mask"])
+        assert frame.shape == (64, 64, 4) and np.array_equal(frame, view["rgb"])     # colour, alpha = coverage
+        assert (frame[..., 3] > 0)[view["mask"] > 0].mean() > 0.99 and ((frame[..., 3] > 0) & (frame[..., 3] < 255)).any()
         mv = np.asarray(Image.open(tmp_path / "mvcnn" / "cube" / "test" / f"cube_rgb_v{k + 1:03d}.png"))
         assert np.array_equal(mv, view["rgb"])
     grey = type("R", (), {"channels": ("depth", "shaded", "mask")})()

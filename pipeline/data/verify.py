@@ -162,11 +162,26 @@ def _check_camera(reader: SplitReader, row: dict, depth8: np.ndarray, cameras: d
             out.append(f"{where}: {c} image {img.shape} {img.dtype}, want {want[0]} {np.dtype(want[1])}")
         elif c == "mask" and not np.array_equal(img > 0, depth8 > 0):
             out.append(f"{where}: mask differs from the depth's foreground")
+        elif c == "rgb" and reader.manifest.get("params", {}).get("antialias"):
+            out += _check_coverage_alpha(img, depth8, where)
         elif c == "rgb" and not np.array_equal(img[..., 3] > 0, depth8 > 0):
             out.append(f"{where}: rgb alpha differs from the depth's foreground")
         elif c == "rgb" and (img[..., 3][depth8 > 0] != 255).any() or c == "rgb" and img[depth8 == 0].any():
             out.append(f"{where}: rgb is not opaque on the object and (0, 0, 0, 0) elsewhere")
     return out
+
+
+def _check_coverage_alpha(img: np.ndarray, depth8: np.ndarray, where: str) -> list[str]:
+    """An antialiased rgb: alpha (the coverage) is 0 beyond a pixel of the depth's foreground,
+    and a pixel of alpha 0 is (0, 0, 0, 0)."""
+    from scipy import ndimage
+
+    near = ndimage.binary_dilation(depth8 > 0, structure=np.ones((3, 3), bool))
+    if (img[..., 3][~near] > 0).any():
+        return [f"{where}: rgb alpha covers pixels beyond the depth's foreground"]
+    if img[img[..., 3] == 0].any():
+        return [f"{where}: rgb is not (0, 0, 0, 0) where its alpha is 0"]
+    return []
 
 
 def summary(path: str | Path) -> dict:

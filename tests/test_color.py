@@ -515,3 +515,40 @@ def test_datasets_webdataset_and_the_card_carry_rgb(colour_build, tmp_path, monk
         img = np.asarray(Image.open(tar.extractfile(members[name])))
     oid = next(o for o, v in mine if o.replace("/", "__") == key or o == key)
     assert np.array_equal(img, mine[(oid, 0)])
+
+
+def test_a_texture_changed_in_place_renders_that_object_again_and_no_other(tmp_path):
+    """The MTL and the texture enter the object's content key: a rebuild with the object cache
+    renders exactly the object whose texture changed, and its rgb shows the new texture."""
+    from PIL import Image
+
+    from pipeline.config import DataSpec
+    from pipeline.data.build import render_split
+    from pipeline.data.dataset import content_key, scan
+    from pipeline.data.shards import SplitReader
+
+    root = tmp_path / "root"
+    for k in range(3):
+        folder = root / f"cube{k}" / "test"
+        folder.mkdir(parents=True)
+        write_obj_cube(folder, texture=np.roll(TEXTURE, k, axis=1), stem=f"cube{k}")
+    spec = DataSpec(rig=Rig(rig="circle-12", image_size=32), shard_size=1, channels=("depth", "rgb"), points=0)
+    cache, out, logs = tmp_path / "cache", tmp_path / "out" / "test", []
+
+    def build():
+        logs.clear()
+        classes, entries = scan(root, "test")
+        render_split(root, entries, classes, out, "test", spec, jobs=1, progress=False, object_cache=cache,
+                     log=logs.append)
+        return {e.object_id: e for e in entries}, {o["object_id"]: o for o in SplitReader(out).views()
+                                                   if o["view"] == 0}
+
+    before, views0 = build()
+    assert all(sorted(p.rsplit("/", 1)[-1] for p, _ in e.files) == ["checker.png", "cube.mtl"] for e in before.values())
+    Image.fromarray(255 - TEXTURE).save(root / "cube1" / "test" / "checker.png")     # changed in place
+    after, views1 = build()
+    assert [k for k in before if content_key(before[k]) != content_key(after[k])] == ["cube1"]
+    assert all(before[k].sha256 == after[k].sha256 for k in before)                  # the meshes did not change
+    assert any(line.startswith("render test: 1 objects rendered") for line in logs), logs   # the others kept
+    assert not np.array_equal(views0["cube1"]["rgb"], views1["cube1"]["rgb"])
+    assert np.array_equal(views0["cube0"]["rgb"], views1["cube0"]["rgb"])

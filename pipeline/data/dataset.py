@@ -12,6 +12,7 @@ A split's input manifest (``data/manifest/<split>.json``, the ``prepare`` stage'
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ from pathlib import Path
 from ..config import SPLITS
 from ..core.errors import DatasetError, MeshError, SourceChangedError
 from ..core.fileio import sha256_file
+from ..geometry.materials import referenced_files
 from ..geometry.meshio import load_mesh, read_bytes
 from .listing import Listed, check_id, derive_id, list_tree, read_listing
 
@@ -34,9 +36,41 @@ class Entry:
     n_vertices: int | None = None
     n_faces: int | None = None
     error: str | None = None  # why the mesh cannot be used, if it cannot
+    files: list | None = None  # the other files it reads (MTL, textures, buffers): [path, sha256], sorted
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if not d["files"]:
+            del d["files"]      # a mesh that reads no other file keeps the record it always had
+        return d
+
+
+def content_key(entry: dict | Entry) -> str:
+    """What an object's bytes depend on among the inputs: the mesh file's sha256 alone when it
+    reads no other file, else the sha256 of it and of every file it reads (its ``files``). The
+    object cache, a resumed build and a grown dataset key objects by it, so a texture changed
+    in place renders that object again."""
+    e = entry.to_dict() if isinstance(entry, Entry) else entry
+    if not e.get("files"):
+        return e["sha256"]
+    return hashlib.sha256(json.dumps([e["sha256"], e["files"]]).encode()).hexdigest()
+
+
+def side_files(root: Path, path: Path, data: bytes) -> list | None:
+    """``[[path relative to root, sha256 or "missing"], ...]`` of the files the mesh at ``path``
+    reads besides itself (:func:`pipeline.geometry.materials.referenced_files`), sorted; None for none."""
+    out = []
+    for name in referenced_files(data, path):
+        f = (path.parent / name)
+        try:
+            rel = f.resolve().relative_to(root.resolve()).as_posix()
+        except ValueError:
+            rel = f.as_posix()
+        try:
+            out.append([rel, sha256_file(f)])
+        except OSError:
+            out.append([rel, "missing"])
+    return sorted(out) or None
 
 
 @dataclass
@@ -116,14 +150,18 @@ def describe(root: Path, item: Listed, classes: list[str], previous: dict | None
         return Entry(**base, sha256="", error=f"cannot read file: {e.strerror or e}")
     except Exception as e:  # never let one file stop a scan of thousands
         return Entry(**base, sha256="", error=f"cannot read file: {type(e).__name__}: {e}")
+    try:
+        files = side_files(root, path, read_bytes(path)) if path.suffix.lower() in (".obj", ".gltf", ".glb") else None
+    except OSError as e:
+        return Entry(**base, sha256="", error=f"cannot read file: {e.strerror or e}")
     if previous and previous.get("sha256") == digest and previous.get("path") == item.path:
         keep = {k: previous.get(k) for k in ("n_vertices", "n_faces", "error")}
-        return Entry(**base, sha256=digest, **keep)
+        return Entry(**base, sha256=digest, **keep, files=files)
     try:
         v, f = load_mesh(path)
-        return Entry(**base, sha256=digest, n_vertices=len(v), n_faces=len(f))
+        return Entry(**base, sha256=digest, n_vertices=len(v), n_faces=len(f), files=files)
     except MeshError as e:
-        return Entry(**base, sha256=digest, error=e.reason)
+        return Entry(**base, sha256=digest, error=e.reason, files=files)
 
 
 def tree_items(root: Path, split: str) -> tuple[list[str], list[Listed]]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..config import DataSpec
 from ..core.fileio import atomic_write
+from .dataset import content_key
 from .fingerprint import object_config
 from .shards import ObjectRow, Reject
 
@@ -54,13 +55,15 @@ def unpack(z, **columns) -> ObjectRow:
                      points=z["points"].copy() if "points" in z.files else None)
 
 
-def save_partial(path: Path, r: ObjectRow | Reject) -> None:
-    """One finished object of an unfinished shard, so that a rerun need not redo it."""
+def save_partial(path: Path, r: ObjectRow | Reject, entry: dict) -> None:
+    """One finished object of an unfinished shard, so that a rerun need not redo it (kept with
+    its entry's content key)."""
+    key = content_key(entry)
     if isinstance(r, Reject):
-        arrays = {"meta": np.array(json.dumps({"reject": asdict(r)}))}
+        arrays = {"meta": np.array(json.dumps({"reject": asdict(r), "content": key}))}
     else:
         meta = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in CONTENT}
-        arrays = {"meta": np.array(json.dumps({"row": meta})), **pack(r)}
+        arrays = {"meta": np.array(json.dumps({"row": meta, "content": key})), **pack(r)}
     atomic_write(path, lambda f: np.savez(f, **arrays), durable=False)   # a damaged one is redone
 
 
@@ -72,6 +75,8 @@ def load_partial(path: Path, entry: dict) -> ObjectRow | Reject | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
+            if meta.get("content", entry["sha256"]) != content_key(entry):
+                return None      # a file the mesh reads changed since
             if "reject" in meta:
                 r = Reject(**meta["reject"])
                 return r if r.object_id == entry["object_id"] else None
@@ -85,7 +90,8 @@ def load_partial(path: Path, entry: dict) -> ObjectRow | Reject | None:
 
 class ObjectCache:
     """Rendered objects by content, for every build and split that shares a folder: one file
-    per mesh under ``root/<object_config>/``, named by the mesh file's sha256. A build with a
+    per mesh under ``root/<object_config>/``, named by its content key (the mesh file's sha256,
+    with every file it reads: :func:`~pipeline.data.dataset.content_key`). A build with a
     cache renders only the meshes it has not rendered before with this config; an object's
     other columns (id, class, label, split, path) come from its manifest entry, so the rows,
     and the shards, are the bytes a build without the cache writes."""
@@ -97,19 +103,21 @@ class ObjectCache:
         return self.dir / sha256[:2] / f"{sha256}.npz"
 
     def get(self, entry: dict) -> ObjectRow | None:
-        """The entry's object, if its mesh was rendered before (None: not, or a damaged file)."""
-        if entry.get("error") or not self.path(entry["sha256"]).is_file():
+        """The entry's object, if its mesh (and every file it reads) was rendered before (None:
+        not, or a damaged file)."""
+        if entry.get("error") or not self.path(content_key(entry)).is_file():
             return None
         try:
-            with np.load(self.path(entry["sha256"]), allow_pickle=False) as z:
+            with np.load(self.path(content_key(entry)), allow_pickle=False) as z:
                 return unpack(z, object_id=entry["object_id"], class_name=entry["class_name"],
                                label=int(entry["label"]), split=entry["split"], source=entry["path"],
                                source_sha256=entry["sha256"])
         except Exception:  # a damaged file: render it again
             return None
 
-    def put(self, r: ObjectRow | Reject) -> None:
+    def put(self, r: ObjectRow | Reject, entry: dict) -> None:
+        """Keep a rendered object under its entry's :func:`~pipeline.data.dataset.content_key`."""
         if isinstance(r, ObjectRow):
-            path = self.path(r.source_sha256)
+            path = self.path(content_key(entry))
             path.parent.mkdir(parents=True, exist_ok=True)
             atomic_write(path, lambda f: np.savez(f, **pack(r)), durable=False)   # a damaged one is redone

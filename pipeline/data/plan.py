@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..config import DataSpec
 from ..core.fileio import write_json
+from .dataset import content_key
 from .fingerprint import config_hash
 from .lock import LOCK_NAME
 from .objects import ObjectCache, load_partial, save_partial
@@ -39,9 +40,9 @@ class RenderPlan:
 
     def finished(self, k: int, i: int, r: ObjectRow | Reject) -> None:
         """A newly rendered object: saved as a partial object and in the object cache."""
-        save_partial(self.partial / f"{k:05d}-{i:05d}.npz", r)
+        save_partial(self.partial / f"{k:05d}-{i:05d}.npz", r, self.chunks[k][i])
         if self.cache is not None:
-            self.cache.put(r)
+            self.cache.put(r, self.chunks[k][i])
         self.counts["rendered"] += 1
 
     def report(self) -> str:
@@ -102,7 +103,7 @@ class RenderPlan:
         grid_n = self.spec.voxels.size
         return {"config": self.config, "split": self.split, "n_azimuths": self.spec.rig.n_azimuths,
                 "image_size": self.spec.rig.image_size, "voxel_bytes": (grid_n ** 3 + 7) // 8,
-                "inputs": [[e["object_id"], e["sha256"]] for e in self.chunks[k]]}
+                "inputs": [[e["object_id"], content_key(e)] for e in self.chunks[k]]}
 
     def missing(self) -> list[tuple[int, int, dict]]:
         """``(shard, index, entry)`` of every object still to compute, in order."""

@@ -161,7 +161,7 @@ def render_shard(task: ShardTask) -> ShardDone:
                 r = process_entry(task.root, e, task.spec, task.threads, task.data[i] if task.data else None)
                 rendered += 1
                 if cache is not None:
-                    cache.put(r)
+                    cache.put(r, e)
             yield r
 
     def write(folder: Path) -> ShardDone:

@@ -219,6 +219,73 @@ def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, 
     return cr, cg, cb, s
 
 
+def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspective, face_mode, cutoff, alphas,
+           color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
+    """Candidates ``k0..k1`` over the pixel's ``ns × ns`` samples: each sample keeps the nearest
+    that covers it (and passes its ``MASK`` test) in ``best_key``/``best_of``; with
+    ``only_uncovered``, only samples no earlier candidate covers. Returns how many samples are
+    left uncovered."""
+    has_mode = face_mode.shape[0] > 0
+    for k in range(k0, k1):
+        cf = ccoef[k]
+        p = cand[k]
+        masked = has_mode and face_mode[p] == 1
+        a0, a1 = cf[0], cf[3]
+        a2 = -a0 - a1
+        for j in range(ns):
+            y = (j + 0.5) / ns - 0.5
+            # the samples of this row inside the triangle: lambda_e = a_e x + b_e >= 0
+            b0, b1 = cf[1] * y + cf[2], cf[4] * y + cf[5]
+            b2 = 1.0 - b0 - b1
+            lo, hi = -0.5, 0.5
+            if a0 > 0.0:
+                lo = max(lo, -b0 / a0)
+            elif a0 < 0.0:
+                hi = min(hi, -b0 / a0)
+            elif b0 < 0.0:
+                continue
+            if a1 > 0.0:
+                lo = max(lo, -b1 / a1)
+            elif a1 < 0.0:
+                hi = min(hi, -b1 / a1)
+            elif b1 < 0.0:
+                continue
+            if a2 > 0.0:
+                lo = max(lo, -b2 / a2)
+            elif a2 < 0.0:
+                hi = min(hi, -b2 / a2)
+            elif b2 < 0.0:
+                continue
+            if lo > hi:
+                continue
+            i0 = max(int(math.ceil((lo + 0.5) * ns - 0.5 - 1e-9)), 0)
+            i1 = min(int(math.floor((hi + 0.5) * ns - 0.5 + 1e-9)), ns - 1)
+            for i in range(i0, i1 + 1):
+                slot = j * ns + i
+                if only_uncovered and best_of[slot] >= 0:
+                    continue
+                x = (i + 0.5) / ns - 0.5
+                l0, l1 = a0 * x + b0, a1 * x + b1
+                l2 = 1.0 - l0 - l1
+                if l0 < 0.0 or l1 < 0.0 or l2 < 0.0:
+                    continue
+                kk = l0 * cf[9] + l1 * cf[10] + l2 * cf[11]
+                if kk <= best_key[slot]:
+                    continue
+                if masked:
+                    w0, w1, w2 = _weights(cf, x, y, perspective)
+                    if _surface_alpha(p, w0, w1, w2, alphas, color_index, uvs, uv_index, face_texture, texels,
+                                      levels, meta) < cutoff[p]:
+                        continue
+                best_key[slot] = kk
+                best_of[slot] = k
+    left = 0
+    for slot in range(ns * ns):
+        if best_of[slot] < 0:
+            left += 1
+    return left
+
+
 def _continues(t, q, f, color_index, uv_index, face_texture, face_mode):  # pragma: no cover - runs compiled
     """Whether triangle ``q`` continues ``t``'s colour: ``q >= 0`` shares a corner with ``t``, with
     the same colour and UV rows there, the same texture and the same alpha mode."""
@@ -255,6 +322,12 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
     total = ns * ns
     best_key = np.empty(total)
     best_of = np.empty(total, np.int64)
+    max_visit = 4 * max_cand
+    visited = np.empty(max_visit, np.int64)
+    stamp = np.zeros(f.shape[0], np.int64)
+    stamp_id = 0
+    elist = np.empty((h * w, 2), np.int64)
+    edge = np.zeros((h, w), np.bool_)
     for view in range(n):
         r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
         r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
@@ -277,30 +350,52 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
                 if ids[view, r, c] >= 0:
                     r_lo, r_hi = min(r_lo, r), max(r_hi, r)
                     c_lo, c_hi = min(c_lo, c), max(c_hi, c)
-        last_t, last_r, last_c, last_ok = -1, 0, 0, False
-        for r in range(max(r_lo - 1, 0), min(r_hi + 2, h)):
-            for c in range(max(c_lo - 1, 0), min(c_hi + 2, w)):
+        r_lo, r_hi = max(r_lo - 1, 0), min(r_hi + 1, h - 1)
+        c_lo, c_hi = max(c_lo - 1, 0), min(c_hi + 1, w - 1)
+        # edge pixels: an end of a link (to the right, down-left, down, down-right) whose two
+        # pixels do not see one continuous surface; the last pair tested is remembered per link
+        for r in range(r_lo, r_hi + 1):
+            for c in range(c_lo, c_hi + 1):
+                edge[r, c] = False
+        memo_t = np.full(4, -2, np.int64)
+        memo_q = np.full(4, -2, np.int64)
+        memo_ok = np.zeros(4, np.bool_)
+        for r in range(r_lo, r_hi + 1):
+            for c in range(c_lo, c_hi + 1):
                 t = ids[view, r, c]
-                # the 3x3 neighbourhood: any object? one continuous surface?
-                uniform = t >= 0 and not (has_mode and face_mode[t] != 0)
-                seen = t >= 0
-                for rr in range(r - 1, r + 2):
-                    for cc in range(c - 1, c + 2):
-                        q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
-                        if q >= 0:
-                            seen = True
-                        if uniform and q != t and not _continues(t, q, f, color_index, uv_index, face_texture,
-                                                                 face_mode):
-                            uniform = False
-                        elif uniform and q != t and lit:
-                            rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
-                            norm = math.sqrt(rx * rx + ry * ry + rz * rz)
-                            s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
-                            s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
-                            if abs(s1 - s2) > 1.0 / 510.0:
-                                uniform = False
-                if not seen:
+                if t >= 0 and has_mode and face_mode[t] != 0:
+                    edge[r, c] = True
+                for link in range(4):
+                    rr = r if link == 0 else r + 1
+                    cc = c + 1 if link == 0 or link == 3 else (c - 1 if link == 1 else c)
+                    q = ids[view, rr, cc] if rr < h and 0 <= cc < w else -1
+                    if q == t:
+                        continue
+                    if t < 0 or q < 0:
+                        ok = False
+                    elif memo_t[link] == t and memo_q[link] == q:
+                        ok = memo_ok[link]
+                    else:
+                        ok = _continues(t, q, f, color_index, uv_index, face_texture, face_mode)
+                        memo_t[link], memo_q[link], memo_ok[link] = t, q, ok
+                    if ok and lit:
+                        rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
+                        norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+                        s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
+                        s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
+                        ok = abs(s1 - s2) <= 1.0 / 510.0
+                    if not ok:
+                        edge[r, c] = True
+                        if rr < h and 0 <= cc < w:
+                            edge[rr, cc] = True
+        last_t, last_r, last_c, last_ok = -1, 0, 0, False
+        ne = 0
+        for r in range(r_lo, r_hi + 1):
+            for c in range(c_lo, c_hi + 1):
+                t = ids[view, r, c]
+                if not edge[r, c] and t < 0:
                     continue
+                uniform = not edge[r, c]
                 dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
                 if uniform and t == last_t and last_ok:
                     # the same triangle as the last uniform pixel: its coefficients moved to this centre
@@ -328,135 +423,142 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
                     if want_s:
                         shaded[view, r, c] = int(255.0 * s + 0.5)
                     continue
-                # an edge pixel: the candidates, then SAMPLES x SAMPLES samples
-                last_t = -1      # coef is overwritten below
-                m = 0
-                for rr in range(r - 1, r + 2):
-                    for cc in range(c - 1, c + 2):
-                        q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
-                        if q < 0:
-                            continue
-                        for e in range(-1, 12):
-                            # q, the triangles across its edges, and the triangles across theirs
-                            if e < 0:
-                                p = q
-                            elif e < 3:
-                                p = adjacent[q, e]
-                            else:
-                                p1 = adjacent[q, (e - 3) // 3]
-                                p = adjacent[p1, (e - 3) % 3] if p1 >= 0 else -1
-                            if p < 0:
-                                continue
-                            dup = False
-                            for i in range(m):
-                                if cand[i] == p:
-                                    dup = True
-                                    break
-                            if dup or m >= max_cand:
-                                continue
-                            if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
-                                            fx, fy, cx, cy, perspective, c, r, coef):
-                                continue
-                            if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
-                                continue      # off the pixel square
-                            cand[m] = p
-                            ccoef[m, :] = coef
-                            count[m] = 0
-                            sumx[m] = 0.0
-                            sumy[m] = 0.0
-                            m += 1
-                if m == 0:
+                # an edge pixel: done after the view's other pixels (_edge_pixels)
+                last_t = -1      # coef is overwritten there
+                elist[ne, 0] = r
+                elist[ne, 1] = c
+                ne += 1
+        stamp_id = _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy,
+                                perspective, lit, colors, color_index, alphas, uvs, uv_index, face_texture,
+                                face_mode, cutoff, texels, levels, meta, start, threshold, ns, max_cand, rgb, shaded,
+                                coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp)
+
+
+def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, lit,
+                 colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta,
+                 start, threshold, ns, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
+                 visited, stamp):  # pragma: no cover - runs compiled
+    """The edge pixels ``elist[:ne]`` (row, col) of view ``view``: the module docstring's samples.
+    Returns the last stamp used (``stamp`` marks the triangles a pixel has visited)."""
+    n, h, w = ids.shape
+    want_rgb, want_s = rgb.shape[0] > 0, shaded.shape[0] > 0
+    has_mode = face_mode.shape[0] > 0
+    total = ns * ns
+    max_visit = visited.shape[0]
+    r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
+    r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
+    r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
+    ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
+    if perspective:
+        bx = (0.5 - cx) / fx * r00 - (0.5 - cy) / fy * r01 - r02
+        by = (0.5 - cx) / fx * r10 - (0.5 - cy) / fy * r11 - r12
+        bz = (0.5 - cx) / fx * r20 - (0.5 - cy) / fy * r21 - r22
+        dcx, dcy, dcz = r00 / fx, r10 / fx, r20 / fx
+        drx, dry, drz = -r01 / fy, -r11 / fy, -r21 / fy
+    else:
+        bx, by, bz = -r02, -r12, -r22
+        dcx = dcy = dcz = drx = dry = drz = 0.0
+    for e_ in range(ne):
+        r, c = elist[e_, 0], elist[e_, 1]
+        t = ids[view, r, c]
+        dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
+        # an edge pixel: SAMPLES x SAMPLES samples over candidate triangles, ring by ring:
+        # the 3x3 neighbourhood's, then (for samples still uncovered) the triangles across
+        # their edges, then across those
+        stamp_id += 1
+        for k in range(total):
+            best_key[k] = -np.inf
+            best_of[k] = -1
+        m = 0
+        nv = 0
+        for rr in range(r - 1, r + 2):
+            for cc in range(c - 1, c + 2):
+                q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
+                if q >= 0 and stamp[q] != stamp_id and nv < max_visit:
+                    stamp[q] = stamp_id
+                    visited[nv] = q
+                    nv += 1
+        ring_from = 0
+        uncovered = total
+        for ring in range(3):
+            first_new = m
+            for vi in range(ring_from, nv):
+                p = visited[vi]
+                if m >= max_cand:
+                    break
+                if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                                fx, fy, cx, cy, perspective, c, r, coef):
                     continue
-                for k in range(total):
-                    best_key[k] = -np.inf
-                    best_of[k] = -1
-                for k in range(m):
-                    cf = ccoef[k]
-                    p = cand[k]
-                    masked = has_mode and face_mode[p] == 1
-                    for j in range(ns):
-                        y = (j + 0.5) / ns - 0.5
-                        # the samples of this row inside the triangle: lambda_i = a_i x + b_i >= 0
-                        lo, hi = -0.5, 0.5
-                        b0, b1 = cf[1] * y + cf[2], cf[4] * y + cf[5]
-                        for e in range(3):
-                            if e == 0:
-                                a, b = cf[0], b0
-                            elif e == 1:
-                                a, b = cf[3], b1
-                            else:
-                                a, b = -cf[0] - cf[3], 1.0 - b0 - b1
-                            if a > 0.0:
-                                lo = max(lo, -b / a)
-                            elif a < 0.0:
-                                hi = min(hi, -b / a)
-                            elif b < 0.0:
-                                hi = -1.0
-                        if lo > hi:
-                            continue
-                        i0 = max(int(math.ceil((lo + 0.5) * ns - 0.5 - 1e-9)), 0)
-                        i1 = min(int(math.floor((hi + 0.5) * ns - 0.5 + 1e-9)), ns - 1)
-                        for i in range(i0, i1 + 1):
-                            x = (i + 0.5) / ns - 0.5
-                            l0, l1 = cf[0] * x + b0, cf[3] * x + b1
-                            l2 = 1.0 - l0 - l1
-                            if l0 < 0.0 or l1 < 0.0 or l2 < 0.0:
-                                continue
-                            kk = l0 * cf[9] + l1 * cf[10] + l2 * cf[11]
-                            slot = j * ns + i
-                            if kk <= best_key[slot]:
-                                continue
-                            if masked:
-                                w0, w1, w2 = _weights(cf, x, y, perspective)
-                                if _surface_alpha(p, w0, w1, w2, alphas, color_index, uvs, uv_index,
-                                                  face_texture, texels, levels, meta) < cutoff[p]:
-                                    continue
-                            best_key[slot] = kk
-                            best_of[slot] = k
-                # a sample no candidate covers (geometry finer than the pixels) is covered when the
-                # four pixel centres around it all hit, by the pixel's own triangle
-                own = -1
-                for k in range(m):
-                    if cand[k] == t:
-                        own = k
-                covered = 0
-                for j in range(ns):
-                    for i in range(ns):
-                        k = best_of[j * ns + i]
-                        if k < 0 and own >= 0 and not (has_mode and face_mode[t] != 0):
-                            rr = r + 1 if j >= ns // 2 else r - 1
-                            cc = c + 1 if i >= ns // 2 else c - 1
-                            if 0 <= rr < h and 0 <= cc < w and ids[view, rr, c] >= 0 and ids[view, r, cc] >= 0 \
-                                    and ids[view, rr, cc] >= 0:
-                                k = own
-                        if k >= 0:
-                            count[k] += 1
-                            sumx[k] += (i + 0.5) / ns - 0.5
-                            sumy[k] += (j + 0.5) / ns - 0.5
-                            covered += 1
-                if covered == 0:
-                    continue
-                ar = ag = ab = asum = 0.0
-                for k in range(m):
-                    if count[k] == 0:
-                        continue
-                    cr, cg, cb, s = _shade_point(cand[k], ccoef[k], sumx[k] / count[k], sumy[k] / count[k],
-                                                 perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals,
-                                                 lit, colors, color_index, uvs, uv_index, face_texture, texels,
-                                                 levels, meta)
-                    ar += count[k] * cr
-                    ag += count[k] * cg
-                    ab += count[k] * cb
-                    asum += count[k] * s
-                if want_rgb:
-                    rgb[view, r, c, 0] = encode8(ar / covered, start, threshold)
-                    rgb[view, r, c, 1] = encode8(ag / covered, start, threshold)
-                    rgb[view, r, c, 2] = encode8(ab / covered, start, threshold)
-                    rgb[view, r, c, 3] = int(255.0 * covered / total + 0.5)
-                if want_s:
-                    shaded[view, r, c] = int(255.0 * asum / total + 0.5)
+                if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
+                    continue      # off the pixel square
+                cand[m] = p
+                ccoef[m, :] = coef
+                count[m] = 0
+                sumx[m] = 0.0
+                sumy[m] = 0.0
+                m += 1
+            uncovered = _cover(ccoef, cand, first_new, m, ns, ring > 0, best_key, best_of, perspective,
+                               face_mode, cutoff, alphas, color_index, uvs, uv_index, face_texture, texels,
+                               levels, meta)
+            if uncovered == 0 or ring == 2:
+                break
+            # the next ring: the triangles across the edges of this one's
+            ring_to = nv
+            for vi in range(ring_from, ring_to):
+                for e in range(3):
+                    p = adjacent[visited[vi], e]
+                    if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
+                        stamp[p] = stamp_id
+                        visited[nv] = p
+                        nv += 1
+            ring_from = ring_to
+        if m == 0:
+            continue
+        # a sample no candidate covers (geometry finer than the pixels) is covered when the
+        # four pixel centres around it all hit, by the pixel's own triangle
+        own = -1
+        for k in range(m):
+            if cand[k] == t:
+                own = k
+        covered = 0
+        for j in range(ns):
+            for i in range(ns):
+                k = best_of[j * ns + i]
+                if k < 0 and own >= 0 and not (has_mode and face_mode[t] != 0):
+                    rr = r + 1 if j >= ns // 2 else r - 1
+                    cc = c + 1 if i >= ns // 2 else c - 1
+                    if 0 <= rr < h and 0 <= cc < w and ids[view, rr, c] >= 0 and ids[view, r, cc] >= 0 \
+                            and ids[view, rr, cc] >= 0:
+                        k = own
+                if k >= 0:
+                    count[k] += 1
+                    sumx[k] += (i + 0.5) / ns - 0.5
+                    sumy[k] += (j + 0.5) / ns - 0.5
+                    covered += 1
+        if covered == 0:
+            continue
+        ar = ag = ab = asum = 0.0
+        for k in range(m):
+            if count[k] == 0:
+                continue
+            cr, cg, cb, s = _shade_point(cand[k], ccoef[k], sumx[k] / count[k], sumy[k] / count[k],
+                                         perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals,
+                                         lit, colors, color_index, uvs, uv_index, face_texture, texels,
+                                         levels, meta)
+            ar += count[k] * cr
+            ag += count[k] * cg
+            ab += count[k] * cb
+            asum += count[k] * s
+        if want_rgb:
+            rgb[view, r, c, 0] = encode8(ar / covered, start, threshold)
+            rgb[view, r, c, 1] = encode8(ag / covered, start, threshold)
+            rgb[view, r, c, 2] = encode8(ab / covered, start, threshold)
+            rgb[view, r, c, 3] = int(255.0 * covered / total + 0.5)
+        if want_s:
+            shaded[view, r, c] = int(255.0 * asum / total + 0.5)
+    return stamp_id
 
 
 _area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _weights, _surface_alpha, _shade_point,
-                                              _continues, encode8),
+                                              _continues, _cover, encode8, _edge_pixels),
                          inline=(headlight, HELPERS[0], _project, _weights, _continues, encode8), error_model="numpy")

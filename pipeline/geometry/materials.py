@@ -23,6 +23,7 @@ import json
 import re
 import struct
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
@@ -197,6 +198,32 @@ def gltf_wrap(header: dict) -> tuple[int, int]:
         s = samplers[t["sampler"]] if "sampler" in t and t["sampler"] < len(samplers) else {}
         modes.add((GL_WRAPS.get(s.get("wrapS", 10497), 0), GL_WRAPS.get(s.get("wrapT", 10497), 0)))
     return modes.pop() if len(modes) == 1 else (0, 0)
+
+
+def referenced_files(data: bytes, path: Path) -> list[str]:
+    """The names (relative to the mesh's folder) of the files an OBJ or glTF/GLB reads besides
+    itself: an OBJ's ``mtllib`` libraries and their ``map_Kd`` textures, a glTF's external
+    ``buffers`` and ``images`` (not ``data:`` URIs). Libraries that cannot be read are named
+    but not followed."""
+    suffix = path.suffix.lower()
+    names: list[str] = []
+    if suffix == ".obj":
+        text = data.decode("utf-8", "replace")
+        for lib in re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
+            names.append(lib)
+            try:
+                mtl = (path.parent / lib).read_text("utf-8", "replace")
+            except OSError:
+                continue
+            for tex in re.findall(r"^\s*map_Kd\s+(.+?)\s*$", mtl, re.M):
+                names.append(tex if (path.parent / tex).exists() else tex.split()[-1])
+    elif suffix in (".gltf", ".glb"):
+        header = gltf_header(data, path)
+        for item in header.get("buffers", []) + header.get("images", []):
+            uri = item.get("uri")
+            if uri and not uri.startswith("data:"):
+                names.append(unquote(uri))
+    return sorted(set(names))
 
 
 def check_gltf_images(header: dict, data: bytes, path: Path, resolver) -> None:

@@ -61,6 +61,15 @@ def surface_points(vertices: np.ndarray, faces: np.ndarray, n: int, key: str, se
     return np.hstack([pts, nrm]).astype(np.float32)
 
 
+def _behind_blend(v: np.ndarray, faces: np.ndarray, renderer: DepthRenderer, appearance, cutout) -> np.ndarray:
+    """(views, H, W) int32: the opaque (not ``BLEND``) triangle behind each pixel centre, -1 none,
+    by index into ``faces``: what a ``BLEND`` surface is composited over in ``rgb``."""
+    keep = np.flatnonzero(appearance.face_mode != 2)
+    cut = None if cutout is None else (*(a[keep] for a in cutout[:4]), *cutout[4:])
+    _, ids = renderer.render_ids(v, faces[keep], cutout=cut)
+    return np.where(ids >= 0, keep[np.maximum(ids, 0)], -1).astype(np.int32)
+
+
 def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRenderer,
                  spec: DataSpec | None = None, sample_key: str = "", appearance=None) -> ObjectData:
     """Run the whole per-object path on a validated mesh (see :func:`pipeline.geometry.meshio.load_mesh`):
@@ -78,10 +87,13 @@ def process_mesh(vertices: np.ndarray, faces: np.ndarray, renderer: DepthRendere
         depth, ids = renderer.render_ids(v, faces)
     else:
         depth = renderer(v, faces)
+    behind = None
+    if "rgb" in spec.channels and appearance is not None and renderer.makes_ids and appearance.blends():
+        behind = _behind_blend(v, faces, renderer, appearance, cutout)
     depth8, hist, near, far = encode_depth_counts(depth, ranges=True)
     ent = entropy_from_counts(hist).astype(np.float32)
     channels = render_channels(depth, ids, v, faces, renderer.rig, spec.channels, appearance=appearance,
-                               rgb_shading=spec.rgb_shading, antialias=spec.antialias)
+                               rgb_shading=spec.rgb_shading, antialias=spec.antialias, behind=behind)
     points = surface_points(v, faces, spec.points, sample_key) if spec.points else None
     return ObjectData(voxels=vox, depth=depth8, entropy=ent, transform=transform, near=near, far=far,
                       channels=channels, points=points)

@@ -66,13 +66,14 @@ def edge_neighbours(faces: np.ndarray) -> np.ndarray:
 
 
 def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, look, rig,
-                  poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None):
+                  poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None, behind=None):
     """``(rgb (N, H, W, 4) uint8 or None, shaded (N, H, W) uint8 or None)`` of the views
     ``poses`` (N, 4, 4) of ``rig``, from the triangle behind each pixel centre ``ids`` (N, H, W)
     (-1: none) of the normalized mesh, its unit face ``normals`` (F, 3) and its colour
     ``look`` (an :class:`~pipeline.geometry.color.Appearance`), lit by the headlight or not;
     the module docstring's rule. ``cutout``: the packed pyramids of ``look`` (computed here
-    when None)."""
+    when None). ``behind`` (N, H, W) int32: the opaque triangle behind each pixel centre (the
+    raster of the mesh without its ``BLEND`` faces), which a ``BLEND`` surface is composited over."""
     n, h, w = ids.shape
     v = np.ascontiguousarray(vertices, np.float64)
     f = np.ascontiguousarray(faces, np.int64)
@@ -93,7 +94,8 @@ def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, norm
                    np.ascontiguousarray(look.face_texture if len(look.face_texture) else empty_f, np.int32),
                    np.ascontiguousarray(look.face_mode if len(look.face_mode) else np.zeros(0, np.int8), np.int8),
                    np.ascontiguousarray(look.cutoff if len(look.cutoff) else np.zeros(0, np.float32), np.float32),
-                   texels, levels, meta, ENCODE_START, ENCODE_FROM, SAMPLES, MAX_CANDIDATES, rgb, shaded)
+                   texels, levels, meta, ENCODE_START, ENCODE_FROM, SAMPLES, MAX_CANDIDATES, rgb, shaded,
+                   np.ascontiguousarray(behind if behind is not None else np.zeros((0, 0, 0), np.int32), np.int32))
     del nf
     return (rgb if want_rgb else None), (shaded if want_shaded else None)
 
@@ -309,7 +311,7 @@ def _continues(t, q, f, color_index, uv_index, face_texture, face_mode):  # prag
 
 def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, lit, colors,
                color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta, start,
-               threshold, ns, max_cand, rgb, shaded):  # pragma: no cover - runs compiled
+               threshold, ns, max_cand, rgb, shaded, behind):  # pragma: no cover - runs compiled
     n, h, w = ids.shape
     want_rgb, want_s = rgb.shape[0] > 0, shaded.shape[0] > 0
     has_mode = face_mode.shape[0] > 0
@@ -431,13 +433,13 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
         stamp_id = _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy,
                                 perspective, lit, colors, color_index, alphas, uvs, uv_index, face_texture,
                                 face_mode, cutoff, texels, levels, meta, start, threshold, ns, max_cand, rgb, shaded,
-                                coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp)
+                                coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp, behind)
 
 
 def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, lit,
                  colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta,
                  start, threshold, ns, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
-                 visited, stamp):  # pragma: no cover - runs compiled
+                 visited, stamp, behind):  # pragma: no cover - runs compiled
     """The edge pixels ``elist[:ne]`` (row, col) of view ``view``: the module docstring's samples.
     Returns the last stamp used (``stamp`` marks the triangles a pixel has visited)."""
     n, h, w = ids.shape
@@ -537,23 +539,47 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                     covered += 1
         if covered == 0:
             continue
-        ar = ag = ab = asum = 0.0
+        # premultiplied sums: an opaque triangle adds its colour per sample; a BLEND one adds
+        # alpha x its colour + (1 - alpha) x the opaque surface behind the pixel centre
+        ar = ag = ab = asum = weight = 0.0
+        behind_done = False
+        br = bg = bb = bcov = 0.0
         for k in range(m):
             if count[k] == 0:
                 continue
-            cr, cg, cb, s = _shade_point(cand[k], ccoef[k], sumx[k] / count[k], sumy[k] / count[k],
-                                         perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals,
-                                         lit, colors, color_index, uvs, uv_index, face_texture, texels,
+            p = cand[k]
+            x, y = sumx[k] / count[k], sumy[k] / count[k]
+            cr, cg, cb, s = _shade_point(p, ccoef[k], x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz,
+                                         normals, lit, colors, color_index, uvs, uv_index, face_texture, texels,
                                          levels, meta)
+            a = 1.0
+            if has_mode and face_mode[p] == 2:
+                w0, w1, w2 = _weights(ccoef[k], x, y, perspective)
+                a = min(max(_surface_alpha(p, w0, w1, w2, alphas, color_index, uvs, uv_index, face_texture, texels,
+                                           levels, meta), 0.0), 1.0)
+                if not behind_done:
+                    behind_done = True
+                    tb = behind[view, r, c] if behind.shape[0] > 0 else -1
+                    if tb >= 0 and _project(v, f, tb, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy,
+                                            cx, cy, perspective, c, r, coef):
+                        br, bg, bb, _ = _shade_point(tb, coef, 0.0, 0.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
+                                                     drx, dry, drz, normals, lit, colors, color_index, uvs, uv_index,
+                                                     face_texture, texels, levels, meta)
+                        bcov = 1.0
+                cr = a * cr + (1.0 - a) * bcov * br
+                cg = a * cg + (1.0 - a) * bcov * bg
+                cb = a * cb + (1.0 - a) * bcov * bb
+                a = a + (1.0 - a) * bcov
             ar += count[k] * cr
             ag += count[k] * cg
             ab += count[k] * cb
             asum += count[k] * s
-        if want_rgb:
-            rgb[view, r, c, 0] = encode8(ar / covered, start, threshold)
-            rgb[view, r, c, 1] = encode8(ag / covered, start, threshold)
-            rgb[view, r, c, 2] = encode8(ab / covered, start, threshold)
-            rgb[view, r, c, 3] = int(255.0 * covered / total + 0.5)
+            weight += count[k] * a
+        if want_rgb and weight > 0.0:
+            rgb[view, r, c, 0] = encode8(ar / weight, start, threshold)
+            rgb[view, r, c, 1] = encode8(ag / weight, start, threshold)
+            rgb[view, r, c, 2] = encode8(ab / weight, start, threshold)
+            rgb[view, r, c, 3] = int(255.0 * weight / total + 0.5)
         if want_s:
             shaded[view, r, c] = int(255.0 * asum / total + 0.5)
     return stamp_id

@@ -71,7 +71,7 @@ def decode_normals(image: np.ndarray) -> np.ndarray:
 
 def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndarray, faces: np.ndarray,
                     rig: Rig, channels: tuple[str, ...], views=None, appearance=None,
-                    rgb_shading: str = "none", antialias: bool = True) -> dict[str, np.ndarray]:
+                    rgb_shading: str = "none", antialias: bool = True, behind=None) -> dict[str, np.ndarray]:
     """Every channel of ``channels`` but ``depth``, from one render of the normalized mesh:
     z-depth (N, H, W) of views ``views`` of ``rig`` (default: all, in order) and the triangle
     behind each pixel, (N, H, W) int32, -1 for none (None if no channel needs it). One
@@ -80,7 +80,9 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     from the mesh's ``appearance`` (None: no colour) lit by ``rgb_shading``
     (:func:`pipeline.geometry.color.render_rgb`). ``antialias``: ``rgb`` and ``shaded`` are
     area averages (:mod:`pipeline.geometry.antialias`), else one sample at the pixel centre
-    like the others. The face normals are computed once, for every channel that needs them."""
+    like the others. The face normals are computed once, for every channel that needs them.
+    ``behind``: the opaque triangle behind each pixel, for ``BLEND`` surfaces
+    (:func:`~pipeline.geometry.color.render_rgb`)."""
     need_ids = any(c in channels for c in TRIANGLE_CHANNELS)
     if need_ids and ids is None:
         raise ValueError(f"{', '.join(c for c in channels if c in TRIANGLE_CHANNELS)} need the triangle ids")
@@ -89,7 +91,7 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     extra = {}
     if "rgb" in channels:
         extra["rgb"] = render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
-                                  rgb_shading, views, antialias=antialias, normals=fn)
+                                  rgb_shading, views, antialias=antialias, normals=fn, behind=behind)
     if "shaded" in channels and antialias:
         extra["shaded"] = area_channels(ids, vertices, faces, fn, Appearance.plain(), rig, poses, True,
                                         False, True)[1]

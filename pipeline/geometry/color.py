@@ -81,6 +81,10 @@ class Appearance:
         """A mesh without colour: :data:`DEFAULT_COLOR` everywhere."""
         return cls(colors=np.array([DEFAULT_COLOR], np.float32), colored=False)
 
+    def blends(self) -> bool:
+        """Whether any face is ``BLEND``."""
+        return bool(len(self.face_mode) and (self.face_mode == 2).any())
+
     def cutout(self) -> tuple | None:
         """The rasterizer's alpha test of the ``MASK`` faces (:func:`pipeline.geometry.raster.rasterize`):
         ``(cutoff (F,) (-1: not cut), corner UVs (F, 6), corner alphas (F, 3), texture (F,),
@@ -121,14 +125,16 @@ def rgba(texture: np.ndarray) -> np.ndarray:
 
 def render_rgb(depth: np.ndarray, ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
                appearance: Appearance, rig, shading: str = "none", views=None, antialias: bool = True,
-               normals: np.ndarray | None = None) -> np.ndarray:
+               normals: np.ndarray | None = None, behind: np.ndarray | None = None) -> np.ndarray:
     """(N, H, W, 4) uint8 sRGB + alpha: the ``rgb`` channel of views ``views`` of ``rig``
     (default: all), from their z-depth (N, H, W) and the triangle behind each pixel (N, H, W)
     int32 (-1: none) of the normalized mesh ``vertices`` (V, 3), ``faces`` (F, 3); the colour
     pipeline of the module docstring. ``antialias``: each pixel the area average of what it
     sees, alpha its coverage (:mod:`pipeline.geometry.antialias`); False: one sample at the
     pixel centre, the texture bilinear there, alpha the mask. ``normals``: the mesh's
-    :func:`~pipeline.geometry.shading.face_normals`, when the caller has them."""
+    :func:`~pipeline.geometry.shading.face_normals`, when the caller has them. ``behind``: the
+    opaque triangle behind each pixel (the raster without the ``BLEND`` faces), which ``BLEND``
+    surfaces are composited over (antialiased only; None: over the background)."""
     if shading not in SHADINGS:
         raise ValueError(f"unknown rgb shading {shading!r}; choose one of {', '.join(SHADINGS)}")
     poses = rig.poses() if views is None else rig.poses()[list(views)]
@@ -136,7 +142,8 @@ def render_rgb(depth: np.ndarray, ids: np.ndarray, vertices: np.ndarray, faces: 
     if normals is None and (lit or antialias):
         normals = face_normals(vertices, faces)
     if antialias:
-        return area_channels(ids, vertices, faces, normals, appearance, rig, poses, lit, True, False)[0]
+        return area_channels(ids, vertices, faces, normals, appearance, rig, poses, lit, True, False,
+                             behind=behind)[0]
     d = np.ascontiguousarray(depth, np.float32)
     n, h, w = d.shape
     fx, fy, cx, cy = rig.intrinsics()

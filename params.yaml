@@ -5,9 +5,11 @@ dataset:
   # embedded synthetic dataset that the `synthesize` stage makes; point it at a real
   # ModelNet10/40 folder (absolute, or relative to this file) to build that instead.
   root: data/synthetic
-  # Any other layout: a CSV (header path,class,split[,object_id]) or JSON Lines file under
+  # Any other layout: a CSV (header path,class,split[,object_id][,up]) or JSON Lines file under
   # root, its paths relative to root (docs/pipeline.md "Your own meshes"); null: the tree.
   listing: null
+  up: z             # the meshes' up axis: z (ModelNet) or y (ShapeNet's OBJ), turned to the project's +Z up;
+                    # glTF/GLB is +Y up by its spec and always turned; a listing row's up wins
 
 synthetic:          # the embedded default dataset (stage: synthesize)
   seed: 0

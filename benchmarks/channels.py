@@ -1,6 +1,6 @@
 """What the optional channels cost: the per-object path (load, normalize, voxelize, render,
 8-bit encode, entropy, every channel, PNG encode) with the default channels (the paper's
-8-bit depth alone), with ``rgb`` beside it, and with every channel (``rgb`` and the others),
+8-bit depth alone), with ``rgb`` beside it (antialiased, the default, and point-sampled), and with every channel (``rgb`` and the others),
 per mesh in one process, then an end-to-end ``render_split`` of each.
 
     python benchmarks/channels.py ../shared/modelnet-sample/ModelNet10 --split train --jobs 2
@@ -49,11 +49,13 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--rig", default="grid", help="views.rig (grid, circle-12, dodecahedron-20, a camera file)")
+    ap.add_argument("--no-split", action="store_true", help="the per-object table only")
     a = ap.parse_args()
     classes, entries = scan(a.root, a.split)
     entries = [e for e in entries if not e.error]
     specs = {"default (depth)": DataSpec(rig=Rig(rig=a.rig)),
              "depth + rgb": DataSpec(rig=Rig(rig=a.rig), channels=("depth", "rgb")),
+             "depth + rgb, point-sampled": DataSpec(rig=Rig(rig=a.rig), channels=("depth", "rgb"), antialias=False),
              "all channels": DataSpec(rig=Rig(rig=a.rig), channels=CHANNELS)}
     print(f"{len(entries)} meshes of {a.root} ({a.split}), rig {a.rig}, {Rig(rig=a.rig).n_views} views of "
           f"{Rig().image_size} px; channels: {', '.join(CHANNELS)}")
@@ -63,10 +65,12 @@ def main():
     for name, t in times.items():
         print(f"| {name} | {np.median(t):.1f} | {t.mean():.1f} |")
     base = times["default (depth)"]
-    for name in ("depth + rgb", "all channels"):
+    for name in ("depth + rgb", "depth + rgb, point-sampled", "all channels"):
         ratio = times[name] / base
         print(f"| {name} / default, per mesh | {np.median(ratio):.2f}x (max {ratio.max():.2f}x) | "
               f"{times[name].sum() / base.sum():.2f}x (of the sums) |")
+    if a.no_split:
+        return
     print(f"\nrender_split --jobs {a.jobs}, fresh workers, start-up included:")
     for name, spec in specs.items():
         with tempfile.TemporaryDirectory() as tmp:

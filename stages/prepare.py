@@ -12,7 +12,8 @@ def main(argv=None):
     ap.add_argument("--root", required=True, help="dataset root ROOT/<class>/<split>/<mesh> (params: dataset.root)")
     ap.add_argument("--out", required=True, help="folder for the <split>.json manifests")
     a = ap.parse_args(argv)
-    prepare(a.root, a.out, progress=False, listing=load_config().dataset.listing)
+    cfg = load_config()
+    prepare(a.root, a.out, progress=False, listing=cfg.dataset.listing, up=cfg.dataset.up)
 
 
 if __name__ == "__main__":

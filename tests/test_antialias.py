@@ -104,6 +104,8 @@ def test_geometric_channels_keep_their_pixels_with_antialiasing(modelnet10):
         off = render_channels(depth, ids, v, f, rig, chans, antialias=False)
         for c in ("metric_depth", "normals", "mask"):
             assert np.array_equal(on[c], off[c]), c
+        alone = {c: render_channels(depth, ids, v, f, rig, ("depth", c))[c] for c in ("rgb", "shaded")}
+        assert all(np.array_equal(alone[c], on[c]) for c in alone)     # one pass for both = each alone
         assert (on["rgb"][..., 3] != off["rgb"][..., 3]).any()       # the silhouettes are antialiased
         # where a pixel and its 8 neighbours see one triangle (no edge crosses it): the same centre sample
         one = np.stack([(ndimage.maximum_filter(m, 3) == m) & (ndimage.minimum_filter(m, 3) == m) & (m >= 0)
@@ -129,3 +131,31 @@ def test_gltf_stands_upright_and_a_map_kd_without_kd_is_the_texture(tmp_path):
                                     "f 1/1 2/2 3/3\n")
     _, _, look = load_mesh(tmp_path / "q.obj", appearance=True)
     assert np.allclose(look.colors[0], 1.0)          # not trimesh's default diffuse 0.4
+
+
+def test_the_up_axis_of_a_dataset_and_of_a_listing_row(tmp_path):
+    """dataset.up (and a listing row's up) turns a +Y-up mesh to +Z up; the content key follows."""
+    import trimesh
+
+    from pipeline.data.dataset import content_key, read_manifest_mesh, scan
+    from pipeline.data.listing import read_listing
+
+    root = tmp_path / "root"
+    (root / "a").mkdir(parents=True)
+    for name in ("tall_y.obj", "tall_z.obj"):
+        trimesh.creation.box((1.0, 3.0, 1.0)).export(root / "a" / name)
+    (root / "list.csv").write_text("path,class,split,up\na/tall_y.obj,a,train,y\na/tall_z.obj,a,train,\n")
+    classes, entries = scan(root, "train", listed=read_listing(root, root / "list.csv"))
+    by = {e.path: e for e in entries}
+    assert by["a/tall_y.obj"].up == "y" and by["a/tall_z.obj"].up is None
+    _, v, _ = read_manifest_mesh(root, "a/tall_y.obj", by["a/tall_y.obj"].sha256, up=by["a/tall_y.obj"].up)
+    assert (v.max(0) - v.min(0))[2] == pytest.approx(3.0)
+    _, v, _ = read_manifest_mesh(root, "a/tall_z.obj", by["a/tall_z.obj"].sha256)
+    assert (v.max(0) - v.min(0))[1] == pytest.approx(3.0)
+    assert content_key(by["a/tall_y.obj"]) != by["a/tall_y.obj"].sha256
+    (root / "list.csv").write_text("path,class,split\na/tall_y.obj,a,train\na/tall_z.obj,a,train\n")
+    _, entries = scan(root, "train", listed=read_listing(root, root / "list.csv"), up="y")   # the dataset's
+    assert all(e.up == "y" for e in entries)
+    (root / "list.csv").write_text("path,class,split,up\na/tall_y.obj,a,train,x\n")
+    with pytest.raises(Exception, match="unknown up axis 'x'"):
+        read_listing(root, root / "list.csv")

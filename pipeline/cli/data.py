@@ -135,7 +135,7 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             root_dir = _resolve_root(root, cfg, params_path)
             listed = read_listing(root_dir, root_dir / cfg.dataset.listing) if cfg.dataset.listing else None
             prepared = Prepared(root_dir, split.value, *scan(root_dir, split.value, jobs=run.jobs or -1,
-                                                             progress=not quiet, listed=listed))
+                                                             progress=not quiet, listed=listed, up=cfg.dataset.up))
         split_out = _join(out, split.value)
         m = build_split(prepared, split_out, spec, run, limit=limit, progress=not quiet, wait=wait,
                         log=lambda msg: typer.echo(msg, err=True), object_cache=object_cache)
@@ -172,7 +172,7 @@ def prepare(root: Optional[Path] = typer.Option(None, help="Dataset root (defaul
     cfg = _config(params_path)
     try:
         prepare_splits(_resolve_root(root, cfg, params_path), out, jobs=jobs, log=typer.echo,
-                       listing=listing or cfg.dataset.listing)
+                       listing=listing or cfg.dataset.listing, up=cfg.dataset.up)
     except DatasetError as e:
         _fail(str(e))
 

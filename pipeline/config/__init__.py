@@ -19,6 +19,7 @@ from pathlib import Path
 from ..core.errors import DatasetError
 from ..geometry.channels import check_channels
 from ..geometry.color import SHADINGS
+from ..geometry.meshio import UP_AXES
 from ..geometry.render import RENDERERS, TRIANGLE_BACKENDS
 from ..geometry.rig import Rig
 from ..geometry.voxelize import GRID, PAD, padded_size
@@ -55,10 +56,15 @@ class DatasetConfig:
     """``dataset``: the meshes. ``root`` (relative to params.yaml): a ModelNet-style folder
     ``ROOT/<class>/<split>/*.off``, or, with ``listing``, the folder the listing's paths are
     relative to; ``listing``: a CSV or JSON Lines file under ``root`` (path relative to it)
-    with the columns path, class, split and optionally object_id (:mod:`pipeline.data.listing`)."""
+    with the columns path, class, split and optionally object_id and up (:mod:`pipeline.data.listing`);
+    ``up``: the meshes' up axis (a row's ``up`` wins), turned into the project's +Z up."""
 
     root: str = "data/synthetic"
     listing: str | None = None
+    up: str = "z"             # the meshes' up axis, z or y (ShapeNet's OBJ); glTF is always +Y up, turned to +Z
+
+    def __post_init__(self):
+        _choice("dataset", "up", self.up, UP_AXES)
 
 
 @dataclass(frozen=True)

@@ -37,23 +37,26 @@ class Entry:
     n_faces: int | None = None
     error: str | None = None  # why the mesh cannot be used, if it cannot
     files: list | None = None  # the other files it reads (MTL, textures, buffers): [path, sha256], sorted
+    up: str | None = None      # the file's up axis when not z (meshio.UP_AXES)
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        if not d["files"]:
-            del d["files"]      # a mesh that reads no other file keeps the record it always had
+        for k in ("files", "up"):
+            if not d[k]:
+                del d[k]        # a z-up mesh that reads no other file keeps the record it always had
         return d
 
 
 def content_key(entry: dict | Entry) -> str:
     """What an object's bytes depend on among the inputs: the mesh file's sha256 alone when it
-    reads no other file, else the sha256 of it and of every file it reads (its ``files``). The
+    reads no other file and is +Z up, else the sha256 of it, of every file it reads (its
+    ``files``) and its up axis. The
     object cache, a resumed build and a grown dataset key objects by it, so a texture changed
     in place renders that object again."""
     e = entry.to_dict() if isinstance(entry, Entry) else entry
-    if not e.get("files"):
+    if not e.get("files") and not e.get("up"):
         return e["sha256"]
-    return hashlib.sha256(json.dumps([e["sha256"], e["files"]]).encode()).hexdigest()
+    return hashlib.sha256(json.dumps([e["sha256"], e.get("files") or [], e.get("up") or "z"]).encode()).hexdigest()
 
 
 def side_files(root: Path, path: Path, data: bytes) -> list | None:
@@ -117,7 +120,7 @@ def read_prepared(path: str | Path) -> Prepared:
 
 
 def prepare(root: str | Path, out: str | Path, jobs: int = 0, progress: bool = True, log=print,
-            listing: str | Path | None = None) -> list[Path]:
+            listing: str | Path | None = None, up: str = "z") -> list[Path]:
     """Scan every split of ``root`` (or of ``listing``, a file under it) and write
     ``out/<split>.json``; entries of an earlier manifest whose file is unchanged (same path
     and sha256) are reused, not re-read."""
@@ -126,17 +129,19 @@ def prepare(root: str | Path, out: str | Path, jobs: int = 0, progress: bool = T
     for split in SPLITS:
         mpath = Path(out) / f"{split}.json"
         previous = [e.to_dict() for e in read_prepared(mpath).entries] if mpath.is_file() else None
-        classes, entries = scan(root, split, jobs=jobs or -1, previous=previous, progress=progress, listed=listed)
+        classes, entries = scan(root, split, jobs=jobs or -1, previous=previous, progress=progress, listed=listed,
+                                up=up)
         paths.append(write_prepared(mpath, Prepared(Path(root), split, classes, entries)))
         bad = sum(1 for e in entries if e.error)
         log(f"{split}: {len(entries)} files, {bad} unusable, {len(classes)} classes -> {mpath}")
     return paths
 
 
-def describe(root: Path, item: Listed, classes: list[str], previous: dict | None = None) -> Entry:
-    """Manifest entry of one mesh; a previous entry with the same path and sha256 is reused."""
+def describe(root: Path, item: Listed, classes: list[str], previous: dict | None = None, up: str = "z") -> Entry:
+    """Manifest entry of one mesh; a previous entry with the same path and sha256 is reused.
+    ``up``: the dataset's up axis, for a mesh whose listing row names none."""
     base = dict(object_id=item.object_id, class_name=item.class_name, label=classes.index(item.class_name),
-                split=item.split, path=item.path)
+                split=item.split, path=item.path, up=None if (item.up or up) == "z" else (item.up or up))
     path = root / item.path
     try:
         item.path.encode("utf-8")
@@ -176,9 +181,11 @@ def tree_items(root: Path, split: str) -> tuple[list[str], list[Listed]]:
 
 
 def scan(root: str | Path, split: str, jobs: int = 1, previous: list[dict] | None = None,
-         progress: bool = False, listed: dict[str, list[Listed]] | None = None) -> tuple[list[str], list[Entry]]:
+         progress: bool = False, listed: dict[str, list[Listed]] | None = None,
+         up: str = "z") -> tuple[list[str], list[Entry]]:
     """``(classes, entries)`` of one split, from the ModelNet tree under ``root`` or from
     ``listed`` (:func:`pipeline.data.listing.read_listing`); unusable meshes carry ``error``.
+    ``up``: the meshes' up axis (``dataset.up``; a listing row's ``up`` wins).
 
     In a tree, duplicate object ids within a split (or unsafe ones) are an error of the
     dataset, reported on the entry (a listing refuses them outright).
@@ -193,7 +200,7 @@ def scan(root: str | Path, split: str, jobs: int = 1, previous: list[dict] | Non
         classes, items = sorted({m.class_name for ms in listed.values() for m in ms}), listed[split]
     prev = {e["path"]: e for e in (previous or [])}
     it = Parallel(n_jobs=jobs, return_as="generator")(
-        delayed(describe)(root, m, classes, prev.get(m.path)) for m in items)
+        delayed(describe)(root, m, classes, prev.get(m.path), up) for m in items)
     entries = list(tqdm(it, total=len(items), desc=f"scan {split}", unit="file", disable=not progress or None))
     seen: dict[str, str] = {}
     for e in entries:
@@ -217,12 +224,13 @@ def safe_join(root: str | Path, rel: str) -> Path:
 
 
 def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | None = None,
-                       appearance: bool = False):
+                       appearance: bool = False, up: str | None = None):
     """The mesh a manifest entry names, as it was when the manifest was made:
     ``(path, vertices (V,3) float64, faces (F,3) int64)`` of ``root / rel`` (see :func:`safe_join`),
     with ``appearance`` also its colour (:func:`pipeline.geometry.meshio.load_mesh`).
 
-    ``data``: the file's bytes when already read (textures are still read beside the file). Raises :class:`SourceChangedError` when the
+    ``up``: the entry's up axis (None: z). ``data``: the file's bytes when already read (textures
+    are still read beside the file). Raises :class:`SourceChangedError` when the
     bytes' sha256 is not ``sha256`` (the file changed since), :class:`MeshError` naming the file
     when it cannot be read or parsed.
     """
@@ -232,6 +240,6 @@ def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | No
         raise SourceChangedError(f"{path}: the mesh changed since the manifest was made (sha256 differs; "
                                  f"run the prepare stage again)")
     if appearance:
-        return (path, *load_mesh(path, data, appearance=True))
-    v, f = load_mesh(path, data)
+        return (path, *load_mesh(path, data, appearance=True, up=up or "z"))
+    v, f = load_mesh(path, data, up=up or "z")
     return path, v, f

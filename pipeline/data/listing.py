@@ -29,7 +29,9 @@ from ..config import SPLITS
 from ..core.errors import DatasetError
 
 MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
-LISTING_COLUMNS = ("path", "class", "split")   # and, optionally, object_id
+from ..geometry.meshio import UP_AXES  # noqa: E402
+
+LISTING_COLUMNS = ("path", "class", "split")   # and, optionally, object_id and up (z or y)
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class Listed:
     class_name: str
     split: str
     object_id: str
+    up: str | None = None   # the mesh file's up axis when its row says (z or y); None: the dataset's
 
 
 def derive_id(path: str, class_name: str, split: str) -> str:
@@ -99,7 +102,7 @@ def _rows(listing: Path):
     missing = [c for c in LISTING_COLUMNS if c not in (reader.fieldnames or [])]
     if missing:
         raise DatasetError(f"{listing}: the header lacks the column(s) {', '.join(missing)} "
-                           f"(a listing has path, class, split and optionally object_id)")
+                           f"(a listing has path, class, split and optionally object_id and up)")
     for row in reader:
         yield reader.line_num, {k: (v or "") for k, v in row.items() if k is not None}
 
@@ -127,7 +130,10 @@ def read_listing(root: str | Path, listing: str | Path) -> dict[str, list[Listed
             raise DatasetError(f"{where}: object id {oid!r} of {path} is also the id of {seen[split, oid]} "
                                f"in the {split} split (ids must be unique; give an object_id column)")
         seen[split, oid] = path
-        out[split].append(Listed(path, cls, split, oid))
+        up = row.get("up", "").strip().lower() or None
+        if up not in (None, *UP_AXES):
+            raise DatasetError(f"{where}: unknown up axis {up!r}; choose from {', '.join(UP_AXES)}")
+        out[split].append(Listed(path, cls, split, oid, up))
     for items in out.values():
         items.sort(key=lambda m: (m.class_name, m.path))
     return out

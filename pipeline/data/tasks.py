@@ -72,7 +72,8 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
         return reject(entry["error"])
     try:
         _, v, f, *look = read_manifest_mesh(root, entry["path"], entry["sha256"], data,
-                                            appearance="rgb" in spec.channels or cutouts_possible(entry["path"]))
+                                            appearance="rgb" in spec.channels or cutouts_possible(entry["path"]),
+                                            up=entry.get("up"))
         obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"],
                            appearance=look[0] if look else None)
     except MeshError as e:

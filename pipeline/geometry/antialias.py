@@ -70,7 +70,8 @@ def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, norm
     """``(rgb (N, H, W, 4) uint8 or None, shaded (N, H, W) uint8 or None)`` of the views
     ``poses`` (N, 4, 4) of ``rig``, from the triangle behind each pixel centre ``ids`` (N, H, W)
     (-1: none) of the normalized mesh, its unit face ``normals`` (F, 3) and its colour
-    ``look`` (an :class:`~pipeline.geometry.color.Appearance`), lit by the headlight or not;
+    ``look`` (an :class:`~pipeline.geometry.color.Appearance`), its colour lit by the headlight
+    or not (``shaded`` is the headlight term whatever ``lit`` says);
     the module docstring's rule. ``cutout``: the packed pyramids of ``look`` (computed here
     when None). ``behind`` (N, H, W) int32: the opaque triangle behind each pixel centre (the
     raster of the mesh without its ``BLEND`` faces), which a ``BLEND`` surface is composited over."""
@@ -87,7 +88,7 @@ def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, norm
     _area_kernel()(np.ascontiguousarray(ids, np.int32), v, f, np.ascontiguousarray(normals, np.float64), adjacent,
                    np.ascontiguousarray(poses[:, :3, :3], np.float64),
                    np.ascontiguousarray(poses[:, :3, 3], np.float64), float(fx), float(fy), float(cx), float(cy),
-                   rig.projection == "perspective", lit,
+                   rig.projection == "perspective", 2 if lit else (1 if want_shaded else 0),
                    np.ascontiguousarray(look.colors, np.float32), np.ascontiguousarray(look.color_index, np.int32),
                    _alphas(look), np.ascontiguousarray(look.uvs, np.float32),
                    np.ascontiguousarray(look.uv_index, np.int32),
@@ -179,12 +180,12 @@ def _surface_alpha(t, b0, b1, b2, alphas, color_index, uvs, uv_index, face_textu
     return a
 
 
-def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals, lit, colors,
+def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals, light, colors,
                  color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
     """Linear ``(r, g, b, shade)`` of projected triangle ``t`` at screen offset (x, y) from its
     pixel's centre: corner colours × the texture filtered over the pixel's footprint (the UV
-    step to the next column and row), × the headlight when ``lit`` (``shade``: the headlight
-    term, 1 unlit)."""
+    step to the next column and row), × the headlight when ``light`` is 2 (``shade``: the
+    headlight term when ``light`` > 0, else 1)."""
     b0, b1, b2 = _weights(coef, x, y, perspective)
     b0, b1 = min(max(b0, 0.0), 1.0), min(max(b1, 0.0), 1.0)
     b2 = 1.0 - b0 - b1
@@ -213,11 +214,12 @@ def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, 
         tr, tg, tb, _ = filtered(texels, levels, meta, k, u, vv, dux, dvx, duy, dvy)
         cr, cg, cb = cr * tr, cg * tg, cb * tb
     s = 1.0
-    if lit:
+    if light > 0:
         rx, ry, rz = dx0 + x * dcx + y * drx, dy0 + x * dcy + y * dry, dz0 + x * dcz + y * drz
         s = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) /
                       math.sqrt(rx * rx + ry * ry + rz * rz))
-        cr, cg, cb = cr * s, cg * s, cb * s
+        if light == 2:
+            cr, cg, cb = cr * s, cg * s, cb * s
     return cr, cg, cb, s
 
 
@@ -309,7 +311,7 @@ def _continues(t, q, f, color_index, uv_index, face_texture, face_mode):  # prag
     return False
 
 
-def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, lit, colors,
+def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light, colors,
                color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta, start,
                threshold, ns, max_cand, rgb, shaded, behind):  # pragma: no cover - runs compiled
     n, h, w = ids.shape
@@ -380,7 +382,7 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
                     else:
                         ok = _continues(t, q, f, color_index, uv_index, face_texture, face_mode)
                         memo_t[link], memo_q[link], memo_ok[link] = t, q, ok
-                    if ok and lit:
+                    if ok and light > 0:
                         rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
                         norm = math.sqrt(rx * rx + ry * ry + rz * rz)
                         s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
@@ -415,7 +417,7 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
                                        fx, fy, cx, cy, perspective, c, r, coef)
                 if uniform and last_ok:
                     cr, cg, cb, s = _shade_point(t, coef, 0.0, 0.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
-                                                 drx, dry, drz, normals, lit, colors, color_index, uvs, uv_index,
+                                                 drx, dry, drz, normals, light, colors, color_index, uvs, uv_index,
                                                  face_texture, texels, levels, meta)
                     if want_rgb:
                         rgb[view, r, c, 0] = encode8(cr, start, threshold)
@@ -431,12 +433,12 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
                 elist[ne, 1] = c
                 ne += 1
         stamp_id = _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy,
-                                perspective, lit, colors, color_index, alphas, uvs, uv_index, face_texture,
+                                perspective, light, colors, color_index, alphas, uvs, uv_index, face_texture,
                                 face_mode, cutoff, texels, levels, meta, start, threshold, ns, max_cand, rgb, shaded,
                                 coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp, behind)
 
 
-def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, lit,
+def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light,
                  colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta,
                  start, threshold, ns, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
                  visited, stamp, behind):  # pragma: no cover - runs compiled
@@ -550,7 +552,7 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
             p = cand[k]
             x, y = sumx[k] / count[k], sumy[k] / count[k]
             cr, cg, cb, s = _shade_point(p, ccoef[k], x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz,
-                                         normals, lit, colors, color_index, uvs, uv_index, face_texture, texels,
+                                         normals, light, colors, color_index, uvs, uv_index, face_texture, texels,
                                          levels, meta)
             a = 1.0
             if has_mode and face_mode[p] == 2:
@@ -563,7 +565,7 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                     if tb >= 0 and _project(v, f, tb, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy,
                                             cx, cy, perspective, c, r, coef):
                         br, bg, bb, _ = _shade_point(tb, coef, 0.0, 0.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
-                                                     drx, dry, drz, normals, lit, colors, color_index, uvs, uv_index,
+                                                     drx, dry, drz, normals, light, colors, color_index, uvs, uv_index,
                                                      face_texture, texels, levels, meta)
                         bcov = 1.0
                 cr = a * cr + (1.0 - a) * bcov * br

@@ -89,10 +89,15 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     fn = face_normals(vertices, faces) if need_ids else np.zeros((0, 3))
     poses = rig.poses() if views is None else rig.poses()[list(views)]
     extra = {}
-    if "rgb" in channels:
+    if "rgb" in channels and "shaded" in channels and antialias:   # one antialiased pass for both
+        look = appearance or Appearance.plain()
+        extra["rgb"], extra["shaded"] = area_channels(ids, vertices, faces, fn, look, rig, poses,
+                                                      rgb_shading == "headlight" or not look.colored, True, True,
+                                                      behind=behind)
+    elif "rgb" in channels:
         extra["rgb"] = render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
                                   rgb_shading, views, antialias=antialias, normals=fn, behind=behind)
-    if "shaded" in channels and antialias:
+    if "shaded" in channels and antialias and "shaded" not in extra:
         extra["shaded"] = area_channels(ids, vertices, faces, fn, Appearance.plain(), rig, poses, True,
                                         False, True)[1]
     want = [c for c in channels if c not in ("depth", *extra)]

@@ -32,9 +32,6 @@ from .color import DEFAULT_COLOR, GL_WRAPS, Appearance
 from .srgb import SRGB8_TO_LINEAR
 
 
-Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])   # (x, y, z) -> (x, -z, y), Blender's
-
-
 def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tuple = (0, 0),
                colours: bool = True, no_kd: frozenset = frozenset()):
     """``(vertices (V, 3) float64, faces (F, 3) int64, Appearance)`` of a trimesh ``Scene``:

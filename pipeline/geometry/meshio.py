@@ -265,7 +265,11 @@ def validate(vertices: np.ndarray, faces: np.ndarray, path=None) -> tuple[np.nda
     raise MeshError(path, "zero surface area: every triangle is degenerate")
 
 
-def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = False):
+UP_AXES = ("z", "y")   # the up axis of a mesh file: z (ModelNet, the project's frame) or y (ShapeNet's OBJ)
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])   # (x, y, z) -> (x, -z, y), Blender's
+
+
+def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = False, up: str = "z"):
     """Load and validate a mesh file: ``(vertices (V,3) float64, faces (F,3) int64)``.
 
     ``.off`` goes through :func:`parse_off`; other formats (OBJ, PLY, STL, GLB...)
@@ -274,19 +278,28 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
     and gives its format; textures are read from its folder). With ``appearance`` also the
     mesh's colour, an :class:`~pipeline.geometry.color.Appearance`
     (:mod:`pipeline.geometry.materials`): a texture that is missing or cannot be decoded is a
-    :class:`MeshError` naming the mesh and the file.
+    :class:`MeshError` naming the mesh and the file. ``up``: the file's up axis (``z`` or ``y``,
+    :data:`UP_AXES`), turned into the project's +Z up; glTF/GLB is +Y up by its specification
+    and always turned, whatever ``up`` says.
     """
     from .color import Appearance
 
     path = Path(path)
     data = read_bytes(path) if data is None else data
     if path.suffix.lower() == ".off":
-        if not appearance:
+        if not appearance and up == "z":
             return validate(*parse_off(data, path), path)
+        if not appearance:
+            v, f = parse_off(data, path)
+            return validate(v @ Y_UP_TO_Z_UP.T, f, path) if up == "y" else validate(v, f, path)
         v, f, vc, fc = parse_off(data, path, colours=True)
         look = _off_appearance(f, vc, fc)
     else:
         v, f, look = _load_trimesh(data, path, appearance)
+    if up not in UP_AXES:
+        raise ValueError(f"unknown up axis {up!r}; choose from {', '.join(UP_AXES)}")
+    if up == "y" and path.suffix.lower() not in (".glb", ".gltf"):
+        v = v @ Y_UP_TO_Z_UP.T
     v, f = validate(v, f, path)
     return (v, f, look or Appearance.plain()) if appearance else (v, f)
 
@@ -326,7 +339,7 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False):
     v, f, look = materials.scene_mesh(scene, path, linear_vertex_colors=fmt in ("glb", "gltf"),
                                       wrap=materials.gltf_wrap(header), colours=appearance, no_kd=no_kd)
     if fmt in ("glb", "gltf"):   # glTF is +Y up; the project's frame is +Z up (Blender's importer turns it so)
-        v = v @ materials.Y_UP_TO_Z_UP.T
+        v = v @ Y_UP_TO_Z_UP.T
     return v, f, look
 
 

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
 MAX_ANISO = 16      # probes along the footprint's major axis, at most
@@ -29,34 +30,68 @@ LOD_BIAS = 0.5      # levels: half a level coarser than log2(footprint) (chosen 
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 
+def level_sizes(h: int, w: int) -> list[tuple[int, int]]:
+    """The (height, width) of every level of an h × w pyramid: halved (rounded up) down to 1 × 1."""
+    sizes = [(h, w)]
+    while h > 1 or w > 1:
+        h, w = (h + 1) // 2 if h > 1 else 1, (w + 1) // 2 if w > 1 else 1
+        sizes.append((h, w))
+    return sizes
+
+
 def mip_pyramid(texture: np.ndarray, wrap: tuple = (0, 0)) -> list[np.ndarray]:
     """The levels of an (H, W, 4) uint8 texture (sRGB colour, linear alpha), as (h, w, 4)
-    uint16 linear light, from H × W down to 1 × 1; ``wrap`` ``(wrap_s, wrap_t)``
-    (:data:`pipeline.geometry.color.WRAPS` indices) says how an odd row or column is padded."""
-    t = np.asarray(texture, np.uint8)
-    level = np.empty(t.shape[:2] + (4,), np.float32)
-    level[..., :3] = LINEAR16[t[..., :3]]
-    level[..., 3] = t[..., 3].astype(np.float32) * 257.0
-    levels = [level]
-    while level.shape[0] > 1 or level.shape[1] > 1:
-        level = _halve(level, wrap)
-        levels.append(level)
-    return [np.round(x).astype(np.uint16) for x in levels]
+    uint16 linear light, from H × W down to 1 × 1 (:func:`level_sizes`); ``wrap``
+    ``(wrap_s, wrap_t)`` (:data:`pipeline.geometry.color.WRAPS` indices) says how an odd row or
+    column is padded: repeat takes the first, clamp and mirror the last."""
+    t = np.ascontiguousarray(texture, np.uint8)
+    sizes = level_sizes(*t.shape[:2])
+    flat = np.empty(sum(a * b for a, b in sizes) * 4, np.uint16)
+    _pyramid_kernel()(t, LINEAR16, int(wrap[0]), int(wrap[1]), flat)
+    out, off = [], 0
+    for a, b in sizes:
+        out.append(flat[off:off + a * b * 4].reshape(a, b, 4))
+        off += a * b * 4
+    return out
 
 
-def _halve(level: np.ndarray, wrap: tuple) -> np.ndarray:
-    """The next level: 2×2 box averages (a side of 1 stays 1; an odd side padded first)."""
-    for axis, mode in ((0, wrap[1]), (1, wrap[0])):
-        n = level.shape[axis]
-        if n > 1 and n % 2:
-            extra = np.take(level, [0 if mode == 0 else n - 1], axis=axis)   # repeat: the first; clamp, mirror: the last
-            level = np.concatenate([level, extra], axis=axis)
-    h, w = level.shape[:2]
-    if h > 1:
-        level = 0.5 * (level[0::2] + level[1::2])
-    if w > 1:
-        level = 0.5 * (level[:, 0::2] + level[:, 1::2])
-    return level
+def _pyramid_loop(t, lut, ws, wt, out):  # pragma: no cover - runs compiled
+    """Every level into ``out`` (flat, level after level): level 0 decoded, each next the 2×2
+    box average of the one before (in float, rounded once per level), an odd side padded."""
+    h, w = t.shape[0], t.shape[1]
+    cur = np.empty((h, w, 4), np.float32)
+    for r in range(h):
+        for c in range(w):
+            for k in range(3):
+                cur[r, c, k] = lut[t[r, c, k]]
+            cur[r, c, 3] = t[r, c, 3] * 257.0
+    off = 0
+    while True:
+        for r in range(h):
+            for c in range(w):
+                for k in range(4):
+                    out[off + (r * w + c) * 4 + k] = np.uint16(min(max(cur[r, c, k] + 0.5, 0.0), 65535.0))
+        off += h * w * 4
+        if h == 1 and w == 1:
+            break
+        nh, nw = (h + 1) // 2 if h > 1 else 1, (w + 1) // 2 if w > 1 else 1
+        nxt = np.empty((nh, nw, 4), np.float32)
+        for r in range(nh):
+            r0 = 2 * r if h > 1 else 0
+            r1 = r0 + 1 if h > 1 else 0
+            if r1 >= h:
+                r1 = 0 if wt == 0 else h - 1
+            for c in range(nw):
+                c0 = 2 * c if w > 1 else 0
+                c1 = c0 + 1 if w > 1 else 0
+                if c1 >= w:
+                    c1 = 0 if ws == 0 else w - 1
+                for k in range(4):
+                    nxt[r, c, k] = 0.25 * (cur[r0, c0, k] + cur[r0, c1, k] + cur[r1, c0, k] + cur[r1, c1, k])
+        cur, h, w = nxt, nh, nw
+
+
+_pyramid_kernel = lazy_njit(_pyramid_loop)
 
 
 def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -94,7 +94,7 @@ def _make(root: Path, entry: dict, spec: DataSpec) -> np.ndarray:
     from ..data.dataset import read_manifest_mesh
     from ..geometry.normalize import normalize
 
-    _, v, f = read_manifest_mesh(root, entry["path"], entry["sha256"])
+    _, v, f = read_manifest_mesh(root, entry["path"], entry["sha256"], up=entry.get("up"))
     v, _ = normalize(v, f, spec.frame.normalize)
     return pack_grids(turned_grids(v, f, spec))
 

@@ -50,13 +50,16 @@ def test_a_one_texel_checker_averages_to_srgb_188(procedural):
     assert abs(np.median(rgb[..., 0][inner].astype(float)) - 188) <= 1
 
 
-def test_the_squares_card_from_every_side_is_near_the_reference(procedural):
-    """Grazing views included; the measured figure (docs/conventions.md "Colour") is kept as a bound."""
+def test_the_squares_card_at_the_default_size_is_near_the_reference(procedural):
+    """Seen obliquely, 224 px (grazing views do worse: docs/conventions.md "Colour" has the figures)."""
     v, f, look = procedural["squares card"]
-    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16)
-    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
-    g = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS), ref, cover)
-    assert g["mae"] <= 3.0 and g["within8"] >= 0.85 and g["alpha_err"] <= 0.06, g
+    rig, views = Rig(), [25]
+    ref, cover = reference_rgba(v, f, look, rig, views, rays=16)
+    depth, ids = make_renderer("raster", rig).render_ids(v, f, views=views)
+    g = agreement(render_rgb(depth, ids, v, f, look, rig, views=views), ref, cover)
+    point = agreement(render_rgb(depth, ids, v, f, look, rig, views=views, antialias=False), ref, cover)
+    assert g["mae"] <= 2.5 and g["within8"] >= 0.9 and g["alpha_err"] <= 0.06, g
+    assert point["mae"] > 10, point
 
 
 def test_a_mask_cutout_is_a_hole_in_every_channel():

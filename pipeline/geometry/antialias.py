@@ -4,9 +4,10 @@ The default (``render.antialias: true``; docs/conventions.md "Colour"). The geom
 channels (depth, metric depth, normals, mask) stay one sample at the pixel centre; these two
 image channels are, per pixel:
 
-* **inside a surface** (the pixel's triangle and its 8 neighbours' are one triangle or
-  triangles that continue it: sharing an edge, the same texture and alpha mode, the same
-  corner colours and texture coordinates along that edge, and, lit, a shade within 1/510):
+* **inside a surface** (the pixel and its 8 neighbours see one surface patch,
+  :func:`surface_patches`: triangles joined across edges along which colour, texture
+  coordinates, texture and alpha mode continue, at depths within ``DEPTH_STEP`` of the
+  pixel's, and, lit, at a shade within 1/510 of it):
   one sample at the pixel centre, its texture filtered over the pixel's footprint
   (:func:`pipeline.geometry.texture.filtered`: mip-mapped, anisotropic);
 * **where an edge crosses** (a silhouette, an occlusion, a crease under the headlight, a
@@ -43,11 +44,13 @@ from .texture import HELPERS, bilinear, filtered
 
 SAMPLES = 8          # per axis at an edge pixel: 64 samples
 MAX_CANDIDATES = 96  # triangles tested per edge pixel, at most
+DEPTH_STEP = 0.02    # neighbour pixels farther apart in depth (object units) are an occlusion edge
 
 
 def edge_neighbours(faces: np.ndarray) -> np.ndarray:
     """(F, 3) int32: the triangle across each edge (edge ``e`` joins corners ``e`` and
-    ``(e + 1) % 3``) sharing both corner indices, -1 for none (a border, or an edge of more
+    ``(e + 1) % 3``) sharing both corner indices (give the faces by vertex position to join
+    split vertices), -1 for none (a border, or an edge of more
     than two triangles: its first other one)."""
     f = np.asarray(faces, np.int64)
     n = len(f)
@@ -65,7 +68,40 @@ def edge_neighbours(faces: np.ndarray) -> np.ndarray:
     return out.reshape(n, 3).astype(np.int32)
 
 
-def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, look, rig,
+def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, look) -> np.ndarray:
+    """(F,) int64: the patch of each triangle, the connected parts of the mesh whose colour is
+    continuous: triangles joined across an edge (``adjacent``, by vertex position ``weld``)
+    with the same texture and alpha mode and the same colour and texture coordinates at both
+    corners of the edge (a UV seam, a material border or a crease of face colours splits them)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, np.int64)
+    n = len(f)
+    t = np.repeat(np.arange(n), 3)
+    e = np.tile(np.arange(3), n)
+    q = adjacent.reshape(-1).astype(np.int64)
+    ok = q >= 0
+    t, e, q = t[ok], e[ok], q[ok]
+    for per_face in (look.face_texture, look.face_mode):
+        if len(per_face):
+            keep = np.asarray(per_face)[t] == np.asarray(per_face)[q]
+            t, e, q = t[keep], e[keep], q[keep]
+    wq = weld[f[q]]                                   # (E, 3) the neighbour's corners by position
+    for step in (0, 1):
+        corner = (e + step) % 3
+        at = f[t, corner]
+        j = np.argmax(wq == weld[at][:, None], axis=1)
+        same = np.ones(len(t), bool)
+        for index, values in ((look.color_index, look.colors), (look.uv_index, look.uvs)):
+            if len(index):
+                same &= np.all(values[index[t, corner]] == values[index[q, j]], axis=1)
+        t, e, q, wq = t[same], e[same], q[same], wq[same]
+    graph = coo_matrix((np.ones(len(t), np.int8), (t, q)), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, look, rig,
                   poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None, behind=None):
     """``(rgb (N, H, W, 4) uint8 or None, shaded (N, H, W) uint8 or None)`` of the views
     ``poses`` (N, 4, 4) of ``rig``, from the triangle behind each pixel centre ``ids`` (N, H, W)
@@ -78,14 +114,17 @@ def area_channels(ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray, norm
     n, h, w = ids.shape
     v = np.ascontiguousarray(vertices, np.float64)
     f = np.ascontiguousarray(faces, np.int64)
-    adjacent = edge_neighbours(f)
+    weld = np.unique(v, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)   # split vertices joined
+    adjacent = edge_neighbours(weld[f])
+    patch = surface_patches(f, weld, adjacent, look)
     texels, levels, meta = texture.pack_pyramids(look.textures, look.wraps) if cutout is None else cutout
     fx, fy, cx, cy = rig.intrinsics()
     rgb = np.zeros((n, h, w, 4) if want_rgb else (0, 0, 0, 4), np.uint8)
     shaded = np.zeros((n, h, w) if want_shaded else (0, 0, 0), np.uint8)
     nf = len(f)
     empty_f = np.zeros(0, np.int32)
-    _area_kernel()(np.ascontiguousarray(ids, np.int32), v, f, np.ascontiguousarray(normals, np.float64), adjacent,
+    _area_kernel()(np.ascontiguousarray(ids, np.int32), np.ascontiguousarray(depth, np.float32), v, f, patch,
+                   np.ascontiguousarray(normals, np.float64), adjacent,
                    np.ascontiguousarray(poses[:, :3, :3], np.float64),
                    np.ascontiguousarray(poses[:, :3, 3], np.float64), float(fx), float(fy), float(cx), float(cy),
                    rig.projection == "perspective", 2 if lit else (1 if want_shaded else 0),
@@ -290,28 +329,7 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
     return left
 
 
-def _continues(t, q, f, color_index, uv_index, face_texture, face_mode):  # pragma: no cover - runs compiled
-    """Whether triangle ``q`` continues ``t``'s colour: ``q >= 0`` shares a corner with ``t``, with
-    the same colour and UV rows there, the same texture and the same alpha mode."""
-    if q < 0:
-        return False
-    if face_texture.shape[0] > 0 and face_texture[q] != face_texture[t]:
-        return False
-    if face_mode.shape[0] > 0 and face_mode[q] != face_mode[t]:
-        return False
-    for i in range(3):
-        for j in range(3):
-            if f[t, i] != f[q, j]:
-                continue
-            if color_index.shape[0] > 0 and color_index[t, i] != color_index[q, j]:
-                continue
-            if uv_index.shape[0] > 0 and uv_index[t, i] != uv_index[q, j]:
-                continue
-            return True
-    return False
-
-
-def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light, colors,
+def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light, colors,
                color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta, start,
                threshold, ns, max_cand, rgb, shaded, behind):  # pragma: no cover - runs compiled
     n, h, w = ids.shape
@@ -380,7 +398,7 @@ def _area_loop(ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspe
                     elif memo_t[link] == t and memo_q[link] == q:
                         ok = memo_ok[link]
                     else:
-                        ok = _continues(t, q, f, color_index, uv_index, face_texture, face_mode)
+                        ok = patch[t] == patch[q] and abs(depth[view, r, c] - depth[view, rr, cc]) <= DEPTH_STEP
                         memo_t[link], memo_q[link], memo_ok[link] = t, q, ok
                     if ok and light > 0:
                         rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
@@ -588,5 +606,5 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
 
 
 _area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _weights, _surface_alpha, _shade_point,
-                                              _continues, _cover, encode8, _edge_pixels),
-                         inline=(headlight, HELPERS[0], _project, _weights, _continues, encode8), error_model="numpy")
+                                              _cover, encode8, _edge_pixels),
+                         inline=(headlight, HELPERS[0], _project, _weights, encode8), error_model="numpy")

@@ -91,14 +91,14 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     extra = {}
     if "rgb" in channels and "shaded" in channels and antialias:   # one antialiased pass for both
         look = appearance or Appearance.plain()
-        extra["rgb"], extra["shaded"] = area_channels(ids, vertices, faces, fn, look, rig, poses,
+        extra["rgb"], extra["shaded"] = area_channels(ids, depth, vertices, faces, fn, look, rig, poses,
                                                       rgb_shading == "headlight" or not look.colored, True, True,
                                                       behind=behind)
     elif "rgb" in channels:
         extra["rgb"] = render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
                                   rgb_shading, views, antialias=antialias, normals=fn, behind=behind)
     if "shaded" in channels and antialias and "shaded" not in extra:
-        extra["shaded"] = area_channels(ids, vertices, faces, fn, Appearance.plain(), rig, poses, True,
+        extra["shaded"] = area_channels(ids, depth, vertices, faces, fn, Appearance.plain(), rig, poses, True,
                                         False, True)[1]
     want = [c for c in channels if c not in ("depth", *extra)]
     if not want:

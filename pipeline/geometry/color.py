@@ -142,7 +142,7 @@ def render_rgb(depth: np.ndarray, ids: np.ndarray, vertices: np.ndarray, faces: 
     if normals is None and (lit or antialias):
         normals = face_normals(vertices, faces)
     if antialias:
-        return area_channels(ids, vertices, faces, normals, appearance, rig, poses, lit, True, False,
+        return area_channels(ids, depth, vertices, faces, normals, appearance, rig, poses, lit, True, False,
                              behind=behind)[0]
     d = np.ascontiguousarray(depth, np.float32)
     n, h, w = d.shape

@@ -26,7 +26,7 @@ from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
 MAX_ANISO = 16      # probes along the footprint's major axis, at most
-LOD_BIAS = 0.5      # levels: half a level coarser than log2(footprint) (chosen against the suite's reference)
+LOD_BIAS = 0.0      # levels: log2 of the footprint per probe, as OpenGL (tried against the suite's reference: -0.5 to 1)
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 

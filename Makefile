@@ -1,4 +1,4 @@
-# The two commands (README "Set up, run, test"). Each sets up what it needs first
+# The two commands (README "Two commands"). Each sets up what it needs first
 # (scripts/setup.sh: system libraries, then the package at the versions of
 # requirements.lock), and skips that when nothing it depends on changed.
 PY ?= python3

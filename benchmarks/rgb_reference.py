@@ -1,5 +1,5 @@
-"""The rgb channel beside an independent renderer, on real coloured meshes: every view of each
-mesh rendered by the raster (``render_rgb``) and by pyrender's OpenGL flat shader (unlit) with
+"""The point-sampled rgb channel (``render.antialias: false``) beside an independent renderer,
+on real coloured meshes: every view of each mesh rendered by the raster (``render_rgb``) and by pyrender's OpenGL flat shader (unlit) with
 the same cameras, and how they agree.
 
     python benchmarks/rgb_reference.py MESH_OR_FOLDER... [--size 224] [--rig grid]
@@ -57,7 +57,7 @@ def main():
             continue
         v, _ = normalize(v, f)
         depth, ids = raster.render_ids(v, f)
-        ours = render_rgb(depth, ids, v, f, look, rig)
+        ours = render_rgb(depth, ids, v, f, look, rig, antialias=False)   # pyrender samples pixel centres too
         ref = gl.flat_colour(v, f, look)
         whole = rgb_agreement(ours, ref)
         per = [rgb_agreement(ours[k:k + 1], ref[k:k + 1]) for k in range(len(ours))]

@@ -15,7 +15,7 @@ train_entropy:          # the sparse first layers + fused Adam: ~3x the objects/
   lr: 0.0005
   schedule: onecycle
   workers: 0
-  precision: fp32       # bf16 is slower for this network (benchmarks/train_throughput.py)
+  precision: fp32       # bf16 is slower for this network (a study: docs/history.md)
 
 train_classifier:
   backbone: convnet     # 44 M multiply-adds per 56x56 view
@@ -73,7 +73,7 @@ cpu:
     train_classifier:
       precision: bf16   # bf16 autocast + channels-last (~2x fp32 on such a CPU)
     train_shape:
-      precision: bf16   # ~1.6x fp32 (benchmarks/shape_trunks.py)
+      precision: bf16   # ~1.6x fp32 (a study: docs/history.md)
   fp32:
     train_classifier:
       precision: fp32

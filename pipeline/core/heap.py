@@ -6,7 +6,7 @@ the top of the heap back once more than twice that lies free. A training step al
 and frees its activations, tens of MiB each at a batch of 64 views of 56², so by default
 every step faults in and zero-fills fresh pages: the view classifier's fp32 step spent
 7 % of its CPU time in the kernel doing so and trained 11 % fewer views/s than with the
-heap kept (a study, docs/performance.md "Training").
+heap kept (``benchmarks/heap.py``).
 """
 
 from __future__ import annotations

@@ -21,6 +21,20 @@ from .core.errors import DatasetError
 from .core.timing import TIME_LINE
 
 STAGE_LINE = re.compile(r"^(?:Running stage|Stage) '([^']+)'")
+#: what DVC says of a stage: it runs, it is restored from the run cache, or it is up to date
+STAGE_STATUS = ((re.compile(r"^Running stage '([^']+)'"), "ran"),
+                (re.compile(r"^Stage '([^']+)' is cached - skipping run"), "run cache"),
+                (re.compile(r"^Stage '([^']+)' didn't change, skipping"), "up to date"))
+
+
+def stage_status(line: str) -> tuple[str, str] | None:
+    """``(stage, "ran" | "run cache" | "up to date")`` of one line of ``dvc repro`` / ``dvc exp
+    run`` output, or None for any other line."""
+    for pattern, status in STAGE_STATUS:
+        m = pattern.match(line)
+        if m:
+            return m.group(1), status
+    return None
 
 #: what ``more-data experiment`` runs: the paper's system (the data, its card and checks, the
 #: entropy, utility and shape networks, the classifier, ``evaluate``) ...
@@ -129,14 +143,18 @@ def _check_sections(path: Path, profile: dict, params: dict) -> None:
 def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=print,
                    times_path: str | Path = "data/experiment-times.json", profile_cpu: str | None = None) -> dict:
     """``dvc exp run [-n NAME] -S ... [TARGETS]``, its output passed through; returns and writes
-    ``{"stages": {stage: seconds}, "phases": {stage: {phase: seconds}}, "total_s": ..., "machine": ...,
+    ``{"stages": {stage: seconds}, "status": {stage: "ran" | "run cache" | "up to date"},
+    "phases": {stage: {phase: seconds}}, "total_s": ..., "machine": ...,
     "cpu": this CPU's kind, "profile_cpu": the kind whose profile keys were applied, "isa_limits":
-    :func:`isa_limits`, "table3": true or why not, "command": [...]}``: the phases are the stages' ``time <phase>: <s> s`` lines
-    (:mod:`pipeline.core.timing`), summed per stage. Raises on failure."""
+    :func:`isa_limits`, "table3": true or why not, "command": [...]}``: ``stages`` holds the wall
+    time of each stage that ran (DVC's run cache and an up-to-date stage cost no stage time:
+    ``status`` says which each was, :func:`stage_status`); the phases are the stages' ``time
+    <phase>: <s> s`` lines (:mod:`pipeline.core.timing`), summed per stage. Raises on failure."""
     cmd = ["dvc", "exp", "run"] + (["-n", name] if name else []) + [a for s in sets for a in ("-S", s)] + targets
     echo("$ " + " ".join(cmd))
     t0 = time.time()
     starts: list[tuple[str, float]] = []
+    status: dict[str, str] = {}
     phases: dict[str, dict[str, float]] = {}
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1) as p:
         for line in p.stdout:
@@ -145,6 +163,9 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
             m = STAGE_LINE.match(line)
             if m:
                 starts.append((m.group(1), time.time()))
+            said = stage_status(line)
+            if said:
+                status[said[0]] = said[1]
             t = TIME_LINE.match(line)
             if t and starts:
                 got = phases.setdefault(starts[-1][0], {})
@@ -155,14 +176,15 @@ def run_experiment(sets: list[str], name: str | None, targets: list[str], echo=p
         raise DatasetError(f"dvc exp run failed (exit {rc}); its output is above")
     stages = {}
     for (stage, t), nxt in zip(starts, starts[1:] + [("", end)]):
-        stages[stage] = round(stages.get(stage, 0.0) + nxt[1] - t, 1)
+        if status.get(stage) == "ran":
+            stages[stage] = round(stages.get(stage, 0.0) + nxt[1] - t, 1)
     from .bench import machine
 
     kind = cpu_kind()
-    table3 = "table3" in stages or any(s.startswith(("train_fraction", "train_object_fraction")) for s in stages)
+    table3 = "table3" in status or any(s.startswith(("train_fraction", "train_object_fraction")) for s in status)
     result = {"command": cmd, "machine": machine(), "cpu": kind, "profile_cpu": profile_cpu or kind,
               "isa_limits": isa_limits(), "table3": table3 or "not run (more-data experiment --table3 adds it)",
-              "stages": stages, "phases": phases, "total_s": round(end - t0, 1)}
+              "stages": stages, "status": status, "phases": phases, "total_s": round(end - t0, 1)}
     Path(times_path).parent.mkdir(parents=True, exist_ok=True)
     Path(times_path).write_text(json.dumps(result, indent=2) + "\n")
     times_png(result, Path(times_path).with_suffix(".png"))

@@ -293,6 +293,32 @@ def test_experiment_runs_the_dag_as_a_dvc_experiment(project, tmp_path):
     assert times["table3"] is True and "Table 3: not run" not in out
     assert {"train_fraction@third", "train_object_fraction@twentieth", "table3"} <= set(times["stages"])
     assert "Stage 'train_classifier' didn't change, skipping" in out   # the system's stages are done already
+    assert times["status"]["train_classifier"] == "up to date" and "train_classifier" not in times["stages"]
+    assert times["status"]["table3"] == "ran"
     t3 = json.loads((project / "data" / "table3" / "metrics.json").read_text())
     width4 = json.loads((project / "data" / "models" / "classifier" / "metrics.json").read_text())
     assert t3["train_fraction"]["1"]["class_acc"] == width4["test_class_acc"]
+
+
+def test_the_experiment_record_says_how_dvc_treated_each_stage(tmp_path, monkeypatch):
+    """A resumed experiment: one stage run, one from DVC's run cache, one up to date; the record
+    says which, and only the stage that ran has a wall time. DVC's own lines, from a stand-in
+    ``dvc`` on PATH."""
+    from pipeline.experiment import run_experiment, stage_status
+
+    assert stage_status("Running stage 'train_classifier':") == ("train_classifier", "ran")
+    assert stage_status("Stage 'render@test' is cached - skipping run, checking out outputs") == \
+        ("render@test", "run cache")
+    assert stage_status("Stage 'prepare' didn't change, skipping") == ("prepare", "up to date")
+    assert stage_status("Updating lock file 'dvc.lock'") is None
+    fake = tmp_path / "bin" / "dvc"
+    fake.parent.mkdir()
+    fake.write_text("#!/bin/sh\necho \"Stage 'prepare' didn't change, skipping\"\n"
+                    "echo \"Stage 'render@test' is cached - skipping run, checking out outputs\"\n"
+                    "sleep 0.3\necho \"Running stage 'evaluate':\"\necho 'time evaluate setup: 0.1 s'\nsleep 0.3\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}:{os.environ['PATH']}")
+    rec = run_experiment([], None, ["evaluate"], echo=lambda _: None, times_path=tmp_path / "times.json")
+    assert rec["status"] == {"prepare": "up to date", "render@test": "run cache", "evaluate": "ran"}
+    assert set(rec["stages"]) == {"evaluate"} and 0.2 <= rec["stages"]["evaluate"] <= rec["total_s"]
+    assert json.loads((tmp_path / "times.json").read_text())["status"] == rec["status"]

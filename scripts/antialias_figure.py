@@ -28,9 +28,10 @@ from tests.raycast_reference import assets, reference_rgba  # noqa: E402
 
 def over_checker(rgba: np.ndarray) -> np.ndarray:
     h, w = rgba.shape[:2]
-    chk = ((np.arange(h)[:, None] // 8 + np.arange(w)[None, :] // 8) % 2) * 40 + 150
+    odd = ((np.arange(h)[:, None] // 8 + np.arange(w)[None, :] // 8) % 2)[..., None]
+    chk = np.where(odd, [70, 100, 170], [40, 60, 120])      # blue: apart from any grey
     a = rgba[..., 3:4] / 255.0
-    return (rgba[..., :3] * a + chk[..., None] * (1 - a)).astype(np.uint8)
+    return (rgba[..., :3] * a + chk * (1 - a)).astype(np.uint8)
 
 
 def main():
@@ -60,8 +61,10 @@ def main():
               "area averages (the default)": render_rgb(depth, ids, v, f, look, rig, views=[a.view])[0],
               "reference: 16×16 rays per pixel": reference_rgba(v, f, look, rig, [a.view], 16)[0][0]}
     alpha = images["reference: 16×16 rays per pixel"][..., 3]
+    from scipy import ndimage
+
     edge = np.argwhere((alpha > 0) & (alpha < 255))
-    inner = np.argwhere(alpha == 255)
+    inner = [np.unravel_index(np.argmax(ndimage.distance_transform_edt(alpha == 255)), alpha.shape)]
     c = a.crop
     crops = []
     for pts in (edge, inner):

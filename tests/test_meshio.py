@@ -67,6 +67,8 @@ def test_other_formats_via_trimesh(tmp_path, ext):
     trimesh.Trimesh(v, f, process=False).export(path)
     v2, f2 = load_mesh(path)
     assert len(f2) == 12
+    if ext == "glb":      # glTF is +Y up: read into the project's +Z up, (x, y, z) -> (x, -z, y)
+        v = v @ np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]).T
     np.testing.assert_allclose(v2.min(0), v.min(0), atol=1e-6)
     np.testing.assert_allclose(v2.max(0), v.max(0), atol=1e-6)
 

@@ -18,17 +18,17 @@ stages:
       - pipeline/data/__init__.py
       - pipeline/data/synthetic.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - stages/__init__.py
     params:
@@ -51,17 +51,17 @@ stages:
       - pipeline/data/dataset.py
       - pipeline/data/listing.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - stages/__init__.py
       - ${dataset.root}
@@ -102,13 +102,10 @@ stages:
         - pipeline/data/store.py
         - pipeline/data/tasks.py
         - pipeline/geometry/__init__.py
+        - pipeline/geometry/antialias.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
-        - pipeline/geometry/antialias.py
-        - pipeline/geometry/shading.py
-        - pipeline/geometry/srgb.py
-        - pipeline/geometry/texture.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
         - pipeline/geometry/materials.py
@@ -117,7 +114,10 @@ stages:
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/shading.py
+        - pipeline/geometry/srgb.py
         - pipeline/geometry/surface.py
+        - pipeline/geometry/texture.py
         - pipeline/geometry/voxelize.py
         - stages/__init__.py
         - data/manifest/${item}.json
@@ -153,19 +153,19 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - stages/__init__.py
       - data/shards/train
@@ -191,13 +191,10 @@ stages:
       - pipeline/data/shards.py
       - pipeline/data/verify.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -205,6 +202,9 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - stages/__init__.py
       - data/shards/train
@@ -233,19 +233,19 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
@@ -311,19 +311,19 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
@@ -407,19 +407,19 @@ stages:
         - pipeline/data/listing.py
         - pipeline/data/shards.py
         - pipeline/geometry/__init__.py
+        - pipeline/geometry/antialias.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
-        - pipeline/geometry/antialias.py
-        - pipeline/geometry/shading.py
-        - pipeline/geometry/srgb.py
-        - pipeline/geometry/texture.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/shading.py
+        - pipeline/geometry/srgb.py
+        - pipeline/geometry/texture.py
         - pipeline/geometry/voxelize.py
         - pipeline/learn/__init__.py
         - pipeline/learn/augment.py
@@ -501,19 +501,19 @@ stages:
         - pipeline/data/listing.py
         - pipeline/data/shards.py
         - pipeline/geometry/__init__.py
+        - pipeline/geometry/antialias.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
-        - pipeline/geometry/antialias.py
-        - pipeline/geometry/shading.py
-        - pipeline/geometry/srgb.py
-        - pipeline/geometry/texture.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/shading.py
+        - pipeline/geometry/srgb.py
+        - pipeline/geometry/texture.py
         - pipeline/geometry/voxelize.py
         - pipeline/learn/__init__.py
         - pipeline/learn/augment.py
@@ -592,19 +592,19 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
@@ -671,19 +671,19 @@ stages:
       - pipeline/data/listing.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
@@ -753,13 +753,10 @@ stages:
       - pipeline/data/process.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -768,7 +765,10 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
       - pipeline/geometry/surface.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/augment.py
@@ -844,13 +844,10 @@ stages:
       - pipeline/data/process.py
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -861,7 +858,10 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
       - pipeline/geometry/surface.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/adaptive.py
@@ -948,17 +948,17 @@ stages:
       - pipeline/core/fileio.py
       - pipeline/core/jit.py
       - pipeline/geometry/__init__.py
+      - pipeline/geometry/antialias.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
-      - pipeline/geometry/antialias.py
-      - pipeline/geometry/shading.py
-      - pipeline/geometry/srgb.py
-      - pipeline/geometry/texture.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/shading.py
+      - pipeline/geometry/srgb.py
+      - pipeline/geometry/texture.py
       - pipeline/geometry/voxelize.py
       - pipeline/learn/__init__.py
       - pipeline/learn/table3.py

@@ -120,12 +120,14 @@ def test_geometric_channels_keep_their_pixels_with_antialiasing(modelnet10):
 def test_gltf_stands_upright_and_a_map_kd_without_kd_is_the_texture(tmp_path):
     import trimesh
 
-    box = trimesh.creation.box((1.0, 3.0, 1.0))      # tall along +Y: glTF's up
+    box = trimesh.creation.box((1.0, 3.0, 1.0))      # tall along +Y: glTF's up, standing on y = 0
+    box.apply_translation((0.0, 1.5, 0.0))
     path = tmp_path / "tall.glb"
     box.export(path)
     v, f = load_mesh(path)
     extent = v.max(0) - v.min(0)
     assert extent[2] == pytest.approx(3.0) and extent[1] == pytest.approx(1.0)   # now tall along +Z
+    assert v[:, 2].min() == pytest.approx(0.0, abs=1e-9)          # standing on z = 0, not hanging below
     tex = np.random.default_rng(1).integers(0, 256, (8, 8, 3)).astype(np.uint8)
     from PIL import Image
     Image.fromarray(tex).save(tmp_path / "t.png")

@@ -187,6 +187,34 @@ def _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, f
     return True
 
 
+def _ray_steps(rot, view, fx, fy, cx, cy, perspective):  # pragma: no cover - runs compiled
+    """The (unnormalized) ray of view ``view`` through pixel (row, col) + (y, x) is
+    ``b + (col + x) dc + (row + y) dr``: returns ``b, dc, dr`` as nine scalars (orthographic:
+    the view direction, and no steps)."""
+    r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
+    r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
+    r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
+    if not perspective:
+        return -r02, -r12, -r22, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return ((0.5 - cx) / fx * r00 - (0.5 - cy) / fy * r01 - r02, (0.5 - cx) / fx * r10 - (0.5 - cy) / fy * r11 - r12,
+            (0.5 - cx) / fx * r20 - (0.5 - cy) / fy * r21 - r22, r00 / fx, r10 / fx, r20 / fx,
+            -r01 / fy, -r11 / fy, -r21 / fy)
+
+
+def _joined(t, q, dt, dq, patch, normals, light, rx, ry, rz):  # pragma: no cover - runs compiled
+    """Whether neighbour pixels that see triangles ``t`` and ``q`` (-1: none) at depths ``dt``,
+    ``dq`` see one continuous surface: the same patch, depths within ``DEPTH_STEP``, and, lit
+    (``light`` > 0), shades within 1/510 along the ray ``(rx, ry, rz)``."""
+    if t < 0 or q < 0 or patch[t] != patch[q] or abs(dt - dq) > DEPTH_STEP:
+        return False
+    if light == 0:
+        return True
+    norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+    s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
+    s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
+    return abs(s1 - s2) <= 1.0 / 510.0
+
+
 def _weights(coef, x, y, perspective):  # pragma: no cover - runs compiled
     """The perspective-correct barycentric weights at screen offset (x, y) of a projected triangle."""
     l0 = coef[0] * x + coef[1] * y + coef[2]
@@ -329,6 +357,35 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
     return left
 
 
+def _mark_edges(view, ids, depth, patch, normals, light, face_mode, r_lo, r_hi, c_lo, c_hi, bx, by, bz, dcx, dcy, dcz,
+                drx, dry, drz, edge):  # pragma: no cover - runs compiled
+    """``edge`` (H, W) over rows ``r_lo..r_hi``, columns ``c_lo..c_hi`` of view ``view``: True at
+    both ends of a link (to the right, down-left, down, down-right) whose two pixels do not see
+    one continuous surface (:func:`_joined`; outside the image: the background), and at pixels
+    of a ``MASK`` or ``BLEND`` triangle."""
+    n, h, w = ids.shape
+    has_mode = face_mode.shape[0] > 0
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
+            edge[r, c] = False
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
+            t = ids[view, r, c]
+            if t >= 0 and has_mode and face_mode[t] != 0:
+                edge[r, c] = True
+            rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
+            for link in range(4):
+                rr = r if link == 0 else r + 1
+                cc = c + 1 if link == 0 or link == 3 else (c - 1 if link == 1 else c)
+                inside = rr < h and 0 <= cc < w
+                q = ids[view, rr, cc] if inside else -1
+                if q != t and not _joined(t, q, depth[view, r, c], depth[view, rr, cc] if inside else 0.0,
+                                          patch, normals, light, rx, ry, rz):
+                    edge[r, c] = True
+                    if inside:
+                        edge[rr, cc] = True
+
+
 def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light, colors,
                color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta, start,
                threshold, ns, max_cand, rgb, shaded, behind):  # pragma: no cover - runs compiled
@@ -355,16 +412,7 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
         r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
         r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
         ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
-        # the ray (unnormalized) through pixel (row, col) + (y, x): d0 + col * dc + row * dr (+ x dc + y dr)
-        if perspective:
-            bx = (0.5 - cx) / fx * r00 - (0.5 - cy) / fy * r01 - r02
-            by = (0.5 - cx) / fx * r10 - (0.5 - cy) / fy * r11 - r12
-            bz = (0.5 - cx) / fx * r20 - (0.5 - cy) / fy * r21 - r22
-            dcx, dcy, dcz = r00 / fx, r10 / fx, r20 / fx
-            drx, dry, drz = -r01 / fy, -r11 / fy, -r21 / fy
-        else:
-            bx, by, bz = -r02, -r12, -r22
-            dcx = dcy = dcz = drx = dry = drz = 0.0
+        bx, by, bz, dcx, dcy, dcz, drx, dry, drz = _ray_steps(rot, view, fx, fy, cx, cy, perspective)
         # the rows and columns that hold hits, and one more around them
         r_lo, r_hi, c_lo, c_hi = h, -1, w, -1
         for r in range(h):
@@ -374,42 +422,8 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
                     c_lo, c_hi = min(c_lo, c), max(c_hi, c)
         r_lo, r_hi = max(r_lo - 1, 0), min(r_hi + 1, h - 1)
         c_lo, c_hi = max(c_lo - 1, 0), min(c_hi + 1, w - 1)
-        # edge pixels: an end of a link (to the right, down-left, down, down-right) whose two
-        # pixels do not see one continuous surface; the last pair tested is remembered per link
-        for r in range(r_lo, r_hi + 1):
-            for c in range(c_lo, c_hi + 1):
-                edge[r, c] = False
-        memo_t = np.full(4, -2, np.int64)
-        memo_q = np.full(4, -2, np.int64)
-        memo_ok = np.zeros(4, np.bool_)
-        for r in range(r_lo, r_hi + 1):
-            for c in range(c_lo, c_hi + 1):
-                t = ids[view, r, c]
-                if t >= 0 and has_mode and face_mode[t] != 0:
-                    edge[r, c] = True
-                for link in range(4):
-                    rr = r if link == 0 else r + 1
-                    cc = c + 1 if link == 0 or link == 3 else (c - 1 if link == 1 else c)
-                    q = ids[view, rr, cc] if rr < h and 0 <= cc < w else -1
-                    if q == t:
-                        continue
-                    if t < 0 or q < 0:
-                        ok = False
-                    elif memo_t[link] == t and memo_q[link] == q:
-                        ok = memo_ok[link]
-                    else:
-                        ok = patch[t] == patch[q] and abs(depth[view, r, c] - depth[view, rr, cc]) <= DEPTH_STEP
-                        memo_t[link], memo_q[link], memo_ok[link] = t, q, ok
-                    if ok and light > 0:
-                        rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
-                        norm = math.sqrt(rx * rx + ry * ry + rz * rz)
-                        s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
-                        s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
-                        ok = abs(s1 - s2) <= 1.0 / 510.0
-                    if not ok:
-                        edge[r, c] = True
-                        if rr < h and 0 <= cc < w:
-                            edge[rr, cc] = True
+        _mark_edges(view, ids, depth, patch, normals, light, face_mode, r_lo, r_hi, c_lo, c_hi,
+                    bx, by, bz, dcx, dcy, dcz, drx, dry, drz, edge)
         last_t, last_r, last_c, last_ok = -1, 0, 0, False
         ne = 0
         for r in range(r_lo, r_hi + 1):
@@ -471,15 +485,7 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
     r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
     r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
     ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
-    if perspective:
-        bx = (0.5 - cx) / fx * r00 - (0.5 - cy) / fy * r01 - r02
-        by = (0.5 - cx) / fx * r10 - (0.5 - cy) / fy * r11 - r12
-        bz = (0.5 - cx) / fx * r20 - (0.5 - cy) / fy * r21 - r22
-        dcx, dcy, dcz = r00 / fx, r10 / fx, r20 / fx
-        drx, dry, drz = -r01 / fy, -r11 / fy, -r21 / fy
-    else:
-        bx, by, bz = -r02, -r12, -r22
-        dcx = dcy = dcz = drx = dry = drz = 0.0
+    bx, by, bz, dcx, dcy, dcz, drx, dry, drz = _ray_steps(rot, view, fx, fy, cx, cy, perspective)
     for e_ in range(ne):
         r, c = elist[e_, 0], elist[e_, 1]
         t = ids[view, r, c]
@@ -605,6 +611,8 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
     return stamp_id
 
 
-_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _weights, _surface_alpha, _shade_point,
-                                              _cover, encode8, _edge_pixels),
-                         inline=(headlight, HELPERS[0], _project, _weights, encode8), error_model="numpy")
+_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ray_steps, _joined, _weights,
+                                              _surface_alpha, _shade_point, _cover, encode8, _mark_edges,
+                                              _edge_pixels),
+                         inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _weights, encode8),
+                         error_model="numpy")

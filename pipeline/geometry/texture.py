@@ -142,27 +142,12 @@ def bilinear(texels, levels, row, ws, wt, u, v):  # pragma: no cover - runs comp
     return r, g, b, a
 
 
-def trilinear(texels, levels, meta, k, u, v, lam):  # pragma: no cover - runs compiled
-    """Linear RGBA of texture ``k`` at ``(u, v)`` and level of detail ``lam`` (0: level 0)."""
-    first, count, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3]
-    if not lam > 0.0:
-        return bilinear(texels, levels, first, ws, wt, u, v)
-    if lam >= count - 1:
-        return bilinear(texels, levels, first + count - 1, ws, wt, u, v)
-    lo = int(lam)
-    t = lam - lo
-    r0, g0, b0, a0 = bilinear(texels, levels, first + lo, ws, wt, u, v)
-    if t == 0.0:
-        return r0, g0, b0, a0
-    r1, g1, b1, a1 = bilinear(texels, levels, first + lo + 1, ws, wt, u, v)
-    return r0 + t * (r1 - r0), g0 + t * (g1 - g0), b0 + t * (b1 - b0), a0 + t * (a1 - a0)
-
-
 def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no cover - runs compiled
     """Linear RGBA of texture ``k`` averaged over a pixel's footprint: at ``(u, v)``, with the
     UV derivatives along the pixel's column (``dux, dvx``) and row (``duy, dvy``); anisotropic
-    trilinear (the module docstring)."""
-    first = meta[k, 0]
+    trilinear (the module docstring). One flat loop over probes and the two levels around
+    the level of detail (no nested calls: the kernels inline it)."""
+    first, count, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3]
     h0, w0 = levels[first, 1], levels[first, 2]
     # the footprint's two axes in texels of level 0
     ax, ay, bx, by = dux * w0, dvx * h0, duy * w0, dvy * h0
@@ -171,23 +156,36 @@ def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no c
         major, minor, mu, mv = la, lb, dux, dvx
     else:
         major, minor, mu, mv = lb, la, duy, dvy
-    if not major > 1.0:
-        return trilinear(texels, levels, meta, k, u, v, 0.0)
-    n = MAX_ANISO if minor * MAX_ANISO <= major else int(math.ceil(major / minor))
-    if n < 1:
-        n = 1
-    lam = math.log2(major / n) + LOD_BIAS
-    if n == 1:
-        return trilinear(texels, levels, meta, k, u, v, lam)
+    n, lo, t = 1, 0, 0.0
+    if major > 1.0:
+        n = MAX_ANISO if minor * MAX_ANISO <= major else max(int(math.ceil(major / minor)), 1)
+        lam = math.log2(major / n) + LOD_BIAS
+        if lam >= count - 1:
+            lo = count - 1
+        elif lam > 0.0:
+            lo = int(lam)
+            t = lam - lo
     r = g = b = a = 0.0
-    for i in range(n):
-        f = (i + 0.5) / n - 0.5
-        ri, gi, bi, ai = trilinear(texels, levels, meta, k, u + f * mu, v + f * mv, lam)
-        r += ri
-        g += gi
-        b += bi
-        a += ai
-    return r / n, g / n, b / n, a / n
+    s = 1.0 / 65535.0
+    for level in range(lo, lo + 1 if t == 0.0 else lo + 2):
+        wl = (1.0 - t if level == lo else t) * s / n
+        off, th, tw = levels[first + level, 0], levels[first + level, 1], levels[first + level, 2]
+        for i in range(n):
+            f = (i + 0.5) / n - 0.5
+            fx, fy = (u + f * mu) * tw - 0.5, (1.0 - (v + f * mv)) * th - 0.5
+            x0, y0 = math.floor(fx), math.floor(fy)
+            px, py = fx - x0, fy - y0
+            xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
+            ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
+            p00, p01 = off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4
+            p10, p11 = off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4
+            w00, w01 = (1.0 - py) * (1.0 - px) * wl, (1.0 - py) * px * wl
+            w10, w11 = py * (1.0 - px) * wl, py * px * wl
+            r += w00 * texels[p00] + w01 * texels[p01] + w10 * texels[p10] + w11 * texels[p11]
+            g += w00 * texels[p00 + 1] + w01 * texels[p01 + 1] + w10 * texels[p10 + 1] + w11 * texels[p11 + 1]
+            b += w00 * texels[p00 + 2] + w01 * texels[p01 + 2] + w10 * texels[p10 + 2] + w11 * texels[p11 + 2]
+            a += w00 * texels[p00 + 3] + w01 * texels[p01 + 3] + w10 * texels[p10 + 3] + w11 * texels[p11 + 3]
+    return r, g, b, a
 
 
-HELPERS = (wrap_index, bilinear, trilinear, filtered)   # innermost first (jit.lazy_njit's helpers)
+HELPERS = (wrap_index, bilinear, filtered)   # innermost first (jit.lazy_njit's helpers)

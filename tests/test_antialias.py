@@ -147,14 +147,21 @@ def test_the_up_axis_of_a_dataset_and_of_a_listing_row(tmp_path):
 
     root = tmp_path / "root"
     (root / "a").mkdir(parents=True)
+    # tall along y, standing on y = 0, and reaching forward (+z) more than back: turned
+    # +Y up -> +Z up as Blender does, (x, y, z) -> (x, -z, y), it stands on z = 0 and reaches to -y
+    tall = trimesh.creation.box((1.0, 3.0, 1.0))
+    tall.apply_translation((0.0, 1.5, 0.0))
+    tall = trimesh.util.concatenate([tall, trimesh.creation.box((0.2, 0.2, 1.0)).apply_translation((0.0, 0.1, 1.0))])
     for name in ("tall_y.obj", "tall_z.obj"):
-        trimesh.creation.box((1.0, 3.0, 1.0)).export(root / "a" / name)
+        tall.export(root / "a" / name)
     (root / "list.csv").write_text("path,class,split,up\na/tall_y.obj,a,train,y\na/tall_z.obj,a,train,\n")
     classes, entries = scan(root, "train", listed=read_listing(root, root / "list.csv"))
     by = {e.path: e for e in entries}
     assert by["a/tall_y.obj"].up == "y" and by["a/tall_z.obj"].up is None
     _, v, _ = read_manifest_mesh(root, "a/tall_y.obj", by["a/tall_y.obj"].sha256, up=by["a/tall_y.obj"].up)
-    assert (v.max(0) - v.min(0))[2] == pytest.approx(3.0)
+    lo, hi = v.min(0), v.max(0)
+    assert lo[2] == pytest.approx(0.0) and hi[2] == pytest.approx(3.0)       # stands on z = 0
+    assert lo[1] == pytest.approx(-1.5) and hi[1] == pytest.approx(0.5)      # the forward part at -y
     _, v, _ = read_manifest_mesh(root, "a/tall_z.obj", by["a/tall_z.obj"].sha256)
     assert (v.max(0) - v.min(0))[1] == pytest.approx(3.0)
     assert content_key(by["a/tall_y.obj"]) != by["a/tall_y.obj"].sha256

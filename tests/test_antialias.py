@@ -95,6 +95,49 @@ def test_a_mask_cutout_is_a_hole_in_every_channel():
     assert holes > 1000
 
 
+def test_a_blend_layer_is_composited_over_the_opaque_surface_behind_it():
+    """glTF BLEND (docs/conventions.md "Colour"): in rgb, alpha * colour + (1 - alpha) * behind in
+    linear light, straight alpha; the geometric channels treat the layer as opaque."""
+    from pipeline.data.process import prepare_mesh
+    from pipeline.geometry.color import Appearance
+
+    front, ff, _ = card()                                   # y = 0, x and z in [-0.5, 0.5]: BLEND, red, alpha 0.5
+    back = front * [0.4, 1.0, 0.4] + [0.0, -0.4, 0.0]         # y = -0.4, smaller: opaque blue
+    v, f = np.vstack([front, back]), np.vstack([ff, ff + 4])
+    corners = np.repeat(np.array([[0], [0], [1], [1]], np.int32), 3, axis=1)
+    look = dict(colors=np.array([[1, 0, 0], [0, 0, 1]], np.float32), color_index=corners,
+                alphas=np.array([0.5, 1.0], np.float32))
+    blend = Appearance(**look, face_mode=np.array([2, 2, 0, 0], np.int8), cutoff=np.full(4, 0.5, np.float32))
+    opaque = Appearance(**look)
+    rig = Rig(image_size=96)
+    spec = DataSpec(rig=rig, channels=("depth", "metric_depth", "normals", "mask", "rgb"), points=0)
+    renderer = make_renderer("raster", rig)
+    obj = process_mesh(v, f, renderer, spec, appearance=blend)
+    solid = process_mesh(v, f, renderer, spec, appearance=opaque)
+    for c in ("metric_depth", "normals", "mask"):                # the layer is opaque to them
+        assert np.array_equal(obj.channels[c], solid.channels[c]), c
+    assert np.array_equal(obj.depth, solid.depth)
+    # which surface each pixel centre sees, in the frame process_mesh renders in (the test's own rasters)
+    vn, _, _ = prepare_mesh(v, f, spec)
+    _, ids = renderer.render_ids(vn, f)
+    _, behind = renderer.render_ids(vn, f[2:])
+    def inner(m):   # two pixels inside a region of each view: no edge crosses these pixels
+        return np.stack([ndimage.binary_erosion(x, iterations=2) for x in m])
+
+    on_front = inner((ids >= 0) & (ids <= 1))
+    over_back, over_nothing = on_front & inner(behind >= 0), on_front & inner(behind < 0)
+    back_seen = inner(ids >= 2)
+    rgba = obj.channels["rgb"].astype(int)
+    assert over_back.sum() > 500 and over_nothing.sum() > 500 and back_seen.sum() > 500
+    # half red over blue: linear (0.5, 0, 0.5) -> sRGB 188; covered, so alpha 255
+    assert np.abs(rgba[over_back] - [188, 0, 188, 255]).max() <= 1
+    # over the background: the colour of the covered part (straight alpha), alpha 0.5 -> 128
+    assert np.abs(rgba[over_nothing] - [255, 0, 0, 128]).max() <= 1
+    # the opaque card in front of the layer (seen from -y): blue, the layer behind it unseen
+    assert np.abs(rgba[back_seen] - [0, 0, 255, 255]).max() <= 1
+    assert (solid.channels["rgb"][over_nothing][:, 3] == 255).all()     # without BLEND: opaque red
+
+
 def test_geometric_channels_keep_their_pixels_with_antialiasing(modelnet10):
     """depth, metric depth, normals and mask: one sample at the pixel centre whatever antialias says."""
     rig = Rig(image_size=160)

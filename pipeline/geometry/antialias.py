@@ -201,11 +201,11 @@ def _ray_steps(rot, view, fx, fy, cx, cy, perspective):  # pragma: no cover - ru
             -r01 / fy, -r11 / fy, -r21 / fy)
 
 
-def _joined(t, q, dt, dq, patch, normals, light, rx, ry, rz):  # pragma: no cover - runs compiled
-    """Whether neighbour pixels that see triangles ``t`` and ``q`` (-1: none) at depths ``dt``,
-    ``dq`` see one continuous surface: the same patch, depths within ``DEPTH_STEP``, and, lit
-    (``light`` > 0), shades within 1/510 along the ray ``(rx, ry, rz)``."""
-    if t < 0 or q < 0 or patch[t] != patch[q] or abs(dt - dq) > DEPTH_STEP:
+def _joined(t, q, patch, normals, light, rx, ry, rz):  # pragma: no cover - runs compiled
+    """Whether triangles ``t`` and ``q`` (-1: none) seen by neighbour pixels have one continuous
+    colour: the same patch, and, lit (``light`` > 0), shades within 1/510 along the ray
+    ``(rx, ry, rz)`` (the depths: :func:`_continuous`)."""
+    if t < 0 or q < 0 or patch[t] != patch[q]:
         return False
     if light == 0:
         return True
@@ -213,6 +213,38 @@ def _joined(t, q, dt, dq, patch, normals, light, rx, ry, rz):  # pragma: no cove
     s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
     s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
     return abs(s1 - s2) <= 1.0 / 510.0
+
+
+def _plane_depth(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective, col,
+                 row, x, y, coef):  # pragma: no cover - runs compiled
+    """The z-depth of triangle ``t``'s plane at screen offset (x, y) from pixel (row, col)'s
+    centre (inf when it cannot be drawn or the offset lies behind the camera)."""
+    if not _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective,
+                    col, row, coef):
+        return np.inf
+    l0 = coef[0] * x + coef[1] * y + coef[2]
+    l1 = coef[3] * x + coef[4] * y + coef[5]
+    k = l0 * coef[9] + l1 * coef[10] + (1.0 - l0 - l1) * coef[11]
+    if not perspective:
+        return -k
+    return 1.0 / k if k > 0.0 else np.inf
+
+
+def _continuous(t, q, dt, dq, r, c, rr, cc, v, f, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy,
+                cx, cy, perspective, coef):  # pragma: no cover - runs compiled
+    """Whether pixel (r, c), which sees triangle ``t`` at depth ``dt``, and its neighbour (rr, cc),
+    which sees ``q`` at ``dq``, see one surface without an occlusion between them: the depths
+    within ``DEPTH_STEP``, or one pixel's depth within ``DEPTH_STEP`` of the other triangle's
+    plane there (a steep surface: its depth changes fast, but along its plane)."""
+    if abs(dt - dq) <= DEPTH_STEP:
+        return True
+    pt = _plane_depth(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective,
+                      c, r, float(cc - c), float(rr - r), coef)
+    if abs(pt - dq) <= DEPTH_STEP:
+        return True
+    pq = _plane_depth(v, f, q, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective,
+                      cc, rr, float(c - cc), float(r - rr), coef)
+    return abs(pq - dt) <= DEPTH_STEP
 
 
 def _weights(coef, x, y, perspective):  # pragma: no cover - runs compiled
@@ -357,14 +389,19 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
     return left
 
 
-def _mark_edges(view, ids, depth, patch, normals, light, face_mode, r_lo, r_hi, c_lo, c_hi, bx, by, bz, dcx, dcy, dcz,
-                drx, dry, drz, edge):  # pragma: no cover - runs compiled
+def _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, centre, fx, fy, cx, cy, perspective,
+                r_lo, r_hi, c_lo, c_hi, edge, coef):  # pragma: no cover - runs compiled
     """``edge`` (H, W) over rows ``r_lo..r_hi``, columns ``c_lo..c_hi`` of view ``view``: True at
     both ends of a link (to the right, down-left, down, down-right) whose two pixels do not see
-    one continuous surface (:func:`_joined`; outside the image: the background), and at pixels
-    of a ``MASK`` or ``BLEND`` triangle."""
+    one continuous surface (:func:`_joined` and :func:`_continuous`; outside the image: the
+    background), and at pixels of a ``MASK`` or ``BLEND`` triangle. ``coef``: scratch (16,)."""
     n, h, w = ids.shape
     has_mode = face_mode.shape[0] > 0
+    r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
+    r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
+    r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
+    ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
+    bx, by, bz, dcx, dcy, dcz, drx, dry, drz = _ray_steps(rot, view, fx, fy, cx, cy, perspective)
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
             edge[r, c] = False
@@ -379,8 +416,10 @@ def _mark_edges(view, ids, depth, patch, normals, light, face_mode, r_lo, r_hi, 
                 cc = c + 1 if link == 0 or link == 3 else (c - 1 if link == 1 else c)
                 inside = rr < h and 0 <= cc < w
                 q = ids[view, rr, cc] if inside else -1
-                if q != t and not _joined(t, q, depth[view, r, c], depth[view, rr, cc] if inside else 0.0,
-                                          patch, normals, light, rx, ry, rz):
+                if q != t and not (_joined(t, q, patch, normals, light, rx, ry, rz) and
+                                   _continuous(t, q, depth[view, r, c], depth[view, rr, cc], r, c, rr, cc, v, f,
+                                               r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                                               fx, fy, cx, cy, perspective, coef)):
                     edge[r, c] = True
                     if inside:
                         edge[rr, cc] = True
@@ -422,8 +461,8 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
                     c_lo, c_hi = min(c_lo, c), max(c_hi, c)
         r_lo, r_hi = max(r_lo - 1, 0), min(r_hi + 1, h - 1)
         c_lo, c_hi = max(c_lo - 1, 0), min(c_hi + 1, w - 1)
-        _mark_edges(view, ids, depth, patch, normals, light, face_mode, r_lo, r_hi, c_lo, c_hi,
-                    bx, by, bz, dcx, dcy, dcz, drx, dry, drz, edge)
+        _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, centre, fx, fy, cx, cy,
+                    perspective, r_lo, r_hi, c_lo, c_hi, edge, coef)
         last_t, last_r, last_c, last_ok = -1, 0, 0, False
         ne = 0
         for r in range(r_lo, r_hi + 1):
@@ -611,8 +650,10 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
     return stamp_id
 
 
-_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ray_steps, _joined, _weights,
+_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth,
+                                              _continuous, _weights,
                                               _surface_alpha, _shade_point, _cover, encode8, _mark_edges,
                                               _edge_pixels),
-                         inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _weights, encode8),
+                         inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth, _continuous, _weights,
+                                 encode8),
                          error_model="numpy")

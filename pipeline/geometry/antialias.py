@@ -335,34 +335,40 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
         masked = has_mode and face_mode[p] == 1
         a0, a1 = cf[0], cf[3]
         a2 = -a0 - a1
-        for j in range(ns):
+        n0 = -1.0 / a0 if a0 != 0.0 else 0.0
+        n1 = -1.0 / a1 if a1 != 0.0 else 0.0
+        n2 = -1.0 / a2 if a2 != 0.0 else 0.0
+        # the rows its screen box reaches (each sample is tested exactly below; the bounds only skip)
+        j0 = max(int(math.ceil((cf[14] + 0.5) * ns - 0.5 - 1e-7)), 0)
+        j1 = min(int(math.floor((cf[15] + 0.5) * ns - 0.5 + 1e-7)), ns - 1)
+        for j in range(j0, j1 + 1):
             y = (j + 0.5) / ns - 0.5
             # the samples of this row inside the triangle: lambda_e = a_e x + b_e >= 0
             b0, b1 = cf[1] * y + cf[2], cf[4] * y + cf[5]
             b2 = 1.0 - b0 - b1
             lo, hi = -0.5, 0.5
             if a0 > 0.0:
-                lo = max(lo, -b0 / a0)
+                lo = max(lo, b0 * n0)
             elif a0 < 0.0:
-                hi = min(hi, -b0 / a0)
+                hi = min(hi, b0 * n0)
             elif b0 < 0.0:
                 continue
             if a1 > 0.0:
-                lo = max(lo, -b1 / a1)
+                lo = max(lo, b1 * n1)
             elif a1 < 0.0:
-                hi = min(hi, -b1 / a1)
+                hi = min(hi, b1 * n1)
             elif b1 < 0.0:
                 continue
             if a2 > 0.0:
-                lo = max(lo, -b2 / a2)
+                lo = max(lo, b2 * n2)
             elif a2 < 0.0:
-                hi = min(hi, -b2 / a2)
+                hi = min(hi, b2 * n2)
             elif b2 < 0.0:
                 continue
             if lo > hi:
                 continue
-            i0 = max(int(math.ceil((lo + 0.5) * ns - 0.5 - 1e-9)), 0)
-            i1 = min(int(math.floor((hi + 0.5) * ns - 0.5 + 1e-9)), ns - 1)
+            i0 = max(int(math.ceil((lo + 0.5) * ns - 0.5 - 1e-7)), 0)
+            i1 = min(int(math.floor((hi + 0.5) * ns - 0.5 + 1e-7)), ns - 1)
             for i in range(i0, i1 + 1):
                 slot = j * ns + i
                 if only_uncovered and best_of[slot] >= 0:
@@ -655,5 +661,5 @@ _area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ra
                                               _surface_alpha, _shade_point, _cover, encode8, _mark_edges,
                                               _edge_pixels),
                          inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth, _continuous, _weights,
-                                 encode8),
+                                 encode8, _shade_point),
                          error_model="numpy")

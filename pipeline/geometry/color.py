@@ -35,7 +35,7 @@ from ..core.jit import lazy_njit
 from .antialias import area_channels
 from .shading import face_normals, headlight
 from .srgb import ENCODE_FROM, ENCODE_START, SRGB8_TO_LINEAR, encode8, linear_to_srgb8, srgb_to_linear  # noqa: F401
-from .texture import wrap_index
+from .texture import corners, wrap_index
 
 SHADINGS = ("none", "headlight")
 WRAPS = ("repeat", "clamp", "mirror")   # glTF's REPEAT (10497), CLAMP_TO_EDGE (33071), MIRRORED_REPEAT (33648)
@@ -242,14 +242,7 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
                     u = w0 * uvs[j0, 0] + w1 * uvs[j1, 0] + w2 * uvs[j2, 0]
                     vv = w0 * uvs[j0, 1] + w1 * uvs[j1, 1] + w2 * uvs[j2, 1]
                     off, th, tw, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3], meta[k, 4]
-                    # texel space: column u*W - 0.5, row (1 - v)*H - 0.5 (row 0 = the image's top)
-                    fxq, fyq = u * tw - 0.5, (1.0 - vv) * th - 0.5
-                    x0, y0 = math.floor(fxq), math.floor(fyq)
-                    ax, ay = fxq - x0, fyq - y0
-                    xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
-                    ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
-                    p00, p01 = off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4
-                    p10, p11 = off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4
+                    p00, p01, p10, p11, ax, ay = corners(off, th, tw, ws, wt, u, vv)
                     tr = (1 - ay) * ((1 - ax) * lut[texels[p00]] + ax * lut[texels[p01]]) + \
                         ay * ((1 - ax) * lut[texels[p10]] + ax * lut[texels[p11]])
                     tg = (1 - ay) * ((1 - ax) * lut[texels[p00 + 1]] + ax * lut[texels[p01 + 1]]) + \
@@ -270,4 +263,5 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
                 out[v, r, c, 3] = 255
 
 
-_rgb_kernel = lazy_njit(_rgb_loop, helpers=(headlight, wrap_index, encode8), error_model="numpy")
+_rgb_kernel = lazy_njit(_rgb_loop, helpers=(headlight, wrap_index, corners, encode8), inline=(corners,),
+                        error_model="numpy")

@@ -123,16 +123,24 @@ def wrap_index(i, size, mode):  # pragma: no cover - runs compiled
     return i % size
 
 
+def corners(off, th, tw, ws, wt, u, v):  # pragma: no cover - runs compiled
+    """The four texels a bilinear lookup at ``(u, v)`` reads from a ``th × tw`` RGBA image
+    stored row-major from flat index ``off`` (texel space: column ``u * tw - 0.5``, row
+    ``(1 - v) * th - 0.5``, row 0 the image's top; wrap modes ``ws``, ``wt``): ``(p00, p01,
+    p10, p11, ax, ay)``, the flat index of each texel's first channel (row offset first) and
+    the lookup's fractions along the row and the column."""
+    fx, fy = u * tw - 0.5, (1.0 - v) * th - 0.5
+    x0, y0 = math.floor(fx), math.floor(fy)
+    xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
+    ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
+    return (off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4, off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4,
+            fx - x0, fy - y0)
+
+
 def bilinear(texels, levels, row, ws, wt, u, v):  # pragma: no cover - runs compiled
     """Linear RGBA (each in [0, 1]) of pyramid level ``levels[row]`` at ``(u, v)``, bilinear."""
     off, th, tw = levels[row, 0], levels[row, 1], levels[row, 2]
-    fx, fy = u * tw - 0.5, (1.0 - v) * th - 0.5
-    x0, y0 = math.floor(fx), math.floor(fy)
-    ax, ay = fx - x0, fy - y0
-    xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
-    ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
-    p00, p01 = off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4
-    p10, p11 = off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4
+    p00, p01, p10, p11, ax, ay = corners(off, th, tw, ws, wt, u, v)
     w00, w01, w10, w11 = (1 - ay) * (1 - ax), (1 - ay) * ax, ay * (1 - ax), ay * ax
     s = 1.0 / 65535.0
     r = (w00 * texels[p00] + w01 * texels[p01] + w10 * texels[p10] + w11 * texels[p11]) * s
@@ -172,13 +180,7 @@ def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no c
         off, th, tw = levels[first + level, 0], levels[first + level, 1], levels[first + level, 2]
         for i in range(n):
             f = (i + 0.5) / n - 0.5
-            fx, fy = (u + f * mu) * tw - 0.5, (1.0 - (v + f * mv)) * th - 0.5
-            x0, y0 = math.floor(fx), math.floor(fy)
-            px, py = fx - x0, fy - y0
-            xa, xb = wrap_index(int(x0), tw, ws), wrap_index(int(x0) + 1, tw, ws)
-            ya, yb = wrap_index(int(y0), th, wt), wrap_index(int(y0) + 1, th, wt)
-            p00, p01 = off + (ya * tw + xa) * 4, off + (ya * tw + xb) * 4
-            p10, p11 = off + (yb * tw + xa) * 4, off + (yb * tw + xb) * 4
+            p00, p01, p10, p11, px, py = corners(off, th, tw, ws, wt, u + f * mu, v + f * mv)
             w00, w01 = (1.0 - py) * (1.0 - px) * wl, (1.0 - py) * px * wl
             w10, w11 = py * (1.0 - px) * wl, py * px * wl
             r += w00 * texels[p00] + w01 * texels[p01] + w10 * texels[p10] + w11 * texels[p11]
@@ -188,4 +190,4 @@ def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no c
     return r, g, b, a
 
 
-HELPERS = (wrap_index, bilinear, filtered)   # innermost first (jit.lazy_njit's helpers)
+HELPERS = (wrap_index, corners, bilinear, filtered)   # innermost first (jit.lazy_njit's helpers)

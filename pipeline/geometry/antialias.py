@@ -322,6 +322,18 @@ def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, 
     return cr, cg, cb, s
 
 
+def _clip_span(a, b, neg_inv, lo, hi):  # pragma: no cover - runs compiled
+    """The span ``[lo, hi]`` of a sample row clipped to where ``a x + b >= 0`` (``neg_inv``:
+    ``-1 / a``); ``lo > hi`` when nothing is left."""
+    if a > 0.0:
+        return max(lo, b * neg_inv), hi
+    if a < 0.0:
+        return lo, min(hi, b * neg_inv)
+    if b < 0.0:
+        return 1.0, 0.0
+    return lo, hi
+
+
 def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspective, face_mode, cutoff, alphas,
            color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
     """Candidates ``k0..k1`` over the pixel's ``ns × ns`` samples: each sample keeps the nearest
@@ -346,25 +358,9 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
             # the samples of this row inside the triangle: lambda_e = a_e x + b_e >= 0
             b0, b1 = cf[1] * y + cf[2], cf[4] * y + cf[5]
             b2 = 1.0 - b0 - b1
-            lo, hi = -0.5, 0.5
-            if a0 > 0.0:
-                lo = max(lo, b0 * n0)
-            elif a0 < 0.0:
-                hi = min(hi, b0 * n0)
-            elif b0 < 0.0:
-                continue
-            if a1 > 0.0:
-                lo = max(lo, b1 * n1)
-            elif a1 < 0.0:
-                hi = min(hi, b1 * n1)
-            elif b1 < 0.0:
-                continue
-            if a2 > 0.0:
-                lo = max(lo, b2 * n2)
-            elif a2 < 0.0:
-                hi = min(hi, b2 * n2)
-            elif b2 < 0.0:
-                continue
+            lo, hi = _clip_span(a0, b0, n0, -0.5, 0.5)
+            lo, hi = _clip_span(a1, b1, n1, lo, hi)
+            lo, hi = _clip_span(a2, b2, n2, lo, hi)
             if lo > hi:
                 continue
             i0 = max(int(math.ceil((lo + 0.5) * ns - 0.5 - 1e-7)), 0)
@@ -658,8 +654,8 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
 
 _area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth,
                                               _continuous, _weights,
-                                              _surface_alpha, _shade_point, _cover, encode8, _mark_edges,
+                                              _surface_alpha, _shade_point, _clip_span, _cover, encode8, _mark_edges,
                                               _edge_pixels),
                          inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth, _continuous, _weights,
-                                 encode8, _shade_point),
+                                 encode8, _shade_point, _clip_span),
                          error_model="numpy")

@@ -62,6 +62,49 @@ def test_the_squares_card_at_the_default_size_is_near_the_reference(procedural):
     assert point["mae"] > 10, point
 
 
+def _steep_pair(tilt_deg: float, behind: float):
+    """Two triangles on one plane tilted ``tilt_deg`` from facing view 0's camera (about its
+    vertical axis, 2 units in front of it), the second moved ``behind`` along the view
+    direction; a pixel on the first and its right-hand neighbour on the second, with their
+    true depths. Returns the arguments of ``antialias._continuous``."""
+    from pipeline.geometry import antialias
+
+    pose = RIG.poses()[0]
+    rot, origin = pose[:3, :3], pose[:3, 3]
+    fx, fy, cx, cy = RIG.intrinsics()
+    a = np.radians(tilt_deg)
+    normal = np.array([np.sin(a), 0.0, np.cos(a)])           # camera frame: the camera looks along -z
+    point = np.array([0.0, 0.0, -2.0])
+
+    def depth_at(row, col, shift):                          # the plane (moved back by shift) along the pixel's ray
+        ray = np.array([(col + 0.5 - cx) / fx, (cy - 0.5 - row) / fy, -1.0])
+        return float(normal @ (point - [0, 0, shift]) / (normal @ ray))
+
+    def on_plane(x, y, shift):                              # the plane's point at camera (x, y)
+        z = -2.0 - shift - (normal[0] * x + normal[1] * y) / normal[2]
+        return np.array([x, y, z])
+
+    r, c = int(cy), int(cx)
+    cam = np.array([on_plane(-0.3, -0.3, 0), on_plane(0.0, -0.3, 0), on_plane(0.0, 0.3, 0),
+                    on_plane(0.0, -0.3, behind), on_plane(0.3, -0.3, behind), on_plane(0.0, 0.3, behind)])
+    v = cam @ rot.T + origin                                   # camera frame -> world
+    f = np.array([[0, 1, 2], [3, 4, 5]], np.int64)
+    dt, dq = depth_at(r, c, 0.0), depth_at(r, c + 1, behind)
+    args = (0, 1, dt, dq, r, c, r, c + 1, v, f, *rot.reshape(-1), *origin, fx, fy, cx, cy, True, np.empty(16))
+    return antialias, args
+
+
+def test_a_steep_surface_is_not_an_occlusion_but_a_surface_behind_is():
+    antialias, args = _steep_pair(85.0, 0.0)
+    dt, dq = args[2], args[3]
+    assert abs(dt - dq) > antialias.DEPTH_STEP                  # the depth step alone would call it an occlusion
+    assert antialias._continuous(*args)                        # along the plane: one surface
+    antialias, args = _steep_pair(85.0, 0.1)                   # the same, the second triangle 0.1 behind
+    assert not antialias._continuous(*args)
+    antialias, args = _steep_pair(0.0, 0.1)                    # facing the camera, 0.1 apart
+    assert not antialias._continuous(*args)
+
+
 def test_a_mask_cutout_is_a_hole_in_every_channel():
     v, f, uv = card()
     radius = 0.3

@@ -57,15 +57,21 @@ def mip_pyramid(texture: np.ndarray, wrap: tuple = (0, 0)) -> list[np.ndarray]:
 
 def _pyramid_loop(t, lut, ws, wt, out):  # pragma: no cover - runs compiled
     """Every level into ``out`` (flat, level after level): level 0 decoded, each next the 2×2
-    box average of the one before (in float, rounded once per level), an odd side padded."""
+    box average of the one before (in float, rounded once per level), an odd side padded.
+    Level 0 is written from the table directly and level 1 averaged from it (its decoded
+    values are whole numbers, exact in float32), so no float copy of level 0 is made."""
     h, w = t.shape[0], t.shape[1]
-    cur = np.empty((h, w, 4), np.float32)
     for r in range(h):
         for c in range(w):
+            o = (r * w + c) * 4
             for k in range(3):
-                cur[r, c, k] = lut[t[r, c, k]]
-            cur[r, c, 3] = t[r, c, 3] * 257.0
-    off = 0
+                out[o + k] = lut[t[r, c, k]]
+            out[o + 3] = np.uint16(t[r, c, 3] * 257)
+    off = h * w * 4
+    if h == 1 and w == 1:
+        return
+    cur = _halve(out[:off].reshape(h, w, 4), h, w, ws, wt)
+    h, w = cur.shape[0], cur.shape[1]
     while True:
         for r in range(h):
             for c in range(w):
@@ -74,24 +80,32 @@ def _pyramid_loop(t, lut, ws, wt, out):  # pragma: no cover - runs compiled
         off += h * w * 4
         if h == 1 and w == 1:
             break
-        nh, nw = (h + 1) // 2 if h > 1 else 1, (w + 1) // 2 if w > 1 else 1
-        nxt = np.empty((nh, nw, 4), np.float32)
-        for r in range(nh):
-            r0 = 2 * r if h > 1 else 0
-            r1 = r0 + 1 if h > 1 else 0
-            if r1 >= h:
-                r1 = 0 if wt == 0 else h - 1
-            for c in range(nw):
-                c0 = 2 * c if w > 1 else 0
-                c1 = c0 + 1 if w > 1 else 0
-                if c1 >= w:
-                    c1 = 0 if ws == 0 else w - 1
-                for k in range(4):
-                    nxt[r, c, k] = 0.25 * (cur[r0, c0, k] + cur[r0, c1, k] + cur[r1, c0, k] + cur[r1, c1, k])
-        cur, h, w = nxt, nh, nw
+        cur = _halve(cur, h, w, ws, wt)
+        h, w = cur.shape[0], cur.shape[1]
 
 
-_pyramid_kernel = lazy_njit(_pyramid_loop)
+def _halve(cur, h, w, ws, wt):  # pragma: no cover - runs compiled
+    """The next level of an (h, w, 4) level: (ceil(h/2), ceil(w/2), 4) float32 2×2 box
+    averages, an odd row or column padded by the wrap modes (repeat: the first, else the last)."""
+    nh, nw = (h + 1) // 2 if h > 1 else 1, (w + 1) // 2 if w > 1 else 1
+    nxt = np.empty((nh, nw, 4), np.float32)
+    for r in range(nh):
+        r0 = 2 * r if h > 1 else 0
+        r1 = r0 + 1 if h > 1 else 0
+        if r1 >= h:
+            r1 = 0 if wt == 0 else h - 1
+        for c in range(nw):
+            c0 = 2 * c if w > 1 else 0
+            c1 = c0 + 1 if w > 1 else 0
+            if c1 >= w:
+                c1 = 0 if ws == 0 else w - 1
+            for k in range(4):
+                nxt[r, c, k] = 0.25 * (np.float32(cur[r0, c0, k]) + np.float32(cur[r0, c1, k]) +
+                                       np.float32(cur[r1, c0, k]) + np.float32(cur[r1, c1, k]))
+    return nxt
+
+
+_pyramid_kernel = lazy_njit(_pyramid_loop, helpers=(_halve,))
 
 
 def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

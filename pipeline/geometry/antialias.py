@@ -334,12 +334,13 @@ def _clip_span(a, b, neg_inv, lo, hi):  # pragma: no cover - runs compiled
     return lo, hi
 
 
-def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspective, face_mode, cutoff, alphas,
+def _cover(ccoef, cand, k0, k1, offs, only_uncovered, best_key, best_of, perspective, face_mode, cutoff, alphas,
            color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
-    """Candidates ``k0..k1`` over the pixel's ``ns × ns`` samples: each sample keeps the nearest
-    that covers it (and passes its ``MASK`` test) in ``best_key``/``best_of``; with
-    ``only_uncovered``, only samples no earlier candidate covers. Returns how many samples are
-    left uncovered."""
+    """Candidates ``k0..k1`` over the pixel's ``ns × ns`` samples (at offsets ``offs`` (ns,) from
+    its centre along each axis): each sample keeps the nearest that covers it (and passes its
+    ``MASK`` test) in ``best_key``/``best_of``; with ``only_uncovered``, only samples no earlier
+    candidate covers. Returns how many samples are left uncovered."""
+    ns = offs.shape[0]
     has_mode = face_mode.shape[0] > 0
     for k in range(k0, k1):
         cf = ccoef[k]
@@ -354,7 +355,7 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
         j0 = max(int(math.ceil((cf[14] + 0.5) * ns - 0.5 - 1e-7)), 0)
         j1 = min(int(math.floor((cf[15] + 0.5) * ns - 0.5 + 1e-7)), ns - 1)
         for j in range(j0, j1 + 1):
-            y = (j + 0.5) / ns - 0.5
+            y = offs[j]
             # the samples of this row inside the triangle: lambda_e = a_e x + b_e >= 0
             b0, b1 = cf[1] * y + cf[2], cf[4] * y + cf[5]
             b2 = 1.0 - b0 - b1
@@ -369,7 +370,7 @@ def _cover(ccoef, cand, k0, k1, ns, only_uncovered, best_key, best_of, perspecti
                 slot = j * ns + i
                 if only_uncovered and best_of[slot] >= 0:
                     continue
-                x = (i + 0.5) / ns - 0.5
+                x = offs[i]
                 l0, l1 = a0 * x + b0, a1 * x + b1
                 l2 = 1.0 - l0 - l1
                 if l0 < 0.0 or l1 < 0.0 or l2 < 0.0:
@@ -442,6 +443,9 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
     total = ns * ns
     best_key = np.empty(total)
     best_of = np.empty(total, np.int64)
+    offs = np.empty(ns)             # the samples' offsets from the pixel centre along each axis
+    for i in range(ns):
+        offs[i] = (i + 0.5) / ns - 0.5
     max_visit = 4 * max_cand
     visited = np.empty(max_visit, np.int64)
     stamp = np.zeros(f.shape[0], np.int64)
@@ -507,16 +511,18 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
                 ne += 1
         stamp_id = _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy,
                                 perspective, light, colors, color_index, alphas, uvs, uv_index, face_texture,
-                                face_mode, cutoff, texels, levels, meta, start, threshold, ns, max_cand, rgb, shaded,
+                                face_mode, cutoff, texels, levels, meta, start, threshold, offs, max_cand, rgb, shaded,
                                 coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp, behind)
 
 
 def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light,
                  colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta,
-                 start, threshold, ns, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
+                 start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
                  visited, stamp, behind):  # pragma: no cover - runs compiled
-    """The edge pixels ``elist[:ne]`` (row, col) of view ``view``: the module docstring's samples.
+    """The edge pixels ``elist[:ne]`` (row, col) of view ``view``: the module docstring's samples
+    (at offsets ``offs`` from the pixel centre along each axis).
     Returns the last stamp used (``stamp`` marks the triangles a pixel has visited)."""
+    ns = offs.shape[0]
     n, h, w = ids.shape
     want_rgb, want_s = rgb.shape[0] > 0, shaded.shape[0] > 0
     has_mode = face_mode.shape[0] > 0
@@ -566,7 +572,7 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                 sumx[m] = 0.0
                 sumy[m] = 0.0
                 m += 1
-            uncovered = _cover(ccoef, cand, first_new, m, ns, ring > 0, best_key, best_of, perspective,
+            uncovered = _cover(ccoef, cand, first_new, m, offs, ring > 0, best_key, best_of, perspective,
                                face_mode, cutoff, alphas, color_index, uvs, uv_index, face_texture, texels,
                                levels, meta)
             if uncovered == 0 or ring == 2:
@@ -601,8 +607,8 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                         k = own
                 if k >= 0:
                     count[k] += 1
-                    sumx[k] += (i + 0.5) / ns - 0.5
-                    sumy[k] += (j + 0.5) / ns - 0.5
+                    sumx[k] += offs[i]
+                    sumy[k] += offs[j]
                     covered += 1
         if covered == 0:
             continue

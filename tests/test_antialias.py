@@ -18,7 +18,7 @@ from pipeline.geometry.rig import Rig
 from pipeline.geometry.normalize import normalize
 
 from .conftest import sample_files
-from .raycast_reference import agreement, assets, card, disc_cutout, reference_rgba, textured
+from .raycast_reference import agreement, assets, card, disc_cutout, reference_rgba, textured, uv_sphere
 
 RIG = Rig(image_size=128)
 VIEWS = [0, 10, 25, 40]
@@ -60,6 +60,17 @@ def test_the_squares_card_at_the_default_size_is_near_the_reference(procedural):
     point = agreement(render_rgb(depth, ids, v, f, look, rig, views=views, antialias=False), ref, cover)
     assert g["mae"] <= 2.5 and g["within8"] >= 0.9 and g["alpha_err"] <= 0.06, g
     assert point["mae"] > 10, point
+
+
+def test_the_silhouette_of_triangles_finer_than_the_pixels_is_their_coverage():
+    # 36,480 triangles at 128 px: at the silhouette each pixel holds triangles that no pixel
+    # centre sees, several rings of the mesh away from those the centres see
+    v, f, uv = uv_sphere(192, 96)
+    look = textured(f, uv, np.full((4, 4, 3), 200, np.uint8))
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    ours = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS), ref, cover)
+    assert ours["alpha_err"] <= 0.06, ours
 
 
 def _steep_pair(tilt_deg: float, behind: float):

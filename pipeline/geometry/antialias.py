@@ -13,8 +13,9 @@ image channels are, per pixel:
 * **where an edge crosses** (a silhouette, an occlusion, a crease under the headlight, a
   texture seam, a cut-out): ``SAMPLES × SAMPLES`` samples on a regular grid inside the
   pixel square, each the nearest of the candidate triangles (those the 3×3 neighbourhood's
-  centres see, the triangles across their edges and the triangles across those) that covers it and passes
-  its ``MASK`` alpha test; a sample that no candidate covers (triangles smaller than a
+  centres see, the triangles across their edges and the triangles across those, then, while
+  each such ring covers more samples, the triangles across the edges of the last ring's ones
+  on the pixel square, up to ``RINGS`` rings) that covers it and passes its ``MASK`` alpha test; a sample that no candidate covers (triangles smaller than a
   pixel that no centre sees) is the pixel's own triangle when the four pixel centres around
   it all hit, else background; each triangle that covers samples is shaded once, at the
   centroid of its samples, with the pixel's footprint; the pixel is their average weighted
@@ -44,6 +45,8 @@ from .texture import HELPERS, bilinear, filtered
 
 SAMPLES = 8          # per axis at an edge pixel: 64 samples
 MAX_CANDIDATES = 96  # triangles tested per edge pixel, at most
+WIDE_RINGS = 2       # rings of candidates grown from every triangle tested (then from those on the pixel square)
+RINGS = 8            # rings of candidates at most: tiny triangles at a grazing silhouette lie several rings out
 DEPTH_STEP = 0.02    # neighbour pixels farther apart in depth (object units) are an occlusion edge
 
 
@@ -555,7 +558,7 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                     nv += 1
         ring_from = 0
         uncovered = total
-        for ring in range(3):
+        for ring in range(RINGS):
             first_new = m
             for vi in range(ring_from, nv):
                 p = visited[vi]
@@ -572,16 +575,19 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                 sumx[m] = 0.0
                 sumy[m] = 0.0
                 m += 1
+            before = uncovered
             uncovered = _cover(ccoef, cand, first_new, m, offs, ring > 0, best_key, best_of, perspective,
                                face_mode, cutoff, alphas, color_index, uvs, uv_index, face_texture, texels,
                                levels, meta)
-            if uncovered == 0 or ring == 2:
-                break
-            # the next ring: the triangles across the edges of this one's
+            if uncovered == 0 or ring == RINGS - 1 or (ring >= WIDE_RINGS and uncovered == before):
+                break       # all covered, or a narrow ring that covered nothing more
+            # the next ring: the triangles across the edges of this one's (after WIDE_RINGS
+            # rings, of this one's on the pixel square only)
             ring_to = nv
-            for vi in range(ring_from, ring_to):
+            wide = ring < WIDE_RINGS
+            for vi in range(ring_from if wide else first_new, ring_to if wide else m):
                 for e in range(3):
-                    p = adjacent[visited[vi], e]
+                    p = adjacent[visited[vi] if wide else cand[vi], e]
                     if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
                         stamp[p] = stamp_id
                         visited[nv] = p

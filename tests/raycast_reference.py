@@ -5,7 +5,8 @@ Open3D's ``RaycastingScene`` casts ``rays × rays`` rays through a regular grid 
 pixel square of the rig's cameras (the stored intrinsics and poses); each hit gives its
 triangle and barycentric coordinates, the colour is looked up here (corner colours, and the
 texture bilinear at level 0 in linear light, decoded with the sRGB formula written out
-below), an alpha-tested (``MASK``) hit below its cutoff counts as a miss (the assets put
+below; lit, times the headlight written out here from each hit triangle's own normal and
+the ray), an alpha-tested (``MASK``) hit below its cutoff counts as a miss (the assets put
 nothing behind a cut-out), and each pixel is the average of its rays: alpha = the share of
 rays that hit, colour = the average of the hits, in linear light, encoded to 8-bit sRGB.
 Also the procedural assets the suite and ``benchmarks/rgb_area.py`` check it on.
@@ -16,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.geometry.color import Appearance
+from pipeline.geometry.shading import AMBIENT
 
 
 def _decode(c8: np.ndarray) -> np.ndarray:
@@ -40,9 +42,11 @@ def _texture_lookup(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray
     return ((1 - ay) * ((1 - ax) * lin[ya, xa] + ax * lin[ya, xb]) + ay * ((1 - ax) * lin[yb, xa] + ax * lin[yb, xb]))
 
 
-def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16) -> tuple[np.ndarray, np.ndarray]:
+def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16,
+                   lit: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(rgba (N, H, W, 4) uint8, coverage (N, H, W) float64)`` of views ``views`` of ``rig``,
-    unlit, by the module docstring's ray cast."""
+    unlit or ``lit`` by the headlight (``AMBIENT + (1 - AMBIENT) |cos|`` of the angle between
+    the triangle's normal and the ray), by the module docstring's ray cast."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
@@ -92,7 +96,13 @@ def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16
             cut = (look.face_mode[t] == 1) & (alpha < look.cutoff[t])
             keep = np.flatnonzero(ok)[cut]
             ok[keep] = False
-            c = c[~cut]
+            c, t = c[~cut], t[~cut]
+        if lit:
+            tv = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)[t]]
+            nrm = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+            ray = d.reshape(-1, 3)[ok]
+            cos = np.abs((nrm * ray).sum(1)) / (np.linalg.norm(nrm, axis=1) * np.linalg.norm(ray, axis=1))
+            c = c * (AMBIENT + (1.0 - AMBIENT) * np.minimum(cos, 1.0))[:, None]
         colour[ok] = c
         ok2 = ok.reshape(n, rays, n, rays)
         cnt = ok2.sum(axis=(1, 3))

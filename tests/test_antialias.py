@@ -116,6 +116,62 @@ def test_a_steep_surface_is_not_an_occlusion_but_a_surface_behind_is():
     assert not antialias._continuous(*args)
 
 
+def _screen_coefficients(corners):
+    """antialias._project's coefficient rows of a screen triangle (offsets from a pixel centre)."""
+    (x0, y0), (x1, y1), (x2, y2) = corners
+    inv = 1.0 / ((x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0))
+    cf = np.zeros(16)
+    cf[0:3] = -(y2 - y1) * inv, (x2 - x1) * inv, ((y2 - y1) * x1 - (x2 - x1) * y1) * inv
+    cf[3:6] = -(y0 - y2) * inv, (x0 - x2) * inv, ((y0 - y2) * x2 - (x0 - x2) * y2) * inv
+    cf[6:9] = -(y1 - y0) * inv, (x1 - x0) * inv, ((y1 - y0) * x0 - (x1 - x0) * y0) * inv
+    return cf
+
+
+def test_the_part_of_the_pixel_square_a_triangle_covers_is_exact():
+    from pipeline.geometry.antialias import _square_clip
+
+    scratch = [np.empty(8) for _ in range(4)]
+    # the half above the diagonal, either winding: area 1/2, centroid (-1/6, 1/6)
+    for corners in (((-1, -1), (1, 1), (-1, 1)), ((-1, -1), (-1, 1), (1, 1))):
+        assert np.allclose(_square_clip(_screen_coefficients(corners), *scratch), (0.5, -1 / 6, 1 / 6))
+    assert _square_clip(_screen_coefficients(((-1, -1), (3, -1), (-1, 3))), *scratch)[0] == 1.0
+    assert _square_clip(_screen_coefficients(((2, 2), (3, 2), (2, 3))), *scratch)[0] == 0.0
+    rng = np.random.default_rng(7)
+    g = (np.arange(1000) + 0.5) / 1000 - 0.5
+    x, y = np.meshgrid(g, g)
+    for _ in range(5):                                      # against a million point samples
+        cf = _screen_coefficients(rng.uniform(-1.2, 1.2, (3, 2)))
+        l0, l1 = cf[0] * x + cf[1] * y + cf[2], cf[3] * x + cf[4] * y + cf[5]
+        inside = (l0 >= 0) & (l1 >= 0) & (1 - l0 - l1 >= 0)
+        area, cx, cy = _square_clip(cf, *scratch)
+        assert abs(area - inside.mean()) < 2e-3
+        if inside.mean() > 0.05:
+            assert abs(cx - x[inside].mean()) < 5e-3 and abs(cy - y[inside].mean()) < 5e-3
+
+
+def test_the_creases_of_a_lit_faceted_mesh_are_area_averages(tmp_path):
+    # a mesh without colour is grey under the headlight, one shade per flat facet: each pixel a
+    # crease crosses is the facets' shades weighted by the areas they cover (the reference: its
+    # own normals and headlight, 16 x 16 rays)
+    import trimesh
+
+    path = tmp_path / "ico.off"
+    trimesh.creation.icosphere(2).export(path)
+    v, f, look = load_mesh(path, appearance=True)
+    v = normalize(v, f)[0]
+    assert not look.colored
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lit=True)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    ours = render_rgb(depth, ids, v, f, look, RIG, views=VIEWS)
+    point = render_rgb(depth, ids, v, f, look, RIG, views=VIEWS, antialias=False)
+    crease = (cover >= 1) & (np.abs(point[..., :3].astype(int) - ref[..., :3]).max(-1) > 2)
+    assert crease.sum() > 500                               # the point samples miss there
+    err = np.abs(ours[..., :3].astype(int) - ref[..., :3])[crease]
+    assert err.mean() <= 0.3 and err.max() <= 3, (err.mean(), err.max())
+    assert np.abs(point[..., :3].astype(int) - ref[..., :3])[crease].mean() > 3
+    assert agreement(ours, ref, cover)["alpha_err"] <= 0.06
+
+
 def test_a_mask_cutout_is_a_hole_in_every_channel():
     v, f, uv = card()
     radius = 0.3

@@ -6,24 +6,33 @@ image channels are, per pixel:
 
 * **inside a surface** (the pixel and its 8 neighbours see one surface patch,
   :func:`surface_patches`: triangles joined across edges along which colour, texture
-  coordinates, texture and alpha mode continue, at depths within ``DEPTH_STEP`` of the
-  pixel's, and, lit, at a shade within 1/510 of it):
+  coordinates, texture and alpha mode continue; with no occlusion between neighbour
+  centres, :func:`_continuous`: depths within ``DEPTH_STEP``, or one centre's depth within
+  ``DEPTH_STEP`` of the other triangle's plane; and, lit, at a shade within 1/510 of it):
   one sample at the pixel centre, its texture filtered over the pixel's footprint
   (:func:`pipeline.geometry.texture.filtered`: mip-mapped, anisotropic);
-* **where an edge crosses** (a silhouette, an occlusion, a crease under the headlight, a
-  texture seam, a cut-out): ``SAMPLES × SAMPLES`` samples on a regular grid inside the
-  pixel square, each the nearest of the candidate triangles (those the 3×3 neighbourhood's
-  centres see, the triangles across their edges and the triangles across those, then, while
-  each such ring covers more samples, the triangles across the edges of the last ring's ones
-  on the pixel square, up to ``RINGS`` rings) that covers it and passes its ``MASK`` alpha test; a sample that no candidate covers (triangles smaller than a
-  pixel that no centre sees) is the pixel's own triangle when the four pixel centres around
-  it all hit, else background; each triangle that covers samples is shaded once, at the
-  centroid of its samples, with the pixel's footprint; the pixel is their average weighted
-  by count, in linear light.
+* **where only colour changes** (a crease under the headlight, a texture seam, a material
+  border: every neighbour centre sees the surface without an occlusion): the exact area of
+  the pixel square each candidate triangle covers (:func:`_square_clip`; the candidates: the
+  triangles the 3×3 neighbourhood's centres see, then also those across their edges), taken
+  when the areas add up to the whole square (the triangles tile it: nothing overlaps, nothing
+  is missing), else the samples below;
+* **where an edge crosses** (a silhouette, an occlusion, a cut-out): ``SAMPLES × SAMPLES``
+  samples on a regular grid inside the pixel square, each the nearest of the candidate
+  triangles (those the 3×3 neighbourhood's centres see, the triangles across their edges and
+  the triangles across those, then, while each such ring covers more samples, the triangles
+  across the edges of the last ring's ones on the pixel square, up to ``RINGS`` rings) that
+  covers it and passes its ``MASK`` alpha test; a sample that no candidate covers (triangles
+  smaller than a pixel that no centre sees) is the pixel's own triangle when the four pixel
+  centres around it all hit, else background.
 
-``rgb``: colour = the average over the covered samples (straight alpha, as PNG stores it),
-alpha = ``round(255 * covered / samples)``. ``shaded``: ``round(255 * sum(shade) / samples)``,
-the grey over a black background.
+Each triangle that covers part of an edge pixel is shaded once, at the centroid of its part
+(of its samples, or of its clipped polygon), with the pixel's footprint; the pixel is their
+average weighted by area (sample count), in linear light.
+
+``rgb``: colour = the average over the covered part (straight alpha, as PNG stores it),
+alpha = ``round(255 * covered share of the square)``. ``shaded``: ``round(255 * the
+area-weighted sum of the shades)``, the grey over a black background.
 
 All in screen space: a triangle's corners are projected with the rig's intrinsics (pixel
 (row, col) centre at screen ``(col, row)``), its screen barycentrics are linear there, and
@@ -48,6 +57,8 @@ MAX_CANDIDATES = 96  # triangles tested per edge pixel, at most
 WIDE_RINGS = 2       # rings of candidates grown from every triangle tested (then from those on the pixel square)
 RINGS = 8            # rings of candidates at most: tiny triangles at a grazing silhouette lie several rings out
 DEPTH_STEP = 0.02    # neighbour pixels farther apart in depth (object units) are an occlusion edge
+TILES = 1e-7         # |sum of the candidates' clipped areas - 1| within which they tile the pixel square
+COLOUR_EDGE, GEOMETRY_EDGE = 1, 2   # the kinds of edge pixel (_mark_edges; a pixel of both is a geometry edge)
 
 
 def edge_neighbours(faces: np.ndarray) -> np.ndarray:
@@ -325,6 +336,47 @@ def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, 
     return cr, cg, cb, s
 
 
+def _square_clip(cf, px, py, qx, qy):  # pragma: no cover - runs compiled
+    """The part of the pixel square (offsets ``|x|, |y| <= 0.5`` from its centre) inside projected
+    triangle ``cf`` (:func:`_project`'s coefficients): ``(area, x, y)``, its area (the square's is
+    1) and centroid, by clipping the square with the triangle's three edges (where each
+    ``λ_i >= 0``). ``px, py, qx, qy``: scratch (8,)."""
+    px[0], py[0], px[1], py[1] = -0.5, -0.5, 0.5, -0.5
+    px[2], py[2], px[3], py[3] = 0.5, 0.5, -0.5, 0.5
+    n = 4
+    for e in range(3):
+        if e < 2:
+            a, b, c = cf[3 * e], cf[3 * e + 1], cf[3 * e + 2]
+        else:
+            a, b, c = -cf[0] - cf[3], -cf[1] - cf[4], 1.0 - cf[2] - cf[5]
+        m = 0
+        for i in range(n):
+            j = i + 1 if i + 1 < n else 0
+            di, dj = a * px[i] + b * py[i] + c, a * px[j] + b * py[j] + c
+            if di >= 0.0:
+                qx[m], qy[m] = px[i], py[i]
+                m += 1
+            if (di >= 0.0) != (dj >= 0.0):
+                s = di / (di - dj)
+                qx[m], qy[m] = px[i] + s * (px[j] - px[i]), py[i] + s * (py[j] - py[i])
+                m += 1
+        if m < 3:
+            return 0.0, 0.0, 0.0
+        for i in range(m):
+            px[i], py[i] = qx[i], qy[i]
+        n = m
+    twice, sx, sy = 0.0, 0.0, 0.0
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        cross = px[i] * py[j] - px[j] * py[i]
+        twice += cross
+        sx += (px[i] + px[j]) * cross
+        sy += (py[i] + py[j]) * cross
+    if twice <= 0.0:
+        return 0.0, 0.0, 0.0
+    return 0.5 * twice, sx / (3.0 * twice), sy / (3.0 * twice)
+
+
 def _clip_span(a, b, neg_inv, lo, hi):  # pragma: no cover - runs compiled
     """The span ``[lo, hi]`` of a sample row clipped to where ``a x + b >= 0`` (``neg_inv``:
     ``-1 / a``); ``lo > hi`` when nothing is left."""
@@ -397,10 +449,13 @@ def _cover(ccoef, cand, k0, k1, offs, only_uncovered, best_key, best_of, perspec
 
 def _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, centre, fx, fy, cx, cy, perspective,
                 r_lo, r_hi, c_lo, c_hi, edge, coef):  # pragma: no cover - runs compiled
-    """``edge`` (H, W) over rows ``r_lo..r_hi``, columns ``c_lo..c_hi`` of view ``view``: True at
-    both ends of a link (to the right, down-left, down, down-right) whose two pixels do not see
-    one continuous surface (:func:`_joined` and :func:`_continuous`; outside the image: the
-    background), and at pixels of a ``MASK`` or ``BLEND`` triangle. ``coef``: scratch (16,)."""
+    """``edge`` (H, W) int8 over rows ``r_lo..r_hi``, columns ``c_lo..c_hi`` of view ``view``:
+    the kind of edge at both ends of each link (to the right, down-left, down, down-right)
+    whose two pixels do not see one continuous surface, the larger kind kept:
+    ``GEOMETRY_EDGE`` where they do not see one surface without an occlusion between them
+    (background, outside the image, or not :func:`_continuous`), else ``COLOUR_EDGE`` where
+    its colour does not continue (not :func:`_joined`); and ``GEOMETRY_EDGE`` at pixels of a
+    ``MASK`` or ``BLEND`` triangle. ``coef``: scratch (16,)."""
     n, h, w = ids.shape
     has_mode = face_mode.shape[0] > 0
     r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
@@ -410,25 +465,31 @@ def _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, c
     bx, by, bz, dcx, dcy, dcz, drx, dry, drz = _ray_steps(rot, view, fx, fy, cx, cy, perspective)
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
-            edge[r, c] = False
+            edge[r, c] = 0
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
             t = ids[view, r, c]
             if t >= 0 and has_mode and face_mode[t] != 0:
-                edge[r, c] = True
+                edge[r, c] = GEOMETRY_EDGE
             rx, ry, rz = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
             for link in range(4):
                 rr = r if link == 0 else r + 1
                 cc = c + 1 if link == 0 or link == 3 else (c - 1 if link == 1 else c)
                 inside = rr < h and 0 <= cc < w
                 q = ids[view, rr, cc] if inside else -1
-                if q != t and not (_joined(t, q, patch, normals, light, rx, ry, rz) and
-                                   _continuous(t, q, depth[view, r, c], depth[view, rr, cc], r, c, rr, cc, v, f,
-                                               r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
-                                               fx, fy, cx, cy, perspective, coef)):
-                    edge[r, c] = True
-                    if inside:
-                        edge[rr, cc] = True
+                if q == t:
+                    continue
+                if t < 0 or q < 0 or not _continuous(t, q, depth[view, r, c], depth[view, rr, cc], r, c, rr, cc, v,
+                                                     f, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                                                     fx, fy, cx, cy, perspective, coef):
+                    kind = GEOMETRY_EDGE
+                elif not _joined(t, q, patch, normals, light, rx, ry, rz):
+                    kind = COLOUR_EDGE
+                else:
+                    continue
+                edge[r, c] = max(edge[r, c], kind)
+                if inside:
+                    edge[rr, cc] = max(edge[rr, cc], kind)
 
 
 def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light, colors,
@@ -440,7 +501,7 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
     coef = np.empty(16)
     cand = np.empty(max_cand, np.int64)
     ccoef = np.empty((max_cand, 16))
-    count = np.empty(max_cand, np.int64)
+    count = np.empty(max_cand)      # per candidate: its share of the pixel, in samples
     sumx = np.empty(max_cand)
     sumy = np.empty(max_cand)
     total = ns * ns
@@ -453,8 +514,9 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
     visited = np.empty(max_visit, np.int64)
     stamp = np.zeros(f.shape[0], np.int64)
     stamp_id = 0
-    elist = np.empty((h * w, 2), np.int64)
-    edge = np.zeros((h, w), np.bool_)
+    elist = np.empty((h * w, 3), np.int64)
+    edge = np.zeros((h, w), np.int8)
+    clip = np.empty((4, 8))         # _square_clip's polygons
     for view in range(n):
         r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
         r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
@@ -477,9 +539,9 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
         for r in range(r_lo, r_hi + 1):
             for c in range(c_lo, c_hi + 1):
                 t = ids[view, r, c]
-                if not edge[r, c] and t < 0:
+                if edge[r, c] == 0 and t < 0:
                     continue
-                uniform = not edge[r, c]
+                uniform = edge[r, c] == 0
                 dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
                 if uniform and t == last_t and last_ok:
                     # the same triangle as the last uniform pixel: its coefficients moved to this centre
@@ -511,19 +573,83 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
                 last_t = -1      # coef is overwritten there
                 elist[ne, 0] = r
                 elist[ne, 1] = c
+                elist[ne, 2] = edge[r, c]
                 ne += 1
         stamp_id = _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy,
                                 perspective, light, colors, color_index, alphas, uvs, uv_index, face_texture,
                                 face_mode, cutoff, texels, levels, meta, start, threshold, offs, max_cand, rgb, shaded,
-                                coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp, behind)
+                                coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp, behind, clip)
+
+
+def _exact_areas(view, r, c, ids, v, f, adjacent, rot, centre, fx, fy, cx, cy, perspective, total, cand, ccoef,
+                 count, sumx, sumy, visited, stamp, stamp_id, coef, clip):  # pragma: no cover - runs compiled
+    """Pixel (r, c) of view ``view`` by exact areas: the triangles its 3×3 neighbourhood's
+    centres see, then also those across their edges, each clipped to the pixel square
+    (:func:`_square_clip`), until their areas add up to the square's (within ``TILES``).
+    Fills ``cand``, ``ccoef`` and, in samples of ``total``, ``count`` and the centroid sums
+    ``sumx``, ``sumy`` as the sampling does; returns ``(m, stamp_id)``, ``m`` the candidates
+    kept, 0 when they do not tile the square."""
+    n, h, w = ids.shape
+    max_cand, max_visit = cand.shape[0], visited.shape[0]
+    r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
+    r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
+    r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
+    ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
+    stamp_id += 1
+    nv = 0
+    for rr in range(r - 1, r + 2):
+        for cc in range(c - 1, c + 2):
+            q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
+            if q >= 0 and stamp[q] != stamp_id and nv < max_visit:
+                stamp[q] = stamp_id
+                visited[nv] = q
+                nv += 1
+    m = 0
+    area = 0.0
+    ring_from = 0
+    for ring in range(2):
+        for vi in range(ring_from, nv):
+            p = visited[vi]
+            if m >= max_cand:
+                return 0, stamp_id
+            if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                            fx, fy, cx, cy, perspective, c, r, coef):
+                continue
+            if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
+                continue      # off the pixel square
+            a, x, y = _square_clip(coef, clip[0], clip[1], clip[2], clip[3])
+            if a <= 0.0:
+                continue
+            cand[m] = p
+            ccoef[m, :] = coef
+            count[m] = a * total
+            sumx[m] = x * a * total
+            sumy[m] = y * a * total
+            area += a
+            m += 1
+        if abs(area - 1.0) <= TILES:
+            return m, stamp_id
+        if area > 1.0 + TILES:
+            return 0, stamp_id           # overlapping triangles: a fold, a surface behind
+        ring_to = nv
+        for vi in range(ring_from, ring_to):
+            for e in range(3):
+                p = adjacent[visited[vi], e]
+                if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
+                    stamp[p] = stamp_id
+                    visited[nv] = p
+                    nv += 1
+        ring_from = ring_to
+    return 0, stamp_id
 
 
 def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light,
                  colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta,
                  start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
-                 visited, stamp, behind):  # pragma: no cover - runs compiled
-    """The edge pixels ``elist[:ne]`` (row, col) of view ``view``: the module docstring's samples
-    (at offsets ``offs`` from the pixel centre along each axis).
+                 visited, stamp, behind, clip):  # pragma: no cover - runs compiled
+    """The edge pixels ``elist[:ne]`` (row, col, kind) of view ``view``: the module docstring's
+    exact areas (``COLOUR_EDGE``, when the candidates tile the square) or samples (at offsets
+    ``offs`` from the pixel centre along each axis).
     Returns the last stamp used (``stamp`` marks the triangles a pixel has visited)."""
     ns = offs.shape[0]
     n, h, w = ids.shape
@@ -540,84 +666,90 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
         r, c = elist[e_, 0], elist[e_, 1]
         t = ids[view, r, c]
         dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
-        # an edge pixel: SAMPLES x SAMPLES samples over candidate triangles, ring by ring:
-        # the 3x3 neighbourhood's, then (for samples still uncovered) the triangles across
-        # their edges, then across those
-        stamp_id += 1
-        for k in range(total):
-            best_key[k] = -np.inf
-            best_of[k] = -1
         m = 0
-        nv = 0
-        for rr in range(r - 1, r + 2):
-            for cc in range(c - 1, c + 2):
-                q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
-                if q >= 0 and stamp[q] != stamp_id and nv < max_visit:
-                    stamp[q] = stamp_id
-                    visited[nv] = q
-                    nv += 1
-        ring_from = 0
-        uncovered = total
-        for ring in range(RINGS):
-            first_new = m
-            for vi in range(ring_from, nv):
-                p = visited[vi]
-                if m >= max_cand:
-                    break
-                if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
-                                fx, fy, cx, cy, perspective, c, r, coef):
-                    continue
-                if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
-                    continue      # off the pixel square
-                cand[m] = p
-                ccoef[m, :] = coef
-                count[m] = 0
-                sumx[m] = 0.0
-                sumy[m] = 0.0
-                m += 1
-            before = uncovered
-            uncovered = _cover(ccoef, cand, first_new, m, offs, ring > 0, best_key, best_of, perspective,
-                               face_mode, cutoff, alphas, color_index, uvs, uv_index, face_texture, texels,
-                               levels, meta)
-            if uncovered == 0 or ring == RINGS - 1 or (ring >= WIDE_RINGS and uncovered == before):
-                break       # all covered, or a narrow ring that covered nothing more
-            # the next ring: the triangles across the edges of this one's (after WIDE_RINGS
-            # rings, of this one's on the pixel square only)
-            ring_to = nv
-            wide = ring < WIDE_RINGS
-            for vi in range(ring_from if wide else first_new, ring_to if wide else m):
-                for e in range(3):
-                    p = adjacent[visited[vi] if wide else cand[vi], e]
-                    if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
-                        stamp[p] = stamp_id
-                        visited[nv] = p
-                        nv += 1
-            ring_from = ring_to
+        if elist[e_, 2] == COLOUR_EDGE:
+            # only colour changes here: the exact areas, when the candidates tile the square
+            m, stamp_id = _exact_areas(view, r, c, ids, v, f, adjacent, rot, centre, fx, fy, cx, cy, perspective,
+                                       total, cand, ccoef, count, sumx, sumy, visited, stamp, stamp_id, coef, clip)
         if m == 0:
-            continue
-        # a sample no candidate covers (geometry finer than the pixels) is covered when the
-        # four pixel centres around it all hit, by the pixel's own triangle
-        own = -1
-        for k in range(m):
-            if cand[k] == t:
-                own = k
-        covered = 0
-        for j in range(ns):
-            for i in range(ns):
-                k = best_of[j * ns + i]
-                if k < 0 and own >= 0 and not (has_mode and face_mode[t] != 0):
-                    rr = r + 1 if j >= ns // 2 else r - 1
-                    cc = c + 1 if i >= ns // 2 else c - 1
-                    if 0 <= rr < h and 0 <= cc < w and ids[view, rr, c] >= 0 and ids[view, r, cc] >= 0 \
-                            and ids[view, rr, cc] >= 0:
-                        k = own
-                if k >= 0:
-                    count[k] += 1
-                    sumx[k] += offs[i]
-                    sumy[k] += offs[j]
-                    covered += 1
-        if covered == 0:
-            continue
+            # an edge pixel: SAMPLES x SAMPLES samples over candidate triangles, ring by ring:
+            # the 3x3 neighbourhood's, then (for samples still uncovered) the triangles across
+            # their edges, then across those
+            stamp_id += 1
+            for k in range(total):
+                best_key[k] = -np.inf
+                best_of[k] = -1
+            m = 0
+            nv = 0
+            for rr in range(r - 1, r + 2):
+                for cc in range(c - 1, c + 2):
+                    q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
+                    if q >= 0 and stamp[q] != stamp_id and nv < max_visit:
+                        stamp[q] = stamp_id
+                        visited[nv] = q
+                        nv += 1
+            ring_from = 0
+            uncovered = total
+            for ring in range(RINGS):
+                first_new = m
+                for vi in range(ring_from, nv):
+                    p = visited[vi]
+                    if m >= max_cand:
+                        break
+                    if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
+                                    fx, fy, cx, cy, perspective, c, r, coef):
+                        continue
+                    if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
+                        continue      # off the pixel square
+                    cand[m] = p
+                    ccoef[m, :] = coef
+                    count[m] = 0
+                    sumx[m] = 0.0
+                    sumy[m] = 0.0
+                    m += 1
+                before = uncovered
+                uncovered = _cover(ccoef, cand, first_new, m, offs, ring > 0, best_key, best_of, perspective,
+                                   face_mode, cutoff, alphas, color_index, uvs, uv_index, face_texture, texels,
+                                   levels, meta)
+                if uncovered == 0 or ring == RINGS - 1 or (ring >= WIDE_RINGS and uncovered == before):
+                    break       # all covered, or a narrow ring that covered nothing more
+                # the next ring: the triangles across the edges of this one's (after WIDE_RINGS
+                # rings, of this one's on the pixel square only)
+                ring_to = nv
+                wide = ring < WIDE_RINGS
+                for vi in range(ring_from if wide else first_new, ring_to if wide else m):
+                    for e in range(3):
+                        p = adjacent[visited[vi] if wide else cand[vi], e]
+                        if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
+                            stamp[p] = stamp_id
+                            visited[nv] = p
+                            nv += 1
+                ring_from = ring_to
+            if m == 0:
+                continue
+            # a sample no candidate covers (geometry finer than the pixels) is covered when the
+            # four pixel centres around it all hit, by the pixel's own triangle
+            own = -1
+            for k in range(m):
+                if cand[k] == t:
+                    own = k
+            covered = 0
+            for j in range(ns):
+                for i in range(ns):
+                    k = best_of[j * ns + i]
+                    if k < 0 and own >= 0 and not (has_mode and face_mode[t] != 0):
+                        rr = r + 1 if j >= ns // 2 else r - 1
+                        cc = c + 1 if i >= ns // 2 else c - 1
+                        if 0 <= rr < h and 0 <= cc < w and ids[view, rr, c] >= 0 and ids[view, r, cc] >= 0 \
+                                and ids[view, rr, cc] >= 0:
+                            k = own
+                    if k >= 0:
+                        count[k] += 1
+                        sumx[k] += offs[i]
+                        sumy[k] += offs[j]
+                        covered += 1
+            if covered == 0:
+                continue
         # premultiplied sums: an opaque triangle adds its colour per sample; a BLEND one adds
         # alpha x its colour + (1 - alpha) x the opaque surface behind the pixel centre
         ar = ag = ab = asum = weight = 0.0
@@ -665,9 +797,8 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
 
 
 _area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth,
-                                              _continuous, _weights,
-                                              _surface_alpha, _shade_point, _clip_span, _cover, encode8, _mark_edges,
-                                              _edge_pixels),
+                                              _continuous, _weights, _surface_alpha, _shade_point, _square_clip,
+                                              _clip_span, _cover, encode8, _mark_edges, _exact_areas, _edge_pixels),
                          inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth, _continuous, _weights,
-                                 encode8, _shade_point, _clip_span),
+                                 encode8, _shade_point, _square_clip, _clip_span),
                          error_model="numpy")

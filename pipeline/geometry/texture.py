@@ -10,10 +10,15 @@ finer than the darkest sRGB step, 3.0e-4).
 A lookup at texture coordinates ``(u, v)`` (v = 0 at the image's bottom row, texel centres at
 ``((i + 0.5) / W, 1 - (j + 0.5) / H)``) with a pixel's footprint — the UV derivatives along
 the pixel's column and row, ``J = (du/dx, dv/dx), (du/dy, dv/dy)``, in texels of level 0 —
-is anisotropic trilinear filtering (:func:`filtered`): the footprint's major axis is split
-into ``N = min(ceil(major / minor), MAX_ANISO)`` probes along it, each a trilinear sample
-(bilinear in the two levels around ``log2(major / N)``, blended), averaged. Magnified
-(footprint under a texel) it is the bilinear sample of level 0.
+is a **grid of probes over the footprint** (:func:`filtered`): the parallelogram the pixel's
+square maps to (its sides the two UV steps), the longer side split into ``P`` and the
+shorter into ``Q`` equal parts,
+one bilinear probe at the centre of each, all in one level ``L``: the finest level at which
+``P = ceil(longer / 2^L) <= MAX_ANISO`` and ``Q = ceil(shorter / 2^L) <= MAX_MINOR`` (probes
+about one texel of that level apart, so that their average is close to the footprint's box
+average, as a supersampled render has it; OpenGL's trilinear choice, ``log2`` of the
+footprint per probe, is twice as wide and more). Magnified (footprint under a texel) it is
+the bilinear sample of level 0.
 """
 
 from __future__ import annotations
@@ -25,8 +30,8 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
-MAX_ANISO = 16      # probes along the footprint's major axis, at most
-LOD_BIAS = 0.0      # levels: log2 of the footprint per probe, as OpenGL (tried against the suite's reference: -0.5 to 1)
+MAX_ANISO = 16      # probes along the footprint's longer side, at most
+MAX_MINOR = 8       # probes along its shorter side, at most
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 
@@ -166,35 +171,32 @@ def bilinear(texels, levels, row, ws, wt, u, v):  # pragma: no cover - runs comp
 
 def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no cover - runs compiled
     """Linear RGBA of texture ``k`` averaged over a pixel's footprint: at ``(u, v)``, with the
-    UV derivatives along the pixel's column (``dux, dvx``) and row (``duy, dvy``); anisotropic
-    trilinear (the module docstring). One flat loop over probes and the two levels around
-    the level of detail (no nested calls: the kernels inline it)."""
+    UV derivatives along the pixel's column (``dux, dvx``) and row (``duy, dvy``): the module
+    docstring's grid of ``P × Q`` bilinear probes in one level (the kernels inline it)."""
     first, count, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3]
     h0, w0 = levels[first, 1], levels[first, 2]
     # the footprint's two axes in texels of level 0
     ax, ay, bx, by = dux * w0, dvx * h0, duy * w0, dvy * h0
     la, lb = math.sqrt(ax * ax + ay * ay), math.sqrt(bx * bx + by * by)
     if la >= lb:
-        major, minor, mu, mv = la, lb, dux, dvx
+        major, minor, mu, mv, nu, nvv = la, lb, dux, dvx, duy, dvy
     else:
-        major, minor, mu, mv = lb, la, duy, dvy
-    n, lo, t = 1, 0, 0.0
+        major, minor, mu, mv, nu, nvv = lb, la, duy, dvy, dux, dvx
+    level, p, q = 0, 1, 1
     if major > 1.0:
-        n = MAX_ANISO if minor * MAX_ANISO <= major else max(int(math.ceil(major / minor)), 1)
-        lam = math.log2(major / n) + LOD_BIAS
-        if lam >= count - 1:
-            lo = count - 1
-        elif lam > 0.0:
-            lo = int(lam)
-            t = lam - lo
+        lam = math.log2(max(major / MAX_ANISO, minor / MAX_MINOR, 1.0))
+        level = min(int(math.ceil(lam - 1e-9)), count - 1)
+        step = 2.0 ** level
+        p = min(max(int(math.ceil(major / step - 1e-9)), 1), MAX_ANISO)
+        q = min(max(int(math.ceil(minor / step - 1e-9)), 1), MAX_MINOR)
     r = g = b = a = 0.0
-    s = 1.0 / 65535.0
-    for level in range(lo, lo + 1 if t == 0.0 else lo + 2):
-        wl = (1.0 - t if level == lo else t) * s / n
-        off, th, tw = levels[first + level, 0], levels[first + level, 1], levels[first + level, 2]
-        for i in range(n):
-            f = (i + 0.5) / n - 0.5
-            p00, p01, p10, p11, px, py = corners(off, th, tw, ws, wt, u + f * mu, v + f * mv)
+    wl = 1.0 / 65535.0 / (p * q)
+    off, th, tw = levels[first + level, 0], levels[first + level, 1], levels[first + level, 2]
+    for i in range(p):
+        fi = (i + 0.5) / p - 0.5
+        for j in range(q):
+            fj = (j + 0.5) / q - 0.5
+            p00, p01, p10, p11, px, py = corners(off, th, tw, ws, wt, u + fi * mu + fj * nu, v + fi * mv + fj * nvv)
             w00, w01 = (1.0 - py) * (1.0 - px) * wl, (1.0 - py) * px * wl
             w10, w11 = py * (1.0 - px) * wl, py * px * wl
             r += w00 * texels[p00] + w01 * texels[p01] + w10 * texels[p10] + w11 * texels[p11]

@@ -27,8 +27,9 @@ image channels are, per pixel:
   centres around it all hit, else background.
 
 Each triangle that covers part of an edge pixel is shaded once, at the centroid of its part
-(of its samples, or of its clipped polygon), with the pixel's footprint; the pixel is their
-average weighted by area (sample count), in linear light.
+(of its samples, or of its clipped polygon), with the pixel's footprint scaled by the square
+root of its share of the square (so that a texture atlas's neighbouring islands stay out);
+the pixel is their average weighted by area (sample count), in linear light.
 
 ``rgb``: colour = the average over the covered part (straight alpha, as PNG stores it),
 alpha = ``round(255 * covered share of the square)``. ``shaded``: ``round(255 * the
@@ -293,12 +294,13 @@ def _surface_alpha(t, b0, b1, b2, alphas, color_index, uvs, uv_index, face_textu
     return a
 
 
-def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals, light, colors,
-                 color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
+def _shade_point(t, coef, x, y, reach, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz, normals, light,
+                 colors, color_index, uvs, uv_index, face_texture, texels, levels,
+                 meta):  # pragma: no cover - runs compiled
     """Linear ``(r, g, b, shade)`` of projected triangle ``t`` at screen offset (x, y) from its
-    pixel's centre: corner colours × the texture filtered over the pixel's footprint (the UV
-    step to the next column and row), × the headlight when ``light`` is 2 (``shade``: the
-    headlight term when ``light`` > 0, else 1)."""
+    pixel's centre: corner colours × the texture filtered over a footprint ``reach`` pixels
+    wide (the UV steps to ``reach`` columns and rows on; 1: the pixel's), × the headlight when
+    ``light`` is 2 (``shade``: the headlight term when ``light`` > 0, else 1)."""
     b0, b1, b2 = _weights(coef, x, y, perspective)
     b0, b1 = min(max(b0, 0.0), 1.0), min(max(b1, 0.0), 1.0)
     b2 = 1.0 - b0 - b1
@@ -319,10 +321,10 @@ def _shade_point(t, coef, x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, 
         v0, v1, v2 = uvs[j0, 1], uvs[j1, 1], uvs[j2, 1]
         u = b0 * u0 + b1 * u1 + b2 * u2
         vv = b0 * v0 + b1 * v1 + b2 * v2
-        # the footprint: where the next column's and the next row's rays meet the plane
-        e0, e1, e2 = _weights(coef, x + 1.0, y, perspective)
+        # the footprint: where the rays ``reach`` of a column and a row on meet the plane
+        e0, e1, e2 = _weights(coef, x + reach, y, perspective)
         dux, dvx = e0 * u0 + e1 * u1 + e2 * u2 - u, e0 * v0 + e1 * v1 + e2 * v2 - vv
-        e0, e1, e2 = _weights(coef, x, y + 1.0, perspective)
+        e0, e1, e2 = _weights(coef, x, y + reach, perspective)
         duy, dvy = e0 * u0 + e1 * u1 + e2 * u2 - u, e0 * v0 + e1 * v1 + e2 * v2 - vv
         tr, tg, tb, _ = filtered(texels, levels, meta, k, u, vv, dux, dvx, duy, dvy)
         cr, cg, cb = cr * tr, cg * tg, cb * tb
@@ -558,7 +560,7 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
                     last_ok = _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
                                        fx, fy, cx, cy, perspective, c, r, coef)
                 if uniform and last_ok:
-                    cr, cg, cb, s = _shade_point(t, coef, 0.0, 0.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
+                    cr, cg, cb, s = _shade_point(t, coef, 0.0, 0.0, 1.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
                                                  drx, dry, drz, normals, light, colors, color_index, uvs, uv_index,
                                                  face_texture, texels, levels, meta)
                     if want_rgb:
@@ -760,9 +762,9 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                 continue
             p = cand[k]
             x, y = sumx[k] / count[k], sumy[k] / count[k]
-            cr, cg, cb, s = _shade_point(p, ccoef[k], x, y, perspective, dx0, dy0, dz0, dcx, dcy, dcz, drx, dry, drz,
-                                         normals, light, colors, color_index, uvs, uv_index, face_texture, texels,
-                                         levels, meta)
+            cr, cg, cb, s = _shade_point(p, ccoef[k], x, y, math.sqrt(count[k] / total), perspective, dx0, dy0, dz0,
+                                         dcx, dcy, dcz, drx, dry, drz, normals, light, colors, color_index, uvs,
+                                         uv_index, face_texture, texels, levels, meta)
             a = 1.0
             if has_mode and face_mode[p] == 2:
                 w0, w1, w2 = _weights(ccoef[k], x, y, perspective)
@@ -773,7 +775,7 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
                     tb = behind[view, r, c] if behind.shape[0] > 0 else -1
                     if tb >= 0 and _project(v, f, tb, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy,
                                             cx, cy, perspective, c, r, coef):
-                        br, bg, bb, _ = _shade_point(tb, coef, 0.0, 0.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
+                        br, bg, bb, _ = _shade_point(tb, coef, 0.0, 0.0, 1.0, perspective, dx0, dy0, dz0, dcx, dcy, dcz,
                                                      drx, dry, drz, normals, light, colors, color_index, uvs, uv_index,
                                                      face_texture, texels, levels, meta)
                         bcov = 1.0

@@ -50,15 +50,17 @@ def test_a_one_texel_checker_averages_to_srgb_188(procedural):
     assert abs(np.median(rgb[..., 0][inner].astype(float)) - 188) <= 1
 
 
-def test_the_squares_card_at_the_default_size_is_near_the_reference(procedural):
-    """Seen obliquely, 224 px (grazing views do worse: docs/conventions.md "Colour" has the figures)."""
+def test_the_squares_card_at_the_default_size_is_its_box_average(procedural):
+    """Seen obliquely and at a grazing angle, 224 px: squares of 8 texels, about a pixel each,
+    where a filter wider than the pixel's box blurs what the box keeps (OpenGL's anisotropic
+    trilinear choice: 4.90/255, 71.6 %; docs/conventions.md "Colour" has the figures)."""
     v, f, look = procedural["squares card"]
-    rig, views = Rig(), [25]
+    rig, views = Rig(), [25, 40]
     ref, cover = reference_rgba(v, f, look, rig, views, rays=16)
     depth, ids = make_renderer("raster", rig).render_ids(v, f, views=views)
     g = agreement(render_rgb(depth, ids, v, f, look, rig, views=views), ref, cover)
     point = agreement(render_rgb(depth, ids, v, f, look, rig, views=views, antialias=False), ref, cover)
-    assert g["mae"] <= 2.5 and g["within8"] >= 0.9 and g["alpha_err"] <= 0.06, g
+    assert g["mae"] <= 2.0 and g["within8"] >= 0.95 and g["alpha_err"] <= 0.06, g
     assert point["mae"] > 10, point
 
 

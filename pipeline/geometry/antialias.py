@@ -13,18 +13,19 @@ image channels are, per pixel:
   (:func:`pipeline.geometry.texture.filtered`: mip-mapped, anisotropic);
 * **where only colour changes** (a crease under the headlight, a texture seam, a material
   border: every neighbour centre sees the surface without an occlusion): the exact area of
-  the pixel square each candidate triangle covers (:func:`_square_clip`; the candidates: the
-  triangles the 3×3 neighbourhood's centres see, then also those across their edges), taken
-  when the areas add up to the whole square (the triangles tile it: nothing overlaps, nothing
-  is missing), else the samples below;
+  the pixel square each candidate triangle covers (:func:`_square_clip`), of the candidates
+  whose part lies within ``DEPTH_STEP`` of the depths the 3×3 neighbourhood's centres see,
+  taken when the areas add up to the whole square (the triangles tile it: nothing overlaps,
+  nothing is missing), else the samples below;
 * **where an edge crosses** (a silhouette, an occlusion, a cut-out): ``SAMPLES × SAMPLES``
-  samples on a regular grid inside the pixel square, each the nearest of the candidate
-  triangles (those the 3×3 neighbourhood's centres see, the triangles across their edges and
-  the triangles across those, then, while each such ring covers more samples, the triangles
-  across the edges of the last ring's ones on the pixel square, up to ``RINGS`` rings) that
-  covers it and passes its ``MASK`` alpha test; a sample that no candidate covers (triangles
-  smaller than a pixel that no centre sees) is the pixel's own triangle when the four pixel
-  centres around it all hit, else background.
+  samples on a regular grid inside the pixel square, each the nearest candidate that covers
+  it and passes its ``MASK`` alpha test; a sample none covers is background.
+
+The candidates of an edge pixel (:func:`_candidates`) are every triangle whose part in the
+pixel's row of the screen reaches its square, whether or not a pixel centre sees it, less
+all but the first of coincident triangles (the same three corners) and, where all of the 3×3
+neighbourhood's centres hit, the triangles whose plane lies everywhere on the square more
+than ``DEPTH_STEP`` behind the farthest of their depths.
 
 Each triangle that covers part of an edge pixel is shaded once, at the centroid of its part
 (of its samples, or of its clipped polygon), with the pixel's footprint scaled by the square
@@ -54,9 +55,7 @@ from .srgb import ENCODE_FROM, ENCODE_START, encode8
 from .texture import HELPERS, bilinear, filtered
 
 SAMPLES = 8          # per axis at an edge pixel: 64 samples
-MAX_CANDIDATES = 96  # triangles tested per edge pixel, at most
-WIDE_RINGS = 2       # rings of candidates grown from every triangle tested (then from those on the pixel square)
-RINGS = 8            # rings of candidates at most: tiny triangles at a grazing silhouette lie several rings out
+MAX_CANDIDATES = 128  # triangles held per edge pixel at once (more: in batches; > SAMPLES ** 2)
 DEPTH_STEP = 0.02    # neighbour pixels farther apart in depth (object units) are an occlusion edge
 TILES = 1e-7         # |sum of the candidates' clipped areas - 1| within which they tile the pixel square
 COLOUR_EDGE, GEOMETRY_EDGE = 1, 2   # the kinds of edge pixel (_mark_edges; a pixel of both is a geometry edge)
@@ -116,8 +115,8 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
-def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, look, rig,
-                  poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None, behind=None):
+def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                  look, rig, poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None, behind=None):
     """``(rgb (N, H, W, 4) uint8 or None, shaded (N, H, W) uint8 or None)`` of the views
     ``poses`` (N, 4, 4) of ``rig``, from the triangle behind each pixel centre ``ids`` (N, H, W)
     (-1: none) of the normalized mesh, its unit face ``normals`` (F, 3) and its colour
@@ -132,14 +131,16 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     weld = np.unique(v, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)   # split vertices joined
     adjacent = edge_neighbours(weld[f])
     patch = surface_patches(f, weld, adjacent, look)
+    distinct = np.zeros(len(f), np.bool_)      # the first of coincident triangles (the same three corners)
+    distinct[np.unique(np.sort(weld[f], axis=1), axis=0, return_index=True)[1]] = True
     texels, levels, meta = texture.pack_pyramids(look.textures, look.wraps) if cutout is None else cutout
     fx, fy, cx, cy = rig.intrinsics()
     rgb = np.zeros((n, h, w, 4) if want_rgb else (0, 0, 0, 4), np.uint8)
     shaded = np.zeros((n, h, w) if want_shaded else (0, 0, 0), np.uint8)
     nf = len(f)
     empty_f = np.zeros(0, np.int32)
-    _area_kernel()(np.ascontiguousarray(ids, np.int32), np.ascontiguousarray(depth, np.float32), v, f, patch,
-                   np.ascontiguousarray(normals, np.float64), adjacent,
+    _area_kernel()(np.ascontiguousarray(ids, np.int32), np.ascontiguousarray(depth, np.float32), v, f, patch, distinct,
+                   np.ascontiguousarray(normals, np.float64),
                    np.ascontiguousarray(poses[:, :3, :3], np.float64),
                    np.ascontiguousarray(poses[:, :3, 3], np.float64), float(fx), float(fy), float(cx), float(cy),
                    rig.projection == "perspective", 2 if lit else (1 if want_shaded else 0),
@@ -160,35 +161,26 @@ def _alphas(look) -> np.ndarray:
     return np.ascontiguousarray(a if a is not None and len(a) else np.zeros(0, np.float32), np.float32)
 
 
-def _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective, col,
-             row, coef):  # pragma: no cover - runs compiled
-    """Triangle ``t``'s screen barycentrics relative to pixel (row, col)'s centre into ``coef``
-    (16,): ``λ_i = coef[3i] x + coef[3i+1] y + coef[3i+2]`` for i = 0, 1, 2, then ``q_0..q_2``
-    (1 / -z, or z orthographic: larger is nearer), then its screen box relative to the centre
-    (x min, x max, y min, y max). False when it cannot be drawn (a corner behind the camera, or
-    no area on screen)."""
-    sx0 = sy0 = sx1 = sy1 = sx2 = sy2 = 0.0
-    for i in range(3):
-        k = f[t, i]
-        dx, dy, dz = v[k, 0] - ox, v[k, 1] - oy, v[k, 2] - oz
-        x = dx * r00 + dy * r10 + dz * r20
-        y = dx * r01 + dy * r11 + dz * r21
-        z = dx * r02 + dy * r12 + dz * r22
-        if z >= 0.0:
-            return False
-        if perspective:
-            q = 1.0 / -z
-            px, py = cx + x * fx * q - 0.5 - col, cy - y * fy * q - 0.5 - row
-        else:
-            q = z
-            px, py = cx + x * fx - 0.5 - col, cy - y * fy - 0.5 - row
-        coef[9 + i] = q
-        if i == 0:
-            sx0, sy0 = px, py
-        elif i == 1:
-            sx1, sy1 = px, py
-        else:
-            sx2, sy2 = px, py
+def _screen_point(v, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy,
+                  perspective):  # pragma: no cover - runs compiled
+    """Vertex ``k``'s screen point ``(x, y, q, ok)``: pixel (row, col)'s centre is screen
+    (col, row); ``q`` is 1 / -z (z orthographic: larger is nearer); ``ok`` False behind the camera."""
+    dx, dy, dz = v[k, 0] - ox, v[k, 1] - oy, v[k, 2] - oz
+    x = dx * r00 + dy * r10 + dz * r20
+    y = dx * r01 + dy * r11 + dz * r21
+    z = dx * r02 + dy * r12 + dz * r22
+    if z >= 0.0:
+        return 0.0, 0.0, 0.0, False
+    if perspective:
+        q = 1.0 / -z
+        return cx + x * fx * q - 0.5, cy - y * fy * q - 0.5, q, True
+    return cx + x * fx - 0.5, cy - y * fy - 0.5, z, True
+
+
+def _coefficients(sx0, sy0, sx1, sy1, sx2, sy2, q0, q1, q2, coef):  # pragma: no cover - runs compiled
+    """A screen triangle (corners relative to a pixel centre, their ``q``) into ``coef`` (16,):
+    ``λ_i = coef[3i] x + coef[3i+1] y + coef[3i+2]`` for i = 0, 1, 2, then ``q_0..q_2``, then its
+    screen box (x min, x max, y min, y max). False when it has no area on screen."""
     area = (sx1 - sx0) * (sy2 - sy0) - (sy1 - sy0) * (sx2 - sx0)
     if area == 0.0:
         return False
@@ -197,9 +189,69 @@ def _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, f
     coef[0], coef[1], coef[2] = -(sy2 - sy1) * inv, (sx2 - sx1) * inv, ((sy2 - sy1) * sx1 - (sx2 - sx1) * sy1) * inv
     coef[3], coef[4], coef[5] = -(sy0 - sy2) * inv, (sx0 - sx2) * inv, ((sy0 - sy2) * sx2 - (sx0 - sx2) * sy2) * inv
     coef[6], coef[7], coef[8] = -(sy1 - sy0) * inv, (sx1 - sx0) * inv, ((sy1 - sy0) * sx0 - (sx1 - sx0) * sy0) * inv
+    coef[9], coef[10], coef[11] = q0, q1, q2
     coef[12], coef[13] = min(sx0, sx1, sx2), max(sx0, sx1, sx2)
     coef[14], coef[15] = min(sy0, sy1, sy2), max(sy0, sy1, sy2)
     return True
+
+
+def _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective, col,
+             row, coef):  # pragma: no cover - runs compiled
+    """Triangle ``t``'s screen barycentrics relative to pixel (row, col)'s centre into ``coef``
+    (:func:`_coefficients`). False when it cannot be drawn (a corner behind the camera, or no
+    area on screen)."""
+    x0, y0, q0, ok0 = _screen_point(v, f[t, 0], r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx,
+                                    cy, perspective)
+    x1, y1, q1, ok1 = _screen_point(v, f[t, 1], r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx,
+                                    cy, perspective)
+    x2, y2, q2, ok2 = _screen_point(v, f[t, 2], r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx,
+                                    cy, perspective)
+    if not (ok0 and ok1 and ok2):
+        return False
+    return _coefficients(x0 - col, y0 - row, x1 - col, y1 - row, x2 - col, y2 - row, q0, q1, q2, coef)
+
+
+def _screen_coefficients(f, t, sx, sy, sq, front, col, row, coef):  # pragma: no cover - runs compiled
+    """:func:`_project` from the view's screen points ``sx, sy, sq, front`` (V,) of every vertex."""
+    a, b, c = f[t, 0], f[t, 1], f[t, 2]
+    if not (front[a] and front[b] and front[c]):
+        return False
+    return _coefficients(sx[a] - col, sy[a] - row, sx[b] - col, sy[b] - row, sx[c] - col, sy[c] - row,
+                         sq[a], sq[b], sq[c], coef)
+
+
+def _depth_at(coef, x, y, perspective):  # pragma: no cover - runs compiled
+    """The z-depth of a projected triangle's plane at screen offset (x, y) (inf behind the camera)."""
+    l0 = coef[0] * x + coef[1] * y + coef[2]
+    l1 = coef[3] * x + coef[4] * y + coef[5]
+    k = l0 * coef[9] + l1 * coef[10] + (1.0 - l0 - l1) * coef[11]
+    if not perspective:
+        return -k
+    return 1.0 / k if k > 0.0 else np.inf
+
+
+def _reaches_square(coef):  # pragma: no cover - runs compiled
+    """Whether a projected triangle can reach the pixel square (``|x|, |y| <= 0.5``): no edge
+    function is negative over the whole square (a test of the three edges' lines, exact for
+    the lines, conservative at the square's corners)."""
+    for e in range(3):
+        if e < 2:
+            a, b, c = coef[3 * e], coef[3 * e + 1], coef[3 * e + 2]
+        else:
+            a, b, c = -coef[0] - coef[3], -coef[1] - coef[4], 1.0 - coef[2] - coef[5]
+        if c + 0.5 * (abs(a) + abs(b)) < 0.0:
+            return False
+    return True
+
+
+def _q_range(coef):  # pragma: no cover - runs compiled
+    """``(lowest, highest)`` ``q`` (:func:`_screen_point`) of a projected triangle's plane over the
+    pixel square: ``q`` is affine in screen space."""
+    a = coef[0] * coef[9] + coef[3] * coef[10] + coef[6] * coef[11]
+    b = coef[1] * coef[9] + coef[4] * coef[10] + coef[7] * coef[11]
+    c = coef[2] * coef[9] + coef[5] * coef[10] + coef[8] * coef[11]
+    half = 0.5 * (abs(a) + abs(b))
+    return c - half, c + half
 
 
 def _ray_steps(rot, view, fx, fy, cx, cy, perspective):  # pragma: no cover - runs compiled
@@ -237,12 +289,7 @@ def _plane_depth(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, o
     if not _project(v, f, t, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy, cx, cy, perspective,
                     col, row, coef):
         return np.inf
-    l0 = coef[0] * x + coef[1] * y + coef[2]
-    l1 = coef[3] * x + coef[4] * y + coef[5]
-    k = l0 * coef[9] + l1 * coef[10] + (1.0 - l0 - l1) * coef[11]
-    if not perspective:
-        return -k
-    return 1.0 / k if k > 0.0 else np.inf
+    return _depth_at(coef, x, y, perspective)
 
 
 def _continuous(t, q, dt, dq, r, c, rr, cc, v, f, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, fx, fy,
@@ -391,12 +438,11 @@ def _clip_span(a, b, neg_inv, lo, hi):  # pragma: no cover - runs compiled
     return lo, hi
 
 
-def _cover(ccoef, cand, k0, k1, offs, only_uncovered, best_key, best_of, perspective, face_mode, cutoff, alphas,
-           color_index, uvs, uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
+def _cover(ccoef, cand, k0, k1, offs, best_key, best_of, perspective, face_mode, cutoff, alphas, color_index, uvs,
+           uv_index, face_texture, texels, levels, meta):  # pragma: no cover - runs compiled
     """Candidates ``k0..k1`` over the pixel's ``ns × ns`` samples (at offsets ``offs`` (ns,) from
     its centre along each axis): each sample keeps the nearest that covers it (and passes its
-    ``MASK`` test) in ``best_key``/``best_of``; with ``only_uncovered``, only samples no earlier
-    candidate covers. Returns how many samples are left uncovered."""
+    ``MASK`` test) in ``best_key`` (its ``q``) and ``best_of`` (the candidate)."""
     ns = offs.shape[0]
     has_mode = face_mode.shape[0] > 0
     for k in range(k0, k1):
@@ -425,8 +471,6 @@ def _cover(ccoef, cand, k0, k1, offs, only_uncovered, best_key, best_of, perspec
             i1 = min(int(math.floor((hi + 0.5) * ns - 0.5 + 1e-7)), ns - 1)
             for i in range(i0, i1 + 1):
                 slot = j * ns + i
-                if only_uncovered and best_of[slot] >= 0:
-                    continue
                 x = offs[i]
                 l0, l1 = a0 * x + b0, a1 * x + b1
                 l2 = 1.0 - l0 - l1
@@ -442,11 +486,6 @@ def _cover(ccoef, cand, k0, k1, offs, only_uncovered, best_key, best_of, perspec
                         continue
                 best_key[slot] = kk
                 best_of[slot] = k
-    left = 0
-    for slot in range(ns * ns):
-        if best_of[slot] < 0:
-            left += 1
-    return left
 
 
 def _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, centre, fx, fy, cx, cy, perspective,
@@ -494,7 +533,7 @@ def _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, c
                     edge[rr, cc] = max(edge[rr, cc], kind)
 
 
-def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light, colors,
+def _area_loop(ids, depth, v, f, patch, distinct, normals, rot, centre, fx, fy, cx, cy, perspective, light, colors,
                color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta, start,
                threshold, ns, max_cand, rgb, shaded, behind):  # pragma: no cover - runs compiled
     n, h, w = ids.shape
@@ -512,13 +551,16 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
     offs = np.empty(ns)             # the samples' offsets from the pixel centre along each axis
     for i in range(ns):
         offs[i] = (i + 0.5) / ns - 0.5
-    max_visit = 4 * max_cand
-    visited = np.empty(max_visit, np.int64)
-    stamp = np.zeros(f.shape[0], np.int64)
-    stamp_id = 0
     elist = np.empty((h * w, 3), np.int64)
     edge = np.zeros((h, w), np.int8)
+    at = np.full((h, w), -1, np.int64)   # each edge pixel's place in elist
+    near_q = np.empty(h * w)             # per edge pixel: the least q a candidate may have (_candidates)
+    marked = np.zeros((h + 1, w + 1), np.int64)
+    edges = np.empty((3, 5))
     clip = np.empty((4, 8))         # _square_clip's polygons
+    nv = v.shape[0]
+    sx, sy, sq = np.empty(nv), np.empty(nv), np.empty(nv)   # the view's screen points of every vertex
+    front = np.empty(nv, np.bool_)
     for view in range(n):
         r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
         r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
@@ -577,178 +619,279 @@ def _area_loop(ids, depth, v, f, patch, normals, adjacent, rot, centre, fx, fy, 
                 elist[ne, 1] = c
                 elist[ne, 2] = edge[r, c]
                 ne += 1
-        stamp_id = _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy,
-                                perspective, light, colors, color_index, alphas, uvs, uv_index, face_texture,
-                                face_mode, cutoff, texels, levels, meta, start, threshold, offs, max_cand, rgb, shaded,
-                                coef, cand, ccoef, count, sumx, sumy, best_key, best_of, visited, stamp, behind, clip)
+        for k in range(nv):
+            sx[k], sy[k], sq[k], front[k] = _screen_point(v, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy,
+                                                          oz, fx, fy, cx, cy, perspective)
+        for k in range(ne):
+            r, c = elist[k, 0], elist[k, 1]
+            at[r, c] = k
+            far = -np.inf       # the farthest depth the 3x3 centres see, inf where one misses
+            for rr in range(r - 1, r + 2):
+                for cc in range(c - 1, c + 2):
+                    if 0 <= rr < h and 0 <= cc < w and ids[view, rr, cc] >= 0:
+                        far = max(far, depth[view, rr, cc])
+                    else:
+                        far = np.inf
+            near_q[k] = -np.inf if far == np.inf else (1.0 / (far + DEPTH_STEP) if perspective else -(far + DEPTH_STEP))
+        for r in range(h):
+            for c in range(w):
+                marked[r + 1, c + 1] = marked[r, c + 1] + marked[r + 1, c] - marked[r, c] + (1 if at[r, c] >= 0 else 0)
+        first, tris = _candidates(ne, f, distinct, sx, sy, sq, front, at, marked, near_q, perspective, coef, edges)
+        _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, centre, fx, fy, cx, cy, perspective,
+                     light, colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels,
+                     meta, start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy,
+                     best_key, best_of, sx, sy, sq, front, behind, clip)
+        for k in range(ne):
+            at[elist[k, 0], elist[k, 1]] = -1
 
 
-def _exact_areas(view, r, c, ids, v, f, adjacent, rot, centre, fx, fy, cx, cy, perspective, total, cand, ccoef,
-                 count, sumx, sumy, visited, stamp, stamp_id, coef, clip):  # pragma: no cover - runs compiled
-    """Pixel (r, c) of view ``view`` by exact areas: the triangles its 3×3 neighbourhood's
-    centres see, then also those across their edges, each clipped to the pixel square
-    (:func:`_square_clip`), until their areas add up to the square's (within ``TILES``).
-    Fills ``cand``, ``ccoef`` and, in samples of ``total``, ``count`` and the centroid sums
-    ``sumx``, ``sumy`` as the sampling does; returns ``(m, stamp_id)``, ``m`` the candidates
-    kept, 0 when they do not tile the square."""
-    n, h, w = ids.shape
-    max_cand, max_visit = cand.shape[0], visited.shape[0]
-    r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
-    r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
-    r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
-    ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
-    stamp_id += 1
-    nv = 0
-    for rr in range(r - 1, r + 2):
-        for cc in range(c - 1, c + 2):
-            q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
-            if q >= 0 and stamp[q] != stamp_id and nv < max_visit:
-                stamp[q] = stamp_id
-                visited[nv] = q
-                nv += 1
+def _edges_by_y(x0, y0, x1, y1, x2, y2, edges):  # pragma: no cover - runs compiled
+    """A screen triangle's three edges into ``edges`` (3, 5): per edge ``(x, y)`` of its upper
+    end, ``(x, y)`` of its lower, and its ``dx / dy`` (0 for a level edge)."""
+    for e in range(3):
+        if e == 0:
+            ax, ay, bx, by = x0, y0, x1, y1
+        elif e == 1:
+            ax, ay, bx, by = x1, y1, x2, y2
+        else:
+            ax, ay, bx, by = x2, y2, x0, y0
+        if ay > by:
+            ax, ay, bx, by = bx, by, ax, ay
+        edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3] = ax, ay, bx, by
+        edges[e, 4] = (bx - ax) / (by - ay) if by > ay else 0.0
+
+
+def _strip_span(edges, lo, hi):  # pragma: no cover - runs compiled
+    """``(x min, x max)`` of a screen triangle's part in the strip ``lo <= y <= hi`` (``min > max``
+    when it has none): the ends of its three edges (:func:`_edges_by_y`) clipped to the strip."""
+    x_lo, x_hi = np.inf, -np.inf
+    for e in range(3):
+        ax, ay, bx, by, slope = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4]
+        if by < lo or ay > hi:
+            continue
+        if by == ay:
+            x_lo, x_hi = min(x_lo, ax, bx), max(x_hi, ax, bx)
+            continue
+        xa = ax + (max(ay, lo) - ay) * slope
+        xb = ax + (min(by, hi) - ay) * slope
+        x_lo, x_hi = min(x_lo, xa, xb), max(x_hi, xa, xb)
+    return x_lo, x_hi
+
+
+def _candidates(ne, f, distinct, sx, sy, sq, front, at, marked, near_q, perspective, coef,
+                edges):  # pragma: no cover - runs compiled
+    """The triangles that may be seen in each edge pixel's square: ``(first (ne + 1,), tris)``,
+    edge pixel ``k``'s ``tris[first[k]:first[k + 1]]`` in triangle order: every triangle whose
+    part in the pixel's row reaches its square (:func:`_strip_span`), except all but the first
+    of coincident triangles (``distinct`` (F,) False: the same three corners) and those whose
+    plane's nearest ``q`` over the square is below ``near_q[k]`` (more than ``DEPTH_STEP``
+    behind the farthest surface the 3×3 neighbourhood's centres see, where all of them hit;
+    else -inf). ``sx, sy, sq, front`` (V,): the view's screen points; ``at`` (H, W): each edge
+    pixel's index (-1: none); ``marked`` (H + 1, W + 1): the edge pixels' summed-area table;
+    ``coef``, ``edges``: scratch (16,), (3, 5)."""
+    h, w = at.shape
+    cap = 16 * ne + 16
+    pair_k = np.empty(cap, np.int64)
+    pair_t = np.empty(cap, np.int64)
+    pairs = 0
+    for t in range(f.shape[0]):
+        a, b, c = f[t, 0], f[t, 1], f[t, 2]
+        if not (distinct[t] and front[a] and front[b] and front[c]):
+            continue
+        r_lo = max(int(math.ceil(min(sy[a], sy[b], sy[c]) - 0.5)), 0)
+        r_hi = min(int(math.floor(max(sy[a], sy[b], sy[c]) + 0.5)), h - 1)
+        c_lo = max(int(math.ceil(min(sx[a], sx[b], sx[c]) - 0.5)), 0)
+        c_hi = min(int(math.floor(max(sx[a], sx[b], sx[c]) + 0.5)), w - 1)
+        if r_lo > r_hi or c_lo > c_hi or marked[r_hi + 1, c_hi + 1] - marked[r_lo, c_hi + 1] - \
+                marked[r_hi + 1, c_lo] + marked[r_lo, c_lo] == 0:
+            continue                # no edge pixel in its box
+        if not _coefficients(sx[a], sy[a], sx[b], sy[b], sx[c], sy[c], sq[a], sq[b], sq[c], coef):
+            continue
+        # its plane's q = qa x + qb y + qc on screen: the nearest over a pixel square is at a corner
+        qa = coef[0] * coef[9] + coef[3] * coef[10] + coef[6] * coef[11]
+        qb = coef[1] * coef[9] + coef[4] * coef[10] + coef[7] * coef[11]
+        qc = coef[2] * coef[9] + coef[5] * coef[10] + coef[8] * coef[11] + 0.5 * (abs(qa) + abs(qb))
+        _edges_by_y(sx[a], sy[a], sx[b], sy[b], sx[c], sy[c], edges)
+        for r in range(r_lo, r_hi + 1):
+            # the columns whose squares the triangle's part in this row's strip reaches
+            x_lo, x_hi = _strip_span(edges, r - 0.5, r + 0.5)
+            for col in range(max(int(math.ceil(x_lo - 0.5)), c_lo), min(int(math.floor(x_hi + 0.5)), c_hi) + 1):
+                k = at[r, col]
+                if k < 0 or qa * col + qb * r + qc < near_q[k]:
+                    continue        # not an edge pixel, or behind the surface every centre around sees
+                if pairs == cap:
+                    cap *= 2
+                    grown_k, grown_t = np.empty(cap, np.int64), np.empty(cap, np.int64)
+                    grown_k[:pairs], grown_t[:pairs] = pair_k[:pairs], pair_t[:pairs]
+                    pair_k, pair_t = grown_k, grown_t
+                pair_k[pairs], pair_t[pairs] = k, t
+                pairs += 1
+    first = np.zeros(ne + 1, np.int64)
+    for i in range(pairs):
+        first[pair_k[i] + 1] += 1
+    for k in range(ne):
+        first[k + 1] += first[k]
+    tris = np.empty(pairs, np.int64)
+    fill = first[:ne].copy()
+    for i in range(pairs):
+        tris[fill[pair_k[i]]] = pair_t[i]
+        fill[pair_k[i]] += 1
+    return first, tris
+
+
+def _exact_areas(view, r, c, k, first, tris, depth, f, sx, sy, sq, front, perspective, total, cand, ccoef, count,
+                 sumx, sumy, coef, clip):  # pragma: no cover - runs compiled
+    """Edge pixel ``k``, (r, c) of view ``view``, by exact areas: its candidates
+    (``tris[first[k]:first[k + 1]]``) clipped to the pixel square (:func:`_square_clip`), those
+    whose part's centroid lies within ``DEPTH_STEP`` of the depths the 3×3 neighbourhood's
+    centres see, when their areas add up to the square's (within ``TILES``). Fills ``cand``,
+    ``ccoef`` and, in samples of ``total``, ``count`` and the centroid sums ``sumx``, ``sumy`` as
+    the sampling does; returns how many candidates it kept, 0 when they do not tile the square."""
+    n, h, w = depth.shape
+    lo, hi = np.inf, -np.inf
+    for rr in range(max(r - 1, 0), min(r + 2, h)):
+        for cc in range(max(c - 1, 0), min(c + 2, w)):
+            lo, hi = min(lo, depth[view, rr, cc]), max(hi, depth[view, rr, cc])
     m = 0
     area = 0.0
-    ring_from = 0
-    for ring in range(2):
-        for vi in range(ring_from, nv):
-            p = visited[vi]
-            if m >= max_cand:
-                return 0, stamp_id
-            if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
-                            fx, fy, cx, cy, perspective, c, r, coef):
+    for j in range(first[k], first[k + 1]):
+        p = tris[j]
+        if not _screen_coefficients(f, p, sx, sy, sq, front, c, r, coef) or not _reaches_square(coef):
+            continue
+        q_lo, q_hi = _q_range(coef)
+        if perspective:   # its plane's depths over the square, 1 / q, against the neighbourhood's
+            if q_hi <= 0.0 or 1.0 / q_hi > hi + DEPTH_STEP or (q_lo > 0.0 and 1.0 / q_lo < lo - DEPTH_STEP):
                 continue
-            if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
-                continue      # off the pixel square
-            a, x, y = _square_clip(coef, clip[0], clip[1], clip[2], clip[3])
-            if a <= 0.0:
-                continue
-            cand[m] = p
-            ccoef[m, :] = coef
-            count[m] = a * total
-            sumx[m] = x * a * total
-            sumy[m] = y * a * total
-            area += a
-            m += 1
-        if abs(area - 1.0) <= TILES:
-            return m, stamp_id
-        if area > 1.0 + TILES:
-            return 0, stamp_id           # overlapping triangles: a fold, a surface behind
-        ring_to = nv
-        for vi in range(ring_from, ring_to):
-            for e in range(3):
-                p = adjacent[visited[vi], e]
-                if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
-                    stamp[p] = stamp_id
-                    visited[nv] = p
-                    nv += 1
-        ring_from = ring_to
-    return 0, stamp_id
+        elif -q_hi > hi + DEPTH_STEP or -q_lo < lo - DEPTH_STEP:
+            continue
+        a, x, y = _square_clip(coef, clip[0], clip[1], clip[2], clip[3])
+        if a <= 0.0:
+            continue
+        z = _depth_at(coef, x, y, perspective)
+        if z < lo - DEPTH_STEP or z > hi + DEPTH_STEP:
+            continue          # a surface behind (or in front of) the one the centres see
+        if m >= cand.shape[0]:
+            return 0
+        cand[m] = p
+        ccoef[m, :] = coef
+        count[m] = a * total
+        sumx[m] = x * a * total
+        sumy[m] = y * a * total
+        area += a
+        m += 1
+    return m if abs(area - 1.0) <= TILES else 0
 
 
-def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, centre, fx, fy, cx, cy, perspective, light,
-                 colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels, meta,
-                 start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key, best_of,
-                 visited, stamp, behind, clip):  # pragma: no cover - runs compiled
-    """The edge pixels ``elist[:ne]`` (row, col, kind) of view ``view``: the module docstring's
-    exact areas (``COLOUR_EDGE``, when the candidates tile the square) or samples (at offsets
-    ``offs`` from the pixel centre along each axis).
-    Returns the last stamp used (``stamp`` marks the triangles a pixel has visited)."""
+def _compact(m, cand, ccoef, best_of, keep):  # pragma: no cover - runs compiled
+    """Drop the candidates ``0..m`` that hold no sample (``best_of``), keeping the order;
+    ``keep``: scratch (m,). Returns how many are left."""
+    for k in range(m):
+        keep[k] = 0
+    for slot in range(best_of.shape[0]):
+        if best_of[slot] >= 0:
+            keep[best_of[slot]] = 1
+    left = 0
+    for k in range(m):
+        if keep[k] > 0:
+            cand[left] = cand[k]
+            ccoef[left, :] = ccoef[k]
+            keep[k] = left
+            left += 1
+    for slot in range(best_of.shape[0]):
+        if best_of[slot] >= 0:
+            best_of[slot] = keep[best_of[slot]]
+    return left
+
+
+def _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, centre, fx, fy, cx, cy, perspective,
+                 light, colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels,
+                 meta, start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key,
+                 best_of, sx, sy, sq, front, behind, clip):  # pragma: no cover - runs compiled
+    """The edge pixels ``elist[:ne]`` (row, col, kind) of view ``view``, each over its candidate
+    triangles ``tris[first[k]:first[k + 1]]`` (:func:`_candidates`): the module docstring's
+    exact areas (``COLOUR_EDGE``, when they tile the square) or samples (at offsets ``offs``
+    from the pixel centre along each axis)."""
     ns = offs.shape[0]
     n, h, w = ids.shape
     want_rgb, want_s = rgb.shape[0] > 0, shaded.shape[0] > 0
     has_mode = face_mode.shape[0] > 0
     total = ns * ns
-    max_visit = visited.shape[0]
     r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
     r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
     r20, r21, r22 = rot[view, 2, 0], rot[view, 2, 1], rot[view, 2, 2]
     ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
     bx, by, bz, dcx, dcy, dcz, drx, dry, drz = _ray_steps(rot, view, fx, fy, cx, cy, perspective)
+    keep = np.empty(max_cand, np.int64)
+    seen = np.empty(9, np.int64)
     for e_ in range(ne):
         r, c = elist[e_, 0], elist[e_, 1]
-        t = ids[view, r, c]
         dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
         m = 0
         if elist[e_, 2] == COLOUR_EDGE:
             # only colour changes here: the exact areas, when the candidates tile the square
-            m, stamp_id = _exact_areas(view, r, c, ids, v, f, adjacent, rot, centre, fx, fy, cx, cy, perspective,
-                                       total, cand, ccoef, count, sumx, sumy, visited, stamp, stamp_id, coef, clip)
+            m = _exact_areas(view, r, c, e_, first, tris, depth, f, sx, sy, sq, front, perspective, total, cand,
+                             ccoef, count, sumx, sumy, coef, clip)
         if m == 0:
-            # an edge pixel: SAMPLES x SAMPLES samples over candidate triangles, ring by ring:
-            # the 3x3 neighbourhood's, then (for samples still uncovered) the triangles across
-            # their edges, then across those
-            stamp_id += 1
+            # SAMPLES x SAMPLES samples, each the nearest candidate that covers it; the
+            # candidates in batches of max_cand, those that hold no sample dropped between
             for k in range(total):
                 best_key[k] = -np.inf
                 best_of[k] = -1
-            m = 0
-            nv = 0
-            for rr in range(r - 1, r + 2):
-                for cc in range(c - 1, c + 2):
-                    q = ids[view, rr, cc] if 0 <= rr < h and 0 <= cc < w else -1
-                    if q >= 0 and stamp[q] != stamp_id and nv < max_visit:
-                        stamp[q] = stamp_id
-                        visited[nv] = q
-                        nv += 1
-            ring_from = 0
-            uncovered = total
-            for ring in range(RINGS):
-                first_new = m
-                for vi in range(ring_from, nv):
-                    p = visited[vi]
-                    if m >= max_cand:
+            # first the triangles the 3x3 neighbourhood's centres see (the likely winners), then the
+            # rest, each skipped when its plane over the square is nowhere nearer than every
+            # sample's winner so far
+            nseen = 0
+            for rr in range(max(r - 1, 0), min(r + 2, h)):
+                for cc in range(max(c - 1, 0), min(c + 2, w)):
+                    q = ids[view, rr, cc]
+                    if q >= 0:
+                        seen[nseen] = q
+                        nseen += 1
+            for second in range(2):
+                floor = -np.inf
+                if second == 1:
+                    floor = np.inf
+                    for k in range(total):
+                        floor = min(floor, best_key[k])
+                j, j_end = first[e_], first[e_ + 1]
+                while True:
+                    k0 = m
+                    while j < j_end and m < max_cand:
+                        p = tris[j]
+                        j += 1
+                        known = False
+                        for i in range(nseen):
+                            if seen[i] == p:
+                                known = True
+                        if known == (second == 1):
+                            continue
+                        if not _screen_coefficients(f, p, sx, sy, sq, front, c, r, coef) or \
+                                not _reaches_square(coef) or _q_range(coef)[1] <= floor:
+                            continue
+                        cand[m] = p
+                        ccoef[m, :] = coef
+                        m += 1
+                    _cover(ccoef, cand, k0, m, offs, best_key, best_of, perspective, face_mode, cutoff, alphas,
+                           color_index, uvs, uv_index, face_texture, texels, levels, meta)
+                    if j >= j_end:
                         break
-                    if not _project(v, f, p, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz,
-                                    fx, fy, cx, cy, perspective, c, r, coef):
-                        continue
-                    if coef[13] < -0.5 or coef[12] > 0.5 or coef[15] < -0.5 or coef[14] > 0.5:
-                        continue      # off the pixel square
-                    cand[m] = p
-                    ccoef[m, :] = coef
-                    count[m] = 0
-                    sumx[m] = 0.0
-                    sumy[m] = 0.0
-                    m += 1
-                before = uncovered
-                uncovered = _cover(ccoef, cand, first_new, m, offs, ring > 0, best_key, best_of, perspective,
-                                   face_mode, cutoff, alphas, color_index, uvs, uv_index, face_texture, texels,
-                                   levels, meta)
-                if uncovered == 0 or ring == RINGS - 1 or (ring >= WIDE_RINGS and uncovered == before):
-                    break       # all covered, or a narrow ring that covered nothing more
-                # the next ring: the triangles across the edges of this one's (after WIDE_RINGS
-                # rings, of this one's on the pixel square only)
-                ring_to = nv
-                wide = ring < WIDE_RINGS
-                for vi in range(ring_from if wide else first_new, ring_to if wide else m):
-                    for e in range(3):
-                        p = adjacent[visited[vi] if wide else cand[vi], e]
-                        if p >= 0 and stamp[p] != stamp_id and nv < max_visit:
-                            stamp[p] = stamp_id
-                            visited[nv] = p
-                            nv += 1
-                ring_from = ring_to
-            if m == 0:
-                continue
-            # a sample no candidate covers (geometry finer than the pixels) is covered when the
-            # four pixel centres around it all hit, by the pixel's own triangle
-            own = -1
-            for k in range(m):
-                if cand[k] == t:
-                    own = k
+                    m = _compact(m, cand, ccoef, best_of, keep)
+                    if second == 1:
+                        floor = np.inf
+                        for k in range(total):
+                            floor = min(floor, best_key[k])
             covered = 0
-            for j in range(ns):
+            for k in range(m):
+                count[k] = 0
+                sumx[k] = 0.0
+                sumy[k] = 0.0
+            for jj in range(ns):
                 for i in range(ns):
-                    k = best_of[j * ns + i]
-                    if k < 0 and own >= 0 and not (has_mode and face_mode[t] != 0):
-                        rr = r + 1 if j >= ns // 2 else r - 1
-                        cc = c + 1 if i >= ns // 2 else c - 1
-                        if 0 <= rr < h and 0 <= cc < w and ids[view, rr, c] >= 0 and ids[view, r, cc] >= 0 \
-                                and ids[view, rr, cc] >= 0:
-                            k = own
+                    k = best_of[jj * ns + i]
                     if k >= 0:
                         count[k] += 1
                         sumx[k] += offs[i]
-                        sumy[k] += offs[j]
+                        sumy[k] += offs[jj]
                         covered += 1
             if covered == 0:
                 continue
@@ -795,12 +938,15 @@ def _edge_pixels(view, elist, ne, stamp_id, ids, v, f, normals, adjacent, rot, c
             rgb[view, r, c, 3] = int(255.0 * weight / total + 0.5)
         if want_s:
             shaded[view, r, c] = int(255.0 * asum / total + 0.5)
-    return stamp_id
 
 
-_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth,
-                                              _continuous, _weights, _surface_alpha, _shade_point, _square_clip,
-                                              _clip_span, _cover, encode8, _mark_edges, _exact_areas, _edge_pixels),
-                         inline=(headlight, *HELPERS, _project, _ray_steps, _joined, _plane_depth, _continuous, _weights,
-                                 encode8, _shade_point, _square_clip, _clip_span),
+_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _screen_point, _coefficients, _project,
+                                              _screen_coefficients, _depth_at, _reaches_square, _q_range, _ray_steps,
+                                              _joined, _plane_depth, _continuous, _weights, _surface_alpha,
+                                              _shade_point, _square_clip, _clip_span, _cover, encode8, _mark_edges,
+                                              _edges_by_y, _strip_span, _candidates, _exact_areas, _compact,
+                                              _edge_pixels),
+                         inline=(headlight, *HELPERS, _screen_point, _coefficients, _project, _screen_coefficients,
+                                 _depth_at, _reaches_square, _q_range, _ray_steps, _joined, _plane_depth, _continuous,
+                                 _weights, encode8, _shade_point, _square_clip, _clip_span, _edges_by_y, _strip_span),
                          error_model="numpy")

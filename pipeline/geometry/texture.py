@@ -30,7 +30,7 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
-MAX_ANISO = 16      # probes along the footprint's longer side, at most
+MAX_ANISO = 32      # probes along the footprint's longer side, at most
 MAX_MINOR = 8       # probes along its shorter side, at most
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 

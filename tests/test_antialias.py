@@ -66,13 +66,44 @@ def test_the_squares_card_at_the_default_size_is_its_box_average(procedural):
 
 def test_the_silhouette_of_triangles_finer_than_the_pixels_is_their_coverage():
     # 36,480 triangles at 128 px: at the silhouette each pixel holds triangles that no pixel
-    # centre sees, several rings of the mesh away from those the centres see
+    # centre sees
     v, f, uv = uv_sphere(192, 96)
     look = textured(f, uv, np.full((4, 4, 3), 200, np.uint8))
     ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16)
     depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
     ours = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS), ref, cover)
     assert ours["alpha_err"] <= 0.06, ours
+
+
+def _sliver_card(strips: int = 150):
+    """A unit card in the XZ plane of ``strips`` black and white strips along X, narrower than
+    a pixel at 128 px; every other strip is split at a point along its length, so no two strips
+    share an edge (T-junctions, as CAD exports have): the triangles a pixel holds are not those
+    its centre sees nor their neighbours across edges."""
+    v, f, uv = [], [], []
+    z = np.linspace(-0.5, 0.5, strips + 1)
+    for i in range(strips):
+        xs = [-0.5, 0.5] if i % 2 == 0 else [-0.5, -0.3 + 0.6 * ((0.37 * i) % 1.0), 0.5]
+        base = len(v)
+        for zz in (z[i], z[i + 1]):
+            v += [[x, 0.0, zz] for x in xs]
+        uv += [[0.25 + 0.5 * (i % 2), 0.5]] * (2 * len(xs))
+        k = len(xs)
+        for j in range(k - 1):
+            f += [[base + j, base + j + 1, base + k + j + 1], [base + j, base + k + j + 1, base + k + j]]
+    return np.array(v), np.array(f), np.array(uv, np.float32)
+
+
+def test_triangles_no_centre_sees_and_no_edge_joins_are_in_the_area_average():
+    v, f, uv = _sliver_card()
+    look = textured(f, uv, np.array([[[0, 0, 0], [255, 255, 255]]], np.uint8))
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    ours = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS), ref, cover)
+    point = agreement(render_rgb(depth, ids, v, f, look, RIG, views=VIEWS, antialias=False), ref, cover)
+    assert ours["interior"] > 2000, ours
+    assert ours["mae"] <= 2.0 and ours["within8"] >= 0.95 and ours["alpha_err"] <= 0.06, ours
+    assert point["mae"] > 10, point
 
 
 def _steep_pair(tilt_deg: float, behind: float):

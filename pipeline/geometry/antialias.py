@@ -779,6 +779,8 @@ def _exact_areas(view, r, c, k, first, tris, depth, f, sx, sy, sq, front, perspe
         sumy[m] = y * a * total
         area += a
         m += 1
+        if area > 1.0 + TILES:
+            return 0          # overlapping parts: a fold, or a surface close behind
     return m if abs(area - 1.0) <= TILES else 0
 
 

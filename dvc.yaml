@@ -19,6 +19,7 @@ stages:
       - pipeline/data/synthetic.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/materials.py
@@ -52,6 +53,7 @@ stages:
       - pipeline/data/listing.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/materials.py
@@ -103,6 +105,7 @@ stages:
         - pipeline/data/tasks.py
         - pipeline/geometry/__init__.py
         - pipeline/geometry/antialias.py
+        - pipeline/geometry/attributes.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
@@ -154,6 +157,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -192,6 +196,7 @@ stages:
       - pipeline/data/verify.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -234,6 +239,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -312,6 +318,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -408,6 +415,7 @@ stages:
         - pipeline/data/shards.py
         - pipeline/geometry/__init__.py
         - pipeline/geometry/antialias.py
+        - pipeline/geometry/attributes.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
@@ -502,6 +510,7 @@ stages:
         - pipeline/data/shards.py
         - pipeline/geometry/__init__.py
         - pipeline/geometry/antialias.py
+        - pipeline/geometry/attributes.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
@@ -593,6 +602,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -672,6 +682,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -754,6 +765,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -845,6 +857,7 @@ stages:
       - pipeline/data/shards.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
@@ -949,6 +962,7 @@ stages:
       - pipeline/core/jit.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
+      - pipeline/geometry/attributes.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/materials.py

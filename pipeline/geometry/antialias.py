@@ -50,6 +50,7 @@ import numpy as np
 
 from ..core.jit import lazy_njit
 from . import texture
+from .attributes import point_colour, point_uv
 from .shading import headlight
 from .srgb import ENCODE_FROM, ENCODE_START, encode8
 from .texture import HELPERS, bilinear, filtered
@@ -137,7 +138,6 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     fx, fy, cx, cy = rig.intrinsics()
     rgb = np.zeros((n, h, w, 4) if want_rgb else (0, 0, 0, 4), np.uint8)
     shaded = np.zeros((n, h, w) if want_shaded else (0, 0, 0), np.uint8)
-    nf = len(f)
     empty_f = np.zeros(0, np.int32)
     _area_kernel()(np.ascontiguousarray(ids, np.int32), np.ascontiguousarray(depth, np.float32), v, f, patch, distinct,
                    np.ascontiguousarray(normals, np.float64),
@@ -152,7 +152,6 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
                    np.ascontiguousarray(look.cutoff if len(look.cutoff) else np.zeros(0, np.float32), np.float32),
                    texels, levels, meta, ENCODE_START, ENCODE_FROM, SAMPLES, MAX_CANDIDATES, rgb, shaded,
                    np.ascontiguousarray(behind if behind is not None else np.zeros((0, 0, 0), np.int32), np.int32))
-    del nf
     return (rgb if want_rgb else None), (shaded if want_shaded else None)
 
 
@@ -244,12 +243,18 @@ def _reaches_square(coef):  # pragma: no cover - runs compiled
     return True
 
 
+def _q_plane(coef):  # pragma: no cover - runs compiled
+    """``(a, b, c)``: a projected triangle's ``q`` (:func:`_screen_point`) at screen offset (x, y)
+    is ``a x + b y + c`` (``q`` is affine in screen space)."""
+    return (coef[0] * coef[9] + coef[3] * coef[10] + coef[6] * coef[11],
+            coef[1] * coef[9] + coef[4] * coef[10] + coef[7] * coef[11],
+            coef[2] * coef[9] + coef[5] * coef[10] + coef[8] * coef[11])
+
+
 def _q_range(coef):  # pragma: no cover - runs compiled
-    """``(lowest, highest)`` ``q`` (:func:`_screen_point`) of a projected triangle's plane over the
-    pixel square: ``q`` is affine in screen space."""
-    a = coef[0] * coef[9] + coef[3] * coef[10] + coef[6] * coef[11]
-    b = coef[1] * coef[9] + coef[4] * coef[10] + coef[7] * coef[11]
-    c = coef[2] * coef[9] + coef[5] * coef[10] + coef[8] * coef[11]
+    """``(lowest, highest)`` ``q`` of a projected triangle's plane over the pixel square
+    (:func:`_q_plane`)."""
+    a, b, c = _q_plane(coef)
     half = 0.5 * (abs(a) + abs(b))
     return c - half, c + half
 
@@ -334,9 +339,7 @@ def _surface_alpha(t, b0, b1, b2, alphas, color_index, uvs, uv_index, face_textu
             a = alphas[0]
     k = face_texture[t] if face_texture.shape[0] > 0 else -1
     if k >= 0 and uv_index.shape[0] > 0:
-        j0, j1, j2 = uv_index[t, 0], uv_index[t, 1], uv_index[t, 2]
-        u = b0 * uvs[j0, 0] + b1 * uvs[j1, 0] + b2 * uvs[j2, 0]
-        vv = b0 * uvs[j0, 1] + b1 * uvs[j1, 1] + b2 * uvs[j2, 1]
+        u, vv = point_uv(t, b0, b1, b2, uvs, uv_index)
         a *= bilinear(texels, levels, meta[k, 0], meta[k, 2], meta[k, 3], u, vv)[3]
     return a
 
@@ -354,25 +357,16 @@ def _shade_point(t, coef, x, y, reach, perspective, dx0, dy0, dz0, dcx, dcy, dcz
     if b2 < 0.0:
         b1 += b2
         b2 = 0.0
-    if color_index.shape[0] > 0:
-        i0, i1, i2 = color_index[t, 0], color_index[t, 1], color_index[t, 2]
-        cr = b0 * colors[i0, 0] + b1 * colors[i1, 0] + b2 * colors[i2, 0]
-        cg = b0 * colors[i0, 1] + b1 * colors[i1, 1] + b2 * colors[i2, 1]
-        cb = b0 * colors[i0, 2] + b1 * colors[i1, 2] + b2 * colors[i2, 2]
-    else:
-        cr, cg, cb = np.float64(colors[0, 0]), np.float64(colors[0, 1]), np.float64(colors[0, 2])
+    cr, cg, cb = point_colour(t, b0, b1, b2, colors, color_index)
     k = face_texture[t] if face_texture.shape[0] > 0 else -1
     if k >= 0 and uv_index.shape[0] > 0:
-        j0, j1, j2 = uv_index[t, 0], uv_index[t, 1], uv_index[t, 2]
-        u0, u1, u2 = uvs[j0, 0], uvs[j1, 0], uvs[j2, 0]
-        v0, v1, v2 = uvs[j0, 1], uvs[j1, 1], uvs[j2, 1]
-        u = b0 * u0 + b1 * u1 + b2 * u2
-        vv = b0 * v0 + b1 * v1 + b2 * v2
+        u, vv = point_uv(t, b0, b1, b2, uvs, uv_index)
         # the footprint: where the rays ``reach`` of a column and a row on meet the plane
         e0, e1, e2 = _weights(coef, x + reach, y, perspective)
-        dux, dvx = e0 * u0 + e1 * u1 + e2 * u2 - u, e0 * v0 + e1 * v1 + e2 * v2 - vv
+        ux, vx = point_uv(t, e0, e1, e2, uvs, uv_index)
         e0, e1, e2 = _weights(coef, x, y + reach, perspective)
-        duy, dvy = e0 * u0 + e1 * u1 + e2 * u2 - u, e0 * v0 + e1 * v1 + e2 * v2 - vv
+        uy, vy = point_uv(t, e0, e1, e2, uvs, uv_index)
+        dux, dvx, duy, dvy = ux - u, vx - vv, uy - u, vy - vv
         tr, tg, tb, _ = filtered(texels, levels, meta, k, u, vv, dux, dvx, duy, dvy)
         cr, cg, cb = cr * tr, cg * tg, cb * tb
     s = 1.0
@@ -497,7 +491,7 @@ def _mark_edges(view, ids, depth, v, f, patch, normals, light, face_mode, rot, c
     (background, outside the image, or not :func:`_continuous`), else ``COLOUR_EDGE`` where
     its colour does not continue (not :func:`_joined`); and ``GEOMETRY_EDGE`` at pixels of a
     ``MASK`` or ``BLEND`` triangle. ``coef``: scratch (16,)."""
-    n, h, w = ids.shape
+    h, w = ids.shape[1], ids.shape[2]
     has_mode = face_mode.shape[0] > 0
     r00, r01, r02 = rot[view, 0, 0], rot[view, 0, 1], rot[view, 0, 2]
     r10, r11, r12 = rot[view, 1, 0], rot[view, 1, 1], rot[view, 1, 2]
@@ -555,6 +549,9 @@ def _area_loop(ids, depth, v, f, patch, distinct, normals, rot, centre, fx, fy, 
     edge = np.zeros((h, w), np.int8)
     at = np.full((h, w), -1, np.int64)   # each edge pixel's place in elist
     near_q = np.empty(h * w)             # per edge pixel: the least q a candidate may have (_candidates)
+    near = np.empty((h * w, 2))          # per edge pixel: the least and greatest depth its 3x3 centres see
+    seen = np.empty((h * w, 9), np.int64)   # per edge pixel: the triangles its 3x3 centres see
+    nseen = np.empty(h * w, np.int64)
     marked = np.zeros((h + 1, w + 1), np.int64)
     edges = np.empty((3, 5))
     clip = np.empty((4, 8))         # _square_clip's polygons
@@ -625,24 +622,35 @@ def _area_loop(ids, depth, v, f, patch, distinct, normals, rot, centre, fx, fy, 
         for k in range(ne):
             r, c = elist[k, 0], elist[k, 1]
             at[r, c] = k
-            far = -np.inf       # the farthest depth the 3x3 centres see, inf where one misses
-            for rr in range(r - 1, r + 2):
-                for cc in range(c - 1, c + 2):
-                    if 0 <= rr < h and 0 <= cc < w and ids[view, rr, cc] >= 0:
-                        far = max(far, depth[view, rr, cc])
-                    else:
-                        far = np.inf
-            near_q[k] = -np.inf if far == np.inf else (1.0 / (far + DEPTH_STEP) if perspective else -(far + DEPTH_STEP))
+            lo, hi, nseen[k], full = _neighbourhood(view, r, c, ids, depth, seen[k])
+            near[k, 0], near[k, 1] = lo, hi
+            near_q[k] = -np.inf if not full else (1.0 / (hi + DEPTH_STEP) if perspective else -(hi + DEPTH_STEP))
         for r in range(h):
             for c in range(w):
                 marked[r + 1, c + 1] = marked[r, c + 1] + marked[r + 1, c] - marked[r, c] + (1 if at[r, c] >= 0 else 0)
         first, tris = _candidates(ne, f, distinct, sx, sy, sq, front, at, marked, near_q, perspective, coef, edges)
-        _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, centre, fx, fy, cx, cy, perspective,
-                     light, colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels,
-                     meta, start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy,
-                     best_key, best_of, sx, sy, sq, front, behind, clip)
+        _edge_pixels(view, elist, ne, first, tris, near, seen, nseen, v, f, normals, rot, centre, fx, fy, cx, cy,
+                     perspective, light, colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff,
+                     texels, levels, meta, start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count,
+                     sumx, sumy, best_key, best_of, sx, sy, sq, front, behind, clip)
         for k in range(ne):
             at[elist[k, 0], elist[k, 1]] = -1
+
+
+def _neighbourhood(view, r, c, ids, depth, seen):  # pragma: no cover - runs compiled
+    """Pixel (r, c)'s 3×3 neighbourhood in view ``view``, walked once: ``(lo, hi, hits, full)``,
+    the least and greatest depth its centres see, how many of them hit, and whether all nine
+    hit (none lies outside the image); the triangles they see into ``seen`` (9,), row by row."""
+    h, w = ids.shape[1], ids.shape[2]
+    lo, hi = np.inf, -np.inf
+    hits = 0
+    for rr in range(r - 1, r + 2):
+        for cc in range(c - 1, c + 2):
+            if 0 <= rr < h and 0 <= cc < w and ids[view, rr, cc] >= 0:
+                lo, hi = min(lo, depth[view, rr, cc]), max(hi, depth[view, rr, cc])
+                seen[hits] = ids[view, rr, cc]
+                hits += 1
+    return lo, hi, hits, hits == 9
 
 
 def _edges_by_y(x0, y0, x1, y1, x2, y2, edges):  # pragma: no cover - runs compiled
@@ -707,10 +715,9 @@ def _candidates(ne, f, distinct, sx, sy, sq, front, at, marked, near_q, perspect
             continue                # no edge pixel in its box
         if not _coefficients(sx[a], sy[a], sx[b], sy[b], sx[c], sy[c], sq[a], sq[b], sq[c], coef):
             continue
-        # its plane's q = qa x + qb y + qc on screen: the nearest over a pixel square is at a corner
-        qa = coef[0] * coef[9] + coef[3] * coef[10] + coef[6] * coef[11]
-        qb = coef[1] * coef[9] + coef[4] * coef[10] + coef[7] * coef[11]
-        qc = coef[2] * coef[9] + coef[5] * coef[10] + coef[8] * coef[11] + 0.5 * (abs(qa) + abs(qb))
+        # its plane's q on screen; the nearest over a pixel square is at a corner
+        qa, qb, qc = _q_plane(coef)
+        qc += 0.5 * (abs(qa) + abs(qb))
         _edges_by_y(sx[a], sy[a], sx[b], sy[b], sx[c], sy[c], edges)
         for r in range(r_lo, r_hi + 1):
             # the columns whose squares the triangle's part in this row's strip reaches
@@ -739,25 +746,28 @@ def _candidates(ne, f, distinct, sx, sy, sq, front, at, marked, near_q, perspect
     return first, tris
 
 
-def _exact_areas(view, r, c, k, first, tris, depth, f, sx, sy, sq, front, perspective, total, cand, ccoef, count,
-                 sumx, sumy, coef, clip):  # pragma: no cover - runs compiled
-    """Edge pixel ``k``, (r, c) of view ``view``, by exact areas: its candidates
-    (``tris[first[k]:first[k + 1]]``) clipped to the pixel square (:func:`_square_clip`), those
-    whose part's centroid lies within ``DEPTH_STEP`` of the depths the 3×3 neighbourhood's
-    centres see, when their areas add up to the square's (within ``TILES``). Fills ``cand``,
-    ``ccoef`` and, in samples of ``total``, ``count`` and the centroid sums ``sumx``, ``sumy`` as
-    the sampling does; returns how many candidates it kept, 0 when they do not tile the square."""
-    n, h, w = depth.shape
-    lo, hi = np.inf, -np.inf
-    for rr in range(max(r - 1, 0), min(r + 2, h)):
-        for cc in range(max(c - 1, 0), min(c + 2, w)):
-            lo, hi = min(lo, depth[view, rr, cc]), max(hi, depth[view, rr, cc])
+def _project_candidates(mine, f, sx, sy, sq, front, c, r, pcoef, pok):  # pragma: no cover - runs compiled
+    """An edge pixel's candidates ``mine`` (M,), projected relative to its centre (r, c) once for
+    both of its paths: ``pcoef[i]`` (:func:`_coefficients`) and ``pok[i]``, whether candidate
+    ``i`` can be drawn and reaches the pixel square (:func:`_reaches_square`)."""
+    for i in range(mine.shape[0]):
+        pok[i] = _screen_coefficients(f, mine[i], sx, sy, sq, front, c, r, pcoef[i]) and _reaches_square(pcoef[i])
+
+
+def _exact_areas(mine, pcoef, pok, lo, hi, perspective, total, cand, ccoef, count, sumx, sumy,
+                 clip):  # pragma: no cover - runs compiled
+    """An edge pixel by exact areas: its candidates ``mine`` (projected: :func:`_project_candidates`)
+    clipped to the pixel square (:func:`_square_clip`), those whose part's centroid lies within
+    ``DEPTH_STEP`` of the depths ``lo..hi`` the 3×3 neighbourhood's centres see, when their areas
+    add up to the square's (within ``TILES``). Fills ``cand``, ``ccoef`` and, in samples of
+    ``total``, ``count`` and the centroid sums ``sumx``, ``sumy`` as the sampling does; returns
+    how many candidates it kept, 0 when they do not tile the square."""
     m = 0
     area = 0.0
-    for j in range(first[k], first[k + 1]):
-        p = tris[j]
-        if not _screen_coefficients(f, p, sx, sy, sq, front, c, r, coef) or not _reaches_square(coef):
+    for i in range(mine.shape[0]):
+        if not pok[i]:
             continue
+        coef = pcoef[i]
         q_lo, q_hi = _q_range(coef)
         if perspective:   # its plane's depths over the square, 1 / q, against the neighbourhood's
             if q_hi <= 0.0 or 1.0 / q_hi > hi + DEPTH_STEP or (q_lo > 0.0 and 1.0 / q_lo < lo - DEPTH_STEP):
@@ -772,7 +782,7 @@ def _exact_areas(view, r, c, k, first, tris, depth, f, sx, sy, sq, front, perspe
             continue          # a surface behind (or in front of) the one the centres see
         if m >= cand.shape[0]:
             return 0
-        cand[m] = p
+        cand[m] = mine[i]
         ccoef[m, :] = coef
         count[m] = a * total
         sumx[m] = x * a * total
@@ -805,16 +815,16 @@ def _compact(m, cand, ccoef, best_of, keep):  # pragma: no cover - runs compiled
     return left
 
 
-def _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, centre, fx, fy, cx, cy, perspective,
-                 light, colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff, texels, levels,
-                 meta, start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx, sumy, best_key,
-                 best_of, sx, sy, sq, front, behind, clip):  # pragma: no cover - runs compiled
+def _edge_pixels(view, elist, ne, first, tris, near, seen, nseen, v, f, normals, rot, centre, fx, fy, cx, cy,
+                 perspective, light, colors, color_index, alphas, uvs, uv_index, face_texture, face_mode, cutoff,
+                 texels, levels, meta, start, threshold, offs, max_cand, rgb, shaded, coef, cand, ccoef, count, sumx,
+                 sumy, best_key, best_of, sx, sy, sq, front, behind, clip):  # pragma: no cover - runs compiled
     """The edge pixels ``elist[:ne]`` (row, col, kind) of view ``view``, each over its candidate
     triangles ``tris[first[k]:first[k + 1]]`` (:func:`_candidates`): the module docstring's
     exact areas (``COLOUR_EDGE``, when they tile the square) or samples (at offsets ``offs``
-    from the pixel centre along each axis)."""
+    from the pixel centre along each axis). ``near[k]``, ``seen[k, :nseen[k]]``: the least and
+    greatest depth and the triangles edge pixel ``k``'s 3×3 centres see (:func:`_neighbourhood`)."""
     ns = offs.shape[0]
-    n, h, w = ids.shape
     want_rgb, want_s = rgb.shape[0] > 0, shaded.shape[0] > 0
     has_mode = face_mode.shape[0] > 0
     total = ns * ns
@@ -824,15 +834,21 @@ def _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, c
     ox, oy, oz = centre[view, 0], centre[view, 1], centre[view, 2]
     bx, by, bz, dcx, dcy, dcz, drx, dry, drz = _ray_steps(rot, view, fx, fy, cx, cy, perspective)
     keep = np.empty(max_cand, np.int64)
-    seen = np.empty(9, np.int64)
+    most = 0
+    for e_ in range(ne):
+        most = max(most, first[e_ + 1] - first[e_])
+    pcoef = np.empty((most, 16))     # the pixel's candidates projected (_project_candidates)
+    pok = np.empty(most, np.bool_)
     for e_ in range(ne):
         r, c = elist[e_, 0], elist[e_, 1]
         dx0, dy0, dz0 = bx + c * dcx + r * drx, by + c * dcy + r * dry, bz + c * dcz + r * drz
+        mine = tris[first[e_]:first[e_ + 1]]
+        _project_candidates(mine, f, sx, sy, sq, front, c, r, pcoef, pok)
         m = 0
         if elist[e_, 2] == COLOUR_EDGE:
             # only colour changes here: the exact areas, when the candidates tile the square
-            m = _exact_areas(view, r, c, e_, first, tris, depth, f, sx, sy, sq, front, perspective, total, cand,
-                             ccoef, count, sumx, sumy, coef, clip)
+            m = _exact_areas(mine, pcoef, pok, near[e_, 0], near[e_, 1], perspective, total, cand, ccoef, count,
+                             sumx, sumy, clip)
         if m == 0:
             # SAMPLES x SAMPLES samples, each the nearest candidate that covers it; the
             # candidates in batches of max_cand, those that hold no sample dropped between
@@ -842,36 +858,26 @@ def _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, c
             # first the triangles the 3x3 neighbourhood's centres see (the likely winners), then the
             # rest, each skipped when its plane over the square is nowhere nearer than every
             # sample's winner so far
-            nseen = 0
-            for rr in range(max(r - 1, 0), min(r + 2, h)):
-                for cc in range(max(c - 1, 0), min(c + 2, w)):
-                    q = ids[view, rr, cc]
-                    if q >= 0:
-                        seen[nseen] = q
-                        nseen += 1
             for second in range(2):
                 floor = -np.inf
                 if second == 1:
                     floor = np.inf
                     for k in range(total):
                         floor = min(floor, best_key[k])
-                j, j_end = first[e_], first[e_ + 1]
+                j, j_end = 0, mine.shape[0]
                 while True:
                     k0 = m
                     while j < j_end and m < max_cand:
-                        p = tris[j]
+                        p = mine[j]
                         j += 1
                         known = False
-                        for i in range(nseen):
-                            if seen[i] == p:
+                        for i in range(nseen[e_]):
+                            if seen[e_, i] == p:
                                 known = True
-                        if known == (second == 1):
-                            continue
-                        if not _screen_coefficients(f, p, sx, sy, sq, front, c, r, coef) or \
-                                not _reaches_square(coef) or _q_range(coef)[1] <= floor:
+                        if known == (second == 1) or not pok[j - 1] or _q_range(pcoef[j - 1])[1] <= floor:
                             continue
                         cand[m] = p
-                        ccoef[m, :] = coef
+                        ccoef[m, :] = pcoef[j - 1]
                         m += 1
                     _cover(ccoef, cand, k0, m, offs, best_key, best_of, perspective, face_mode, cutoff, alphas,
                            color_index, uvs, uv_index, face_texture, texels, levels, meta)
@@ -942,13 +948,14 @@ def _edge_pixels(view, elist, ne, first, tris, ids, depth, v, f, normals, rot, c
             shaded[view, r, c] = int(255.0 * asum / total + 0.5)
 
 
-_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, _screen_point, _coefficients, _project,
-                                              _screen_coefficients, _depth_at, _reaches_square, _q_range, _ray_steps,
-                                              _joined, _plane_depth, _continuous, _weights, _surface_alpha,
-                                              _shade_point, _square_clip, _clip_span, _cover, encode8, _mark_edges,
-                                              _edges_by_y, _strip_span, _candidates, _exact_areas, _compact,
-                                              _edge_pixels),
-                         inline=(headlight, *HELPERS, _screen_point, _coefficients, _project, _screen_coefficients,
-                                 _depth_at, _reaches_square, _q_range, _ray_steps, _joined, _plane_depth, _continuous,
-                                 _weights, encode8, _shade_point, _square_clip, _clip_span, _edges_by_y, _strip_span),
+_area_kernel = lazy_njit(_area_loop, helpers=(headlight, *HELPERS, point_colour, point_uv, _screen_point, _coefficients,
+                                              _project, _screen_coefficients, _depth_at, _reaches_square, _q_plane,
+                                              _q_range, _ray_steps, _joined, _plane_depth, _continuous, _weights,
+                                              _surface_alpha, _shade_point, _square_clip, _clip_span, _cover, encode8,
+                                              _mark_edges, _neighbourhood, _edges_by_y, _strip_span, _candidates,
+                                              _project_candidates, _exact_areas, _compact, _edge_pixels),
+                         inline=(headlight, *HELPERS, point_colour, point_uv, _screen_point, _coefficients, _project,
+                                 _screen_coefficients, _depth_at, _reaches_square, _q_plane, _q_range, _ray_steps,
+                                 _joined, _plane_depth, _continuous, _weights, encode8, _shade_point, _square_clip,
+                                 _clip_span, _neighbourhood, _edges_by_y, _strip_span, _project_candidates),
                          error_model="numpy")

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..core.jit import lazy_njit
 from .antialias import area_channels
+from .attributes import point_colour, point_uv
 from .shading import face_normals, headlight
 from .srgb import ENCODE_FROM, ENCODE_START, SRGB8_TO_LINEAR, encode8, linear_to_srgb8, srgb_to_linear  # noqa: F401
 from .texture import corners, wrap_index
@@ -203,7 +204,7 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
               uv_index, face_texture, texels, meta, lut, start, threshold, lit,
               out):  # pragma: no cover - runs compiled
     n, h, w = d.shape
-    per_corner, has_uv, has_tex = color_index.shape[0] > 0, uv_index.shape[0] > 0, face_texture.shape[0] > 0
+    has_uv, has_tex = uv_index.shape[0] > 0, face_texture.shape[0] > 0
     for v in range(n):
         # the view's camera in locals (the compiler cannot tell that the output does not alias it)
         r00, r01, r02, r10, r11, r12 = rot[v, 0, 0], rot[v, 0, 1], rot[v, 0, 2], rot[v, 1, 0], rot[v, 1, 1], rot[v, 1, 2]
@@ -229,18 +230,10 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
                 w1 = min(max(b[3] * qx + b[4] * qy + b[5] * qz, 0.0), 1.0)
                 w2 = min(max(b[6] * qx + b[7] * qy + b[8] * qz, 0.0), 1.0 - w1)
                 w0 = 1.0 - w1 - w2
-                if per_corner:
-                    i0, i1, i2 = color_index[t, 0], color_index[t, 1], color_index[t, 2]
-                    cr = w0 * colors[i0, 0] + w1 * colors[i1, 0] + w2 * colors[i2, 0]
-                    cg = w0 * colors[i0, 1] + w1 * colors[i1, 1] + w2 * colors[i2, 1]
-                    cb = w0 * colors[i0, 2] + w1 * colors[i1, 2] + w2 * colors[i2, 2]
-                else:
-                    cr, cg, cb = np.float64(colors[0, 0]), np.float64(colors[0, 1]), np.float64(colors[0, 2])
+                cr, cg, cb = point_colour(t, w0, w1, w2, colors, color_index)
                 k = face_texture[t] if has_tex else -1
                 if k >= 0 and has_uv:
-                    j0, j1, j2 = uv_index[t, 0], uv_index[t, 1], uv_index[t, 2]
-                    u = w0 * uvs[j0, 0] + w1 * uvs[j1, 0] + w2 * uvs[j2, 0]
-                    vv = w0 * uvs[j0, 1] + w1 * uvs[j1, 1] + w2 * uvs[j2, 1]
+                    u, vv = point_uv(t, w0, w1, w2, uvs, uv_index)
                     off, th, tw, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3], meta[k, 4]
                     p00, p01, p10, p11, ax, ay = corners(off, th, tw, ws, wt, u, vv)
                     tr = (1 - ay) * ((1 - ax) * lut[texels[p00]] + ax * lut[texels[p01]]) + \
@@ -263,5 +256,6 @@ def _rgb_loop(d, ids, slot, bary, fn, rot, centre, fx, fy, cx, cy, perspective, 
                 out[v, r, c, 3] = 255
 
 
-_rgb_kernel = lazy_njit(_rgb_loop, helpers=(headlight, wrap_index, corners, encode8), inline=(corners,),
+_rgb_kernel = lazy_njit(_rgb_loop, helpers=(headlight, wrap_index, corners, encode8, point_colour, point_uv),
+                        inline=(corners, point_colour, point_uv),
                         error_model="numpy")

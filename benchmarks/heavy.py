@@ -1,6 +1,7 @@
 """Huge meshes: time and peak memory of `more-data render` on them, alone and in a mixed split.
 
     python benchmarks/heavy.py [--subdivisions 8] [--sample ../shared/modelnet-sample/ModelNet10]
+    python benchmarks/heavy.py --channel rgb --alone     # the sphere alone with the antialiased rgb
 
 Writes an icosphere OFF (subdivisions 8: 1,310,720 triangles, 48 MB) and prints, each
 measured once, with the summed RSS of the render's whole process tree sampled every 20 ms:
@@ -9,6 +10,9 @@ measured once, with the summed RSS of the render's whole process tree sampled ev
 2. a mixed split, two such spheres among the sample's ModelNet10 test meshes, ``--jobs 2``,
    with the default ``render.solo_faces`` (large meshes one at a time, alone) and with
    it disabled (every mesh in the pool), for comparison.
+
+``--channel`` adds an image channel to every run (repeatable, as ``more-data render``'s);
+``--alone`` measures the first only.
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--subdivisions", type=int, default=8)
     ap.add_argument("--sample", type=Path, default=ROOT.parent / "shared" / "modelnet-sample" / "ModelNet10")
+    ap.add_argument("--channel", action="append", default=[], help="an image channel beside the depth")
+    ap.add_argument("--alone", action="store_true", help="the sphere alone only")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -67,10 +73,14 @@ def main() -> None:
         n = write_sphere(alone / "sphere" / "test" / "sphere_0001.off", a.subdivisions)
         size = (alone / "sphere" / "test" / "sphere_0001.off").stat().st_size / 1e6
         print(f"icosphere: {n} triangles, {size:.0f} MB OFF")
-        base = [sys.executable, "-m", "pipeline", "render", "--split", "test", "-q", "--no-card",
+        channels = [x for c in a.channel for x in ("--channel", c)]
+        base = [sys.executable, "-m", "pipeline", "render", "--split", "test", "-q", "--no-card", *channels,
                 "--params", str(tmp / "none.yaml")]
         dt, peak, rc = run(base + ["--root", str(alone), "--out", str(tmp / "o1"), "--jobs", "1"])
-        print(f"alone, --jobs 1: {dt:.1f} s, peak {peak:.0f} MB (exit {rc})")
+        print(f"alone{', channels ' + ', '.join(a.channel) if a.channel else ''}, --jobs 1: {dt:.1f} s, "
+              f"peak {peak:.0f} MB (exit {rc})")
+        if a.alone:
+            return
 
         mixed = tmp / "mixed"
         meshes = sorted(a.sample.glob("*/test/*.off"))

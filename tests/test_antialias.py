@@ -134,7 +134,10 @@ def _steep_pair(tilt_deg: float, behind: float):
     v = cam @ rot.T + origin                                   # camera frame -> world
     f = np.array([[0, 1, 2], [3, 4, 5]], np.int64)
     dt, dq = depth_at(r, c, 0.0), depth_at(r, c + 1, behind)
-    args = (0, 1, dt, dq, r, c, r, c + 1, v, f, *rot.reshape(-1), *origin, fx, fy, cx, cy, True, np.empty(16))
+    camera = antialias.Camera(pose[None, :3, :3], pose[None, :3, 3], fx, fy, cx, cy, True)
+    pts = antialias.Points(*(np.empty(len(v)) for _ in range(3)), np.empty(len(v), bool))
+    antialias._screen_points(v, camera, 0, pts)
+    args = (0, 1, dt, dq, r, c, r, c + 1, f, pts, True, np.empty(16))
     return antialias, args
 
 
@@ -150,7 +153,7 @@ def test_a_steep_surface_is_not_an_occlusion_but_a_surface_behind_is():
 
 
 def _screen_coefficients(corners):
-    """antialias._project's coefficient rows of a screen triangle (offsets from a pixel centre)."""
+    """antialias._coefficients' rows of a screen triangle (offsets from a pixel centre)."""
     (x0, y0), (x1, y1), (x2, y2) = corners
     inv = 1.0 / ((x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0))
     cf = np.zeros(16)

@@ -30,8 +30,7 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
-MAX_ANISO = 32      # probes along the footprint's longer side, at most
-MAX_MINOR = 8       # probes along its shorter side, at most
+MAX_ROWS = 16       # texel rows a footprint spans in the level it is summed in, at most
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 
@@ -113,20 +112,65 @@ def _halve(cur, h, w, ws, wt):  # pragma: no cover - runs compiled
 _pyramid_kernel = lazy_njit(_pyramid_loop, helpers=(_halve,))
 
 
-def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(texels, levels, meta)`` for the kernels: every level of every texture's pyramid in one
-    flat uint16 array; ``levels`` (L, 3) int64 rows ``offset, height, width``; ``meta`` (T, 4)
-    int64 rows ``first level row, number of levels, wrap_s, wrap_t``."""
-    flat, rows, meta, offset = [], [], np.zeros((len(textures), 4), np.int64), 0
+def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(texels, levels, meta, sums)`` for the kernels: every level of every texture's pyramid
+    in one flat uint16 array; ``levels`` (L, 4) int64 rows ``offset, height, width, sums
+    offset``; ``meta`` (T, 4) int64 rows ``first level row, number of levels, wrap_s,
+    wrap_t``; ``sums``: every level's row running sums in one flat uint32 array
+    (:func:`row_sums`' layout), written in place (no copies)."""
+    rows, meta = [], np.zeros((len(textures), 4), np.int64)
+    offset = s_off = 0
     for k, (tex, wrap) in enumerate(zip(textures, wraps)):
-        pyramid = mip_pyramid(tex, wrap)
-        meta[k] = len(rows), len(pyramid), wrap[0], wrap[1]
-        for lv in pyramid:
-            rows.append((offset, lv.shape[0], lv.shape[1]))
-            flat.append(lv.reshape(-1))
-            offset += lv.size
-    texels = np.concatenate(flat) if flat else np.zeros(0, np.uint16)
-    return texels, np.asarray(rows, np.int64).reshape(-1, 3), meta
+        sizes = level_sizes(*tex.shape[:2])
+        meta[k] = len(rows), len(sizes), wrap[0], wrap[1]
+        for a, b in sizes:
+            rows.append((offset, a, b, s_off))
+            offset += a * b * 4
+            s_off += (a + 3) // 4 * 4 * (b + 1) * 4
+    levels = np.asarray(rows, np.int64).reshape(-1, 4)
+    texels, sums = np.empty(offset, np.uint16), np.empty(s_off, np.uint32)
+    for k, (tex, wrap) in enumerate(zip(textures, wraps)):
+        first, count = meta[k, 0], meta[k, 1]
+        end = levels[first + count - 1, 0] + levels[first + count - 1, 1] * levels[first + count - 1, 2] * 4
+        _pyramid_kernel()(np.ascontiguousarray(tex, np.uint8), LINEAR16, int(wrap[0]), int(wrap[1]),
+                          texels[levels[first, 0]:end])
+        for row in range(first, first + count):
+            o, a, b, so = levels[row]
+            _sums_kernel()(texels[o:o + a * b * 4].reshape(a, b, 4), sums[so:so + (a + 3) // 4 * 4 * (b + 1) * 4])
+    return texels, levels, meta, sums
+
+
+def row_sums(level: np.ndarray) -> np.ndarray:
+    """(ceil(h / 4), w + 1, 4, 4) uint32: each texel row's running sums of an (h, w, 4) uint16
+    level, ``sums[j // 4, i, j % 4] = level[j, :i].sum(axis=0)`` (exact: w < 65,536), four rows
+    interleaved so that one 64-byte line holds the sums of four rows at one column (a
+    footprint reads a few columns of many rows)."""
+    h, w = level.shape[:2]
+    out = np.empty((h + 3) // 4 * 4 * (w + 1) * 4, np.uint32)
+    _sums_kernel()(np.ascontiguousarray(level, np.uint16), out)
+    return out.reshape(-1, w + 1, 4, 4)
+
+
+def _sums_loop(level, out):  # pragma: no cover - runs compiled
+    """:func:`row_sums` of ``level`` (h, w, 4) into ``out`` (flat), rows past ``h`` zero."""
+    h, w = level.shape[0], level.shape[1]
+    acc = np.empty(16, np.uint32)
+    for g in range((h + 3) // 4):
+        base = g * (w + 1) * 16
+        for k in range(16):
+            acc[k] = 0
+            out[base + k] = 0
+        rows = min(4, h - 4 * g)
+        for i in range(w):
+            o = base + (i + 1) * 16
+            for r in range(rows):
+                for ch in range(4):
+                    acc[r * 4 + ch] += level[4 * g + r, i, ch]
+            for k in range(16):
+                out[o + k] = acc[k]
+
+
+_sums_kernel = lazy_njit(_sums_loop)
 
 
 def wrap_index(i, size, mode):  # pragma: no cover - runs compiled
@@ -169,41 +213,126 @@ def bilinear(texels, levels, row, ws, wt, u, v):  # pragma: no cover - runs comp
     return r, g, b, a
 
 
-def filtered(texels, levels, meta, k, u, v, dux, dvx, duy, dvy):  # pragma: no cover - runs compiled
+def running_sum(sums, base, w, x, mode):  # pragma: no cover - runs compiled
+    """The integral from 0 to ``x`` (texel edges: texel ``i`` spans ``[i, i + 1)``, any real
+    ``x``, the row extended by wrap mode ``mode``) of one texel row whose running sums
+    (:func:`row_sums`, ``w + 1`` entries of 4 channels, 16 apart) start at flat index ``base``:
+    four floats, in uint16 units times texels."""
+    full = 0.0          # whole rows' totals before x (a repeat's periods, a mirror's half-periods)
+    if 0.0 <= x < w:    # most lookups: inside the row, no wrapping
+        pass
+    elif mode == 0:
+        n = math.floor(x / w)
+        x -= n * w
+        full = n
+    elif mode == 2:
+        n = math.floor(x / (2 * w))
+        x -= n * 2 * w
+        full = 2 * n
+        if x > w:       # the mirrored half: the total, plus what lies beyond its mirror image
+            full += 2.0
+            x = 2 * w - x
+            i = min(int(x), w - 1)
+            f = x - i
+            o, e = base + i * 16, base + w * 16
+            return ((full * sums[e] - (sums[o] + f * (np.float64(sums[o + 16]) - sums[o]))),
+                    (full * sums[e + 1] - (sums[o + 1] + f * (np.float64(sums[o + 17]) - sums[o + 1]))),
+                    (full * sums[e + 2] - (sums[o + 2] + f * (np.float64(sums[o + 18]) - sums[o + 2]))),
+                    (full * sums[e + 3] - (sums[o + 3] + f * (np.float64(sums[o + 19]) - sums[o + 3]))))
+    elif x < 0.0:       # clamp: the first texel repeated before the row
+        return (x * (np.float64(sums[base + 16]) - sums[base]), x * (np.float64(sums[base + 17]) - sums[base + 1]),
+                x * (np.float64(sums[base + 18]) - sums[base + 2]), x * (np.float64(sums[base + 19]) - sums[base + 3]))
+    i = min(int(x), w - 1)          # clamp past the end: the last texel's slope goes on
+    f = x - i
+    o, e = base + i * 16, base + w * 16
+    return (full * sums[e] + sums[o] + f * (np.float64(sums[o + 16]) - sums[o]),
+            full * sums[e + 1] + sums[o + 1] + f * (np.float64(sums[o + 17]) - sums[o + 1]),
+            full * sums[e + 2] + sums[o + 2] + f * (np.float64(sums[o + 18]) - sums[o + 2]),
+            full * sums[e + 3] + sums[o + 3] + f * (np.float64(sums[o + 19]) - sums[o + 3]))
+
+
+def section_lines(ax, ay, bx, by):  # pragma: no cover - runs compiled
+    """The parallelogram ``{s a + t b : |s|, |t| <= 1/2}`` cut by horizontal lines, set up once:
+    ``(k1, k2, half, inv)``, such that on the line ``y = dy`` its points are ``x = τ k1 + dy k2``
+    for ``τ`` in ``[-1/2, 1/2]`` with ``|dy - τ qy| <= half`` (the side with the smaller
+    vertical part is ``q``, its ``qy = 1 / inv``; ``inv`` 0: ``qy`` is 0)."""
+    if abs(by) >= abs(ay):      # solve for t along b; s is free
+        px, py, qx, qy = bx, by, ax, ay
+    else:
+        px, py, qx, qy = ax, ay, bx, by
+    if py == 0.0:               # flat: every line through it sees the whole width
+        return 0.5 * (abs(ax) + abs(bx)) * 2.0, 0.0, np.inf, 0.0
+    return qx - px * qy / py, px / py, 0.5 * abs(py), (1.0 / qy if qy != 0.0 else 0.0)
+
+
+def cross_section(dy, k1, k2, half, inv):  # pragma: no cover - runs compiled
+    """``(lo, hi)``: the x offsets where the horizontal line ``dy`` above the parallelogram's
+    centre enters and leaves it (:func:`section_lines`; ``lo > hi``: it misses)."""
+    t0, t1 = -0.5, 0.5
+    if inv != 0.0:
+        e0, e1 = (dy - half) * inv, (dy + half) * inv
+        t0, t1 = max(t0, min(e0, e1)), min(t1, max(e0, e1))
+    elif abs(dy) > half:
+        return 1.0, 0.0
+    if t0 > t1:
+        return 1.0, 0.0
+    x0, x1 = t0 * k1 + dy * k2, t1 * k1 + dy * k2
+    return min(x0, x1), max(x0, x1)
+
+
+def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma: no cover - runs compiled
     """Linear RGBA of texture ``k`` averaged over a pixel's footprint: at ``(u, v)``, with the
     UV derivatives along the pixel's column (``dux, dvx``) and row (``duy, dvy``): the module
-    docstring's grid of ``P × Q`` bilinear probes in one level (the kernels inline it)."""
+    docstring's box average over the footprint's parallelogram, texel row by texel row (the
+    kernels inline it)."""
     first, count, ws, wt = meta[k, 0], meta[k, 1], meta[k, 2], meta[k, 3]
     h0, w0 = levels[first, 1], levels[first, 2]
-    # the footprint's two axes in texels of level 0
-    ax, ay, bx, by = dux * w0, dvx * h0, duy * w0, dvy * h0
-    la, lb = math.sqrt(ax * ax + ay * ay), math.sqrt(bx * bx + by * by)
-    if la >= lb:
-        major, minor, mu, mv, nu, nvv = la, lb, dux, dvx, duy, dvy
-    else:
-        major, minor, mu, mv, nu, nvv = lb, la, duy, dvy, dux, dvx
-    level, p, q = 0, 1, 1
-    if major > 1.0:
-        lam = math.log2(max(major / MAX_ANISO, minor / MAX_MINOR, 1.0))
-        level = min(int(math.ceil(lam - 1e-9)), count - 1)
-        step = 2.0 ** level
-        p = min(max(int(math.ceil(major / step - 1e-9)), 1), MAX_ANISO)
-        q = min(max(int(math.ceil(minor / step - 1e-9)), 1), MAX_MINOR)
+    # the footprint's two sides in texels of level 0 (texel-edge coordinates: x = u w, y = (1 - v) h)
+    ax, ay, bx, by = dux * w0, -dvx * h0, duy * w0, -dvy * h0
+    if max(ax * ax + ay * ay, bx * bx + by * by) <= 1.0:
+        return bilinear(texels, levels, first, ws, wt, u, v)     # magnified: the texture's own lookup
+    tall = abs(ay) + abs(by)        # the footprint's height in texel rows of level 0
+    if not tall < 1e12:             # a footprint past the horizon: the whole texture's mean
+        return bilinear(texels, levels, first + count - 1, ws, wt, u, v)
+    level = 0
+    if tall > MAX_ROWS:
+        level = min(int(math.ceil(math.log2(tall / MAX_ROWS) - 1e-9)), count - 1)
+    scale = 0.5 ** level
+    row = first + level
+    th, tw, base = levels[row, 1], levels[row, 2], levels[row, 3]
+    half = 0.5 * tall * scale
+    if half > 0.5 * MAX_ROWS:       # taller than the coarsest level holds rows for: its middle rows
+        scale *= 0.5 * MAX_ROWS / half
+        half = 0.5 * MAX_ROWS
+    ax, ay, bx, by = ax * scale, ay * scale, bx * scale, by * scale
+    cx, cy = u * w0 * 0.5 ** level, (1.0 - v) * h0 * 0.5 ** level
+    k1, k2, sec_half, inv = section_lines(ax, ay, bx, by)
     r = g = b = a = 0.0
-    wl = 1.0 / 65535.0 / (p * q)
-    off, th, tw = levels[first + level, 0], levels[first + level, 1], levels[first + level, 2]
-    for i in range(p):
-        fi = (i + 0.5) / p - 0.5
-        for j in range(q):
-            fj = (j + 0.5) / q - 0.5
-            p00, p01, p10, p11, px, py = corners(off, th, tw, ws, wt, u + fi * mu + fj * nu, v + fi * mv + fj * nvv)
-            w00, w01 = (1.0 - py) * (1.0 - px) * wl, (1.0 - py) * px * wl
-            w10, w11 = py * (1.0 - px) * wl, py * px * wl
-            r += w00 * texels[p00] + w01 * texels[p01] + w10 * texels[p10] + w11 * texels[p11]
-            g += w00 * texels[p00 + 1] + w01 * texels[p01 + 1] + w10 * texels[p10 + 1] + w11 * texels[p11 + 1]
-            b += w00 * texels[p00 + 2] + w01 * texels[p01 + 2] + w10 * texels[p10 + 2] + w11 * texels[p11 + 2]
-            a += w00 * texels[p00 + 3] + w01 * texels[p01 + 3] + w10 * texels[p10 + 3] + w11 * texels[p11 + 3]
-    return r, g, b, a
+    weight = 0.0
+    j_lo, j_hi = int(math.floor(cy - half)), int(math.floor(cy + half))
+    for j in range(j_lo, j_hi + 1):
+        y0, y1 = max(float(j), cy - half), min(float(j + 1), cy + half)
+        height = y1 - y0
+        if j_lo == j_hi:
+            height = 1.0            # a footprint within one row (or flat): its cross-section alone
+        if height <= 0.0:
+            continue
+        lo, hi = cross_section(0.5 * (y0 + y1) - cy, k1, k2, sec_half, inv)
+        if lo >= hi:
+            continue
+        jj = wrap_index(j, th, wt)
+        o = base + ((jj >> 2) * (tw + 1) * 4 + (jj & 3)) * 4
+        r1, g1, b1, a1 = running_sum(sums, o, tw, cx + hi, ws)
+        r0, g0, b0, a0 = running_sum(sums, o, tw, cx + lo, ws)
+        r += height * (r1 - r0)
+        g += height * (g1 - g0)
+        b += height * (b1 - b0)
+        a += height * (a1 - a0)
+        weight += height * (hi - lo)
+    if weight <= 0.0:
+        return bilinear(texels, levels, row, ws, wt, u, v)
+    s = 1.0 / (65535.0 * weight)
+    return r * s, g * s, b * s, a * s
 
 
-HELPERS = (wrap_index, corners, bilinear, filtered)   # innermost first (jit.lazy_njit's helpers)
+HELPERS = (wrap_index, corners, bilinear, running_sum, section_lines, cross_section, filtered)   # innermost first (jit.lazy_njit's helpers)

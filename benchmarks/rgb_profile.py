@@ -10,7 +10,7 @@ setup before them is the mesh's adjacency and patches, the textures' pyramids an
 output buffers), best of ``--repeats``; "texture filtering" is the whole pass less the same
 pass with the textures left out (the same pixels, their corner colours alone). The pixel
 counts are per view: hits, edge pixels of either kind (those just outside the silhouette
-included) and the colour-edge pixels whose exact parts tile the square.
+included), colour-edge pixels and those whose exact parts tile the square ("tiled").
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.rgb_peer import ROOT, TEXTURED, uncoloured_set  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rgb_peer import ROOT, TEXTURED, uncoloured_set  # noqa: E402
 from pipeline.geometry.antialias import STEPS, area_channels, pixel_kinds  # noqa: E402
 from pipeline.geometry.meshio import load_mesh  # noqa: E402
 from pipeline.geometry.normalize import normalize  # noqa: E402
@@ -77,7 +78,7 @@ def main():
     cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
                 if ln.startswith("model name")), "?")
     print(f"CPU: {cpu}; {rig.n_views} views of {rig.image_size} px; ms per object, best of {a.repeats}\n")
-    cols = ["setup", *STEPS, "total", "texture filtering", "hits", "edge", "colour edge", "exact"]
+    cols = ["setup", *STEPS, "total", "texture filtering", "hits", "edge", "colour edge", "tiled"]
     for name, meshes in sets.items():
         print(f"## {name}\n")
         print("| mesh | " + " | ".join(cols) + " |")
@@ -87,7 +88,7 @@ def main():
             r = profile(p, rig, a.repeats)
             rows.append(r)
             print(f"| {p.name} | " + " | ".join(f"{r[c]:.1f}" if c in r and c not in ("hits", "edge", "colour edge",
-                                                                                       "exact") else f"{r[c]:.0f}"
+                                                                                       "tiled") else f"{r[c]:.0f}"
                                                   for c in cols) + " |", flush=True)
         tot = {c: sum(r[c] for r in rows) for c in cols}
         print("| **sum** (pixels: per view, summed) | " + " | ".join(f"{tot[c]:.0f}" for c in cols) + " |")

@@ -210,12 +210,12 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
 
 
 def pixel_kinds(ids, depth, vertices, faces, normals, look, rig, poses, lit: bool) -> dict:
-    """``{"hits", "edge", "colour edge", "exact"}``: :func:`area_channels`' pixel counts over the
+    """``{"hits", "edge", "colour edge", "tiled"}``: :func:`area_channels`' pixel counts over the
     views ``poses``: pixels hit, edge pixels (those just outside the silhouette included),
     colour-edge pixels, and those of them whose exact parts tile the square."""
     counts = np.zeros(4, np.int64)
     area_channels(ids, depth, vertices, faces, normals, look, rig, poses, lit, True, False, counts=counts)
-    return dict(zip(("hits", "edge", "colour edge", "exact"), counts.tolist()))
+    return dict(zip(("hits", "edge", "colour edge", "tiled"), counts.tolist()))
 
 
 def kernel_look(look, packed=None) -> Look:
@@ -403,7 +403,7 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         ux, vx = point_uv(t, e0, e1, e2, uvs, uv_index)
         e0, e1, e2 = _weights(coef, x, y + reach, perspective)
         uy, vy = point_uv(t, e0, e1, e2, uvs, uv_index)
-        tr, tg, tb, _ = filtered(look.texels, look.levels, look.meta, look.sums, k, u, vv, ux - u, vx - vv, uy - u,
+        tr, tg, tb = filtered(look.texels, look.levels, look.meta, look.sums, k, u, vv, ux - u, vx - vv, uy - u,
                                  vy - vv)
         cr, cg, cb = cr * tr, cg * tg, cb * tb
     s = 1.0
@@ -935,6 +935,8 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
         if r_hi < 0:
             continue
         box = (max(r_lo - 1, 0), min(r_hi + 1, h - 1), max(c_lo - 1, 0), min(c_hi + 1, w - 1))
+        if upto < 1:
+            continue
         _mark_edges(view, frame, mesh.f, pts, mesh.patch, mesh.normals, light, look.face_mode, steps, perspective, box,
                     edge, coef)
         if upto < 2:

@@ -30,7 +30,7 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
-MAX_ROWS = 16       # texel rows a footprint spans in the level it is summed in, at most
+MAX_ROWS = 12       # texel rows a footprint spans in the level it is summed in, at most
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 
@@ -126,7 +126,7 @@ def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         for a, b in sizes:
             rows.append((offset, a, b, s_off))
             offset += a * b * 4
-            s_off += (a + 3) // 4 * 4 * (b + 1) * 4
+            s_off += (a + 3) // 4 * 4 * (b + 1) * 3
     levels = np.asarray(rows, np.int64).reshape(-1, 4)
     texels, sums = np.empty(offset, np.uint16), np.empty(s_off, np.uint32)
     for k, (tex, wrap) in enumerate(zip(textures, wraps)):
@@ -136,37 +136,37 @@ def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
                           texels[levels[first, 0]:end])
         for row in range(first, first + count):
             o, a, b, so = levels[row]
-            _sums_kernel()(texels[o:o + a * b * 4].reshape(a, b, 4), sums[so:so + (a + 3) // 4 * 4 * (b + 1) * 4])
+            _sums_kernel()(texels[o:o + a * b * 4].reshape(a, b, 4), sums[so:so + (a + 3) // 4 * 4 * (b + 1) * 3])
     return texels, levels, meta, sums
 
 
 def row_sums(level: np.ndarray) -> np.ndarray:
-    """(ceil(h / 4), w + 1, 4, 4) uint32: each texel row's running sums of an (h, w, 4) uint16
-    level, ``sums[j // 4, i, j % 4] = level[j, :i].sum(axis=0)`` (exact: w < 65,536), four rows
-    interleaved so that one 64-byte line holds the sums of four rows at one column (a
-    footprint reads a few columns of many rows)."""
+    """(ceil(h / 4), w + 1, 4, 3) uint32: each texel row's running sums of the colour of an
+    (h, w, 4) uint16 level, ``sums[j // 4, i, j % 4] = level[j, :i, :3].sum(axis=0)`` (exact:
+    w < 65,536), four rows interleaved so that the sums of four rows at one column lie
+    together (a footprint reads a few columns of many rows)."""
     h, w = level.shape[:2]
-    out = np.empty((h + 3) // 4 * 4 * (w + 1) * 4, np.uint32)
+    out = np.empty((h + 3) // 4 * 4 * (w + 1) * 3, np.uint32)
     _sums_kernel()(np.ascontiguousarray(level, np.uint16), out)
-    return out.reshape(-1, w + 1, 4, 4)
+    return out.reshape(-1, w + 1, 4, 3)
 
 
 def _sums_loop(level, out):  # pragma: no cover - runs compiled
     """:func:`row_sums` of ``level`` (h, w, 4) into ``out`` (flat), rows past ``h`` zero."""
     h, w = level.shape[0], level.shape[1]
-    acc = np.empty(16, np.uint32)
+    acc = np.empty(12, np.uint32)
     for g in range((h + 3) // 4):
-        base = g * (w + 1) * 16
-        for k in range(16):
+        base = g * (w + 1) * 12
+        for k in range(12):
             acc[k] = 0
             out[base + k] = 0
         rows = min(4, h - 4 * g)
         for i in range(w):
-            o = base + (i + 1) * 16
+            o = base + (i + 1) * 12
             for r in range(rows):
-                for ch in range(4):
-                    acc[r * 4 + ch] += level[4 * g + r, i, ch]
-            for k in range(16):
+                for ch in range(3):
+                    acc[r * 3 + ch] += level[4 * g + r, i, ch]
+            for k in range(12):
                 out[o + k] = acc[k]
 
 
@@ -216,39 +216,33 @@ def bilinear(texels, levels, row, ws, wt, u, v):  # pragma: no cover - runs comp
 def running_sum(sums, base, w, x, mode):  # pragma: no cover - runs compiled
     """The integral from 0 to ``x`` (texel edges: texel ``i`` spans ``[i, i + 1)``, any real
     ``x``, the row extended by wrap mode ``mode``) of one texel row whose running sums
-    (:func:`row_sums`, ``w + 1`` entries of 4 channels, 16 apart) start at flat index ``base``:
-    four floats, in uint16 units times texels."""
+    (:func:`row_sums`, ``w + 1`` entries of 3 channels, 12 apart) start at flat index ``base``:
+    three floats, in uint16 units times texels."""
     full = 0.0          # whole rows' totals before x (a repeat's periods, a mirror's half-periods)
+    sign = 1.0
     if 0.0 <= x < w:    # most lookups: inside the row, no wrapping
         pass
     elif mode == 0:
         n = math.floor(x / w)
         x -= n * w
-        full = n
+        full = float(n)
     elif mode == 2:
         n = math.floor(x / (2 * w))
         x -= n * 2 * w
-        full = 2 * n
-        if x > w:       # the mirrored half: the total, plus what lies beyond its mirror image
+        full = 2.0 * n
+        if x > w:       # the mirrored half: the total, less what lies beyond its mirror image
             full += 2.0
             x = 2 * w - x
-            i = min(int(x), w - 1)
-            f = x - i
-            o, e = base + i * 16, base + w * 16
-            return ((full * sums[e] - (sums[o] + f * (np.float64(sums[o + 16]) - sums[o]))),
-                    (full * sums[e + 1] - (sums[o + 1] + f * (np.float64(sums[o + 17]) - sums[o + 1]))),
-                    (full * sums[e + 2] - (sums[o + 2] + f * (np.float64(sums[o + 18]) - sums[o + 2]))),
-                    (full * sums[e + 3] - (sums[o + 3] + f * (np.float64(sums[o + 19]) - sums[o + 3]))))
+            sign = -1.0
     elif x < 0.0:       # clamp: the first texel repeated before the row
-        return (x * (np.float64(sums[base + 16]) - sums[base]), x * (np.float64(sums[base + 17]) - sums[base + 1]),
-                x * (np.float64(sums[base + 18]) - sums[base + 2]), x * (np.float64(sums[base + 19]) - sums[base + 3]))
+        return (x * (np.float64(sums[base + 12]) - sums[base]), x * (np.float64(sums[base + 13]) - sums[base + 1]),
+                x * (np.float64(sums[base + 14]) - sums[base + 2]))
     i = min(int(x), w - 1)          # clamp past the end: the last texel's slope goes on
     f = x - i
-    o, e = base + i * 16, base + w * 16
-    return (full * sums[e] + sums[o] + f * (np.float64(sums[o + 16]) - sums[o]),
-            full * sums[e + 1] + sums[o + 1] + f * (np.float64(sums[o + 17]) - sums[o + 1]),
-            full * sums[e + 2] + sums[o + 2] + f * (np.float64(sums[o + 18]) - sums[o + 2]),
-            full * sums[e + 3] + sums[o + 3] + f * (np.float64(sums[o + 19]) - sums[o + 3]))
+    o, e = base + i * 12, base + w * 12
+    return (full * sums[e] + sign * (sums[o] + f * (np.float64(sums[o + 12]) - sums[o])),
+            full * sums[e + 1] + sign * (sums[o + 1] + f * (np.float64(sums[o + 13]) - sums[o + 1])),
+            full * sums[e + 2] + sign * (sums[o + 2] + f * (np.float64(sums[o + 14]) - sums[o + 2])))
 
 
 def section_lines(ax, ay, bx, by):  # pragma: no cover - runs compiled
@@ -281,7 +275,7 @@ def cross_section(dy, k1, k2, half, inv):  # pragma: no cover - runs compiled
 
 
 def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma: no cover - runs compiled
-    """Linear RGBA of texture ``k`` averaged over a pixel's footprint: at ``(u, v)``, with the
+    """Linear RGB of texture ``k`` averaged over a pixel's footprint: at ``(u, v)``, with the
     UV derivatives along the pixel's column (``dux, dvx``) and row (``duy, dvy``): the module
     docstring's box average over the footprint's parallelogram, texel row by texel row (the
     kernels inline it)."""
@@ -290,10 +284,12 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
     # the footprint's two sides in texels of level 0 (texel-edge coordinates: x = u w, y = (1 - v) h)
     ax, ay, bx, by = dux * w0, -dvx * h0, duy * w0, -dvy * h0
     if max(ax * ax + ay * ay, bx * bx + by * by) <= 1.0:
-        return bilinear(texels, levels, first, ws, wt, u, v)     # magnified: the texture's own lookup
+        r, g, b, _ = bilinear(texels, levels, first, ws, wt, u, v)     # magnified: the texture's own lookup
+        return r, g, b
     tall = abs(ay) + abs(by)        # the footprint's height in texel rows of level 0
     if not tall < 1e12:             # a footprint past the horizon: the whole texture's mean
-        return bilinear(texels, levels, first + count - 1, ws, wt, u, v)
+        r, g, b, _ = bilinear(texels, levels, first + count - 1, ws, wt, u, v)
+        return r, g, b
     level = 0
     if tall > MAX_ROWS:
         level = min(int(math.ceil(math.log2(tall / MAX_ROWS) - 1e-9)), count - 1)
@@ -307,7 +303,7 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
     ax, ay, bx, by = ax * scale, ay * scale, bx * scale, by * scale
     cx, cy = u * w0 * 0.5 ** level, (1.0 - v) * h0 * 0.5 ** level
     k1, k2, sec_half, inv = section_lines(ax, ay, bx, by)
-    r = g = b = a = 0.0
+    r = g = b = 0.0
     weight = 0.0
     j_lo, j_hi = int(math.floor(cy - half)), int(math.floor(cy + half))
     for j in range(j_lo, j_hi + 1):
@@ -321,18 +317,18 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
         if lo >= hi:
             continue
         jj = wrap_index(j, th, wt)
-        o = base + ((jj >> 2) * (tw + 1) * 4 + (jj & 3)) * 4
-        r1, g1, b1, a1 = running_sum(sums, o, tw, cx + hi, ws)
-        r0, g0, b0, a0 = running_sum(sums, o, tw, cx + lo, ws)
+        o = base + ((jj >> 2) * (tw + 1) * 4 + (jj & 3)) * 3
+        r1, g1, b1 = running_sum(sums, o, tw, cx + hi, ws)
+        r0, g0, b0 = running_sum(sums, o, tw, cx + lo, ws)
         r += height * (r1 - r0)
         g += height * (g1 - g0)
         b += height * (b1 - b0)
-        a += height * (a1 - a0)
         weight += height * (hi - lo)
     if weight <= 0.0:
-        return bilinear(texels, levels, row, ws, wt, u, v)
+        r, g, b, _ = bilinear(texels, levels, row, ws, wt, u, v)
+        return r, g, b
     s = 1.0 / (65535.0 * weight)
-    return r * s, g * s, b * s, a * s
+    return r * s, g * s, b * s
 
 
 HELPERS = (wrap_index, corners, bilinear, running_sum, section_lines, cross_section, filtered)   # innermost first (jit.lazy_njit's helpers)

@@ -362,7 +362,8 @@ def _weights(coef, x, y, perspective):  # pragma: no cover - runs compiled
     s = a0 + a1 + a2
     if s == 0.0:
         return l0, l1, l2
-    return a0 / s, a1 / s, a2 / s
+    inv = 1.0 / s
+    return a0 * inv, a1 * inv, a2 * inv
 
 
 def _surface_alpha(t, b0, b1, b2, look):  # pragma: no cover - runs compiled

@@ -161,12 +161,18 @@ def _peer_worker(job_file: Path) -> None:
 
 
 def _primitives(v, f, look):
-    """pyrender primitives of a loaded mesh, one per texture (unwelded corners: each corner
-    its own colour and UV), base colour = corner colour (linear, as COLOR_0) × texture."""
+    """pyrender primitives of a loaded mesh: one colour and no UVs (every ModelNet OFF), one
+    indexed primitive of that colour; else one per texture (unwelded corners: each corner its
+    own colour and UV), base colour = corner colour (sRGB, as COLOR_0) × texture."""
     import pyrender
 
     from pipeline.geometry.srgb import linear_to_srgb8
 
+    if not len(look.color_index) and not len(look.uv_index):
+        colour = (0.8, 0.8, 0.8) if not look.colored else tuple(float(x) for x in look.colors[0])
+        material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(*colour, 1.0), doubleSided=True)
+        return [pyrender.Primitive(positions=np.asarray(v, np.float32), indices=np.asarray(f, np.uint32),
+                                   material=material)]
     n = len(f)
     tex = look.face_texture if len(look.face_texture) else np.full(n, -1)
     rows = look.color_index if len(look.color_index) else np.zeros((n, 3), np.int64)

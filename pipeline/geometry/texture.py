@@ -10,15 +10,18 @@ finer than the darkest sRGB step, 3.0e-4).
 A lookup at texture coordinates ``(u, v)`` (v = 0 at the image's bottom row, texel centres at
 ``((i + 0.5) / W, 1 - (j + 0.5) / H)``) with a pixel's footprint — the UV derivatives along
 the pixel's column and row, ``J = (du/dx, dv/dx), (du/dy, dv/dy)``, in texels of level 0 —
-is a **grid of probes over the footprint** (:func:`filtered`): the parallelogram the pixel's
-square maps to (its sides the two UV steps), the longer side split into ``P`` and the
-shorter into ``Q`` equal parts,
-one bilinear probe at the centre of each, all in one level ``L``: the finest level at which
-``P = ceil(longer / 2^L) <= MAX_ANISO`` and ``Q = ceil(shorter / 2^L) <= MAX_MINOR`` (probes
-about one texel of that level apart, so that their average is close to the footprint's box
-average, as a supersampled render has it; OpenGL's trilinear choice, ``log2`` of the
-footprint per probe, is twice as wide and more). Magnified (footprint under a texel) it is
-the bilinear sample of level 0.
+is the **box average of the texture over the footprint** (:func:`filtered`): the
+parallelogram the pixel's square maps to (its sides the two UV steps), summed texel row by
+texel row in one level ``L``, the finest in which it spans at most ``MAX_ROWS`` rows: each
+row's part is its cross-section at the row's middle (:func:`cross_section`) times the row's
+height inside the parallelogram (a row where the cross-section's ends move more than
+``SPREAD`` texels is cut into as many bands, up to ``MAX_BANDS``, each at its middle), and the row's integral between the cross-section's ends is
+two lookups of the level's **running sums** (:func:`row_sums`: per texel row, the sums of its
+first ``i`` texels, wrapped by the texture's wrap mode past its ends; :func:`running_sum`),
+whatever its length. The texels are constant over their squares in this sum (a bilinear
+reconstruction blurs by one more texel). Magnified (both sides under a texel) it is the
+bilinear sample of level 0. The cost of a lookup is the number of rows (at most
+``MAX_ROWS + 1``) and bands, not the footprint's area.
 """
 
 from __future__ import annotations
@@ -30,7 +33,9 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
-MAX_ROWS = 12       # texel rows a footprint spans in the level it is summed in, at most
+MAX_ROWS = 12       # texel rows a footprint spans in the level it is summed in, at most (docs/conventions.md)
+SPREAD = 2.0        # texels a row's cross-section ends may move within one of its bands
+MAX_BANDS = 8       # bands of one row, at most
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 
@@ -306,6 +311,8 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
     r = g = b = 0.0
     weight = 0.0
     j_lo, j_hi = int(math.floor(cy - half)), int(math.floor(cy + half))
+    # how far a cross-section's ends move per unit of height: the steeper of the two sides
+    slope = max(abs(ax / ay) if ay != 0.0 else 0.0, abs(bx / by) if by != 0.0 else 0.0)
     for j in range(j_lo, j_hi + 1):
         y0, y1 = max(float(j), cy - half), min(float(j + 1), cy + half)
         height = y1 - y0
@@ -313,17 +320,22 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
             height = 1.0            # a footprint within one row (or flat): its cross-section alone
         if height <= 0.0:
             continue
-        lo, hi = cross_section(0.5 * (y0 + y1) - cy, k1, k2, sec_half, inv)
-        if lo >= hi:
-            continue
         jj = wrap_index(j, th, wt)
         o = base + ((jj >> 2) * (tw + 1) * 4 + (jj & 3)) * 3
-        r1, g1, b1 = running_sum(sums, o, tw, cx + hi, ws)
-        r0, g0, b0 = running_sum(sums, o, tw, cx + lo, ws)
-        r += height * (r1 - r0)
-        g += height * (g1 - g0)
-        b += height * (b1 - b0)
-        weight += height * (hi - lo)
+        # bands of the row within which the ends move at most SPREAD texels, each at its middle
+        bands = 1 if j_lo == j_hi else min(max(int(math.ceil(slope * height / SPREAD)), 1), MAX_BANDS)
+        step = (y1 - y0) / bands
+        part = height / bands
+        for q in range(bands):
+            lo, hi = cross_section(y0 + (q + 0.5) * step - cy, k1, k2, sec_half, inv)
+            if lo >= hi:
+                continue
+            r1, g1, b1 = running_sum(sums, o, tw, cx + hi, ws)
+            r0, g0, b0 = running_sum(sums, o, tw, cx + lo, ws)
+            r += part * (r1 - r0)
+            g += part * (g1 - g0)
+            b += part * (b1 - b0)
+            weight += part * (hi - lo)
     if weight <= 0.0:
         r, g, b, _ = bilinear(texels, levels, row, ws, wt, u, v)
         return r, g, b

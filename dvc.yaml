@@ -22,11 +22,13 @@ stages:
       - pipeline/geometry/attributes.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -56,11 +58,13 @@ stages:
       - pipeline/geometry/attributes.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -109,6 +113,7 @@ stages:
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
+        - pipeline/geometry/coverage.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
         - pipeline/geometry/materials.py
@@ -117,6 +122,7 @@ stages:
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/screen.py
         - pipeline/geometry/shading.py
         - pipeline/geometry/srgb.py
         - pipeline/geometry/surface.py
@@ -161,12 +167,14 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -200,6 +208,7 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -207,6 +216,7 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -243,12 +253,14 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -322,12 +334,14 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -419,12 +433,14 @@ stages:
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
+        - pipeline/geometry/coverage.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/screen.py
         - pipeline/geometry/shading.py
         - pipeline/geometry/srgb.py
         - pipeline/geometry/texture.py
@@ -514,12 +530,14 @@ stages:
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
+        - pipeline/geometry/coverage.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
         - pipeline/geometry/render.py
         - pipeline/geometry/rig.py
+        - pipeline/geometry/screen.py
         - pipeline/geometry/shading.py
         - pipeline/geometry/srgb.py
         - pipeline/geometry/texture.py
@@ -606,12 +624,14 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -686,12 +706,14 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py
@@ -769,6 +791,7 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -777,6 +800,7 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/surface.py
@@ -861,6 +885,7 @@ stages:
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
       - pipeline/geometry/materials.py
@@ -871,6 +896,7 @@ stages:
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/surface.py
@@ -965,11 +991,13 @@ stages:
       - pipeline/geometry/attributes.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
+      - pipeline/geometry/coverage.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
       - pipeline/geometry/render.py
       - pipeline/geometry/rig.py
+      - pipeline/geometry/screen.py
       - pipeline/geometry/shading.py
       - pipeline/geometry/srgb.py
       - pipeline/geometry/texture.py

@@ -90,7 +90,8 @@ def make_tree(meshes: list[Path], root: Path, copies: int) -> list[Path]:
 def project_run(root: Path, out: Path, jobs: int, rgb: bool) -> float:
     """Wall seconds of ``more-data render`` over ``root`` (a fresh output folder each time)."""
     shutil.rmtree(out, ignore_errors=True)
-    cmd = [sys.executable, "-c", "from pipeline.cli import app; app()", "render", "--split", "test", "--root", str(root), "--out", str(out),
+    cmd = [sys.executable, "-c", "from pipeline.cli import app; app()", "render", "--split", "test",
+           "--root", str(root), "--out", str(out),
            "--jobs", str(jobs), "--quiet"] + (["--channel", "rgb"] if rgb else [])
     t = time.perf_counter()
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -164,7 +164,7 @@ def _screen_coefficients(corners):
 
 
 def test_the_part_of_the_pixel_square_a_triangle_covers_is_exact():
-    from pipeline.geometry.antialias import _square_clip
+    from pipeline.geometry.coverage import _square_clip
 
     scratch = [np.empty(8) for _ in range(4)]
     # the half above the diagonal, either winding: area 1/2, centroid (-1/6, 1/6)

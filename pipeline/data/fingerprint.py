@@ -15,11 +15,12 @@ from .shards import SCHEMA_VERSION
 # the object cache's key); the render stage's deps in dvc.yaml hold them (tests/test_dvc.py).
 RENDER_CODE = ("data/build.py", "data/dataset.py", "data/objects.py", "data/plan.py", "data/process.py",
                "data/shards.py", "data/tasks.py", "core/jit.py",
-               "geometry/antialias.py", "geometry/cameras.py", "geometry/channels.py", "geometry/color.py", "geometry/depth.py",
+               "geometry/antialias.py", "geometry/attributes.py", "geometry/cameras.py", "geometry/channels.py",
+               "geometry/color.py", "geometry/coverage.py", "geometry/depth.py",
                "geometry/entropy.py", "geometry/materials.py", "geometry/meshio.py",
                "geometry/normalize.py",
-               "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/shading.py", "geometry/srgb.py",
-               "geometry/surface.py", "geometry/texture.py", "geometry/voxelize.py")
+               "geometry/raster.py", "geometry/render.py", "geometry/rig.py", "geometry/screen.py", "geometry/shading.py",
+               "geometry/srgb.py", "geometry/surface.py", "geometry/texture.py", "geometry/voxelize.py")
 
 
 def code_fingerprint() -> str:

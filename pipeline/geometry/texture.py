@@ -15,8 +15,8 @@ parallelogram the pixel's square maps to (its sides the two UV steps), summed te
 texel row in one level ``L``, the finest in which it spans at most ``MAX_ROWS`` rows: each
 row's part is its cross-section at the row's middle (:func:`cross_section`) times the row's
 height inside the parallelogram (a row where the cross-section's ends move more than
-``SPREAD`` texels is cut into as many bands, up to ``MAX_BANDS``, each at its middle), and the row's integral between the cross-section's ends is
-two lookups of the level's **running sums** (:func:`row_sums`: per texel row, the sums of its
+``SPREAD`` texels is cut into as many bands, up to ``MAX_BANDS``, each at its middle), and
+the row's integral between the cross-section's ends is two lookups of the level's **running sums** (:func:`row_sums`: per texel row, the sums of its
 first ``i`` texels, wrapped by the texture's wrap mode past its ends; :func:`running_sum`),
 whatever its length. The texels are constant over their squares in this sum (a bilinear
 reconstruction blurs by one more texel). Magnified (both sides under a texel) it is the
@@ -343,4 +343,5 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
     return r * s, g * s, b * s
 
 
-HELPERS = (wrap_index, corners, bilinear, running_sum, section_lines, cross_section, filtered)   # innermost first (jit.lazy_njit's helpers)
+# innermost first (jit.lazy_njit's helpers)
+HELPERS = (wrap_index, corners, bilinear, running_sum, section_lines, cross_section, filtered)

@@ -68,10 +68,10 @@ def test_a_footprint_is_the_box_average_over_its_parallelogram(sides):
     # the kernel's UV steps: x = u w, y = (1 - v) h
     got = texture.filtered(texels, levels, meta, sums, 0, u, v, ax / w, -ay / h, bx / w, -by / h)
     want = _brute(level, cx, cy, (ax, ay), (bx, by))
-    # exact along each row; across a row, its cross-section at the row's middle (a slanted
-    # side's end moves within the row, cut into bands: a few thousandths on this random texture)
+    # exact along each row; across a row, its cross-section at the row's middle (where a slanted
+    # side's end moves within the row: up to two hundredths on this random texture)
     err = np.abs(np.array(got) - want).max()
-    assert err < (2e-3 if ay == 0 and bx == 0 else 8e-3), (got, want)
+    assert err < (2e-3 if ay == 0 and bx == 0 else 2e-2), (got, want)
     bilinear = np.array(texture.bilinear(texels, levels, 0, 0, 0, u, v)[:3])
     assert np.abs(bilinear - want).max() > 4 * err                  # the check can fail: a point sample fails it
 

@@ -14,14 +14,16 @@ is the **box average of the texture over the footprint** (:func:`filtered`): the
 parallelogram the pixel's square maps to (its sides the two UV steps), summed texel row by
 texel row in one level ``L``, the finest in which it spans at most ``MAX_ROWS`` rows: each
 row's part is its cross-section at the row's middle (:func:`cross_section`) times the row's
-height inside the parallelogram (a row where the cross-section's ends move more than
-``SPREAD`` texels is cut into as many bands, up to ``MAX_BANDS``, each at its middle), and
-the row's integral between the cross-section's ends is two lookups of the level's **running sums** (:func:`row_sums`: per texel row, the sums of its
+height inside the parallelogram, and the row's integral between the cross-section's ends is
+two lookups of the level's **running sums** (:func:`row_sums`: per texel row, the sums of its
 first ``i`` texels, wrapped by the texture's wrap mode past its ends; :func:`running_sum`),
 whatever its length. The texels are constant over their squares in this sum (a bilinear
 reconstruction blurs by one more texel). Magnified (both sides under a texel) it is the
-bilinear sample of level 0. The cost of a lookup is the number of rows (at most
-``MAX_ROWS + 1``) and bands, not the footprint's area.
+bilinear sample of level 0. The cost of a lookup is the number of rows it spans (at most
+``MAX_ROWS + 1``), not the footprint's area. (Cutting a row into bands where a slanted side
+moves the cross-section's ends by more than two texels within it brought the squares card's
+grazing view from 1.01 to 0.54 levels from the reference, at 30 % more time for the textured
+pass: left out.)
 """
 
 from __future__ import annotations
@@ -34,8 +36,6 @@ from ..core.jit import lazy_njit
 from .srgb import srgb_to_linear
 
 MAX_ROWS = 12       # texel rows a footprint spans in the level it is summed in, at most (docs/conventions.md)
-SPREAD = 2.0        # texels a row's cross-section ends may move within one of its bands
-MAX_BANDS = 8       # bands of one row, at most
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
 
 
@@ -311,8 +311,6 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
     r = g = b = 0.0
     weight = 0.0
     j_lo, j_hi = int(math.floor(cy - half)), int(math.floor(cy + half))
-    # how far a cross-section's ends move per unit of height: the steeper of the two sides
-    slope = max(abs(ax / ay) if ay != 0.0 else 0.0, abs(bx / by) if by != 0.0 else 0.0)
     for j in range(j_lo, j_hi + 1):
         y0, y1 = max(float(j), cy - half), min(float(j + 1), cy + half)
         height = y1 - y0
@@ -320,22 +318,17 @@ def filtered(texels, levels, meta, sums, k, u, v, dux, dvx, duy, dvy):  # pragma
             height = 1.0            # a footprint within one row (or flat): its cross-section alone
         if height <= 0.0:
             continue
+        lo, hi = cross_section(0.5 * (y0 + y1) - cy, k1, k2, sec_half, inv)
+        if lo >= hi:
+            continue
         jj = wrap_index(j, th, wt)
         o = base + ((jj >> 2) * (tw + 1) * 4 + (jj & 3)) * 3
-        # bands of the row within which the ends move at most SPREAD texels, each at its middle
-        bands = 1 if j_lo == j_hi else min(max(int(math.ceil(slope * height / SPREAD)), 1), MAX_BANDS)
-        step = (y1 - y0) / bands
-        part = height / bands
-        for q in range(bands):
-            lo, hi = cross_section(y0 + (q + 0.5) * step - cy, k1, k2, sec_half, inv)
-            if lo >= hi:
-                continue
-            r1, g1, b1 = running_sum(sums, o, tw, cx + hi, ws)
-            r0, g0, b0 = running_sum(sums, o, tw, cx + lo, ws)
-            r += part * (r1 - r0)
-            g += part * (g1 - g0)
-            b += part * (b1 - b0)
-            weight += part * (hi - lo)
+        r1, g1, b1 = running_sum(sums, o, tw, cx + hi, ws)
+        r0, g0, b0 = running_sum(sums, o, tw, cx + lo, ws)
+        r += height * (r1 - r0)
+        g += height * (g1 - g0)
+        b += height * (b1 - b0)
+        weight += height * (hi - lo)
     if weight <= 0.0:
         r, g, b, _ = bilinear(texels, levels, row, ws, wt, u, v)
         return r, g, b

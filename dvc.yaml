@@ -141,6 +141,7 @@ stages:
         - render.points
         - render.rgb_shading
         - render.antialias
+        - render.strict
       outs:
         - data/shards/${item}:
             persist: true   # finished shards survive an interrupted run; render resumes

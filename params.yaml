@@ -58,6 +58,8 @@ render:             # stage: render
                     # Lambertian term, in linear light) - docs/conventions.md "Colour"
   antialias: true   # rgb and shaded as area averages (mip-mapped textures, 8x8 samples where an edge
                     # crosses, alpha = coverage); false: one point sample per pixel - docs/conventions.md "Colour"
+  strict: false     # a material file that cannot be used (missing MTL, texture) rejects the object; false: its
+                    # surfaces get the default material, named in the objects column missing_materials
 
 # Training (stages: train_entropy, train_classifier). Defaults in code are the paper's
 # (pipeline/config/__init__.py); the values here are the embedded default's, chosen to train on

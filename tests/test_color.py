@@ -217,11 +217,13 @@ def test_an_obj_with_its_mtl_and_texture_gives_the_closed_form(tmp_path):
 def test_a_missing_or_broken_texture_names_the_mesh_and_the_file(tmp_path):
     path = write_obj_cube(tmp_path, texture=None, texture_name="gone.png")
     with pytest.raises(MeshError, match=r"cube\.obj.*texture gone\.png: not found"):
-        load_mesh(path, appearance=True)
+        load_mesh(path, appearance=True, strict=True)
+    look = load_mesh(path, appearance=True)[2]         # not strict: the default material, the file named
+    assert not look.colored and look.fallbacks == ("texture gone.png: not found beside the mesh",)
     assert load_mesh(path)[1].shape == (12, 3)        # the geometry alone needs no texture
     (tmp_path / "gone.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
     with pytest.raises(MeshError, match=r"texture gone\.png: cannot decode"):
-        load_mesh(path, appearance=True)
+        load_mesh(path, appearance=True, strict=True)
 
 
 def glb_two_boxes(tmp_path, offset=(3.0, 0.0, 0.0)):
@@ -399,14 +401,15 @@ def colour_build(tmp_path_factory):
     return root, out, manifest, spec
 
 
-def test_a_build_with_rgb_holds_each_objects_colours_and_rejects_a_missing_texture(colour_build):
+def test_a_build_with_rgb_holds_each_objects_colours_and_flags_a_missing_texture(colour_build):
     from pipeline.data.process import process_mesh
     from pipeline.data.shards import SplitReader
     from pipeline.data.verify import verify_split
 
     root, out, manifest, spec = colour_build
-    rejects = {r["object_id"]: r["reason"] for r in manifest["rejects"]}
-    assert list(rejects) == ["broken_cube"] and re.search(r"texture gone\.png: not found", rejects["broken_cube"])
+    assert manifest["rejects"] == []          # the missing texture: its surfaces the default material, flagged
+    flagged = {x["object_id"]: x["missing"] for x in manifest["missing_materials"]}
+    assert list(flagged) == ["broken_cube"] and re.search(r"texture gone\.png: not found", flagged["broken_cube"][0])
     assert verify_split(out) == []
     reader = SplitReader(out)
     assert "rgb" in reader.channels and reader.manifest["params"]["rgb_shading"] == "none"

@@ -70,7 +70,11 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
            points: Optional[int] = typer.Option(None, min=0, help="Surface points with normals per object, the "
                                                                "objects column points (0: none; default: "
                                                                "render.points)."),
-           strict: bool = typer.Option(False, help="Exit non-zero if any input is rejected."),
+           strict: bool = typer.Option(False, help="Reject an object whose material files (an OBJ's MTL, a "
+                                                   "texture) are missing or cannot be decoded, instead of "
+                                                   "rendering those surfaces with the default material "
+                                                   "(render.strict: true), and exit non-zero if any input is "
+                                                   "rejected."),
            backend: Optional[Backend] = typer.Option(None, help="local (joblib processes here) or dask "
                                                                 "(default: render.backend)."),
            scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address tls://HOST:PORT for "
@@ -125,6 +129,8 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
             spec = replace(spec, rgb_shading=rgb_shading)
         if antialias is not None:
             spec = replace(spec, antialias=antialias)
+        if strict:
+            spec = replace(spec, strict=True)
         given = {"jobs": jobs, "backend": backend and backend.value, "scheduler": scheduler,
                  "ship_meshes": ship_meshes, "write_shards": write_shards and write_shards.value}
         run = replace(cfg.render, **{k: v for k, v in given.items() if v is not None})

@@ -123,10 +123,13 @@ class RenderConfig:
     points: int = 2048         # surface points with normals per object (objects column points); 0: none
     rgb_shading: str = "none"  # the rgb channel: none (the albedo) or headlight (geometry/color.py)
     antialias: bool = True     # rgb and shaded as area averages (geometry/antialias.py); false: one point sample per pixel
+    strict: bool = False       # a material file that cannot be used (missing MTL or texture) rejects the object;
+                               # false: its surfaces get the default material, the object's record names it
 
     def __post_init__(self):
-        if not isinstance(self.antialias, bool):
-            raise ValueError(f"render.antialias must be true or false, not {self.antialias!r}")
+        for key in ("antialias", "strict"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"render.{key} must be true or false, not {getattr(self, key)!r}")
         _choice("render", "renderer", self.renderer, RENDERERS)
         _choice("render", "rgb_shading", self.rgb_shading, SHADINGS)
         if isinstance(self.channels, str):
@@ -160,11 +163,13 @@ class DataSpec:
     points: int = RenderConfig.points
     rgb_shading: str = RenderConfig.rgb_shading
     antialias: bool = RenderConfig.antialias
+    strict: bool = RenderConfig.strict
 
     def __post_init__(self):
         checked = RenderConfig(renderer=self.renderer, shard_size=self.shard_size, format=self.format,
                                channels=self.channels, points=self.points,
-                               rgb_shading=self.rgb_shading, antialias=self.antialias)   # validates
+                               rgb_shading=self.rgb_shading, antialias=self.antialias,
+                               strict=self.strict)   # validates
         object.__setattr__(self, "channels", checked.channels)
 
     @property
@@ -176,7 +181,8 @@ class DataSpec:
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
                 "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels),
                 "points": self.points, **({"rgb_shading": self.rgb_shading} if "rgb" in self.channels else {}),
-                **({"antialias": self.antialias} if {"rgb", "shaded"} & set(self.channels) else {})}
+                **({"antialias": self.antialias} if {"rgb", "shaded"} & set(self.channels) else {}),
+                **({"strict": True} if self.strict else {})}   # a default build keeps the record it always had
 
     @classmethod
     def from_params(cls, p: dict) -> "DataSpec":
@@ -189,13 +195,14 @@ class DataSpec:
                       for k in ("renderer", "shard_size", "format", "channels", "rgb_shading") if k in p},
                    points=p.get("points", 0),   # a record of rgb or shaded without the key: point sampled
                    antialias=p.get("antialias", RenderConfig.antialias if not {"rgb", "shaded"} & set(p.get(
-                       "channels", ())) else False))
+                       "channels", ())) else False), strict=p.get("strict", False))
 
     @classmethod
     def from_config(cls, cfg: "Config") -> "DataSpec":
         return cls(frame=cfg.frame, voxels=cfg.voxels, rig=cfg.views, renderer=cfg.render.renderer,
                    shard_size=cfg.render.shard_size, format=cfg.render.format, channels=cfg.render.channels,
-                   points=cfg.render.points, rgb_shading=cfg.render.rgb_shading, antialias=cfg.render.antialias)
+                   points=cfg.render.points, rgb_shading=cfg.render.rgb_shading, antialias=cfg.render.antialias,
+                   strict=cfg.render.strict)
 
 
 # ---------------------------------------------------------------- training

@@ -125,6 +125,9 @@ def render_split(root: str | Path, entries: list[Entry | dict], classes: list[st
                 raise e.needing(space_needed(plan), plan.out) from None
         m = _write_manifest(plan)
         shutil.rmtree(plan.partial, ignore_errors=True)
+        for x in m.get("missing_materials", []):
+            log(f"warning: {x['object_id']} ({x['source']}): {'; '.join(x['missing'])}; "
+                f"rendered with the default material (render.strict: true rejects it)")
         log(plan.report())
         return m
 
@@ -239,11 +242,12 @@ def _collect(plan: RenderPlan, results, progress: bool) -> None:
 def _write_manifest(plan: RenderPlan) -> dict:
     """The split's manifest, from every shard's metadata and record, and its card; written last."""
     spec, out = plan.spec, plan.out
-    shards, rejects, n_obj = [], [], 0
+    shards, rejects, fallbacks, n_obj = [], [], [], 0
     for k in range(plan.count):
         shards.append({**plan.record(k), "rows": plan.done[k]["rows"]})
         rejects += [{"object_id": r["object_id"], "source": r["source"], "reason": r["reject"]}
                     for r in plan.done[k]["rejects"]]
+        fallbacks += plan.done[k].get("missing_materials", [])
         n_obj += plan.done[k]["rows"]
     manifest = {
         "schema_version": SCHEMA_VERSION,
@@ -257,6 +261,7 @@ def _write_manifest(plan: RenderPlan) -> dict:
                    "rejected": len(rejects)},
         "shards": shards,
         "rejects": rejects,
+        **({"missing_materials": fallbacks} if fallbacks else {}),   # objects given the default material
     }
     write_split_card(out, manifest, plan.open_shard)
     write_json(out / "manifest.json", manifest)

@@ -54,7 +54,9 @@ def _features(kind: str, classes: list[str], n_views: int, channels=("depth",), 
         return base
     extra = [{"name": POINTS_COLUMN, "list": {"list": "float32", "length": 6}, "length": points}] if points else []
     return base + [{"name": "norm_scale", "dtype": "float64"},
-                   {"name": "norm_offset", "list": "float64", "length": 3}, *extra]
+                   {"name": "norm_offset", "list": "float64", "length": 3},
+                   {"name": "source_to_unit", "list": "float64", "length": 16},
+                   {"name": "missing_materials", "list": "string"}, *extra]
 
 
 def _same(manifests: dict[str, dict]) -> dict:
@@ -137,12 +139,24 @@ duckdb.sql("SELECT label, count(*) FROM '{prefix[s0]}views-*.parquet' GROUP BY l
     v2 = m["schema_version"] >= 2
     camera_cols = (" (`projection`, `fx`, `fy`, `cx`, `cy` in pixels, `pose` the 4×4 camera-to-world matrix "
                    "as 16 floats, row-major) and the 8-bit depth's range (`depth_near`, `depth_far`)") if v2 else ""
-    norm_cols = (", `norm_scale` and `norm_offset` (3 floats): the normalization, unit cube = "
-                 "norm_scale · source + norm_offset") if v2 else ""
-    shading = RGB_SHADING_TEXT[p.get("rgb_shading", "none")] + "; a mesh with no colour at all is sRGB 231 grey " \
-        "under that headlight"
-    channel_text = "".join("\n  - " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit, shading=shading)
+    norm_cols = (", `norm_scale` and `norm_offset` (3 floats): the normalization of the mesh as read (+Z up), "
+                 "unit cube = norm_scale · mesh + norm_offset; `source_to_unit` (16 floats, a row-major 4×4): "
+                 "the whole transform from the mesh file's own frame (a glTF's or a +Y-up file's turn to +Z up "
+                 "included), unit cube point = M · (file point, 1); `missing_materials` (a list of text): the "
+                 "material files (MTL, textures) that were missing or could not be decoded, whose surfaces have "
+                 "the default material (empty for most objects)") if v2 else ""
+    shading = RGB_SHADING_TEXT[p.get("rgb_shading", "none")] + "; a surface with no colour at all (no material, " \
+        "or a material file that could not be used) is grey, linear 0.8 (sRGB 231), lit by the headlight of " \
+        "`shaded` whatever the shading, so that its shape shows"
+    alpha = ("alpha the share of the pixel's square that the object covers (255 inside, 0 on the background; "
+             "colour and alpha straight, not premultiplied)" if p.get("antialias", False)
+             else "alpha 255 where the object is, (0, 0, 0, 0) elsewhere")
+    channel_text = "".join("\n  - " + CHANNEL_TEXT[c].format(unit=rig.depth16_unit, shading=shading, alpha=alpha)
                            for c in channels if c != "depth")
+    fallbacks = sum(len(x.get("missing_materials", [])) for x in manifests.values())
+    fallback_text = (f"\n{fallbacks} of the objects have surfaces given the default material because a material "
+                     f"file was missing or could not be decoded; the objects column `missing_materials` names "
+                     f"them, and the split's `manifest.json` lists them.\n") if fallbacks else ""
     body = f"""
 # MORE multi-view depth dataset
 
@@ -156,7 +170,7 @@ in the paper "MORE: Simultaneous Multi-View 3D Object Recognition and Pose Estim
 | split | objects | views | rejected inputs | shards | config |
 |---|---|---|---|---|---|
 {rows}
-
+{fallback_text}
 Classes (label = index): {', '.join(f'{i} {c}' for i, c in enumerate(classes))}.
 
 ## Loading
@@ -190,7 +204,7 @@ rejected inputs with their reasons, the params and library versions below.
   at depth z (z-depth, object units) is the camera-frame point
   `((col + 0.5 − cx)·z/fx, −(row + 0.5 − cy)·z/fy, −z)` (orthographic: `(col + 0.5 − cx)/fx`,
   `−(row + 0.5 − cy)/fy`, fx = fy = pixels per object unit); `pose` takes it to the unit cube,
-  and `(point − norm_offset) / norm_scale` to the source mesh's frame.
+  and `inverse(source_to_unit) · (point, 1)` to the mesh file's own frame.
 - **8-bit depth**: background 0; the foreground's z-depth mapped linearly to 1..255 within the
   view's own depth range, nearest = 255, farthest = 1: `z = depth_far − (v − 1)·(depth_far −
   depth_near)/254` for v ≥ 1.
@@ -227,8 +241,7 @@ CHANNEL_TEXT = {
               "cos between the normal and the ray to the camera; 0 = background.",
     "mask": "`mask`: PNG, 8-bit grey, 255 where the object is, 0 elsewhere.",
     "rgb": "`rgb`: PNG, 8-bit sRGB with alpha, the surface's base colour (textures, vertex colours, materials; "
-           "decoded from sRGB, interpolated and filtered in linear light, encoded back to sRGB), {shading}; alpha "
-           "255 where the object is, (0, 0, 0, 0) elsewhere.",
+           "decoded from sRGB, interpolated and filtered in linear light, encoded back to sRGB), {shading}; {alpha}.",
 }
 RGB_SHADING_TEXT = {"none": "unlit (the albedo)",
                     "headlight": "lit in linear light by the headlight of `shaded` (× (0.2 + 0.8 cos))"}

@@ -224,10 +224,11 @@ def safe_join(root: str | Path, rel: str) -> Path:
 
 
 def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | None = None,
-                       appearance: bool = False, up: str | None = None):
+                       appearance: bool = False, up: str | None = None, strict: bool = False):
     """The mesh a manifest entry names, as it was when the manifest was made:
     ``(path, vertices (V,3) float64, faces (F,3) int64)`` of ``root / rel`` (see :func:`safe_join`),
-    with ``appearance`` also its colour (:func:`pipeline.geometry.meshio.load_mesh`).
+    with ``appearance`` also its colour (:func:`pipeline.geometry.meshio.load_mesh`, ``strict``
+    as there).
 
     ``up``: the entry's up axis (None: z). ``data``: the file's bytes when already read (textures
     are still read beside the file). Raises :class:`SourceChangedError` when the
@@ -240,6 +241,6 @@ def read_manifest_mesh(root: str | Path, rel: str, sha256: str, data: bytes | No
         raise SourceChangedError(f"{path}: the mesh changed since the manifest was made (sha256 differs; "
                                  f"run the prepare stage again)")
     if appearance:
-        return (path, *load_mesh(path, data, appearance=True, up=up or "z"))
+        return (path, *load_mesh(path, data, appearance=True, up=up or "z", strict=strict))
     v, f = load_mesh(path, data, up=up or "z")
     return path, v, f

@@ -19,7 +19,8 @@
   and ``transforms_{train,val,test}.json`` (the Blender-synthetic loaders: ``file_path``
   without extension; every 8th frame held out for val and test, the rest train). The
   frames are in the build's unit cube; ``more_data`` in ``transforms.json`` gives the
-  object and its normalization (``source = (point - norm_offset) / norm_scale``).
+  object and its ``source_to_unit`` (4 × 4, row-major: ``unit = M @ (file point, 1)``, so
+  ``file point = inverse(M) @ (unit, 1)``; with the older ``norm_scale``, ``norm_offset``).
 * ``points``: ``ROOT/<class>/<name>.txt``, rows ``x,y,z,nx,ny,nz`` (``%.6f``) of points
   sampled on the normalized mesh (the unit cube of the build): the build's ``points``
   column when it has one (and the count asked for is its count, the seed 0), else sampled
@@ -53,7 +54,7 @@ import numpy as np
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write, atomic_write_bytes, sha256_file, write_json
 from .export import _png, shard_objects
-from .shards import SplitReader
+from .shards import SplitReader, source_to_unit
 
 LAYOUT_SCHEMA = 1
 DEFAULT_POINTS = 10_000    # points per object of a points export of a build without a points column
@@ -246,8 +247,9 @@ def _nerf_object(w: _Writer, reader, req, obj, views, split) -> None:
             "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, "camera_angle_x": 2 * math.atan(size / (2 * fx))}
     if req.nerf_depth:
         intr["depth_unit_scale_factor"] = float(v0["metric_depth_unit"])
-    # the frames are in the build's unit cube: source = (point - norm_offset) / norm_scale
+    # the frames are in the build's unit cube: file point = inverse(source_to_unit) @ (point, 1)
     intr["more_data"] = {"object_id": obj["object_id"], "class_name": obj["class_name"],
+                         "source_to_unit": source_to_unit(obj).tolist(),
                          "norm_scale": float(obj["norm_scale"]),
                          "norm_offset": np.asarray(obj["norm_offset"], np.float64).tolist()}
     w.put(f"{base}/transforms.json", _json({**intr, "frames": frames}))
@@ -276,8 +278,15 @@ def _sample_points(req: ExportRequest, obj: dict, n: int) -> np.ndarray:
     from .dataset import read_manifest_mesh
     from .process import surface_points
 
-    _, v, f = read_manifest_mesh(req.root, obj["source"], obj["source_sha256"])
-    unit = v * float(obj["norm_scale"]) + np.asarray(obj["norm_offset"], np.float64)   # the build's frame
+    from ..geometry.cameras import to_unit
+    from ..geometry.meshio import source_turn
+
+    path, v, f = read_manifest_mesh(req.root, obj["source"], obj["source_sha256"])   # turned as a z-up file is
+    turn = source_turn(path)
+    if obj.get("source_to_unit") is None:     # shards made before the column: glTF's turn only
+        unit = v * float(obj["norm_scale"]) + np.asarray(obj["norm_offset"], np.float64)
+    else:                                     # the file's own frame -> the build's
+        unit = to_unit(v if turn is None else v @ turn, source_to_unit(obj))
     return surface_points(unit, f, n, obj["source_sha256"], req.seed)
 
 

@@ -18,7 +18,8 @@ from .shards import ObjectRow, Reject
 
 
 # the rendered content of an object (what pack stores); the other columns come from its entry
-CONTENT = ("voxels", "entropy", "norm_scale", "norm_offset", "png", "depth_near", "depth_far", "channels", "points")
+CONTENT = ("voxels", "entropy", "norm_scale", "norm_offset", "png", "depth_near", "depth_far", "channels", "points",
+           "source_to_unit", "missing_materials")
 
 
 def _pngs(name: str, pngs: list[bytes]) -> dict:
@@ -32,12 +33,15 @@ def _unpngs(z, name: str) -> list[bytes]:
 
 
 def pack(r: ObjectRow) -> dict:
-    """The arrays of an object's rendered content (voxels, entropy, normalization, depth
-    ranges, the PNGs of every channel, the surface points if any) for ``np.savez``."""
+    """The arrays of an object's rendered content (voxels, entropy, normalization and the
+    whole source-to-unit transform, depth ranges, the PNGs of every channel, the surface points
+    if any, the material files not used) for ``np.savez``."""
     out = {"voxels": np.frombuffer(r.voxels, np.uint8), "entropy": r.entropy,
            "norm": np.r_[r.norm_scale, r.norm_offset].astype(np.float64),
            "range": np.stack([r.depth_near, r.depth_far]).astype(np.float32),
-           "channel_names": np.array(sorted(r.channels), dtype=str), **_pngs("png", r.png)}
+           "channel_names": np.array(sorted(r.channels), dtype=str), **_pngs("png", r.png),
+           "source_to_unit": np.asarray(r.source_to_unit, np.float64).reshape(4, 4),
+           "missing_materials": np.array(list(r.missing_materials), dtype=str)}
     for c in sorted(r.channels):
         out.update(_pngs(f"channel_{c}", r.channels[c]))
     if r.points is not None:
@@ -52,7 +56,8 @@ def unpack(z, **columns) -> ObjectRow:
                      norm_scale=float(norm[0]), norm_offset=norm[1:4].copy(), png=_unpngs(z, "png"),
                      depth_near=rng[0].copy(), depth_far=rng[1].copy(),
                      channels={str(c): _unpngs(z, f"channel_{c}") for c in z["channel_names"]},
-                     points=z["points"].copy() if "points" in z.files else None)
+                     points=z["points"].copy() if "points" in z.files else None,
+                     source_to_unit=z["source_to_unit"].copy(), missing_materials=z["missing_materials"].tolist())
 
 
 def save_partial(path: Path, r: ObjectRow | Reject, entry: dict) -> None:

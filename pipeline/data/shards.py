@@ -68,6 +68,8 @@ class ObjectRow:
     depth_far: np.ndarray      # (n_views,) float32: ... and farthest
     channels: dict = field(default_factory=dict)   # optional channel -> n_views PNGs
     points: np.ndarray | None = None   # (n_points, 6) float32 x, y, z, nx, ny, nz (render.points > 0)
+    source_to_unit: np.ndarray = field(default_factory=lambda: np.eye(4))   # (4, 4) float64: unit = M @ (file point, 1)
+    missing_materials: list = field(default_factory=list)   # material files not used: "texture a.png: not found …"
 
 
 @dataclass
@@ -80,7 +82,7 @@ class Reject:
 
 
 OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source_sha256", "voxels", "entropy",
-                  "norm_scale", "norm_offset")
+                  "norm_scale", "norm_offset", "source_to_unit", "missing_materials")
 # the camera of a view (the same for every object: the rig's) and its depth range
 CAMERA_COLUMNS = ("projection", "fx", "fy", "cx", "cy", "pose", "depth_near", "depth_far")
 VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy", *CAMERA_COLUMNS)
@@ -222,6 +224,9 @@ class ShardWriter:
         arrays["norm_scale"] = np.asarray(obj_cols["norm_scale"], np.float64)
         arrays["norm_offset"] = (np.stack(obj_cols["norm_offset"]).astype(np.float64) if rows
                                  else np.zeros((0, 3), np.float64))
+        arrays["source_to_unit"] = (np.stack(obj_cols["source_to_unit"]).reshape(-1, 4, 4).astype(np.float64) if rows
+                                    else np.zeros((0, 4, 4), np.float64))
+        arrays["missing_materials"] = np.array(["\n".join(m) for m in obj_cols["missing_materials"]], dtype=str)
         arrays["label"] = np.asarray(obj_cols["label"], np.int32)
         arrays["voxels"] = (np.stack([np.frombuffer(b, np.uint8) for b in obj_cols["voxels"]]) if rows
                             else np.zeros((0, meta["voxel_bytes"]), np.uint8))
@@ -266,7 +271,8 @@ def _objects_schema(n_views: int, points: int = 0):
         ("object_id", pa.string()), ("class_name", pa.string()), ("label", pa.int32()), ("split", pa.string()),
         ("source", pa.string()), ("source_sha256", pa.string()), ("voxels", pa.binary()),
         ("entropy", pa.list_(pa.float32(), n_views)), ("norm_scale", pa.float64()),
-        ("norm_offset", pa.list_(pa.float64(), 3)), *extra,
+        ("norm_offset", pa.list_(pa.float64(), 3)), ("source_to_unit", pa.list_(pa.float64(), 16)),
+        ("missing_materials", pa.list_(pa.string())), *extra,
     ])
 
 
@@ -300,7 +306,8 @@ def _objects_table(cols, n_views, points: int = 0):
     import pyarrow as pa
 
     data = {**cols, "entropy": _fixed_list(cols["entropy"], n_views, np.float32),
-            "norm_offset": _fixed_list(cols["norm_offset"], 3, np.float64)}
+            "norm_offset": _fixed_list(cols["norm_offset"], 3, np.float64),
+            "source_to_unit": _fixed_list(cols["source_to_unit"], 16, np.float64)}
     if points:
         data[POINTS_COLUMN] = pa.FixedSizeListArray.from_arrays(_fixed_list(cols[POINTS_COLUMN], 6, np.float32),
                                                                 points)
@@ -436,7 +443,7 @@ class SplitReader:
     def objects(self, columns: list[str] | None = None) -> Iterator[dict]:
         """One dict per object: the object columns, ``voxels`` unpacked to (56,56,56) bool,
         ``entropy`` a (60,) float32 array, ``points`` (when the build has them) an
-        (n_points, 6) float32 array."""
+        (n_points, 6) float32 array, ``source_to_unit`` (4, 4), ``missing_materials`` a list of str."""
         for batch in self.batches("objects", columns):
             for i in range(len(batch["object_id"])):
                 row = {k: batch[k][i] for k in batch}
@@ -446,6 +453,10 @@ class SplitReader:
                     row["entropy"] = np.asarray(row["entropy"], np.float32)
                 if POINTS_COLUMN in row:
                     row[POINTS_COLUMN] = np.asarray(row[POINTS_COLUMN], np.float32).reshape(-1, 6)
+                if "source_to_unit" in row:
+                    row["source_to_unit"] = np.asarray(row["source_to_unit"], np.float64).reshape(4, 4)
+                if isinstance(row.get("missing_materials"), str):     # NPZ: one string, a line per file
+                    row["missing_materials"] = row["missing_materials"].split("\n") if row["missing_materials"] else []
                 yield row
 
     def views(self, decode: bool = True, columns: list[str] | None = None) -> Iterator[dict]:
@@ -479,8 +490,9 @@ def view_depth(view: dict) -> np.ndarray:
 
 def view_points(view: dict, obj: dict | None = None) -> dict:
     """The 3D points of a views row's foreground pixels (schema 2): ``unit`` (P, 3) in the unit
-    cube, ``source`` (P, 3) in the source mesh's frame (with ``obj``, the object's objects row:
-    its ``norm_scale``, ``norm_offset``), ``pixels`` ``(rows, cols)``. Depth as :func:`view_depth`."""
+    cube, ``source`` (P, 3) in the mesh file's own frame (with ``obj``, the object's objects row:
+    its ``source_to_unit``; shards made before it: ``norm_scale``, ``norm_offset``, which leave out
+    a glTF's or y-up file's turn), ``pixels`` ``(rows, cols)``. Depth as :func:`view_depth`."""
     from ..geometry.cameras import backproject, to_source
 
     if "pose" not in view:
@@ -489,7 +501,18 @@ def view_points(view: dict, obj: dict | None = None) -> dict:
                                np.asarray(view["pose"]), view.get("projection", "perspective"))
     out = {"unit": unit, "pixels": pixels}
     if obj is not None:
-        out["source"] = to_source(unit, obj["norm_scale"], obj["norm_offset"])
+        out["source"] = to_source(unit, source_to_unit(obj))
+    return out
+
+
+def source_to_unit(obj: dict) -> np.ndarray:
+    """(4, 4) float64 of an objects row: its ``source_to_unit`` column (unit = M @ (file point, 1)),
+    or, for shards made before that column, the one of ``norm_scale`` and ``norm_offset``."""
+    m = obj.get("source_to_unit")
+    if m is not None:
+        return np.asarray(m, np.float64).reshape(4, 4)
+    out = np.eye(4) * float(obj["norm_scale"])
+    out[:3, 3], out[3, 3] = np.asarray(obj["norm_offset"], np.float64), 1.0
     return out
 
 
@@ -502,6 +525,6 @@ def _column(col):
             shape.append(flat.type.list_size)
             flat = flat.values
         return flat.to_numpy().reshape(shape)
-    if pa.types.is_binary(col.type) or pa.types.is_string(col.type):
+    if pa.types.is_binary(col.type) or pa.types.is_string(col.type) or pa.types.is_list(col.type):
         return col.to_pylist()
     return col.to_numpy()

@@ -14,6 +14,7 @@ import numpy as np
 from ..config import DataSpec
 from ..core.errors import DatasetError, MeshError, SourceChangedError
 from ..geometry.depth import png_stack
+from ..geometry.meshio import source_turn
 from .dataset import read_manifest_mesh
 from .objects import ObjectCache
 from .shards import ObjectRow, Reject, ShardWriter, shard_names, shard_record
@@ -56,6 +57,14 @@ def _keep_worker_alive() -> None:
         pass
 
 
+def turn4(turn: np.ndarray | None) -> np.ndarray:
+    """(4, 4) of a (3, 3) turn (None: the identity)."""
+    out = np.eye(4)
+    if turn is not None:
+        out[:3, :3] = turn
+    return out
+
+
 def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
                   data: bytes | None = None) -> ObjectRow | Reject:
     """Worker task: one manifest entry -> an object row (with PNGs) or a reject.
@@ -71,9 +80,9 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
     if entry.get("error"):
         return reject(entry["error"])
     try:
-        _, v, f, *look = read_manifest_mesh(root, entry["path"], entry["sha256"], data,
-                                            appearance="rgb" in spec.channels or cutouts_possible(entry["path"]),
-                                            up=entry.get("up"))
+        path, v, f, *look = read_manifest_mesh(root, entry["path"], entry["sha256"], data,
+                                               appearance="rgb" in spec.channels or cutouts_possible(entry["path"]),
+                                               up=entry.get("up"), strict=spec.strict)
         obj = process_mesh(v, f, _renderer(spec, threads), spec, sample_key=entry["sha256"],
                            appearance=look[0] if look else None)
     except MeshError as e:
@@ -90,13 +99,17 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
                      norm_scale=float(obj.transform[0, 0]), norm_offset=obj.transform[:3, 3].astype(np.float64),
                      png=png_stack(obj.depth), depth_near=obj.near, depth_far=obj.far,
                      channels={c: png_stack(images, fast=True) for c, images in obj.channels.items()},
-                     points=obj.points)
+                     points=obj.points, source_to_unit=obj.transform @ turn4(source_turn(path, entry.get("up") or "z")),
+                     missing_materials=list(look[0].fallbacks) if look else [])
 
 
-def shard_meta(chunk_meta: dict, rejects: list[Reject], rows: int) -> dict:
-    """A shard's metadata: its inputs' (:meth:`RenderPlan.chunk_meta`), rejects and rows."""
-    return {**chunk_meta, "rejects": [{"object_id": r.object_id, "source": r.source, "reject": r.reason}
+def shard_meta(chunk_meta: dict, rejects: list[Reject], rows: int, fallbacks: list[dict] | None = None) -> dict:
+    """A shard's metadata: its inputs' (:meth:`RenderPlan.chunk_meta`), rejects and rows, and
+    the objects rendered with a default material (``{object_id, source, missing}``; the key
+    only when there are some)."""
+    meta = {**chunk_meta, "rejects": [{"object_id": r.object_id, "source": r.source, "reject": r.reason}
                                       for r in rejects], "rows": rows}
+    return {**meta, "missing_materials": fallbacks} if fallbacks else meta
 
 
 def write_objects(out: Path, k: int, count: int, spec: DataSpec, chunk_meta: dict,
@@ -105,14 +118,16 @@ def write_objects(out: Path, k: int, count: int, spec: DataSpec, chunk_meta: dic
     the accepted ones, the rejects in its metadata); return the metadata."""
     writer = ShardWriter(out, k, count, spec.format, spec.rig, spec.channels, spec.points)
     try:
-        rows, rejects = 0, []
+        rows, rejects, fallbacks = 0, [], []
         for r in objects:
             if isinstance(r, Reject):
                 rejects.append(r)
             else:
                 writer.add(r)
                 rows += 1
-        meta = shard_meta(chunk_meta, rejects, rows)
+                if r.missing_materials:
+                    fallbacks.append({"object_id": r.object_id, "source": r.source, "missing": r.missing_materials})
+        meta = shard_meta(chunk_meta, rejects, rows, fallbacks)
         writer.close(meta)
     except BaseException:
         writer.abort()

@@ -30,6 +30,14 @@ def backproject(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, p
     return cam @ pose[:3, :3].T + pose[:3, 3], (rows, cols)
 
 
-def to_source(points: np.ndarray, scale: float, offset: np.ndarray) -> np.ndarray:
-    """Unit-cube points (P, 3) -> the source mesh's frame: ``(p - offset) / scale``."""
-    return (np.asarray(points, np.float64) - np.asarray(offset, np.float64)) / scale
+def to_source(points: np.ndarray, source_to_unit: np.ndarray) -> np.ndarray:
+    """Unit-cube points (P, 3) -> the mesh file's frame: ``inverse(source_to_unit) @ (p, 1)``
+    (``source_to_unit`` (4, 4): a scale, a turn and an offset)."""
+    inv = np.linalg.inv(np.asarray(source_to_unit, np.float64))
+    return np.asarray(points, np.float64) @ inv[:3, :3].T + inv[:3, 3]
+
+
+def to_unit(points: np.ndarray, source_to_unit: np.ndarray) -> np.ndarray:
+    """Points (P, 3) of the mesh file's frame -> the unit cube: ``source_to_unit @ (p, 1)``."""
+    m = np.asarray(source_to_unit, np.float64)
+    return np.asarray(points, np.float64) @ m[:3, :3].T + m[:3, 3]

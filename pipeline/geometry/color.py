@@ -60,6 +60,8 @@ class Appearance:
     empty: every face opaque). ``textures``: (H, W, 4) uint8 images, sRGB colour and linear
     alpha; ``wraps``: their ``(wrap_s, wrap_t)`` as indices of :data:`WRAPS`. ``colored``:
     whether the source had any colour (else :data:`DEFAULT_COLOR`, lit by the headlight).
+    ``fallbacks``: the material files that could not be used (``"texture wood.png: not found
+    beside the mesh"``), whose surfaces have the default material.
     """
 
     colors: np.ndarray
@@ -73,6 +75,7 @@ class Appearance:
     alphas: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     face_mode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     cutoff: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    fallbacks: tuple = ()
 
     def __post_init__(self):
         self.textures = tuple(rgba(t) for t in self.textures)

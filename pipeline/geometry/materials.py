@@ -13,15 +13,23 @@ same as the colourless load's). What each part contributes:
 * PLY, OFF, glTF without material: vertex or face colours, 8-bit sRGB (glTF's ``COLOR_0``
   linear). A part with no colour at all gets :data:`~pipeline.geometry.color.DEFAULT_COLOR`.
 
-Every texture a material names is read before anything is rendered: one that is missing or
-cannot be decoded is a :class:`~pipeline.core.errors.MeshError` naming the mesh and the file.
+Every material file a mesh names (an OBJ's ``mtllib`` libraries and ``map_Kd`` textures, a
+glTF's base-colour images) is read before anything is rendered. One that is missing, outside
+the mesh's folder (never read), or that cannot be decoded (a broken file, KTX2/Basis) is an
+:class:`Unusable`: the surfaces that use it get the default material
+(:data:`~pipeline.geometry.color.DEFAULT_COLOR`, the colour of a mesh without any), as
+Blender's and trimesh's importers load such a file, and its name is kept
+(:attr:`Appearance.fallbacks`) so that the object's record says so; ``strict`` loads make it
+a :class:`~pipeline.core.errors.MeshError` instead.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import unquote
 
@@ -33,13 +41,15 @@ from .srgb import SRGB8_TO_LINEAR
 
 
 def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tuple = (0, 0),
-               colours: bool = True, no_kd: frozenset = frozenset()):
+               colours: bool = True, no_kd: frozenset = frozenset(), usable: frozenset | None = None):
     """``(vertices (V, 3) float64, faces (F, 3) int64, Appearance)`` of a trimesh ``Scene``:
     every triangle geometry placed by its node's transform, in the graph's order.
     ``linear_vertex_colors``: the file's vertex colours are linear (glTF), not sRGB;
     ``wrap``: the textures' ``(wrap_s, wrap_t)``; ``colours`` False: the geometry alone
     (the Appearance is None); ``no_kd``: the names of OBJ materials whose MTL has no ``Kd``
-    (their texture as it is, not trimesh's default diffuse 0.4)."""
+    (their texture as it is, not trimesh's default diffuse 0.4); ``usable``: when given, the
+    names of the only materials used, any other being the default material (a material file
+    was :class:`Unusable`)."""
     import trimesh
 
     verts, faces, colors, color_index, uvs, uv_index, face_texture = [], [], [], [], [], [], []
@@ -58,7 +68,7 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         nv += len(v)
         if not colours:
             continue
-        col, rows, has_colour, image, uv, alpha, mode, cutoff = _part_colour(g, linear_vertex_colors, no_kd)
+        col, rows, has_colour, image, uv, alpha, mode, cutoff = _part_colour(g, linear_vertex_colors, no_kd, usable)
         colored |= has_colour or mode != 0
         colors.append(col)
         alphas.append(alpha)
@@ -79,7 +89,9 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
             face_texture.append(np.full(len(f), -1, np.int32))
         nc += len(col)
     if not faces:
-        raise MeshError(path, "no triangles in file")
+        points = sum(len(g.vertices) for g in scene.geometry.values() if isinstance(g, trimesh.PointCloud))
+        raise MeshError(path, f"no triangles in file: points only ({points} point{'s' * (points != 1)})" if points else
+                        "no triangles in file")
     v, f = np.concatenate(verts), np.concatenate(faces)
     if not colours:
         return v, f, None
@@ -100,9 +112,10 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
     return v, f, look
 
 
-def _part_colour(g, linear_vertex_colors: bool, no_kd: frozenset = frozenset()):
+def _part_colour(g, linear_vertex_colors: bool, no_kd: frozenset = frozenset(), usable: frozenset | None = None):
     """One geometry's ``(colours (C, 3) float32 linear, corner rows (F, 3) into them,
-    coloured?, texture image or None, uv (V, 2) or None, alphas (C,), alpha mode, cutoff)``."""
+    coloured?, texture image or None, uv (V, 2) or None, alphas (C,), alpha mode, cutoff)``;
+    a material not in ``usable`` (when given) is the default material."""
     vis, f = g.visual, np.asarray(g.faces, np.int64)
     kind = getattr(vis, "kind", None)
     flat = np.zeros_like(f)
@@ -118,7 +131,7 @@ def _part_colour(g, linear_vertex_colors: bool, no_kd: frozenset = frozenset()):
         c = _vertex_colours(vis.face_colors, linear_vertex_colors)
         return c, per_face, True, None, None, ones(c), 0, 0.5
     mat = getattr(vis, "material", None)
-    if mat is None:
+    if mat is None or (usable is not None and getattr(mat, "name", None) not in usable):
         return np.array([DEFAULT_COLOR], np.float32), flat, False, None, None, np.ones(1, np.float32), 0, 0.5
     factor, image, alpha, mode, cutoff = _material(mat, no_kd)
     uv = getattr(vis, "uv", None)
@@ -223,43 +236,113 @@ def referenced_files(data: bytes, path: Path) -> list[str]:
     return sorted(set(names))
 
 
-def check_gltf_images(header: dict, data: bytes, path: Path, resolver) -> None:
-    """Every image a material's ``baseColorTexture`` uses is there and decodes; else a
-    :class:`MeshError` naming the mesh and the image (its ``uri``, or its index if embedded)."""
+@dataclass(frozen=True)
+class Unusable:
+    """A material file that could not be used: ``kind`` (``material library``, ``texture``),
+    ``name`` (as the mesh names it, or ``embedded image 3``) and ``reason``."""
+
+    kind: str
+    name: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.kind} {self.name}: {self.reason}"
+
+
+def check_gltf_images(header: dict, data: bytes, path: Path, resolver) -> tuple[list[Unusable], set[int]]:
+    """``(unusable images, indices of the materials that use them)``: every image a material's
+    ``baseColorTexture`` uses, checked to be there and to decode (its ``uri``, or its index
+    if embedded)."""
     images, textures = header.get("images", []), header.get("textures", [])
-    used = {textures[m["pbrMetallicRoughness"]["baseColorTexture"]["index"]].get("source")
-            for m in header.get("materials", []) if "baseColorTexture" in m.get("pbrMetallicRoughness", {})
-            and m["pbrMetallicRoughness"]["baseColorTexture"].get("index", len(textures)) < len(textures)}
-    for i in sorted(k for k in used if k is not None):
-        if i >= len(images):
-            raise MeshError(path, f"texture image {i}: the file lists only {len(images)} images")
-        img = images[i]
-        name = img.get("uri", f"embedded image {i}")
-        if "uri" in img and not img["uri"].startswith("data:"):
-            blob = _read_beside(img["uri"], path, resolver)
-        elif "bufferView" in img:
-            blob = _glb_view(header, data, img["bufferView"], path, name)
+    uses: dict[int, set[int]] = {}    # texture index -> materials
+    for m, mat in enumerate(header.get("materials", [])):
+        ref = mat.get("pbrMetallicRoughness", {}).get("baseColorTexture")
+        if isinstance(ref, dict) and isinstance(ref.get("index"), int):
+            uses.setdefault(ref["index"], set()).add(m)
+    bad: list[Unusable] = []
+    materials: set[int] = set()
+    for t in sorted(uses):
+        tex = textures[t] if 0 <= t < len(textures) else None
+        source = tex.get("source") if isinstance(tex, dict) else None
+        if tex is None:
+            problem = Unusable("texture", f"{t}", f"the file lists only {len(textures)} textures")
+        elif source is None:
+            ext = ", ".join(sorted((tex.get("extensions") or {}).keys())) or "none"
+            problem = Unusable("texture", f"{t}", f"no image this reader decodes (extensions: {ext})")
+        elif not 0 <= source < len(images):
+            problem = Unusable("texture", f"image {source}", f"the file lists only {len(images)} images")
         else:
-            continue   # a data: URI; trimesh decodes it, and _texture_array says if it cannot
-        _decode_check(blob, name, path)
+            problem = _gltf_image_problem(header, data, images[source], source, path, resolver)
+        if problem is not None:
+            if problem not in bad:
+                bad.append(problem)
+            materials |= uses[t]
+    return bad, materials
 
 
-def check_mtl_textures(data: bytes, path: Path, resolver) -> frozenset:
-    """Every material library an OBJ names (``mtllib``) and every ``map_Kd`` texture in them
-    is beside the mesh and decodes; else a :class:`MeshError` naming the mesh and the file.
-    Returns the names of the materials with a ``map_Kd`` and no ``Kd``."""
+def _gltf_image_problem(header: dict, data: bytes, img: dict, index: int, path: Path, resolver) -> Unusable | None:
+    """Why image ``index`` (its record ``img``) cannot be used, or None."""
+    name = img.get("uri", f"embedded image {index}") if not str(img.get("uri", "")).startswith("data:") \
+        else f"embedded image {index}"
+    if "uri" in img and not img["uri"].startswith("data:"):
+        blob, why = read_beside(unquote(img["uri"]), resolver)
+        if blob is None:
+            return Unusable("texture", name, why)
+    elif "bufferView" in img:
+        blob = _glb_view(header, data, img["bufferView"], path, name)
+    else:
+        return None   # a data: URI; trimesh decodes it, and _texture_array says if it cannot
+    why = _decode_problem(blob)
+    return None if why is None else Unusable("texture", name, why)
+
+
+def without_materials(data: bytes, header: dict, materials: set[int]) -> bytes:
+    """The glTF/GLB file ``data`` (its JSON ``header``) with the materials of index
+    ``materials`` replaced by the default material (their name kept), the rest as it was."""
+    mats = [({"name": m["name"]} if "name" in m else {}) if i in materials else m
+            for i, m in enumerate(header.get("materials", []))]
+    return glb_with_header(data, {**header, "materials": mats})
+
+
+def glb_with_header(data: bytes, header: dict) -> bytes:
+    """The glTF/GLB file ``data`` with its JSON replaced by ``header`` (a GLB's binary chunk
+    byte for byte)."""
+    text = json.dumps(header, separators=(",", ":")).encode()
+    if data[:4] != b"glTF":
+        return text
+    text += b" " * (-len(text) % 4)      # a GLB chunk is 4-byte aligned, JSON padded with spaces
+    old = struct.unpack("<I", data[12:16])[0]
+    body = struct.pack("<I4s", len(text), b"JSON") + text + data[20 + old:]
+    return data[:8] + struct.pack("<I", 12 + len(body)) + body
+
+
+def check_mtl_textures(data: bytes, path: Path, resolver) -> tuple[frozenset, list[Unusable], frozenset | None]:
+    """``(materials with a map_Kd and no Kd, unusable files, the usable materials)`` of an OBJ:
+    every material library it names (``mtllib``) and every ``map_Kd`` texture in them,
+    checked to be beside the mesh and to decode. The usable materials (None when every file
+    is): those defined by a library that was read, with a texture that was (any other, such
+    as the one trimesh makes up for a ``usemtl`` of a missing library, gets the default)."""
     text = data.decode("utf-8", "replace")
-    no_kd = set()
+    no_kd, fallback, bad, defined = set(), set(), [], set()
     for lib in re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
-        mtl = _read_beside(lib, path, resolver).decode("utf-8", "replace")
-        for block in re.split(r"^\s*newmtl\s+", mtl, flags=re.M)[1:]:
+        blob, why = read_beside(lib, resolver)
+        if blob is None:
+            bad.append(Unusable("material library", lib, why))
+            continue
+        for block in re.split(r"^\s*newmtl\s+", blob.decode("utf-8", "replace"), flags=re.M)[1:]:
             name = block.split("\n", 1)[0].strip()
+            defined.add(name)
             if re.search(r"^\s*map_Kd\s", block, re.M) and not re.search(r"^\s*Kd\s", block, re.M):
                 no_kd.add(name)
-        for tex in re.findall(r"^\s*map_Kd\s+(.+?)\s*$", mtl, re.M):
-            name = tex.split()[-1] if not _exists(tex, resolver) else tex   # options (-s 1 1 1 ...) before the name
-            _decode_check(_read_beside(name, path, resolver), name, path)
-    return frozenset(no_kd)
+            for tex in re.findall(r"^\s*map_Kd\s+(.+?)\s*$", block, re.M):
+                tname = tex if _exists(tex, resolver) else tex.split()[-1]   # options (-s 1 1 1 ...) before the name
+                blob_t, why = read_beside(tname, resolver)
+                why = why if blob_t is None else _decode_problem(blob_t)
+                if why is not None:
+                    problem = Unusable("texture", tname, why)
+                    bad += [] if problem in bad else [problem]
+                    fallback.add(name)
+    return frozenset(no_kd), bad, (frozenset(defined - fallback) if bad else None)
 
 
 def _exists(name: str, resolver) -> bool:
@@ -270,13 +353,17 @@ def _exists(name: str, resolver) -> bool:
         return False
 
 
-def _read_beside(name: str, path: Path, resolver) -> bytes:
+def read_beside(name: str, resolver) -> tuple[bytes | None, str]:
+    """``(bytes, "")`` of the file ``name`` beside the mesh, or ``(None, why not)``: outside the
+    mesh's folder (never read), not found, or no folder at all (a mesh given as bytes)."""
     if resolver is None:
-        raise MeshError(path, f"texture {name}: the mesh was given as bytes, with no folder to read it from")
+        return None, "the mesh was given as bytes, with no folder to read it from"
+    if os.path.isabs(name) or os.path.normpath(name).split(os.sep)[0] == "..":
+        return None, "outside the mesh's folder (not read)"
     try:
-        return resolver.get(name)
+        return resolver.get(name), ""
     except Exception:
-        raise MeshError(path, f"texture {name}: not found beside the mesh") from None
+        return None, "not found beside the mesh"
 
 
 def _glb_view(header: dict, data: bytes, index: int, path: Path, name: str) -> bytes:
@@ -294,9 +381,10 @@ def _glb_view(header: dict, data: bytes, index: int, path: Path, name: str) -> b
         raise MeshError(path, f"texture {name}: its buffer view cannot be read ({e})") from None
 
 
-def _decode_check(blob: bytes, name: str, path: Path) -> None:
-    """The image's header and structure read (PNG: every chunk's CRC) without decoding its
-    pixels, which :func:`_texture_array` does once, later."""
+def _decode_problem(blob: bytes) -> str | None:
+    """Why the image ``blob`` cannot be decoded (its header and structure read, PNG: every
+    chunk's CRC, without decoding its pixels, which :func:`_texture_array` does once later),
+    or None."""
     import io
 
     from PIL import Image
@@ -305,4 +393,5 @@ def _decode_check(blob: bytes, name: str, path: Path) -> None:
         with Image.open(io.BytesIO(blob)) as im:
             im.verify()
     except Exception as e:
-        raise MeshError(path, f"texture {name}: cannot decode it ({type(e).__name__}: {e})") from None
+        return f"cannot decode it ({type(e).__name__}: {e})"
+    return None

@@ -269,7 +269,8 @@ UP_AXES = ("z", "y")   # the up axis of a mesh file: z (ModelNet, the project's 
 Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])   # (x, y, z) -> (x, -z, y), Blender's
 
 
-def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = False, up: str = "z"):
+def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = False, up: str = "z",
+              strict: bool = False):
     """Load and validate a mesh file: ``(vertices (V,3) float64, faces (F,3) int64)``.
 
     ``.off`` goes through :func:`parse_off`; other formats (OBJ, PLY, STL, GLB...)
@@ -277,8 +278,10 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
     node's transform. With ``data`` the file's bytes are given (``path`` then only names it
     and gives its format; textures are read from its folder). With ``appearance`` also the
     mesh's colour, an :class:`~pipeline.geometry.color.Appearance`
-    (:mod:`pipeline.geometry.materials`): a texture that is missing or cannot be decoded is a
-    :class:`MeshError` naming the mesh and the file. ``up``: the file's up axis (``z`` or ``y``,
+    (:mod:`pipeline.geometry.materials`): the surfaces whose material file (MTL, texture) is
+    missing or cannot be decoded get the default material, the file named in the Appearance's
+    ``fallbacks``; with ``strict`` such a file is a :class:`MeshError` naming the mesh and the
+    file. ``up``: the file's up axis (``z`` or ``y``,
     :data:`UP_AXES`), turned into the project's +Z up; glTF/GLB is +Y up by its specification
     and always turned, whatever ``up`` says.
     """
@@ -286,22 +289,56 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
 
     path = Path(path)
     data = read_bytes(path) if data is None else data
+    if path.suffix.lower() in COMPRESSED and not path.name.lower().endswith(TAR_ARCHIVES):
+        inner, data = path.with_suffix(""), decompress(data, path)     # rock.obj.bz2 -> rock.obj, textures beside it
+        try:
+            return load_mesh(inner, data, appearance, up, strict)
+        except MeshError as e:
+            raise MeshError(path, f"{inner.name} in the archive: {e.reason}") from None
+    turn = source_turn(path, up)
     if path.suffix.lower() == ".off":
-        if not appearance and up == "z":
-            return validate(*parse_off(data, path), path)
         if not appearance:
             v, f = parse_off(data, path)
-            return validate(v @ Y_UP_TO_Z_UP.T, f, path) if up == "y" else validate(v, f, path)
+            return validate(v if turn is None else v @ turn.T, f, path)
         v, f, vc, fc = parse_off(data, path, colours=True)
         look = _off_appearance(f, vc, fc)
     else:
-        v, f, look = _load_trimesh(data, path, appearance)
+        v, f, look = _load_trimesh(data, path, appearance, strict)
+    v, f = validate(v if turn is None else v @ turn.T, f, path)
+    return (v, f, look or Appearance.plain()) if appearance else (v, f)
+
+
+COMPRESSED = (".gz", ".bz2", ".xz")          # one file, compressed: read as the file inside
+TAR_ARCHIVES = (".tar.gz", ".tar.bz2", ".tar.xz", ".tgz")
+
+
+def decompress(data: bytes, path: Path) -> bytes:
+    """The bytes inside a ``.gz``, ``.bz2`` or ``.xz`` file, at most :data:`MAX_FILE_BYTES`;
+    a :class:`MeshError` naming the archive when it cannot be decompressed."""
+    import bz2
+    import gzip
+    import io
+    import lzma
+
+    kind = path.suffix.lower()
+    opener = {".gz": lambda f: gzip.GzipFile(fileobj=f), ".bz2": bz2.BZ2File, ".xz": lzma.LZMAFile}[kind]
+    try:
+        with opener(io.BytesIO(data)) as f:
+            out = f.read(MAX_FILE_BYTES + 1)
+    except (OSError, EOFError, lzma.LZMAError) as e:
+        raise MeshError(path, f"cannot decompress the {kind} archive: {e}") from None
+    if len(out) > MAX_FILE_BYTES:
+        raise MeshError(path, f"the {kind} archive holds over {MAX_FILE_BYTES} bytes, the limit")
+    return out
+
+
+def source_turn(path: str | Path, up: str = "z") -> np.ndarray | None:
+    """The (3, 3) rotation :func:`load_mesh` applies to the file's own coordinates to make them
+    +Z up (``turned = R @ point``), or None for none: :data:`Y_UP_TO_Z_UP` for glTF/GLB (+Y
+    up by its specification, whatever ``up`` says) and for ``up="y"``."""
     if up not in UP_AXES:
         raise ValueError(f"unknown up axis {up!r}; choose from {', '.join(UP_AXES)}")
-    if up == "y" and path.suffix.lower() not in (".glb", ".gltf"):
-        v = v @ Y_UP_TO_Z_UP.T
-    v, f = validate(v, f, path)
-    return (v, f, look or Appearance.plain()) if appearance else (v, f)
+    return Y_UP_TO_Z_UP if up == "y" or Path(path).suffix.lower() in (".glb", ".gltf") else None
 
 
 def _off_appearance(faces: np.ndarray, vertex_colours, face_colours):
@@ -316,31 +353,79 @@ def _off_appearance(faces: np.ndarray, vertex_colours, face_colours):
     return None
 
 
-def _load_trimesh(data: bytes, path: Path, appearance: bool = False):
-    """``(vertices, faces, Appearance or None)`` of a file trimesh reads, as one mesh."""
+# glTF extensions that a file may list in ``extensionsRequired`` and that are honoured: Draco
+# geometry (DracoPy decodes it) and unlit materials (the base colour is what is rendered)
+GLTF_EXTENSIONS = ("KHR_draco_mesh_compression", "KHR_materials_unlit")
+
+
+def _load_trimesh(data: bytes, path: Path, appearance: bool = False, strict: bool = False):
+    """``(vertices, faces, Appearance or None)`` of a file trimesh reads, as one mesh; the
+    Appearance's ``fallbacks`` name the material files that could not be used
+    (:mod:`pipeline.geometry.materials`; with ``strict`` the first is a :class:`MeshError`)."""
     import io
 
     import trimesh
 
     from . import materials
 
-    fmt = path.suffix.lower().lstrip(".")
+    fmt = _trimesh_format(path)
+    if not data.strip():
+        raise MeshError(path, "empty file")
     resolver = trimesh.resolvers.FilePathResolver(path.parent) if path.parent.is_dir() else None
     header = materials.gltf_header(data, path) if fmt in ("glb", "gltf") else {}
-    no_kd = frozenset()
+    unhonoured = sorted(set(header.get("extensionsRequired", None) or ()) - set(GLTF_EXTENSIONS))
+    if unhonoured:
+        raise MeshError(path, f"the file requires the glTF extension{'s' * (len(unhonoured) > 1)} "
+                              f"{', '.join(unhonoured)}, which this reader does not support "
+                              f"(supported: {', '.join(GLTF_EXTENSIONS)})")
+    no_kd, usable, unusable = frozenset(), None, []
     if appearance and fmt in ("glb", "gltf"):
-        materials.check_gltf_images(header, data, path, resolver)
+        unusable, defaulted = materials.check_gltf_images(header, data, path, resolver)
+        if defaulted and not strict:
+            data = materials.without_materials(data, header, defaulted)
     elif appearance and fmt == "obj":
-        no_kd = materials.check_mtl_textures(data, path, resolver)
+        no_kd, unusable, usable = materials.check_mtl_textures(data, path, resolver)
+    if strict and unusable:
+        raise MeshError(path, f"{unusable[0]} (strict: a material file that cannot be used rejects the object)")
     try:
         scene = trimesh.load(io.BytesIO(data), file_type=fmt, force="scene", process=False, resolver=resolver)
     except Exception as e:  # trimesh raises many kinds; all mean "unreadable"
         raise MeshError(path, f"trimesh cannot read it: {type(e).__name__}: {e}") from None
     v, f, look = materials.scene_mesh(scene, path, linear_vertex_colors=fmt in ("glb", "gltf"),
-                                      wrap=materials.gltf_wrap(header), colours=appearance, no_kd=no_kd)
-    if fmt in ("glb", "gltf"):   # glTF is +Y up; the project's frame is +Z up (Blender's importer turns it so)
-        v = v @ Y_UP_TO_Z_UP.T
+                                      wrap=materials.gltf_wrap(header), colours=appearance, no_kd=no_kd,
+                                      usable=usable)
+    if look is not None:
+        look.fallbacks = tuple(str(u) for u in unusable)
     return v, f, look
+
+
+# formats trimesh has a name for but no reader of in this install
+NOT_READ = {"ctm": "OpenCTM (.ctm): no maintained reader is available",
+            "step": "STEP (.step, a CAD boundary representation): not a mesh",
+            "stp": "STEP (.stp, a CAD boundary representation): not a mesh",
+            "iges": "IGES (a CAD boundary representation): not a mesh",
+            "igs": "IGES (a CAD boundary representation): not a mesh",
+            "binvox": "binvox (a voxel grid): not a mesh",
+            "msh": "Gmsh .msh (a volume mesh): not read"}
+
+
+def _trimesh_format(path: Path) -> str:
+    """trimesh's file type of ``path`` (``tar.gz`` for ``x.tar.gz``), or a :class:`MeshError`
+    naming the format when it is not one this install reads (:func:`mesh_formats`)."""
+    import trimesh
+
+    name = path.name.lower()
+    fmt = path.suffix.lower().lstrip(".")
+    for double in ("tar.gz", "tar.bz2", "tar.xz"):
+        if name.endswith("." + double):
+            fmt = double
+    fmt = "tar.gz" if fmt == "tgz" else fmt
+    if fmt in ("zip", "tar", "tar.gz", "tar.bz2", "tar.xz") or fmt in trimesh.available_formats():
+        return fmt
+    if fmt in NOT_READ:
+        raise MeshError(path, f"unsupported format: {NOT_READ[fmt]}")
+    raise MeshError(path, f"unsupported format: .{fmt} is not a mesh format this reader knows "
+                          f"(see docs/conventions.md)")
 
 
 def write_off(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:

@@ -23,7 +23,7 @@ from pipeline.data.shards import SplitReader  # noqa: E402
 
 
 def checker(size: int, square: int = 8) -> np.ndarray:
-    """(size, size, 3) float linear-ish greys 0.55 / 0.75 in ``square``-pixel squares."""
+    """(size, size, 3) float: sRGB greys 0.55 and 0.75 in ``square``-pixel squares."""
     i = (np.arange(size) // square)
     return np.where(((i[:, None] + i[None, :]) % 2)[..., None] == 0, 0.75, 0.55) * np.ones(3)
 
@@ -52,7 +52,7 @@ def sheet(split: Path, view: int, columns: int, tile: int) -> Image.Image:
     for k, (oid, rgba) in enumerate(tiles):
         x, y = (k % columns) * tile, (k // columns) * (tile + label)
         img.paste(Image.fromarray(over_checker(np.asarray(rgba))).resize((tile, tile), Image.LANCZOS), (x, y))
-        name = oid if len(oid) <= 22 else oid[:21] + "…"
+        name = oid if len(oid) <= 17 else oid[:16] + "…"
         draw.text((x + 3, y + tile + 2), name, fill="black")
         if flagged.get(oid):
             draw.text((x + 3, y + tile + 12), "default material", fill=(180, 0, 0))

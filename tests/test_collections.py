@@ -59,8 +59,25 @@ def test_the_formats_that_need_lxml_or_pycollada_are_read(corpus, name):
 
 
 def test_a_format_without_a_reader_is_rejected_naming_it(corpus):
-    with pytest.raises(MeshError, match=r"headless\.ctm.*OpenCTM"):
-        load_mesh(corpus / "headless.ctm")
+    with pytest.raises(MeshError, match=r"box_sides\.STEP.*unsupported format: STEP"):
+        load_mesh(corpus / "box_sides.STEP")
+    with pytest.raises(MeshError, match=r"chair_model\.binvox.*unsupported format: binvox"):
+        load_mesh(corpus / "chair_model.binvox")
+
+
+def test_openctm_is_read_by_its_own_library_and_a_broken_one_named(tmp_path, corpus):
+    import openctm
+
+    v, f = load_mesh(corpus / "headless.ctm")
+    theirs = openctm.import_mesh(str(corpus / "headless.ctm"))
+    assert np.array_equal(v, theirs.vertices) and np.array_equal(f, theirs.faces) and len(f) > 10_000
+    data = (corpus / "headless.ctm").read_bytes()
+    (tmp_path / "cut.ctm").write_bytes(data[:len(data) // 2])
+    with pytest.raises(MeshError, match=r"cut\.ctm: cannot decode the OpenCTM file"):
+        load_mesh(tmp_path / "cut.ctm")
+    (tmp_path / "not.ctm").write_bytes(b"hello")
+    with pytest.raises(MeshError, match=r"not\.ctm: not an OpenCTM file"):
+        load_mesh(tmp_path / "not.ctm")
 
 
 def test_compressed_files_are_read_or_rejected_naming_the_archive(tmp_path, corpus):
@@ -330,7 +347,7 @@ EXPECTED = {
     'fuze.zip': 'rendered',
     'fuze_ascii.ply': 'rendered',
     'groups.obj': 'rendered',
-    'headless.ctm': 'unsupported format: OpenCTM (.ctm): no maintained reader is available',
+    'headless.ctm': 'rendered',
     'ico4.obj': 'rendered',
     'ico4uv.obj': 'rendered',
     'idler_riser.STL': 'rendered',

@@ -28,7 +28,7 @@ from pathlib import Path, PurePosixPath
 from ..config import SPLITS
 from ..core.errors import DatasetError
 
-MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf", ".3mf", ".dae", ".zae", ".3dxml", ".xaml")
+MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf", ".3mf", ".dae", ".zae", ".3dxml", ".xaml", ".ctm")
 from ..geometry.meshio import UP_AXES  # noqa: E402
 
 LISTING_COLUMNS = ("path", "class", "split")   # and, optionally, object_id and up (z or y)

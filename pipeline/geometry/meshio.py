@@ -273,7 +273,7 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
               strict: bool = False):
     """Load and validate a mesh file: ``(vertices (V,3) float64, faces (F,3) int64)``.
 
-    ``.off`` goes through :func:`parse_off`; other formats (OBJ, PLY, STL, GLB...)
+    ``.off`` goes through :func:`parse_off`, ``.ctm`` through :func:`read_ctm`; other formats (OBJ, PLY, STL, GLB...)
     through trimesh, with scenes concatenated into one mesh, each part placed by its
     node's transform. With ``data`` the file's bytes are given (``path`` then only names it
     and gives its format; textures are read from its folder). With ``appearance`` also the
@@ -302,6 +302,9 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
             return validate(v if turn is None else v @ turn.T, f, path)
         v, f, vc, fc = parse_off(data, path, colours=True)
         look = _off_appearance(f, vc, fc)
+    elif path.suffix.lower() == ".ctm":
+        v, f = read_ctm(data, path)
+        look = None
     else:
         v, f, look = _load_trimesh(data, path, appearance, strict)
     v, f = validate(v if turn is None else v @ turn.T, f, path)
@@ -330,6 +333,26 @@ def decompress(data: bytes, path: Path) -> bytes:
     if len(out) > MAX_FILE_BYTES:
         raise MeshError(path, f"the {kind} archive holds over {MAX_FILE_BYTES} bytes, the limit")
     return out
+
+
+def read_ctm(data: bytes, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices (V, 3) float64, faces (F, 3) int64)`` of an OpenCTM file (python-openctm, the
+    format's C library; geometry only: its UV maps and custom attributes are not read); a
+    :class:`MeshError` naming the file when it is not one or cannot be decoded."""
+    import tempfile
+
+    if data[:4] != b"OCTM":
+        raise MeshError(path, "not an OpenCTM file (no OCTM header)")
+    import openctm
+
+    with tempfile.TemporaryDirectory() as tmp:      # the library reads from a file name only
+        f = Path(tmp) / "mesh.ctm"
+        f.write_bytes(data)
+        try:
+            mesh = openctm.import_mesh(str(f))
+        except Exception as e:
+            raise MeshError(path, f"cannot decode the OpenCTM file: {e}") from None
+    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
 
 
 def source_turn(path: str | Path, up: str = "z") -> np.ndarray | None:
@@ -400,8 +423,7 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False, strict: boo
 
 
 # formats trimesh has a name for but no reader of in this install
-NOT_READ = {"ctm": "OpenCTM (.ctm): no maintained reader is available",
-            "step": "STEP (.step, a CAD boundary representation): not a mesh",
+NOT_READ = {"step": "STEP (.step, a CAD boundary representation): not a mesh",
             "stp": "STEP (.stp, a CAD boundary representation): not a mesh",
             "iges": "IGES (a CAD boundary representation): not a mesh",
             "igs": "IGES (a CAD boundary representation): not a mesh",

@@ -71,10 +71,13 @@ def test_openctm_is_read_by_its_own_library_and_a_broken_one_named(tmp_path, cor
     v, f = load_mesh(corpus / "headless.ctm")
     theirs = openctm.import_mesh(str(corpus / "headless.ctm"))
     assert np.array_equal(v, theirs.vertices) and np.array_equal(f, theirs.faces) and len(f) > 10_000
+    openctm.export_mesh(theirs, str(tmp_path / "mg1.ctm"))     # the library's default method, MG1 (the file: MG2)
+    assert np.allclose(load_mesh(tmp_path / "mg1.ctm")[0], v, atol=1e-6)
     data = (corpus / "headless.ctm").read_bytes()
-    (tmp_path / "cut.ctm").write_bytes(data[:len(data) // 2])
-    with pytest.raises(MeshError, match=r"cut\.ctm: cannot decode the OpenCTM file"):
-        load_mesh(tmp_path / "cut.ctm")
+    for k in (10, 1000, len(data) // 2, len(data) - 1):   # the library does not check its reads: refused before
+        (tmp_path / "cut.ctm").write_bytes(data[:k])
+        with pytest.raises(MeshError, match=r"cut\.ctm: not a whole OpenCTM file: it ends at byte"):
+            load_mesh(tmp_path / "cut.ctm")
     (tmp_path / "not.ctm").write_bytes(b"hello")
     with pytest.raises(MeshError, match=r"not\.ctm: not an OpenCTM file"):
         load_mesh(tmp_path / "not.ctm")

@@ -343,6 +343,9 @@ def read_ctm(data: bytes, path: Path) -> tuple[np.ndarray, np.ndarray]:
 
     if data[:4] != b"OCTM":
         raise MeshError(path, "not an OpenCTM file (no OCTM header)")
+    why = ctm_layout_problem(data)
+    if why:   # the library does not check its reads: a short file would decode stale memory
+        raise MeshError(path, f"not a whole OpenCTM file: {why}")
     import openctm
 
     with tempfile.TemporaryDirectory() as tmp:      # the library reads from a file name only
@@ -353,6 +356,70 @@ def read_ctm(data: bytes, path: Path) -> tuple[np.ndarray, np.ndarray]:
         except Exception as e:
             raise MeshError(path, f"cannot decode the OpenCTM file: {e}") from None
     return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
+
+
+def ctm_layout_problem(data: bytes) -> str:
+    """Why the OpenCTM file ``data`` (format version 5: RAW, MG1 or MG2) is not whole, or "":
+    its chunks walked by their tags and sizes, each checked to lie inside the file."""
+    import struct
+
+    pos = 0
+
+    def take(n: int) -> bytes:
+        nonlocal pos
+        if pos + n > len(data):
+            raise ValueError(f"it ends at byte {len(data)}, inside a chunk that needs {pos + n}")
+        pos += n
+        return data[pos - n:pos]
+
+    def ints(n: int = 1):
+        return struct.unpack(f"<{n}i", take(4 * n))
+
+    def tag(want: bytes) -> None:
+        got = take(4)
+        if got != want:
+            raise ValueError(f"{want.decode()} expected at byte {pos - 4}, found {got!r}")
+
+    def text() -> None:
+        take(max(ints()[0], 0))
+
+    def packed() -> None:
+        size = ints()[0]
+        if size < 0:
+            raise ValueError(f"a negative packed size at byte {pos - 4}")
+        take(5 + size)            # LZMA properties, then the packed bytes
+
+    try:
+        take(4)
+        version, = ints()
+        method = take(4)
+        nv, nt, nuv, nattr, flags = ints(5)
+        text()
+        if version != 5 or method not in (b"RAW\0", b"MG1\0", b"MG2\0") or min(nv, nt, nuv, nattr) < 0:
+            return f"version {version}, method {method!r}: not one this reader knows"
+        normals = flags & 1
+        if method == b"RAW\0":
+            for name, size in (("INDX", 12 * nt), ("VERT", 12 * nv), *((("NORM", 12 * nv),) if normals else ())):
+                tag(name.encode())
+                take(size)
+            for _ in range(nuv):
+                tag(b"TEXC"), text(), text(), take(8 * nv)
+            for _ in range(nattr):
+                tag(b"ATTR"), text(), take(16 * nv)
+        else:
+            mg2 = method == b"MG2\0"
+            if mg2:
+                tag(b"MG2H"), take(44)
+            for name in ((b"VERT", b"GIDX", b"INDX") if mg2 else (b"INDX", b"VERT")) + ((b"NORM",) if normals else ()):
+                tag(name)
+                packed()
+            for _ in range(nuv):
+                tag(b"TEXC"), text(), text(), take(4 * mg2), packed()
+            for _ in range(nattr):
+                tag(b"ATTR"), text(), take(4 * mg2), packed()
+    except (ValueError, struct.error) as e:
+        return str(e)
+    return ""
 
 
 def source_turn(path: str | Path, up: str = "z") -> np.ndarray | None:

@@ -335,22 +335,15 @@ def check_mtl_textures(data: bytes, path: Path, resolver) -> tuple[frozenset, li
             if re.search(r"^\s*map_Kd\s", block, re.M) and not re.search(r"^\s*Kd\s", block, re.M):
                 no_kd.add(name)
             for tex in re.findall(r"^\s*map_Kd\s+(.+?)\s*$", block, re.M):
-                tname = tex if _exists(tex, resolver) else tex.split()[-1]   # options (-s 1 1 1 ...) before the name
-                blob_t, why = read_beside(tname, resolver)
+                tname, (blob_t, why) = tex, read_beside(tex, resolver)
+                if blob_t is None and tex.split()[-1] != tex:   # options (-s 1 1 1 ...) before the name
+                    tname, (blob_t, why) = tex.split()[-1], read_beside(tex.split()[-1], resolver)
                 why = why if blob_t is None else _decode_problem(blob_t)
                 if why is not None:
                     problem = Unusable("texture", tname, why)
                     bad += [] if problem in bad else [problem]
                     fallback.add(name)
     return frozenset(no_kd), bad, (frozenset(defined - fallback) if bad else None)
-
-
-def _exists(name: str, resolver) -> bool:
-    try:
-        resolver.get(name)
-        return True
-    except Exception:
-        return False
 
 
 def read_beside(name: str, resolver) -> tuple[bytes | None, str]:

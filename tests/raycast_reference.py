@@ -9,6 +9,10 @@ below; lit, times the headlight written out here from each hit triangle's own no
 the ray), an alpha-tested (``MASK``) hit below its cutoff counts as a miss (the assets put
 nothing behind a cut-out), and each pixel is the average of its rays: alpha = the share of
 rays that hit, colour = the average of the hits, in linear light, encoded to 8-bit sRGB.
+Under a light rig (``lights``), each hit's radiance instead: the glTF 2.0 metallic-roughness
+BRDF written out below from the specification (:func:`gltf_brdf`), at the shading normal
+(the corner normals interpolated with the hit's barycentrics, else the triangle's), turned to
+the side the ray sees, summed over the lights, plus the emissive; averaged, then clamped.
 Also the procedural assets the suite and ``benchmarks/rgb_area.py`` check it on.
 """
 
@@ -42,8 +46,53 @@ def _texture_lookup(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray
     return ((1 - ay) * ((1 - ax) * lin[ya, xa] + ax * lin[ya, xb]) + ay * ((1 - ax) * lin[yb, xa] + ax * lin[yb, xb]))
 
 
+def gltf_brdf(base, metallic, roughness, n, l, v):
+    """(N, 3) the glTF 2.0 Appendix B BRDF times max(n.l, 0), for (N, 3) base colours, (N,)
+    metallic and roughness, and (N, 3) unit normal, light and view directions."""
+    alpha = np.maximum(roughness, 0.03) ** 2
+    a2 = (alpha ** 2)[:, None]
+    h = l + v
+    h = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
+    dot = lambda a, b: np.sum(a * b, axis=1, keepdims=True)   # noqa: E731
+    n_l, n_v = np.clip(dot(n, l), 0, 1), np.clip(dot(n, v), 0, 1)
+    n_h, v_h = np.clip(dot(n, h), 0, 1), np.minimum(np.abs(dot(v, h)), 1)
+    d = a2 / (np.pi * (n_h ** 2 * (a2 - 1) + 1) ** 2)
+    with np.errstate(divide="ignore"):
+        vis = np.where(n_l > 0, 0.5 / (n_l * np.sqrt(n_v ** 2 * (1 - a2) + a2) + n_v * np.sqrt(n_l ** 2 * (1 - a2) + a2)),
+                       0)
+    schlick = (1 - v_h) ** 5
+    f_dielectric = 0.04 + (1 - 0.04) * schlick
+    dielectric = (1 - f_dielectric) * base / np.pi + f_dielectric * d * vis
+    metal = (base + (1 - base) * schlick) * d * vis
+    m = metallic[:, None]
+    return ((1 - m) * dielectric + m * metal) * n_l
+
+
+def _radiance(vertices, faces, look, t, w, ray, c, lights):
+    """(N, 3) linear radiance of hits on triangles ``t`` at barycentrics ``w`` (N, 3) along ``ray``."""
+    tv = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)[t]]
+    fn = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    if len(look.normal_index):
+        n = (w[:, :, None] * np.asarray(look.normals, np.float64)[look.normal_index[t]]).sum(1)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    else:
+        n = fn
+    v = -ray / np.linalg.norm(ray, axis=1, keepdims=True)
+    n = np.where(np.sum(fn * v, axis=1, keepdims=True) < 0, -n, n)
+    metallic = look.metallic[t].astype(np.float64) if len(look.metallic) else np.zeros(len(t))
+    rough = look.roughness[t].astype(np.float64) if len(look.roughness) else np.full(len(t), 0.5)
+    out = np.zeros((len(t), 3))
+    for light in lights:
+        l = np.broadcast_to(np.asarray(light.direction, np.float64), n.shape)
+        out += gltf_brdf(c, metallic, rough, n, l, v) * light.irradiance * np.asarray(light.colour)
+    if len(look.emissive):
+        out += look.emissive[t]
+    return out
+
+
 def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16,
-                   lit: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                   lit: bool = False, lights=None) -> tuple[np.ndarray, np.ndarray]:
     """``(rgba (N, H, W, 4) uint8, coverage (N, H, W) float64)`` of views ``views`` of ``rig``,
     unlit or ``lit`` by the headlight (``AMBIENT + (1 - AMBIENT) |cos|`` of the angle between
     the triangle's normal and the ray), by the module docstring's ray cast."""
@@ -97,7 +146,10 @@ def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16
             keep = np.flatnonzero(ok)[cut]
             ok[keep] = False
             c, t = c[~cut], t[~cut]
-        if lit:
+        if lights is not None:
+            keep = ~cut if len(look.face_mode) else np.ones(len(w), bool)
+            c = _radiance(vertices, faces, look, t, w[keep], d.reshape(-1, 3)[ok], c, lights)
+        elif lit:
             tv = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)[t]]
             nrm = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
             ray = d.reshape(-1, 3)[ok]

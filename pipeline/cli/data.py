@@ -63,9 +63,11 @@ def render(split: Split = typer.Option(..., help="Which split to build."),
                                                          "--no-antialias: one point sample per pixel, texel-exact "
                                                          "(default: render.antialias)."),
            rgb_shading: Optional[str] = typer.Option(None, help="The rgb channel's light: none (the albedo, "
-                                                                "under even light) or headlight (the shaded "
-                                                                "channel's Lambertian term, in linear light); a "
-                                                                "mesh with no colour is always lit "
+                                                                "under even light), headlight (the shaded "
+                                                                "channel's Lambertian term, in linear light) or "
+                                                                "four-suns (key, fill, rim and bottom suns through "
+                                                                "the glTF metallic-roughness BRDF); a list of "
+                                                                "lights of your own goes in params.yaml "
                                                                 "(default: render.rgb_shading)."),
            points: Optional[int] = typer.Option(None, min=0, help="Surface points with normals per object, the "
                                                                "objects column points (0: none; default: "

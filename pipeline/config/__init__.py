@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ..core.errors import DatasetError
 from ..geometry.channels import check_channels
-from ..geometry.color import SHADINGS
+from ..geometry.lights import as_record, check_shading
 from ..geometry.meshio import UP_AXES
 from ..geometry.render import RENDERERS, TRIANGLE_BACKENDS
 from ..geometry.rig import Rig
@@ -121,7 +121,8 @@ class RenderConfig:
     write_shards: str = "driver"   # driver: tasks return objects, the driver writes; workers: a task per shard
     channels: tuple = ("depth",)   # depth (always), metric_depth, normals, shaded, mask, rgb (geometry/channels.py)
     points: int = 2048         # surface points with normals per object (objects column points); 0: none
-    rgb_shading: str = "none"  # the rgb channel: none (the albedo) or headlight (geometry/color.py)
+    rgb_shading: str | tuple = "none"  # the rgb channel's light: none (the albedo), headlight, four-suns or a list of
+                                       # lights {direction, irradiance, colour} (geometry/lights.py)
     antialias: bool = True     # rgb and shaded as area averages (geometry/antialias.py); false: one point sample per pixel
     strict: bool = False       # a material file that cannot be used (missing MTL or texture) rejects the object;
                                # false: its surfaces get the default material, the object's record names it
@@ -131,7 +132,11 @@ class RenderConfig:
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"render.{key} must be true or false, not {getattr(self, key)!r}")
         _choice("render", "renderer", self.renderer, RENDERERS)
-        _choice("render", "rgb_shading", self.rgb_shading, SHADINGS)
+        object.__setattr__(self, "rgb_shading", check_shading(self.rgb_shading))
+        if not isinstance(self.rgb_shading, str) or self.rgb_shading == "four-suns":
+            if not self.antialias and "rgb" in self.channels:
+                raise ValueError("render.rgb_shading: a light rig needs render.antialias: true (the lit colour is "
+                                 "an area average only)")
         if isinstance(self.channels, str):
             raise ValueError(f"render.channels must be a list of channel names, not {self.channels!r}")
         object.__setattr__(self, "channels", check_channels(self.channels, self.renderer,
@@ -161,7 +166,7 @@ class DataSpec:
     format: str = RenderConfig.format
     channels: tuple = RenderConfig.channels
     points: int = RenderConfig.points
-    rgb_shading: str = RenderConfig.rgb_shading
+    rgb_shading: str | tuple = RenderConfig.rgb_shading
     antialias: bool = RenderConfig.antialias
     strict: bool = RenderConfig.strict
 
@@ -171,6 +176,7 @@ class DataSpec:
                                rgb_shading=self.rgb_shading, antialias=self.antialias,
                                strict=self.strict)   # validates
         object.__setattr__(self, "channels", checked.channels)
+        object.__setattr__(self, "rgb_shading", checked.rgb_shading)
 
     @property
     def objects_per_shard(self) -> int:
@@ -180,7 +186,7 @@ class DataSpec:
         """The flat record stored in manifests, shard metadata and model cards."""
         return {**asdict(self.frame), **asdict(self.voxels), **asdict(self.rig), "renderer": self.renderer,
                 "shard_size": self.objects_per_shard, "format": self.format, "channels": list(self.channels),
-                "points": self.points, **({"rgb_shading": self.rgb_shading} if "rgb" in self.channels else {}),
+                "points": self.points, **({"rgb_shading": as_record(self.rgb_shading)} if "rgb" in self.channels else {}),
                 **({"antialias": self.antialias} if {"rgb", "shaded"} & set(self.channels) else {}),
                 **({"strict": True} if self.strict else {})}   # a default build keeps the record it always had
 

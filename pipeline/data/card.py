@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ..core.errors import DatasetError
 from ..core.fileio import atomic_write_bytes
+from ..geometry.lights import check_shading, describe
 from ..geometry.rig import Rig
 from ..geometry.voxelize import padded_size
 from .shards import METRIC_UNIT, POINTS_COLUMN, SCHEMA_VERSION, SplitReader, channel_columns
@@ -145,9 +146,7 @@ duckdb.sql("SELECT label, count(*) FROM '{prefix[s0]}views-*.parquet' GROUP BY l
                  "included), unit cube point = M · (file point, 1); `missing_materials` (a list of text): the "
                  "material files (MTL, textures) that were missing or could not be decoded, whose surfaces have "
                  "the default material (empty for most objects)") if v2 else ""
-    shading = RGB_SHADING_TEXT[p.get("rgb_shading", "none")] + "; a surface with no colour at all (no material, " \
-        "or a material file that could not be used) is grey, linear 0.8 (sRGB 231), lit by the headlight of " \
-        "`shaded` whatever the shading, so that its shape shows"
+    shading = shading_text(p.get("rgb_shading", "none"))
     alpha = ("alpha the share of the pixel's square that the object covers (255 inside, 0 on the background; "
              "colour and alpha straight, not premultiplied)" if p.get("antialias", False)
              else "alpha 255 where the object is, (0, 0, 0, 0) elsewhere")
@@ -245,6 +244,20 @@ CHANNEL_TEXT = {
 }
 RGB_SHADING_TEXT = {"none": "unlit (the albedo)",
                     "headlight": "lit in linear light by the headlight of `shaded` (× (0.2 + 0.8 cos))"}
+_GREY = ("a surface with no colour at all (no material, or a material file that could not be used) is grey, "
+         "linear 0.8 (sRGB 231)")
+
+
+def shading_text(record) -> str:
+    """The card's words for the record's ``rgb_shading`` (a name or a list of lights)."""
+    shading = check_shading(record)
+    if isinstance(shading, str) and shading in RGB_SHADING_TEXT:
+        return (RGB_SHADING_TEXT[shading] + "; " + _GREY + ", lit by the headlight of `shaded` whatever the "
+                "shading, so that its shape shows")
+    return ("lit by directional lights without shadows or ambient light (" + describe(shading) + "; directions "
+            "toward the lights in the object frame, +Z up), through the glTF 2.0 metallic-roughness BRDF, each "
+            "pixel's radiance averaged in linear light, clamped to [0, 1] and sRGB-encoded with no tone curve; "
+            + _GREY + ", metallic 0, roughness 0.5")
 
 
 def _views_text(rig: Rig) -> tuple[str, str]:

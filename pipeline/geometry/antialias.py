@@ -66,6 +66,7 @@ import numpy as np
 from ..core.jit import lazy_njit
 from . import texture
 from .attributes import point_alpha, point_colour, point_uv
+from .brdf import DEFAULT_METALLIC, DEFAULT_ROUGHNESS, lit_radiance
 from .coverage import (COLOUR_EDGE, DEPTH_STEP, GEOMETRY_EDGE, MAX_PARTS, SAMPLES, TILES, Edges, Fragments,  # noqa: F401
                        Grid, Parts, _add_part, _alpha_test, _clip_span, _edges_by_y, _merge, _rasterize_edges,
                        _relative, _square_clip, _strip_span, sample_grid)
@@ -82,9 +83,10 @@ Mesh.__doc__ = """The normalized mesh: ``v`` (V, 3), ``f`` (F, 3) int64, each fa
 ``patch`` (F,) int64 (:func:`surface_patches`), ``distinct`` (F,) bool (False: a coincident
 copy of an earlier face), unit face ``normals`` (F, 3)."""
 Look = namedtuple("Look", "colors color_index alphas uvs uv_index face_texture face_mode cutoff texels levels meta "
-                         "sums")
+                         "sums snormals snormal_index metallic roughness emissive lights")
 Look.__doc__ = """An :class:`~pipeline.geometry.color.Appearance` as arrays (empty where it has
-none) with its textures packed (:func:`pipeline.geometry.texture.pack_pyramids`)."""
+none) with its textures packed (:func:`pipeline.geometry.texture.pack_pyramids`), and the
+``lights`` (L, 6) of a light rig (:func:`pipeline.geometry.lights.lights_array`; (0, 6): none)."""
 Frame = namedtuple("Frame", "ids depth behind")
 Frame.__doc__ = """The rasterizer's output: ``ids`` (N, H, W) int32 the triangle behind each
 pixel centre (-1: none), ``depth`` (N, H, W) float32, ``behind`` (N, H, W) int32 the opaque
@@ -115,11 +117,15 @@ def edge_neighbours(faces: np.ndarray) -> np.ndarray:
     return out.reshape(n, 3).astype(np.int32)
 
 
-def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, look) -> np.ndarray:
+def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, look,
+                    face_normals: np.ndarray | None = None) -> np.ndarray:
     """(F,) int64: the patch of each triangle, the connected parts of the mesh whose colour is
     continuous: triangles joined across an edge (``adjacent``, by vertex position ``weld``)
     with the same texture and alpha mode and the same colour and texture coordinates at both
-    corners of the edge (a UV seam, a material border or a crease of face colours splits them)."""
+    corners of the edge (a UV seam, a material border or a crease of face colours splits them).
+    With ``face_normals`` (F, 3) (under a light rig) the shading normal must continue too: the
+    same corner normals (``look.normal_index``), or, for a mesh without them, face normals
+    within 1e-6 (a crease of flat facets splits them), and the same material."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -130,7 +136,13 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
     q = adjacent.reshape(-1).astype(np.int64)
     ok = q >= 0
     t, e, q = t[ok], e[ok], q[ok]
-    for per_face in (look.face_texture, look.face_mode):
+    per_faces = [look.face_texture, look.face_mode]
+    if face_normals is not None:
+        per_faces += [look.metallic, look.roughness, *(np.asarray(look.emissive).T if len(look.emissive) else ())]
+        if not len(look.normal_index):
+            keep = np.abs(face_normals[t] - face_normals[q]).max(axis=1) <= 1e-6
+            t, e, q = t[keep], e[keep], q[keep]
+    for per_face in per_faces:
         if len(per_face):
             keep = np.asarray(per_face)[t] == np.asarray(per_face)[q]
             t, e, q = t[keep], e[keep], q[keep]
@@ -140,7 +152,10 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
         at = f[t, corner]
         j = np.argmax(wq == weld[at][:, None], axis=1)
         same = np.ones(len(t), bool)
-        for index, values in ((look.color_index, look.colors), (look.uv_index, look.uvs)):
+        pairs = [(look.color_index, look.colors), (look.uv_index, look.uvs)]
+        if face_normals is not None:
+            pairs.append((look.normal_index, look.normals))
+        for index, values in pairs:
             if len(index):
                 same &= np.all(values[index[t, corner]] == values[index[q, j]], axis=1)
         t, e, q, wq = t[same], e[same], q[same], wq[same]
@@ -150,7 +165,7 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
 
 def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
                   look, rig, poses: np.ndarray, lit: bool, want_rgb: bool, want_shaded: bool, cutout=None, behind=None,
-                  upto: int = len(STEPS), counts: np.ndarray | None = None):
+                  upto: int = len(STEPS), counts: np.ndarray | None = None, lights: np.ndarray | None = None):
     """``(rgb (N, H, W, 4) uint8 or None, shaded (N, H, W) uint8 or None)`` of the views
     ``poses`` (N, 4, 4) of ``rig``, from the triangle behind each pixel centre ``ids`` (N, H, W)
     (-1: none) of the normalized mesh, its unit face ``normals`` (F, 3) and its colour
@@ -160,7 +175,9 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     when None). ``behind`` (N, H, W) int32: the opaque triangle behind each pixel centre (the
     raster of the mesh without its ``BLEND`` faces), which a ``BLEND`` surface is composited over.
     ``upto``: run only the first ``upto`` of :data:`STEPS` (a profile's switch; the output is
-    then partial); ``counts``: (4,) int64 that the pass adds its pixel counts to (:class:`Target`)."""
+    then partial); ``counts``: (4,) int64 that the pass adds its pixel counts to (:class:`Target`).
+    ``lights`` (L, 6) (:func:`pipeline.geometry.lights.lights_array`): the colour lit by that rig
+    through the glTF BRDF (:func:`_shade_point`) instead, ``lit`` then unused."""
     n, h, w = ids.shape
     v = np.ascontiguousarray(vertices, np.float64)
     f = np.ascontiguousarray(faces, np.int64)
@@ -168,7 +185,9 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     adjacent = edge_neighbours(weld[f])
     distinct = np.zeros(len(f), np.bool_)      # the first of coincident triangles (the same three corners)
     distinct[np.unique(np.sort(weld[f], axis=1), axis=0, return_index=True)[1]] = True
-    mesh = Mesh(v, f, surface_patches(f, weld, adjacent, look), distinct, np.ascontiguousarray(normals, np.float64))
+    normals = np.ascontiguousarray(normals, np.float64)
+    mesh = Mesh(v, f, surface_patches(f, weld, adjacent, look, normals if lights is not None else None), distinct,
+                normals)
     fx, fy, cx, cy = rig.intrinsics()
     cam = Camera(np.ascontiguousarray(poses[:, :3, :3], np.float64), np.ascontiguousarray(poses[:, :3, 3], np.float64),
                  float(fx), float(fy), float(cx), float(cy), rig.projection == "perspective")
@@ -177,8 +196,8 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     target = Target(np.zeros((n, h, w, 4) if want_rgb else (0, 0, 0, 4), np.uint8),
                     np.zeros((n, h, w) if want_shaded else (0, 0, 0), np.uint8), ENCODE_START, ENCODE_FROM,
                     np.zeros(4, np.int64) if counts is None else counts)
-    light = 2 if lit else (1 if want_shaded else 0)
-    _area_kernel()(frame, cam, mesh, kernel_look(look, cutout), light, target, sample_grid(), int(upto))
+    light = 3 if lights is not None else (2 if lit else (1 if want_shaded else 0))
+    _area_kernel()(frame, cam, mesh, kernel_look(look, cutout, lights), light, target, sample_grid(), int(upto))
     return (target.rgb if want_rgb else None), (target.shaded if want_shaded else None)
 
 
@@ -191,9 +210,10 @@ def pixel_kinds(ids, depth, vertices, faces, normals, look, rig, poses, lit: boo
     return dict(zip(("hits", "edge", "colour edge", "tiled"), counts.tolist()))
 
 
-def kernel_look(look, packed=None) -> Look:
+def kernel_look(look, packed=None, lights=None) -> Look:
     """The :class:`Look` of an :class:`~pipeline.geometry.color.Appearance` (``packed``: its
-    :func:`~pipeline.geometry.texture.pack_pyramids`, computed here when None)."""
+    :func:`~pipeline.geometry.texture.pack_pyramids`, computed here when None) under ``lights``
+    (L, 6) (None: no rig)."""
     texels, levels, meta, sums = texture.pack_pyramids(look.textures, look.wraps) if packed is None else packed
 
     def arr(x, dtype, shape=(0,)):
@@ -202,16 +222,20 @@ def kernel_look(look, packed=None) -> Look:
     return Look(arr(look.colors, np.float32, (0, 3)), arr(look.color_index, np.int32, (0, 3)),
                 arr(getattr(look, "alphas", None), np.float32), arr(look.uvs, np.float32, (0, 2)),
                 arr(look.uv_index, np.int32, (0, 3)), arr(look.face_texture, np.int32), arr(look.face_mode, np.int8),
-                arr(look.cutoff, np.float32), texels, levels, meta, sums)
+                arr(look.cutoff, np.float32), texels, levels, meta, sums, arr(look.normals, np.float32, (0, 3)),
+                arr(look.normal_index, np.int32, (0, 3)), arr(look.metallic, np.float32),
+                arr(look.roughness, np.float32), arr(look.emissive, np.float32, (0, 3)),
+                arr(lights, np.float64, (0, 6)))
 
 
 def _joined(t, q, patch, normals, light, rx, ry, rz):  # pragma: no cover - runs compiled
     """Whether triangles ``t`` and ``q`` (-1: none) seen by neighbour pixels have one continuous
-    colour: the same patch, and, lit (``light`` > 0), shades within 1/510 along the ray
-    ``(rx, ry, rz)`` (the depths: :func:`_continuous`)."""
+    colour: the same patch, and, under the headlight (``light`` 1 or 2), shades within 1/510
+    along the ray ``(rx, ry, rz)`` (the depths: :func:`_continuous`); under a rig (3) the patch
+    says it (its shading normal continues: :func:`surface_patches`)."""
     if t < 0 or q < 0 or patch[t] != patch[q]:
         return False
-    if light == 0:
+    if light == 0 or light == 3:
         return True
     norm = math.sqrt(rx * rx + ry * ry + rz * rz)
     s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
@@ -246,7 +270,10 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
     pixel's centre, whose ray is ``ray`` (its direction at the centre, then its steps per
     column and row): corner colours × the texture filtered over a footprint ``reach`` pixels
     wide (the UV steps to ``reach`` columns and rows on; 1: the pixel's), × the headlight when
-    ``light`` is 2 (``shade``: the headlight term when ``light`` > 0, else 1)."""
+    ``light`` is 2, or lit by ``look.lights`` through the glTF BRDF when it is 3
+    (:func:`pipeline.geometry.brdf.lit_radiance`: the shading normal the corners' normals
+    interpolated, else the face's, turned to the side seen; plus the face's emissive)
+    (``shade``: the headlight term when ``light`` > 0, else 1)."""
     b0, b1, b2 = _weights(coef, x, y, perspective)
     b0, b1 = min(max(b0, 0.0), 1.0), min(max(b1, 0.0), 1.0)
     b2 = 1.0 - b0 - b1
@@ -275,7 +302,38 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
                       math.sqrt(rx * rx + ry * ry + rz * rz))
         if light == 2:
             cr, cg, cb = cr * s, cg * s, cb * s
+        elif light == 3:
+            cr, cg, cb = _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look)
     return cr, cg, cb, s
+
+
+def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look):  # pragma: no cover - runs compiled
+    """Linear ``(r, g, b)`` radiance of triangle ``t`` at weights ``b`` with base colour ``c``
+    seen along the ray ``r`` (from the camera) under ``look.lights`` (:func:`_shade_point`)."""
+    fx, fy, fz = normals[t, 0], normals[t, 1], normals[t, 2]
+    if look.snormal_index.shape[0] > 0:
+        sn, si = look.snormals, look.snormal_index
+        i0, i1, i2 = si[t, 0], si[t, 1], si[t, 2]
+        nx = b0 * sn[i0, 0] + b1 * sn[i1, 0] + b2 * sn[i2, 0]
+        ny = b0 * sn[i0, 1] + b1 * sn[i1, 1] + b2 * sn[i2, 1]
+        nz = b0 * sn[i0, 2] + b1 * sn[i1, 2] + b2 * sn[i2, 2]
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > 0.0:
+            nx, ny, nz = nx / length, ny / length, nz / length
+        else:
+            nx, ny, nz = fx, fy, fz
+    else:
+        nx, ny, nz = fx, fy, fz
+    norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+    vx, vy, vz = -rx / norm, -ry / norm, -rz / norm
+    if fx * vx + fy * vy + fz * vz < 0.0:       # seen from behind: lit on the side seen
+        nx, ny, nz = -nx, -ny, -nz
+    m = look.metallic[t] if look.metallic.shape[0] > 0 else DEFAULT_METALLIC
+    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
+    lr, lg, lb = lit_radiance(cr, cg, cb, m, rough, nx, ny, nz, vx, vy, vz, look.lights)
+    if look.emissive.shape[0] > 0:
+        lr, lg, lb = lr + look.emissive[t, 0], lg + look.emissive[t, 1], lb + look.emissive[t, 2]
+    return lr, lg, lb
 
 
 def _mark_edges(view, frame, f, pts, patch, normals, light, face_mode, steps, perspective, box, edge,
@@ -566,7 +624,7 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
             at[elist[k, 0], elist[k, 1]] = -1
 
 
-_HELPERS = (headlight, *HELPERS, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
+_HELPERS = (headlight, lit_radiance, _lit, *HELPERS, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
             _depth_at, _q_plane, _ray_steps, _joined, _plane_depth, _continuous, _weights, _shade_point,
             _pixel_ray, _square_clip, _clip_span, _mark_edges, _shade_interior, _neighbourhood, _edges_by_y,
             _strip_span, _relative, _add_part, _alpha_test, _merge, _rasterize_edges, _resolve_edges)

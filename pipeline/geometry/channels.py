@@ -35,6 +35,7 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .antialias import area_channels
 from .color import Appearance, render_rgb
+from .lights import lights_array, rig_lights
 from .rig import Rig
 from .shading import AMBIENT, face_normals, headlight
 
@@ -77,8 +78,9 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     behind each pixel, (N, H, W) int32, -1 for none (None if no channel needs it). One
     compiled pass over the pixels: uint16 ``metric_depth``, uint8 (N, H, W, 3) ``normals``,
     uint8 ``shaded`` and ``mask``, as the module docstring defines them; ``rgb`` (N, H, W, 4)
-    from the mesh's ``appearance`` (None: no colour) lit by ``rgb_shading``
-    (:func:`pipeline.geometry.color.render_rgb`). ``antialias``: ``rgb`` and ``shaded`` are
+    from the mesh's ``appearance`` (None: no colour) lit by ``rgb_shading``, a checked setting of
+    :mod:`pipeline.geometry.lights` (:func:`pipeline.geometry.color.render_rgb`); ``shaded``
+    is the headlight's whatever ``rgb_shading`` says. ``antialias``: ``rgb`` and ``shaded`` are
     area averages (:mod:`pipeline.geometry.antialias`), else one sample at the pixel centre
     like the others. The face normals are computed once, for every channel that needs them.
     ``behind``: the opaque triangle behind each pixel, for ``BLEND`` surfaces
@@ -89,7 +91,8 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     fn = face_normals(vertices, faces) if need_ids else np.zeros((0, 3))
     poses = rig.poses() if views is None else rig.poses()[list(views)]
     extra = {}
-    if "rgb" in channels and "shaded" in channels and antialias:   # one antialiased pass for both
+    lights = rig_lights(rgb_shading) if "rgb" in channels else None
+    if "rgb" in channels and "shaded" in channels and antialias and lights is None:   # one pass for both
         look = appearance or Appearance.plain()
         extra["rgb"], extra["shaded"] = area_channels(ids, depth, vertices, faces, fn, look, rig, poses,
                                                       rgb_shading == "headlight" or not look.colored, True, True,
@@ -97,6 +100,10 @@ def render_channels(depth: np.ndarray, ids: np.ndarray | None, vertices: np.ndar
     elif "rgb" in channels:
         extra["rgb"] = render_rgb(depth, ids, vertices, faces, appearance or Appearance.plain(), rig,
                                   rgb_shading, views, antialias=antialias, normals=fn, behind=behind)
+    if "shaded" in channels and antialias and "shaded" not in extra and "rgb" in channels:
+        # under a light rig: the headlight's shaded of the unlit build's pass (the same edges), byte for byte
+        extra["shaded"] = area_channels(ids, depth, vertices, faces, fn, appearance or Appearance.plain(), rig,
+                                        poses, True, False, True, behind=behind)[1]
     if "shaded" in channels and antialias and "shaded" not in extra:
         extra["shaded"] = area_channels(ids, depth, vertices, faces, fn, Appearance.plain(), rig, poses, True,
                                         False, True)[1]

@@ -15,7 +15,9 @@ and, per triangle, the texture it samples (or none). The colour pipeline:
    material's wrap modes (:data:`WRAPS`); base colour = corner colour × texel.
 4. ``shading``: ``none`` leaves the base colour (the albedo, under even light);
    ``headlight`` multiplies it, in linear light, by the ``shaded`` channel's Lambertian term
-   ``AMBIENT + (1 - AMBIENT) cos`` (:mod:`pipeline.geometry.channels`).
+   ``AMBIENT + (1 - AMBIENT) cos`` (:mod:`pipeline.geometry.channels`); a light rig
+   (``four-suns`` or a list of lights, :mod:`pipeline.geometry.lights`) lights it through the
+   glTF metallic-roughness BRDF (:mod:`pipeline.geometry.brdf`), area-averaged only.
 5. The result is encoded back to 8-bit sRGB (:func:`linear_to_srgb8`, rounded half up) as
    RGBA, alpha 255 where the ray hits the object and (0, 0, 0, 0) elsewhere.
 
@@ -34,11 +36,12 @@ import numpy as np
 from ..core.jit import lazy_njit
 from .antialias import area_channels
 from .attributes import point_colour, point_uv
+from .lights import NAMES, check_shading, lights_array, rig_lights
 from .shading import face_normals, headlight
 from .srgb import ENCODE_FROM, ENCODE_START, SRGB8_TO_LINEAR, encode8, linear_to_srgb8, srgb_to_linear  # noqa: F401
 from .texture import corners, wrap_index
 
-SHADINGS = ("none", "headlight")
+SHADINGS = NAMES   # render.rgb_shading's names (pipeline.geometry.lights); a list of lights is one too
 WRAPS = ("repeat", "clamp", "mirror")   # glTF's REPEAT (10497), CLAMP_TO_EDGE (33071), MIRRORED_REPEAT (33648)
 GL_WRAPS = {10497: 0, 33071: 1, 33648: 2}
 DEFAULT_COLOR = (0.8, 0.8, 0.8)         # linear RGB of a mesh without colour (sRGB 231)
@@ -62,6 +65,13 @@ class Appearance:
     whether the source had any colour (else :data:`DEFAULT_COLOR`, lit by the headlight).
     ``fallbacks``: the material files that could not be used (``"texture wood.png: not found
     beside the mesh"``), whose surfaces have the default material.
+
+    What a light rig reads (:mod:`pipeline.geometry.lights`; none of it changes the unlit
+    colour): ``normals`` (M, 3) float32 unit shading normals and ``normal_index`` (F, 3) int32
+    each corner's row (both empty: the face normals, flat facets); ``metallic`` and
+    ``roughness`` (F,) float32 per face (empty: :data:`~pipeline.geometry.brdf.DEFAULT_METALLIC`,
+    :data:`~pipeline.geometry.brdf.DEFAULT_ROUGHNESS`); ``emissive`` (F, 3) float32 linear
+    radiance added unlit (empty: none).
     """
 
     colors: np.ndarray
@@ -76,6 +86,11 @@ class Appearance:
     face_mode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     cutoff: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     fallbacks: tuple = ()
+    normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    normal_index: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
+    metallic: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    roughness: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    emissive: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
 
     def __post_init__(self):
         self.textures = tuple(rgba(t) for t in self.textures)
@@ -139,15 +154,18 @@ def render_rgb(depth: np.ndarray, ids: np.ndarray, vertices: np.ndarray, faces: 
     :func:`~pipeline.geometry.shading.face_normals`, when the caller has them. ``behind``: the
     opaque triangle behind each pixel (the raster without the ``BLEND`` faces), which ``BLEND``
     surfaces are composited over (antialiased only; None: over the background)."""
-    if shading not in SHADINGS:
-        raise ValueError(f"unknown rgb shading {shading!r}; choose one of {', '.join(SHADINGS)}")
+    shading = check_shading(shading, "rgb shading")
+    lights = rig_lights(shading)
+    if lights is not None and not antialias:
+        raise ValueError("a light rig (rgb shading other than none or headlight) needs the area-averaged pass: "
+                         "render.antialias: true")
     poses = rig.poses() if views is None else rig.poses()[list(views)]
     lit = shading == "headlight" or not appearance.colored
     if normals is None and (lit or antialias):
         normals = face_normals(vertices, faces)
     if antialias:
         return area_channels(ids, depth, vertices, faces, normals, appearance, rig, poses, lit, True, False,
-                             behind=behind)[0]
+                             behind=behind, lights=None if lights is None else lights_array(lights))[0]
     d = np.ascontiguousarray(depth, np.float32)
     n, h, w = d.shape
     fx, fy, cx, cy = rig.intrinsics()

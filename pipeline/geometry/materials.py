@@ -36,6 +36,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from ..core.errors import MeshError
+from .brdf import DEFAULT_METALLIC, DEFAULT_ROUGHNESS
 from .color import DEFAULT_COLOR, GL_WRAPS, Appearance
 from .srgb import SRGB8_TO_LINEAR
 
@@ -54,6 +55,7 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
 
     verts, faces, colors, color_index, uvs, uv_index, face_texture = [], [], [], [], [], [], []
     alphas, modes, cutoffs = [], [], []
+    pbr, normals, normal_index, smooth, nn = [], [], [], False, 0   # what a light rig reads
     textures: dict[int, int] = {}    # id of a trimesh image -> its index
     images, colored, nv, nc, nu = [], False, 0, 0, 0
     for node in scene.graph.nodes_geometry:
@@ -68,6 +70,14 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         nv += len(v)
         if not colours:
             continue
+        part_normals = _file_normals(g, np.asarray(transform)[:3, :3])
+        smooth |= part_normals is not None
+        normals.append(part_normals if part_normals is not None else np.zeros((0, 3), np.float32))
+        normal_index.append(f + nn if part_normals is not None else np.full_like(f, -1))
+        nn += len(normals[-1])
+        mat = getattr(g.visual, "material", None)
+        pbr.append(np.repeat(np.asarray([_pbr(mat if usable is None or getattr(mat, "name", None) in usable
+                                              else None)], np.float32), len(f), axis=0))
         col, rows, has_colour, image, uv, alpha, mode, cutoff = _part_colour(g, linear_vertex_colors, no_kd, usable)
         colored |= has_colour or mode != 0
         colors.append(col)
@@ -95,10 +105,12 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
     v, f = np.concatenate(verts), np.concatenate(faces)
     if not colours:
         return v, f, None
+    look = (Appearance(colors=np.concatenate(colors).astype(np.float32),
+                       color_index=np.concatenate(color_index).astype(np.int32), colored=True) if colored
+            else Appearance.plain())
+    _add_surface(look, np.concatenate(pbr), normals, normal_index, f, v, smooth)
     if not colored:
-        return v, f, Appearance.plain()
-    look = Appearance(colors=np.concatenate(colors).astype(np.float32),
-                      color_index=np.concatenate(color_index).astype(np.int32), colored=True)
+        return v, f, look
     mode = np.concatenate(modes)
     if mode.any():
         look.alphas = np.concatenate(alphas).astype(np.float32)
@@ -110,6 +122,61 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         look.textures = tuple(images)
         look.wraps = (tuple(wrap),) * len(images)
     return v, f, look
+
+
+def _pbr(mat) -> tuple:
+    """``(metallic, roughness, emissive r, g, b)`` of a trimesh material: glTF's
+    ``metallicFactor``, ``roughnessFactor`` (1 where the file says nothing, as the spec's
+    defaults) and ``emissiveFactor``; any other material (OBJ, PLY) or none the defaults of
+    :mod:`pipeline.geometry.brdf`, not emissive."""
+    if mat is None or not hasattr(mat, "baseColorFactor"):
+        return DEFAULT_METALLIC, DEFAULT_ROUGHNESS, 0.0, 0.0, 0.0
+    metallic = 1.0 if getattr(mat, "metallicFactor", None) is None else float(mat.metallicFactor)
+    rough = 1.0 if getattr(mat, "roughnessFactor", None) is None else float(mat.roughnessFactor)
+    em = getattr(mat, "emissiveFactor", None)
+    em = np.zeros(3) if em is None else np.asarray(em, np.float64).reshape(-1)[:3]
+    return (min(max(metallic, 0.0), 1.0), min(max(rough, 0.0), 1.0), *np.clip(em, 0.0, None).tolist())
+
+
+def _file_normals(g, rotation: np.ndarray) -> np.ndarray | None:
+    """(V, 3) float32 unit vertex normals that the file gives a geometry (glTF ``NORMAL``, OBJ
+    ``vn``, PLY normals), turned by its node's ``rotation`` (the inverse transpose), or None
+    where it gives none (trimesh would make them up)."""
+    if "vertex_normals" not in g._cache:
+        return None
+    n = np.asarray(g.vertex_normals, np.float64)
+    if n.shape != (len(g.vertices), 3) or not np.isfinite(n).all():
+        return None
+    n = n @ np.linalg.inv(rotation).T if abs(np.linalg.det(rotation)) > 1e-300 else n
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0).astype(np.float32)
+
+
+def _add_surface(look: Appearance, pbr: np.ndarray, normals: list, normal_index: list, f: np.ndarray,
+                 v: np.ndarray, smooth: bool) -> None:
+    """Set what a light rig reads on ``look``: ``pbr`` (F, 5) per face (:func:`_pbr`) where any
+    differs from the defaults, and the file's vertex normals where some part has them (a part
+    without them, and a zero normal, gets its face normals as corner normals)."""
+    from .shading import face_normals
+
+    defaults = np.array([DEFAULT_METALLIC, DEFAULT_ROUGHNESS, 0.0, 0.0, 0.0], np.float32)
+    if len(pbr) and not (pbr == defaults).all():
+        look.metallic, look.roughness = pbr[:, 0].copy(), pbr[:, 1].copy()
+        if (pbr[:, 2:] > 0).any():
+            look.emissive = np.ascontiguousarray(pbr[:, 2:])
+    if not smooth:
+        return
+    rows = np.concatenate(normal_index)
+    table = np.concatenate(normals)
+    flat = face_normals(v, f).astype(np.float32)
+    bad = rows < 0
+    if len(table):
+        bad |= np.linalg.norm(table[np.maximum(rows, 0)], axis=2) < 0.5
+    extra = np.flatnonzero(bad.any(axis=1))           # faces with a corner lacking a normal: flat ones
+    rows = rows.copy()
+    rows[extra] = len(table) + np.arange(len(extra))[:, None]
+    look.normals = np.concatenate([table, flat[extra]]).astype(np.float32)
+    look.normal_index = rows.astype(np.int32)
 
 
 def _part_colour(g, linear_vertex_colors: bool, no_kd: frozenset = frozenset(), usable: frozenset | None = None):

@@ -308,6 +308,8 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
     else:
         v, f, look = _load_trimesh(data, path, appearance, strict)
     v, f = validate(v if turn is None else v @ turn.T, f, path)
+    if look is not None and turn is not None and len(look.normals):
+        look.normals = np.ascontiguousarray(look.normals @ turn.T.astype(np.float32))
     return (v, f, look or Appearance.plain()) if appearance else (v, f)
 
 

@@ -1,0 +1,163 @@
+"""The rgb channel under a light rig (pipeline/geometry/lights.py, brdf.py): the glTF
+metallic-roughness BRDF, area-averaged, against the suite's own supersampled ray cast with its
+own evaluation of the BRDF (tests/raycast_reference.py); the rig's checks; what it leaves alone."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.config import DataSpec, RenderConfig
+from pipeline.geometry.channels import render_channels
+from pipeline.geometry.color import Appearance, render_rgb
+from pipeline.geometry.lights import FOUR_SUNS, Light, check_shading, lights_array
+from pipeline.geometry.meshio import load_mesh
+from pipeline.geometry.normalize import normalize
+from pipeline.geometry.render import make_renderer
+from pipeline.geometry.rig import Rig
+
+from .conftest import ROOT, sample_files
+from .raycast_reference import agreement, gltf_brdf, reference_rgba, squares, uv_sphere
+
+RIG = Rig(image_size=128)
+VIEWS = [0, 14, 26, 40]
+DUCK = ROOT.parent / "shared" / "corpus" / "trimesh-models" / "Duck.glb"
+
+
+def smooth_sphere(look_kw: dict, texture=None):
+    """The suite's UV sphere with its analytic vertex normals and the material ``look_kw``."""
+    v, f, uv = uv_sphere()
+    n = len(f)
+    kw = dict(colors=np.array([[0.9, 0.6, 0.3]], np.float32), color_index=np.zeros((n, 3), np.int32),
+              normals=(v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32),
+              normal_index=f.astype(np.int32))
+    if texture is not None:
+        kw.update(colors=np.ones((1, 3), np.float32), uvs=uv, uv_index=f.astype(np.int32),
+                  face_texture=np.zeros(n, np.int32), textures=(texture,), wraps=((0, 0),))
+    kw.update({k: (np.full(n, x, np.float32) if np.ndim(x) == 0 else np.tile(np.asarray(x, np.float32), (n, 1)))
+               for k, x in look_kw.items()})
+    return v, f, Appearance(**kw)
+
+
+def faceted():
+    """An uncoloured, flat-faceted real mesh (ModelNet10 OFF): no normals, no material."""
+    path = sample_files(every=13)[1]
+    v, f = load_mesh(path)
+    return normalize(v, f)[0], f, Appearance.plain()
+
+
+def lit_assets() -> dict:
+    return {"smooth metallic sphere": smooth_sphere({"metallic": 1.0, "roughness": 0.3}),
+            "textured dielectric sphere": smooth_sphere({"metallic": 0.0, "roughness": 0.5}, texture=squares(256, 16)),
+            "emissive rough sphere": smooth_sphere({"metallic": 0.2, "roughness": 0.9, "emissive": (0.1, 0.0, 0.05)}),
+            "faceted ModelNet mesh": faceted()}
+
+
+@pytest.mark.parametrize("name", ["smooth metallic sphere", "textured dielectric sphere", "emissive rough sphere",
+                                  "faceted ModelNet mesh"])
+def test_four_suns_is_the_area_average_of_the_reference(name):
+    v, f, look = lit_assets()[name]
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lights=FOUR_SUNS)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    ours = render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS)
+    g = agreement(ours, ref, cover)
+    assert g["mae"] <= 2.0 and g["within8"] >= 0.95 and g["alpha_err"] <= 0.06, g
+    unlit = agreement(render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS), ref, cover)
+    assert unlit["mae"] > 10, unlit                 # the check can fail: the albedo does not pass it
+    assert np.array_equal(ours[..., 3], render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS)[..., 3])
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+def test_a_real_gltf_under_four_suns_is_the_reference():
+    """The Khronos Duck: its file's NORMAL, baseColorTexture, metallic 0 and roughness 1 (the spec's default)."""
+    v, f, look = load_mesh(DUCK, appearance=True)
+    assert len(look.normal_index) == len(f) and np.allclose(look.roughness, 1.0) and np.allclose(look.metallic, 0.0)
+    v = normalize(v, f)[0]
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lights=FOUR_SUNS)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    g = agreement(render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS), ref, cover)
+    assert g["mae"] <= 2.0 and g["within8"] >= 0.95 and g["alpha_err"] <= 0.06, g
+
+
+def test_the_brdf_of_a_white_surface_facing_the_key_and_rim():
+    """A Lambertian-like white dielectric facing the key (and rim) direction, seen along it: the
+    suns give linear 0.8 of diffuse light (pi x 0.4 x 2 / pi), less what the Fresnel term takes
+    to the specular lobe; the kernel's value is the reference's own evaluation."""
+    key = np.asarray(FOUR_SUNS[0].direction)
+    assert math.isclose(sum(l.irradiance for l in FOUR_SUNS if l.direction == FOUR_SUNS[0].direction) / math.pi, 0.8)
+    card_v = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]]) * 0.8
+    z = np.array([0, 0, 1.0])
+    axis = np.cross(z, key)
+    angle = math.acos(key @ z)
+    k = axis / np.linalg.norm(axis)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    turn = np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+    v, f = card_v @ turn.T, np.array([[0, 1, 2], [0, 2, 3]])
+    look = Appearance(colors=np.ones((1, 3), np.float32), metallic=np.zeros(2, np.float32),
+                      roughness=np.ones(2, np.float32))
+    rig = Rig(image_size=64)
+    view = int(np.argmax(rig.poses()[:, :3, 2] @ key))       # the camera most nearly along the key
+    depth, ids = make_renderer("raster", rig).render_ids(v, f, views=[view])
+    rgb = render_rgb(depth, ids, v, f, look, rig, "four-suns", views=[view])
+    centre = rgb[0, 32, 32, :3]
+    eye = rig.poses()[view][:3, 3]
+    vdir = (eye / np.linalg.norm(eye))[None]
+    n = (turn @ z)[None]
+    want = sum(gltf_brdf(np.ones((1, 3)), np.zeros(1), np.ones(1), n, np.asarray(l.direction)[None], vdir)
+               * l.irradiance for l in FOUR_SUNS)[0]
+    assert 0.7 < want[0] < 0.85
+    enc = np.where(want <= 0.0031308, 12.92 * want, 1.055 * want ** (1 / 2.4) - 0.055) * 255
+    assert np.abs(centre - np.floor(enc + 0.5)).max() <= 1, (centre, enc)
+
+
+def test_the_geometric_channels_and_shaded_keep_their_pixels_under_every_light():
+    v, f, look = lit_assets()["textured dielectric sphere"]
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    chans = ("depth", "metric_depth", "normals", "mask", "shaded", "rgb")
+    own = [Light((0.0, 1.0, 0.0), 2.0, (1.0, 0.5, 0.25))]
+    out = {s: render_channels(depth, ids, v, f, RIG, chans, views=VIEWS, appearance=look,
+                              rgb_shading=check_shading(s)) for s in ("none", "headlight", "four-suns")}
+    out["own"] = render_channels(depth, ids, v, f, RIG, chans, views=VIEWS, appearance=look,
+                                 rgb_shading=check_shading(own))
+    for s in out:
+        for c in ("metric_depth", "normals", "mask", "shaded"):
+            assert np.array_equal(out[s][c], out["none"][c]), (s, c)
+        assert np.array_equal(out[s]["rgb"][..., 3], out["none"]["rgb"][..., 3]), s
+    assert (out["own"]["rgb"] != out["four-suns"]["rgb"]).any()
+    # a light of one's own, coloured: the reference agrees too
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lights=check_shading(own))
+    g = agreement(out["own"]["rgb"], ref, cover)
+    assert g["mae"] <= 2.0 and g["within8"] >= 0.95, g
+
+
+@pytest.mark.parametrize("rig, says", [
+    ("sunset", "unknown light 'sunset'"),
+    ([{"direction": [0, 0, 0], "irradiance": 1.0}], "render.rgb_shading[0].direction: a zero vector"),
+    ([{"direction": [0, 0, 1], "irradiance": 1.0}, {"direction": [1, 0, 0], "irradiance": -2}],
+     "render.rgb_shading[1].irradiance must be a number >= 0"),
+    ([{"direction": [0, 0, 1], "irradiance": 1.0, "colour": [2, 0, 0]}], "render.rgb_shading[0].colour"),
+    ([{"direction": [0, 1], "irradiance": 1.0}], "render.rgb_shading[0].direction must be three numbers"),
+    ([{"direction": [0, 0, 1], "irradiance": 1.0, "intensity": 3}], "unknown key 'intensity'"),
+    ([], "non-empty list of lights"),
+])
+def test_a_bad_rig_fails_before_rendering_naming_the_entry(rig, says):
+    with pytest.raises(ValueError, match=None) as e:
+        RenderConfig(channels=("depth", "rgb"), rgb_shading=rig)
+    assert says in str(e.value), str(e.value)
+    with pytest.raises(ValueError):
+        DataSpec(channels=("depth", "rgb"), rgb_shading=rig)
+
+
+def test_a_rig_of_ones_own_round_trips_through_the_record():
+    own = [{"direction": [0, 0, 2], "irradiance": 3.0}]
+    spec = DataSpec(channels=("depth", "rgb"), rgb_shading=own)
+    assert spec.rgb_shading == (Light((0.0, 0.0, 1.0), 3.0, (1.0, 1.0, 1.0)),)
+    record = spec.params()
+    assert record["rgb_shading"] == [{"direction": [0.0, 0.0, 1.0], "irradiance": 3.0, "colour": [1.0, 1.0, 1.0]}]
+    assert DataSpec.from_params(record).rgb_shading == spec.rgb_shading
+    assert DataSpec(channels=("depth", "rgb"), rgb_shading="four-suns").params() != record
+    assert lights_array(spec.rgb_shading).tolist() == [[0.0, 0.0, 1.0, 3.0, 3.0, 3.0]]
+    with pytest.raises(ValueError, match="antialias"):
+        DataSpec(channels=("depth", "rgb"), rgb_shading="four-suns", antialias=False)

@@ -35,10 +35,12 @@ def _encode(x: np.ndarray) -> np.ndarray:
     return np.floor(255.0 * s + 0.5).astype(np.uint8)
 
 
-def _texture_lookup(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(N, 4) linear RGBA (alpha as stored / 255), bilinear at level 0, repeat wrap."""
+def _texture_lookup(tex: np.ndarray, u: np.ndarray, v: np.ndarray, data: bool = False) -> np.ndarray:
+    """(N, 4) linear RGBA (alpha as stored / 255), bilinear at level 0, repeat wrap; ``data``:
+    the texture holds linear values (metallic-roughness, normals), not sRGB colour."""
     h, w = tex.shape[:2]
-    lin = np.concatenate([_decode(tex[..., :3]), tex[..., 3:4] / 255.0], axis=-1)
+    rgb = tex[..., :3] / 255.0 if data else _decode(tex[..., :3])
+    lin = np.concatenate([rgb, tex[..., 3:4] / 255.0], axis=-1)
     x, y = u * w - 0.5, (1.0 - v) * h - 0.5
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     ax, ay = (x - x0)[:, None], (y - y0)[:, None]
@@ -68,6 +70,16 @@ def gltf_brdf(base, metallic, roughness, n, l, v):
     return ((1 - m) * dielectric + m * metal) * n_l
 
 
+def _map(look, column: int, t, uv, data: bool):
+    """(N, 3) the material map ``column`` of ``look.maps`` at the hits (NaN where a face has none)."""
+    out = np.full((len(t), 3), np.nan)
+    k = look.maps[t, column]
+    for kt in set(k.tolist()) - {-1}:
+        m = k == kt
+        out[m] = _texture_lookup(look.textures[kt], uv[m, 0], uv[m, 1], data)[:, :3]
+    return out
+
+
 def _radiance(vertices, faces, look, t, w, ray, c, lights):
     """(N, 3) linear radiance of hits on triangles ``t`` at barycentrics ``w`` (N, 3) along ``ray``."""
     tv = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)[t]]
@@ -77,18 +89,44 @@ def _radiance(vertices, faces, look, t, w, ray, c, lights):
         n = (w[:, :, None] * np.asarray(look.normals, np.float64)[look.normal_index[t]]).sum(1)
         n /= np.linalg.norm(n, axis=1, keepdims=True)
     else:
-        n = fn
-    v = -ray / np.linalg.norm(ray, axis=1, keepdims=True)
-    n = np.where(np.sum(fn * v, axis=1, keepdims=True) < 0, -n, n)
+        n = fn.copy()
     metallic = look.metallic[t].astype(np.float64) if len(look.metallic) else np.zeros(len(t))
     rough = look.roughness[t].astype(np.float64) if len(look.roughness) else np.full(len(t), 0.5)
+    emissive = np.asarray(look.emissive, np.float64)[t] if len(look.emissive) else np.zeros((len(t), 3))
+    if len(look.maps):
+        uv = (w[:, :, None] * look.uvs[look.uv_index[t]]).sum(1)
+        mr = _map(look, 0, t, uv, True)
+        has = ~np.isnan(mr[:, 0])
+        rough[has] *= mr[has, 1]
+        metallic[has] *= mr[has, 2]
+        em = _map(look, 2, t, uv, False)
+        has = ~np.isnan(em[:, 0])
+        emissive[has] *= em[has]
+        nm = _map(look, 1, t, uv, True)
+        has = ~np.isnan(nm[:, 0])
+        if has.any():
+            scale = look.normal_scale[t][has] if len(look.normal_scale) else np.ones(has.sum())
+            local = 2 * nm[has] - 1
+            local[:, :2] *= scale[:, None]
+            # the face's tangent frame: solve [e1 e2] = [dP/du dP/dv] [duv1; duv2] for the two columns
+            uvc = look.uvs[look.uv_index[t[has]]].astype(np.float64)
+            duv = np.stack([uvc[:, 1] - uvc[:, 0], uvc[:, 2] - uvc[:, 0]], 1)            # (M, 2 edges, 2)
+            edges = np.stack([tv[has, 1] - tv[has, 0], tv[has, 2] - tv[has, 0]], 1)      # (M, 2 edges, 3)
+            dp = np.linalg.solve(duv, edges)                                             # rows dP/du, dP/dv
+            nn = n[has]
+            tan = dp[:, 0] - nn * np.sum(nn * dp[:, 0], 1, keepdims=True)
+            tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+            bit = np.cross(nn, tan)
+            bit *= np.sign(np.sum(bit * dp[:, 1], 1, keepdims=True))
+            mapped = local[:, :1] * tan + local[:, 1:2] * bit + local[:, 2:3] * nn
+            n[has] = mapped / np.linalg.norm(mapped, axis=1, keepdims=True)
+    v = -ray / np.linalg.norm(ray, axis=1, keepdims=True)
+    n = np.where(np.sum(fn * v, axis=1, keepdims=True) < 0, -n, n)
     out = np.zeros((len(t), 3))
     for light in lights:
         l = np.broadcast_to(np.asarray(light.direction, np.float64), n.shape)
         out += gltf_brdf(c, metallic, rough, n, l, v) * light.irradiance * np.asarray(light.colour)
-    if len(look.emissive):
-        out += look.emissive[t]
-    return out
+    return out + emissive
 
 
 def reference_rgba(vertices, faces, look: Appearance, rig, views, rays: int = 16,
@@ -267,3 +305,100 @@ def assets() -> dict:
             "fine stripes cylinder": (cv, cf, textured(cf, cuv, stripes())),
             "squares card": (gv, gf, textured(gf, guv, squares())),
             "cut-out card": (gv, gf, textured(gf, guv, disc_cutout(), mode=1))}
+
+
+def smooth_sphere(look_kw: dict, texture=None):
+    """The suite's UV sphere with its analytic vertex normals and the material ``look_kw``."""
+    v, f, uv = uv_sphere()
+    n = len(f)
+    kw = dict(colors=np.array([[0.9, 0.6, 0.3]], np.float32), color_index=np.zeros((n, 3), np.int32),
+              normals=(v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32),
+              normal_index=f.astype(np.int32))
+    if texture is not None:
+        kw.update(colors=np.ones((1, 3), np.float32), uvs=uv, uv_index=f.astype(np.int32),
+                  face_texture=np.zeros(n, np.int32), textures=(texture,), wraps=((0, 0),))
+    kw.update({k: (np.full(n, x, np.float32) if np.ndim(x) == 0 else np.tile(np.asarray(x, np.float32), (n, 1)))
+               for k, x in look_kw.items()})
+    return v, f, Appearance(**kw)
+
+
+def faceted(path):
+    """An uncoloured, flat-faceted real mesh (a ModelNet10 OFF ``path``): no normals, no material."""
+    from pipeline.geometry.meshio import load_mesh
+    from pipeline.geometry.normalize import normalize
+
+    v, f = load_mesh(path)
+    return normalize(v, f)[0], f, Appearance.plain()
+
+
+def tilt_normal_map(width: int = 256, height: int = 8, waves: int = 3, tilt: float = 0.6) -> np.ndarray:
+    """A tangent-space normal map whose normals tilt along u only: ``(sin a, 0, cos a)``,
+    ``a = tilt sin(2 pi waves u)``, as 8-bit ``(n + 1) / 2``."""
+    u = (np.arange(width) + 0.5) / width
+    a = tilt * np.sin(2 * np.pi * waves * u)
+    n = np.stack([np.sin(a), np.zeros_like(a), np.cos(a)], -1)
+    row = np.floor((n + 1) * 127.5 + 0.5).astype(np.uint8)
+    return np.ascontiguousarray(np.broadcast_to(row, (height, width, 3)))
+
+
+def metal_roughness_map(size: int = 256, cell: int = 32) -> np.ndarray:
+    """G (roughness) rising along u from 0.2 to 1, B (metallic) a checker of ``cell`` texels."""
+    u = (np.arange(size) + 0.5) / size
+    g = np.broadcast_to((0.2 + 0.8 * u)[None, :], (size, size))
+    b = ((np.arange(size)[:, None] // cell + np.arange(size)[None, :] // cell) % 2).astype(float)
+    return np.floor(np.stack([np.zeros_like(g), g, b], -1) * 255 + 0.5).astype(np.uint8)
+
+
+def mapped(faces, uvs, base, maps: dict, **material) -> Appearance:
+    """One base texture (or none: ``base`` a colour) and the material ``maps``
+    ({"metallicRoughness" | "normal" | "emissive": texture}) over every face."""
+    n = len(faces)
+    textures, cols = [], [-1, -1, -1]
+    kw = dict(colors=np.ones((1, 3), np.float32), color_index=np.zeros((n, 3), np.int32), uvs=uvs,
+              uv_index=np.asarray(faces, np.int32), face_texture=np.full(n, -1, np.int32))
+    if isinstance(base, np.ndarray) and base.ndim == 3:
+        textures.append(base)
+        kw["face_texture"] = np.zeros(n, np.int32)
+    else:
+        kw["colors"] = np.asarray([base], np.float32)
+    linear = []
+    for j, key in enumerate(("metallicRoughness", "normal", "emissive")):
+        if key in maps:
+            cols[j] = len(textures)
+            if key != "emissive":
+                linear.append(len(textures))
+            textures.append(maps[key])
+    kw.update(textures=tuple(textures), wraps=((0, 0),) * len(textures), linear=tuple(linear),
+              maps=np.tile(np.asarray(cols, np.int32), (n, 1)))
+    kw.update({k: (np.full(n, x, np.float32) if np.ndim(x) == 0 else np.tile(np.asarray(x, np.float32), (n, 1)))
+               for k, x in material.items()})
+    return Appearance(**kw)
+
+
+def lit_assets(off_path) -> dict:
+    """{name: (vertices, faces, Appearance)}: the suite's lit assets (a ModelNet OFF ``off_path`` the faceted one)."""
+    return {"smooth metallic sphere": smooth_sphere({"metallic": 1.0, "roughness": 0.3}),
+            "textured dielectric sphere": smooth_sphere({"metallic": 0.0, "roughness": 0.5}, texture=squares(256, 16)),
+            "emissive rough sphere": smooth_sphere({"metallic": 0.2, "roughness": 0.9, "emissive": (0.1, 0.0, 0.05)}),
+            "faceted ModelNet mesh": faceted(off_path),
+            "normal-mapped card": normal_mapped_card(),
+            "metal-roughness textured sphere": metal_roughness_sphere()}
+
+
+def normal_mapped_card():
+    """The suite's card, tilted to face the key light, its normals tilting along u by a normal map."""
+    v, f, uv = card(tilt_deg=35.0)
+    v = v @ np.array([[1, 0, 0], [0, np.cos(0.5), -np.sin(0.5)], [0, np.sin(0.5), np.cos(0.5)]]).T
+    return v, f, mapped(f, uv, (0.7, 0.7, 0.7), {"normal": tilt_normal_map()}, metallic=0.0, roughness=0.35)
+
+
+def metal_roughness_sphere():
+    """The smooth sphere with a metallic-roughness texture (a metal checker, roughness along u) and
+    an emissive texture (the squares) at emissive factor 0.2."""
+    v, f, uv = uv_sphere()
+    look = mapped(f, uv, (0.9, 0.7, 0.4), {"metallicRoughness": metal_roughness_map(),
+                                            "emissive": squares(128, 16)}, metallic=1.0, roughness=1.0,
+                  emissive=(0.2, 0.2, 0.2))
+    look.normals = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
+    look.normal_index = f.astype(np.int32)
+    return v, f, look

@@ -19,44 +19,20 @@ from pipeline.geometry.render import make_renderer
 from pipeline.geometry.rig import Rig
 
 from .conftest import ROOT, sample_files
-from .raycast_reference import agreement, gltf_brdf, reference_rgba, squares, uv_sphere
+from .raycast_reference import agreement, gltf_brdf, lit_assets as _lit_assets, reference_rgba
+
+
+def lit_assets() -> dict:
+    return _lit_assets(sample_files(every=13)[1])
 
 RIG = Rig(image_size=128)
 VIEWS = [0, 14, 26, 40]
 DUCK = ROOT.parent / "shared" / "corpus" / "trimesh-models" / "Duck.glb"
 
 
-def smooth_sphere(look_kw: dict, texture=None):
-    """The suite's UV sphere with its analytic vertex normals and the material ``look_kw``."""
-    v, f, uv = uv_sphere()
-    n = len(f)
-    kw = dict(colors=np.array([[0.9, 0.6, 0.3]], np.float32), color_index=np.zeros((n, 3), np.int32),
-              normals=(v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32),
-              normal_index=f.astype(np.int32))
-    if texture is not None:
-        kw.update(colors=np.ones((1, 3), np.float32), uvs=uv, uv_index=f.astype(np.int32),
-                  face_texture=np.zeros(n, np.int32), textures=(texture,), wraps=((0, 0),))
-    kw.update({k: (np.full(n, x, np.float32) if np.ndim(x) == 0 else np.tile(np.asarray(x, np.float32), (n, 1)))
-               for k, x in look_kw.items()})
-    return v, f, Appearance(**kw)
-
-
-def faceted():
-    """An uncoloured, flat-faceted real mesh (ModelNet10 OFF): no normals, no material."""
-    path = sample_files(every=13)[1]
-    v, f = load_mesh(path)
-    return normalize(v, f)[0], f, Appearance.plain()
-
-
-def lit_assets() -> dict:
-    return {"smooth metallic sphere": smooth_sphere({"metallic": 1.0, "roughness": 0.3}),
-            "textured dielectric sphere": smooth_sphere({"metallic": 0.0, "roughness": 0.5}, texture=squares(256, 16)),
-            "emissive rough sphere": smooth_sphere({"metallic": 0.2, "roughness": 0.9, "emissive": (0.1, 0.0, 0.05)}),
-            "faceted ModelNet mesh": faceted()}
-
-
 @pytest.mark.parametrize("name", ["smooth metallic sphere", "textured dielectric sphere", "emissive rough sphere",
-                                  "faceted ModelNet mesh"])
+                                  "faceted ModelNet mesh", "normal-mapped card",
+                                  "metal-roughness textured sphere"])
 def test_four_suns_is_the_area_average_of_the_reference(name):
     v, f, look = lit_assets()[name]
     ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lights=FOUR_SUNS)

@@ -83,10 +83,11 @@ Mesh.__doc__ = """The normalized mesh: ``v`` (V, 3), ``f`` (F, 3) int64, each fa
 ``patch`` (F,) int64 (:func:`surface_patches`), ``distinct`` (F,) bool (False: a coincident
 copy of an earlier face), unit face ``normals`` (F, 3)."""
 Look = namedtuple("Look", "colors color_index alphas uvs uv_index face_texture face_mode cutoff texels levels meta "
-                         "sums snormals snormal_index metallic roughness emissive lights")
+                         "sums snormals snormal_index metallic roughness emissive maps normal_scale tangents lights")
 Look.__doc__ = """An :class:`~pipeline.geometry.color.Appearance` as arrays (empty where it has
-none) with its textures packed (:func:`pipeline.geometry.texture.pack_pyramids`), and the
-``lights`` (L, 6) of a light rig (:func:`pipeline.geometry.lights.lights_array`; (0, 6): none)."""
+none) with its textures packed (:func:`pipeline.geometry.texture.pack_pyramids`), each face's
+``tangents`` (F, 6) ``dP/du, dP/dv`` (:func:`face_tangents`; (0, 6) without a normal map) and
+the ``lights`` (L, 6) of a light rig (:func:`pipeline.geometry.lights.lights_array`; (0, 6): none)."""
 Frame = namedtuple("Frame", "ids depth behind")
 Frame.__doc__ = """The rasterizer's output: ``ids`` (N, H, W) int32 the triangle behind each
 pixel centre (-1: none), ``depth`` (N, H, W) float32, ``behind`` (N, H, W) int32 the opaque
@@ -147,6 +148,10 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
             keep = np.asarray(per_face)[t] == np.asarray(per_face)[q]
             t, e, q = t[keep], e[keep], q[keep]
     wq = weld[f[q]]                                   # (E, 3) the neighbour's corners by position
+    sampled = np.asarray(look.face_texture) >= 0 if len(look.face_texture) else np.zeros(n, bool)
+    if face_normals is not None and len(look.maps):
+        sampled = sampled | (np.asarray(look.maps) >= 0).any(axis=1)
+        per_faces += list(np.asarray(look.maps).T) + ([look.normal_scale] if len(look.normal_scale) else [])
     for step in (0, 1):
         corner = (e + step) % 3
         at = f[t, corner]
@@ -157,7 +162,10 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
             pairs.append((look.normal_index, look.normals))
         for index, values in pairs:
             if len(index):
-                same &= np.all(values[index[t, corner]] == values[index[q, j]], axis=1)
+                equal = np.all(values[index[t, corner]] == values[index[q, j]], axis=1)
+                if index is look.uv_index:      # UVs matter only where a face samples a texture
+                    equal |= ~sampled[t] & ~sampled[q]
+                same &= equal
         t, e, q, wq = t[same], e[same], q[same], wq[same]
     graph = coo_matrix((np.ones(len(t), np.int8), (t, q)), shape=(n, n))
     return connected_components(graph, directed=False)[1].astype(np.int64)
@@ -197,7 +205,7 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
                     np.zeros((n, h, w) if want_shaded else (0, 0, 0), np.uint8), ENCODE_START, ENCODE_FROM,
                     np.zeros(4, np.int64) if counts is None else counts)
     light = 3 if lights is not None else (2 if lit else (1 if want_shaded else 0))
-    _area_kernel()(frame, cam, mesh, kernel_look(look, cutout, lights), light, target, sample_grid(), int(upto))
+    _area_kernel()(frame, cam, mesh, kernel_look(look, cutout, lights, v, f), light, target, sample_grid(), int(upto))
     return (target.rgb if want_rgb else None), (target.shaded if want_shaded else None)
 
 
@@ -210,11 +218,32 @@ def pixel_kinds(ids, depth, vertices, faces, normals, look, rig, poses, lit: boo
     return dict(zip(("hits", "edge", "colour edge", "tiled"), counts.tolist()))
 
 
-def kernel_look(look, packed=None, lights=None) -> Look:
+def face_tangents(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, uv_index: np.ndarray) -> np.ndarray:
+    """(F, 6) float64 each triangle's ``dP/du`` and ``dP/dv`` (the surface's steps per unit of
+    u and of v, v up the image), from its corners and UVs: the tangent frame of its normal
+    map, one per triangle (0 where the UVs are degenerate)."""
+    v, f = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
+    uv = np.asarray(uvs, np.float64)[np.asarray(uv_index, np.int64)]       # (F, 3, 2)
+    e1, e2 = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    inv = np.divide(1.0, det, out=np.zeros_like(det), where=np.abs(det) > 1e-20)[:, None]
+    dpdu = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * inv
+    dpdv = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * inv
+    return np.ascontiguousarray(np.hstack([dpdu, dpdv]))
+
+
+def kernel_look(look, packed=None, lights=None, vertices=None, faces=None) -> Look:
     """The :class:`Look` of an :class:`~pipeline.geometry.color.Appearance` (``packed``: its
     :func:`~pipeline.geometry.texture.pack_pyramids`, computed here when None) under ``lights``
-    (L, 6) (None: no rig)."""
-    texels, levels, meta, sums = texture.pack_pyramids(look.textures, look.wraps) if packed is None else packed
+    (L, 6) (None: no rig); ``vertices`` and ``faces``: the normalized mesh, for the tangents of
+    a normal map (:func:`face_tangents`)."""
+    maps = getattr(look, "maps", None)
+    tangents = np.zeros((0, 6))
+    if lights is not None and maps is not None and len(maps) and (np.asarray(maps)[:, 1] >= 0).any():
+        tangents = face_tangents(vertices, faces, look.uvs, look.uv_index)
+    texels, levels, meta, sums = (texture.pack_pyramids(look.textures, look.wraps, getattr(look, "linear", ()))
+                                  if packed is None else packed)
 
     def arr(x, dtype, shape=(0,)):
         return np.ascontiguousarray(x if x is not None and len(x) else np.zeros(shape, dtype), dtype)
@@ -225,7 +254,8 @@ def kernel_look(look, packed=None, lights=None) -> Look:
                 arr(look.cutoff, np.float32), texels, levels, meta, sums, arr(look.normals, np.float32, (0, 3)),
                 arr(look.normal_index, np.int32, (0, 3)), arr(look.metallic, np.float32),
                 arr(look.roughness, np.float32), arr(look.emissive, np.float32, (0, 3)),
-                arr(lights, np.float64, (0, 6)))
+                arr(getattr(look, "maps", None), np.int32, (0, 3)), arr(getattr(look, "normal_scale", None), np.float32),
+                tangents, arr(lights, np.float64, (0, 6)))
 
 
 def _joined(t, q, patch, normals, light, rx, ry, rz):  # pragma: no cover - runs compiled
@@ -282,7 +312,10 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         b2 = 0.0
     cr, cg, cb = point_colour(t, b0, b1, b2, look.colors, look.color_index)
     k = look.face_texture[t] if look.face_texture.shape[0] > 0 else -1
-    if k >= 0 and look.uv_index.shape[0] > 0:
+    mapped = light == 3 and look.maps.shape[0] > 0 and (look.maps[t, 0] >= 0 or look.maps[t, 1] >= 0 or
+                                                         look.maps[t, 2] >= 0)
+    u = vv = dux = dvx = duy = dvy = 0.0
+    if (k >= 0 or mapped) and look.uv_index.shape[0] > 0:
         uvs, uv_index = look.uvs, look.uv_index
         u, vv = point_uv(t, b0, b1, b2, uvs, uv_index)
         # the footprint: where the rays ``reach`` of a column and a row on meet the plane
@@ -290,9 +323,10 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         ux, vx = point_uv(t, e0, e1, e2, uvs, uv_index)
         e0, e1, e2 = _weights(coef, x, y + reach, perspective)
         uy, vy = point_uv(t, e0, e1, e2, uvs, uv_index)
-        tr, tg, tb = filtered(look.texels, look.levels, look.meta, look.sums, k, u, vv, ux - u, vx - vv, uy - u,
-                                 vy - vv)
-        cr, cg, cb = cr * tr, cg * tg, cb * tb
+        dux, dvx, duy, dvy = ux - u, vx - vv, uy - u, vy - vv
+        if k >= 0:
+            tr, tg, tb = filtered(look.texels, look.levels, look.meta, look.sums, k, u, vv, dux, dvx, duy, dvy)
+            cr, cg, cb = cr * tr, cg * tg, cb * tb
     s = 1.0
     if light > 0:
         rx = ray[0] + x * ray[3] + y * ray[6]
@@ -303,13 +337,18 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         if light == 2:
             cr, cg, cb = cr * s, cg * s, cb * s
         elif light == 3:
-            cr, cg, cb = _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look)
+            cr, cg, cb = _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look,
+                              (u, vv, dux, dvx, duy, dvy) if mapped else (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     return cr, cg, cb, s
 
 
-def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look):  # pragma: no cover - runs compiled
+def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look, uvd):  # pragma: no cover - runs compiled
     """Linear ``(r, g, b)`` radiance of triangle ``t`` at weights ``b`` with base colour ``c``
-    seen along the ray ``r`` (from the camera) under ``look.lights`` (:func:`_shade_point`)."""
+    seen along the ray ``r`` (from the camera) under ``look.lights`` (:func:`_shade_point`);
+    ``uvd``: the point's ``(u, v)`` and its footprint's UV steps along the column and row,
+    where the face has material maps (``u`` -1.0: none), each filtered over it like the colour:
+    metallic (B) and roughness (G) times the factors, the normal map in the face's tangent
+    frame (Gram-Schmidt against the shading normal), the emissive texture times the factor."""
     fx, fy, fz = normals[t, 0], normals[t, 1], normals[t, 2]
     if look.snormal_index.shape[0] > 0:
         sn, si = look.snormals, look.snormal_index
@@ -324,16 +363,52 @@ def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look):  # pragma: no co
             nx, ny, nz = fx, fy, fz
     else:
         nx, ny, nz = fx, fy, fz
+    m = look.metallic[t] if look.metallic.shape[0] > 0 else DEFAULT_METALLIC
+    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
+    er = eg = eb = 0.0
+    if look.emissive.shape[0] > 0:
+        er, eg, eb = look.emissive[t, 0], look.emissive[t, 1], look.emissive[t, 2]
+    if uvd[0] != -1.0:
+        u, vv, dux, dvx, duy, dvy = uvd
+        mr, nm, em = look.maps[t, 0], look.maps[t, 1], look.maps[t, 2]
+        if mr >= 0:
+            _, g_, b_ = filtered(look.texels, look.levels, look.meta, look.sums, mr, u, vv, dux, dvx, duy, dvy)
+            rough, m = rough * g_, m * b_
+        if em >= 0:
+            e0, e1, e2 = filtered(look.texels, look.levels, look.meta, look.sums, em, u, vv, dux, dvx, duy, dvy)
+            er, eg, eb = er * e0, eg * e1, eb * e2
+        if nm >= 0 and look.tangents.shape[0] > 0:
+            tx_, ty_, tz_ = filtered(look.texels, look.levels, look.meta, look.sums, nm, u, vv, dux, dvx, duy, dvy)
+            scale = look.normal_scale[t] if look.normal_scale.shape[0] > 0 else 1.0
+            nx, ny, nz = _mapped_normal(nx, ny, nz, look.tangents, t, (2.0 * tx_ - 1.0) * scale,
+                                        (2.0 * ty_ - 1.0) * scale, 2.0 * tz_ - 1.0)
     norm = math.sqrt(rx * rx + ry * ry + rz * rz)
     vx, vy, vz = -rx / norm, -ry / norm, -rz / norm
     if fx * vx + fy * vy + fz * vz < 0.0:       # seen from behind: lit on the side seen
         nx, ny, nz = -nx, -ny, -nz
-    m = look.metallic[t] if look.metallic.shape[0] > 0 else DEFAULT_METALLIC
-    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
     lr, lg, lb = lit_radiance(cr, cg, cb, m, rough, nx, ny, nz, vx, vy, vz, look.lights)
-    if look.emissive.shape[0] > 0:
-        lr, lg, lb = lr + look.emissive[t, 0], lg + look.emissive[t, 1], lb + look.emissive[t, 2]
-    return lr, lg, lb
+    return lr + er, lg + eg, lb + eb
+
+
+def _mapped_normal(nx, ny, nz, tangents, t, x, y, z):  # pragma: no cover - runs compiled
+    """The unit normal ``x T + y B + z N`` of a normal map's tangent-space value ``(x, y, z)``
+    at shading normal ``N``: ``T`` the face's ``dP/du`` made orthogonal to ``N``, ``B`` =
+    ``N × T`` turned to the side of ``dP/dv`` (v up the image: glTF's +Y)."""
+    ax, ay, az = tangents[t, 0], tangents[t, 1], tangents[t, 2]
+    d = ax * nx + ay * ny + az * nz
+    ax, ay, az = ax - d * nx, ay - d * ny, az - d * nz
+    length = math.sqrt(ax * ax + ay * ay + az * az)
+    if not length > 1e-20:
+        return nx, ny, nz
+    ax, ay, az = ax / length, ay / length, az / length
+    bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
+    if bx * tangents[t, 3] + by * tangents[t, 4] + bz * tangents[t, 5] < 0.0:
+        bx, by, bz = -bx, -by, -bz
+    ox, oy, oz = x * ax + y * bx + z * nx, x * ay + y * by + z * ny, x * az + y * bz + z * nz
+    length = math.sqrt(ox * ox + oy * oy + oz * oz)
+    if not length > 0.0:
+        return nx, ny, nz
+    return ox / length, oy / length, oz / length
 
 
 def _mark_edges(view, frame, f, pts, patch, normals, light, face_mode, steps, perspective, box, edge,
@@ -624,7 +699,7 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
             at[elist[k, 0], elist[k, 1]] = -1
 
 
-_HELPERS = (headlight, lit_radiance, _lit, *HELPERS, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
+_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _lit, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
             _depth_at, _q_plane, _ray_steps, _joined, _plane_depth, _continuous, _weights, _shade_point,
             _pixel_ray, _square_clip, _clip_span, _mark_edges, _shade_interior, _neighbourhood, _edges_by_y,
             _strip_span, _relative, _add_part, _alpha_test, _merge, _rasterize_edges, _resolve_edges)

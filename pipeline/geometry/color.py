@@ -71,7 +71,11 @@ class Appearance:
     each corner's row (both empty: the face normals, flat facets); ``metallic`` and
     ``roughness`` (F,) float32 per face (empty: :data:`~pipeline.geometry.brdf.DEFAULT_METALLIC`,
     :data:`~pipeline.geometry.brdf.DEFAULT_ROUGHNESS`); ``emissive`` (F, 3) float32 linear
-    radiance added unlit (empty: none).
+    radiance added unlit (empty: none); ``maps`` (F, 3) int32 each face's
+    ``metallicRoughnessTexture``, ``normalTexture`` and ``emissiveTexture`` (indices of
+    ``textures``, -1 none; empty: none at all), sampled at the same UVs, and ``normal_scale``
+    (F,) float32 the normal texture's ``scale`` (empty: 1); ``linear``: the indices of the
+    textures that hold linear data (metallic-roughness, normals), not sRGB colour.
     """
 
     colors: np.ndarray
@@ -91,6 +95,9 @@ class Appearance:
     metallic: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     roughness: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     emissive: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    maps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
+    normal_scale: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    linear: tuple = ()
 
     def __post_init__(self):
         self.textures = tuple(rgba(t) for t in self.textures)

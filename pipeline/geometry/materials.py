@@ -41,8 +41,12 @@ from .color import DEFAULT_COLOR, GL_WRAPS, Appearance
 from .srgb import SRGB8_TO_LINEAR
 
 
+MAPS = ("metallicRoughnessTexture", "normalTexture", "emissiveTexture")   # Appearance.maps' columns
+
+
 def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tuple = (0, 0),
-               colours: bool = True, no_kd: frozenset = frozenset(), usable: frozenset | None = None):
+               colours: bool = True, no_kd: frozenset = frozenset(), usable: frozenset | None = None,
+               extras: dict | None = None):
     """``(vertices (V, 3) float64, faces (F, 3) int64, Appearance)`` of a trimesh ``Scene``:
     every triangle geometry placed by its node's transform, in the graph's order.
     ``linear_vertex_colors``: the file's vertex colours are linear (glTF), not sRGB;
@@ -50,14 +54,26 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
     (the Appearance is None); ``no_kd``: the names of OBJ materials whose MTL has no ``Kd``
     (their texture as it is, not trimesh's default diffuse 0.4); ``usable``: when given, the
     names of the only materials used, any other being the default material (a material file
-    was :class:`Unusable`)."""
+    was :class:`Unusable`); ``extras``: what trimesh does not keep of a glTF's materials, by
+    material name (:func:`gltf_material_extras`)."""
     import trimesh
 
     verts, faces, colors, color_index, uvs, uv_index, face_texture = [], [], [], [], [], [], []
     alphas, modes, cutoffs = [], [], []
-    pbr, normals, normal_index, smooth, nn = [], [], [], False, 0   # what a light rig reads
-    textures: dict[int, int] = {}    # id of a trimesh image -> its index
+    pbr, normals, normal_index, smooth, nn, scales = [], [], [], False, 0, []   # what a light rig reads
+    textures: dict[tuple, int] = {}    # (id of a trimesh image, linear data?) -> its index
     images, colored, nv, nc, nu = [], False, 0, 0, 0
+    face_maps, linear = [], []
+
+    def texture_index(image, data: bool, name) -> int:
+        key = (id(image), data)
+        if key not in textures:
+            textures[key] = len(images)
+            images.append(_texture_array(image, path, name))
+            if data:
+                linear.append(textures[key])
+        return textures[key]
+
     for node in scene.graph.nodes_geometry:
         transform, name = scene.graph[node]
         g = scene.geometry.get(name)
@@ -76,27 +92,29 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         normal_index.append(f + nn if part_normals is not None else np.full_like(f, -1))
         nn += len(normals[-1])
         mat = getattr(g.visual, "material", None)
-        pbr.append(np.repeat(np.asarray([_pbr(mat if usable is None or getattr(mat, "name", None) in usable
-                                              else None)], np.float32), len(f), axis=0))
+        mat = mat if usable is None or getattr(mat, "name", None) in usable else None
+        pbr.append(np.repeat(np.asarray([_pbr(mat, extras)], np.float32), len(f), axis=0))
         col, rows, has_colour, image, uv, alpha, mode, cutoff = _part_colour(g, linear_vertex_colors, no_kd, usable)
+        maps = [getattr(mat, key, None) if uv is not None and getattr(g.visual, "kind", None) == "texture" else None
+                for key in MAPS]
         colored |= has_colour or mode != 0
         colors.append(col)
         alphas.append(alpha)
         modes.append(np.full(len(f), mode, np.int8))
         cutoffs.append(np.full(len(f), cutoff, np.float32))
         color_index.append(rows + nc)
-        if image is not None and uv is not None:
-            key = id(image)
-            if key not in textures:
-                textures[key] = len(images)
-                images.append(_texture_array(image, path, getattr(getattr(g.visual, "material", None), "name", None)))
+        name = getattr(mat, "name", None)
+        if (image is not None or any(m is not None for m in maps)) and uv is not None:
             uvs.append(np.asarray(uv, np.float32))
             uv_index.append(f + nu)
-            face_texture.append(np.full(len(f), textures[key], np.int32))
+            face_texture.append(np.full(len(f), -1 if image is None else texture_index(image, False, name), np.int32))
             nu += len(uv)
         else:
             uv_index.append(np.zeros_like(f))
             face_texture.append(np.full(len(f), -1, np.int32))
+        face_maps.append(np.tile(np.array([-1 if m is None else texture_index(m, key != "emissiveTexture", name)
+                                           for key, m in zip(MAPS, maps)], np.int32), (len(f), 1)))
+        scales.append(np.full(len(f), _normal_scale(mat, extras), np.float32))
         nc += len(col)
     if not faces:
         points = sum(len(g.vertices) for g in scene.geometry.values() if isinstance(g, trimesh.PointCloud))
@@ -121,20 +139,50 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         look.face_texture = np.concatenate(face_texture)
         look.textures = tuple(images)
         look.wraps = (tuple(wrap),) * len(images)
+        look.linear = tuple(linear)
+        maps = np.concatenate(face_maps)
+        if (maps >= 0).any():
+            look.maps = maps
+            scale = np.concatenate(scales)
+            look.normal_scale = scale if (scale != 1).any() else np.zeros(0, np.float32)
     return v, f, look
 
 
-def _pbr(mat) -> tuple:
+def gltf_material_extras(header: dict) -> dict:
+    """``{material name: {"normal_scale", "emissive_strength"}}`` of a glTF's materials whose
+    names are unique: the ``normalTexture.scale`` and ``KHR_materials_emissive_strength``
+    that trimesh does not keep."""
+    mats = [m for m in header.get("materials", []) if isinstance(m, dict)]
+    names = [m.get("name") for m in mats]
+    out = {}
+    for m in mats:
+        if not isinstance(m.get("name"), str) or names.count(m["name"]) != 1:
+            continue
+        scale = (m.get("normalTexture") or {}).get("scale", 1.0)
+        strength = ((m.get("extensions") or {}).get("KHR_materials_emissive_strength") or {}).get("emissiveStrength",
+                                                                                                 1.0)
+        out[m["name"]] = {"normal_scale": float(scale) if isinstance(scale, (int, float)) else 1.0,
+                          "emissive_strength": float(strength) if isinstance(strength, (int, float)) else 1.0}
+    return out
+
+
+def _normal_scale(mat, extras: dict | None) -> float:
+    return ((extras or {}).get(getattr(mat, "name", None)) or {}).get("normal_scale", 1.0)
+
+
+def _pbr(mat, extras: dict | None = None) -> tuple:
     """``(metallic, roughness, emissive r, g, b)`` of a trimesh material: glTF's
     ``metallicFactor``, ``roughnessFactor`` (1 where the file says nothing, as the spec's
-    defaults) and ``emissiveFactor``; any other material (OBJ, PLY) or none the defaults of
-    :mod:`pipeline.geometry.brdf`, not emissive."""
+    defaults) and ``emissiveFactor`` (× ``KHR_materials_emissive_strength`` from ``extras``);
+    any other material (OBJ, PLY) or none the defaults of :mod:`pipeline.geometry.brdf`, not
+    emissive."""
     if mat is None or not hasattr(mat, "baseColorFactor"):
         return DEFAULT_METALLIC, DEFAULT_ROUGHNESS, 0.0, 0.0, 0.0
     metallic = 1.0 if getattr(mat, "metallicFactor", None) is None else float(mat.metallicFactor)
     rough = 1.0 if getattr(mat, "roughnessFactor", None) is None else float(mat.roughnessFactor)
     em = getattr(mat, "emissiveFactor", None)
     em = np.zeros(3) if em is None else np.asarray(em, np.float64).reshape(-1)[:3]
+    em = em * ((extras or {}).get(getattr(mat, "name", None)) or {}).get("emissive_strength", 1.0)
     return (min(max(metallic, 0.0), 1.0), min(max(rough, 0.0), 1.0), *np.clip(em, 0.0, None).tolist())
 
 

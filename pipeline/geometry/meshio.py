@@ -485,7 +485,7 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False, strict: boo
         raise MeshError(path, f"trimesh cannot read it: {type(e).__name__}: {e}") from None
     v, f, look = materials.scene_mesh(scene, path, linear_vertex_colors=fmt in ("glb", "gltf"),
                                       wrap=materials.gltf_wrap(header), colours=appearance, no_kd=no_kd,
-                                      usable=usable)
+                                      usable=usable, extras=materials.gltf_material_extras(header))
     if look is not None:
         look.fallbacks = tuple(str(u) for u in unusable)
     return v, f, look

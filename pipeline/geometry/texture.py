@@ -37,6 +37,7 @@ from .srgb import srgb_to_linear
 
 MAX_ROWS = 12       # texel rows a footprint spans in the level it is summed in, at most (docs/conventions.md)
 LINEAR16 = np.round(srgb_to_linear(np.arange(256) / 255.0) * 65535.0).astype(np.uint16)   # 8-bit sRGB -> uint16 linear
+DATA16 = (np.arange(256) * 257).astype(np.uint16)   # 8-bit linear data (metallic-roughness, normals) -> uint16
 
 
 def level_sizes(h: int, w: int) -> list[tuple[int, int]]:
@@ -117,8 +118,10 @@ def _halve(cur, h, w, ws, wt):  # pragma: no cover - runs compiled
 _pyramid_kernel = lazy_njit(_pyramid_loop, helpers=(_halve,))
 
 
-def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def pack_pyramids(textures, wraps, linear=()) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(texels, levels, meta, sums)`` for the kernels: every level of every texture's pyramid
+    (the textures whose indices are in ``linear`` hold linear data, not sRGB colour: their
+    bytes scaled, not decoded)
     in one flat uint16 array; ``levels`` (L, 4) int64 rows ``offset, height, width, sums
     offset``; ``meta`` (T, 4) int64 rows ``first level row, number of levels, wrap_s,
     wrap_t``; ``sums``: every level's row running sums in one flat uint32 array
@@ -137,8 +140,8 @@ def pack_pyramids(textures, wraps) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     for k, (tex, wrap) in enumerate(zip(textures, wraps)):
         first, count = meta[k, 0], meta[k, 1]
         end = levels[first + count - 1, 0] + levels[first + count - 1, 1] * levels[first + count - 1, 2] * 4
-        _pyramid_kernel()(np.ascontiguousarray(tex, np.uint8), LINEAR16, int(wrap[0]), int(wrap[1]),
-                          texels[levels[first, 0]:end])
+        _pyramid_kernel()(np.ascontiguousarray(tex, np.uint8), DATA16 if k in linear else LINEAR16, int(wrap[0]),
+                          int(wrap[1]), texels[levels[first, 0]:end])
         for row in range(first, first + count):
             o, a, b, so = levels[row]
             _sums_kernel()(texels[o:o + a * b * 4].reshape(a, b, 4), sums[so:so + (a + 3) // 4 * 4 * (b + 1) * 3])

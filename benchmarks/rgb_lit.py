@@ -44,10 +44,16 @@ def over_grey(rgba: np.ndarray) -> np.ndarray:
     return (rgba[..., :3] * a + 128 * (1 - a) + 0.5).astype(np.uint8)
 
 
-def crop(img: np.ndarray, r: int, c: int, half: int = 12, zoom: int = 4) -> np.ndarray:
+def crop(img: np.ndarray, r: int, c: int, zoom: int = 4) -> np.ndarray:
+    """The (H, W) image's square about (r, c) of side H / ``zoom``, enlarged ``zoom`` times
+    (nearest), on grey to the image's size."""
     h, w = img.shape[:2]
+    half = h // (2 * zoom)
     r, c = min(max(r, half), h - half), min(max(c, half), w - half)
-    return np.repeat(np.repeat(img[r - half:r + half, c - half:c + half], zoom, 0), zoom, 1)
+    big = np.repeat(np.repeat(img[r - half:r + half, c - half:c + half], zoom, 0), zoom, 1)
+    out = np.full_like(img, 128)
+    out[:big.shape[0], :big.shape[1]] = big
+    return out
 
 
 def main():
@@ -89,8 +95,7 @@ def main():
             lum = trio[1].astype(float).sum(-1) * (ref1[0, ..., 3] == 255)
             r, c = np.unravel_index(np.argmax(lum), lum.shape)
             zoom = [crop(t, r, c) for t in trio[1:]]
-            strip = np.concatenate(trio + zoom, axis=1) if zoom[0].shape[0] == a.size else np.concatenate(trio, 1)
-            rows.append(strip)
+            rows.append(np.concatenate(trio + zoom, axis=1))
     if a.figure and rows:
         import io
 

@@ -194,9 +194,13 @@ def test_a_fallback_is_in_the_objects_table_the_manifest_the_card_and_the_log(tm
     spec = DataSpec(rig=SMALL, channels=("depth", "rgb"), points=0)
     lines = []
     m, _ = build(root, tmp_path / "out", spec, log=lines.append)
-    rows = {r["object_id"]: r for r in SplitReader(tmp_path / "out").objects(["object_id", "missing_materials"])}
+    rows = {r["object_id"]: r for r in SplitReader(tmp_path / "out").objects(["object_id", "missing_materials",
+                                                                                "unread_material"])}
     assert rows["chair_model.obj"]["missing_materials"] == ["material library model.mtl: not found beside the mesh"]
     assert rows["fuze.obj"]["missing_materials"] == []
+    # what of fuze.obj.mtl nothing reads (its Ka, Ks, Tr, illum and Ns lines): named, not dropped
+    assert rows["fuze.obj"]["unread_material"] == ["MTL Ka", "MTL Ks", "MTL Ns", "MTL Tr", "MTL illum"]
+    assert rows["chair_model.obj"]["unread_material"] == []
     assert m["missing_materials"] == [{"object_id": "chair_model.obj", "source": "chair_model.obj",
                                        "missing": rows["chair_model.obj"]["missing_materials"]}]
     warned = [x for x in lines if x.startswith("warning:")]

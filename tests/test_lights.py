@@ -19,6 +19,7 @@ from pipeline.geometry.render import make_renderer
 from pipeline.geometry.rig import Rig
 
 from .conftest import ROOT, sample_files
+from .test_collections import edited_glb
 from .raycast_reference import agreement, gltf_brdf, lit_assets as _lit_assets, reference_rgba
 
 
@@ -137,3 +138,38 @@ def test_a_rig_of_ones_own_round_trips_through_the_record():
     assert lights_array(spec.rgb_shading).tolist() == [[0.0, 0.0, 1.0, 3.0, 3.0, 3.0]]
     with pytest.raises(ValueError, match="antialias"):
         DataSpec(channels=("depth", "rgb"), rgb_shading="four-suns", antialias=False)
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+def test_a_gltf_s_maps_factors_and_extensions_are_read_or_named(tmp_path):
+    """AlphaBlendModeTest.glb has metallic-roughness, normal and occlusion textures; its JSON
+    given a normal scale, an emissive factor with KHR_materials_emissive_strength, and
+    KHR_texture_transform in extensionsUsed."""
+    src = DUCK.parent / "AlphaBlendModeTest.glb"
+
+    def edit(h):
+        for m in h["materials"]:
+            if "normalTexture" in m:
+                m["normalTexture"]["scale"] = 0.5
+            m["emissiveFactor"] = [0.5, 0.25, 0.0]
+            m.setdefault("extensions", {})["KHR_materials_emissive_strength"] = {"emissiveStrength": 2.0}
+        h["extensionsUsed"] = ["KHR_materials_emissive_strength", "KHR_texture_transform"]
+
+    v, f, look = load_mesh(edited_glb(src, tmp_path / "maps.glb", edit), appearance=True)
+    mr, nm, em = look.maps.T
+    assert (mr >= 0).any() and (nm >= 0).any()
+    assert set(mr[mr >= 0]) | set(nm[nm >= 0]) <= set(look.linear)          # linear data, not sRGB
+    assert not set(look.face_texture[look.face_texture >= 0]) & set(look.linear)   # base colour stays sRGB
+    assert np.allclose(look.normal_scale[nm >= 0], 0.5)
+    assert np.allclose(look.emissive, [1.0, 0.5, 0.0])
+    assert look.unread == ("extension KHR_texture_transform", "occlusionTexture (no ambient light)")
+    plain = load_mesh(src, appearance=True)[2]
+    assert len(plain.emissive) == 0 and len(plain.normal_scale) == 0
+    # what the maps do under the rig: the same faces lit with the maps differ from without them
+    v = normalize(v, f)[0]
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS, cutout=look.cutout())
+    with_maps = render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS)
+    look.maps = np.zeros((0, 3), np.int32)
+    assert (render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS) != with_maps).any()
+    assert np.array_equal(render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS),
+                          render_rgb(depth, ids, v, f, plain, RIG, "none", views=VIEWS))

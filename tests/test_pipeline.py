@@ -64,7 +64,7 @@ def test_parquet_schema_and_metadata(built):
     t = pq.read_table(out / m["shards"][0]["objects"])
     assert t.column_names == ["object_id", "class_name", "label", "split", "source", "source_sha256", "voxels",
                               "entropy", "norm_scale", "norm_offset", "source_to_unit", "missing_materials",
-                              "points"]   # the default: 2048 points
+                              "unread_material", "points"]   # the default: 2048 points
     meta = json.loads(pq.ParquetFile(out / m["shards"][0]["objects"]).metadata.metadata[b"more_data"])
     assert meta["schema_version"] == 2 and meta["rows"] == 3 and meta["config"] == m["config"]
     v = pq.read_table(out / m["shards"][0]["views"])

@@ -57,7 +57,8 @@ def _features(kind: str, classes: list[str], n_views: int, channels=("depth",), 
     return base + [{"name": "norm_scale", "dtype": "float64"},
                    {"name": "norm_offset", "list": "float64", "length": 3},
                    {"name": "source_to_unit", "list": "float64", "length": 16},
-                   {"name": "missing_materials", "list": "string"}, *extra]
+                   {"name": "missing_materials", "list": "string"}, {"name": "unread_material", "list": "string"},
+                   *extra]
 
 
 def _same(manifests: dict[str, dict]) -> dict:
@@ -145,7 +146,8 @@ duckdb.sql("SELECT label, count(*) FROM '{prefix[s0]}views-*.parquet' GROUP BY l
                  "the whole transform from the mesh file's own frame (a glTF's or a +Y-up file's turn to +Z up "
                  "included), unit cube point = M · (file point, 1); `missing_materials` (a list of text): the "
                  "material files (MTL, textures) that were missing or could not be decoded, whose surfaces have "
-                 "the default material (empty for most objects)") if v2 else ""
+                 "the default material (empty for most objects); `unread_material` (a list of text): what of the "
+                 "material files nothing reads (`MTL Ks`, `extension KHR_texture_transform`, …)") if v2 else ""
     shading = shading_text(p.get("rgb_shading", "none"))
     alpha = ("alpha the share of the pixel's square that the object covers (255 inside, 0 on the background; "
              "colour and alpha straight, not premultiplied)" if p.get("antialias", False)

@@ -6,6 +6,7 @@ One tar per shard of the split (same objects, same order), one sample per object
                             norm_scale, norm_offset, and the cameras (schema 2 shards):
                             source_to_unit (4, 4 rows: unit = M @ (file point, 1)),
                             missing_materials (the material files not used),
+                            unread_material (what of the materials nothing reads),
                             projection, intrinsics [fx, fy, cx, cy], poses (n_views, 16),
                             depth_near, depth_far, metric_depth_unit (with metric_depth)
     <key>.cls               the label as text
@@ -101,6 +102,7 @@ def write_sample(tar: tarfile.TarFile, reader: SplitReader, obj: dict, views: li
         v0 = views[0]
         meta.update(norm_scale=float(obj["norm_scale"]), norm_offset=np.asarray(obj["norm_offset"]).tolist(),
                     source_to_unit=source_to_unit(obj).tolist(), missing_materials=list(obj.get("missing_materials") or []),
+                    unread_material=list(obj.get("unread_material") or []),
                     projection=v0["projection"], intrinsics=[float(v0[k]) for k in ("fx", "fy", "cx", "cy")],
                     poses=[np.asarray(v["pose"], np.float64).reshape(16).tolist() for v in views],
                     depth_near=[float(v["depth_near"]) for v in views], depth_far=[float(v["depth_far"]) for v in views])

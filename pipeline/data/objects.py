@@ -19,7 +19,7 @@ from .shards import ObjectRow, Reject
 
 # the rendered content of an object (what pack stores); the other columns come from its entry
 CONTENT = ("voxels", "entropy", "norm_scale", "norm_offset", "png", "depth_near", "depth_far", "channels", "points",
-           "source_to_unit", "missing_materials")
+           "source_to_unit", "missing_materials", "unread_material")
 
 
 def _pngs(name: str, pngs: list[bytes]) -> dict:
@@ -41,7 +41,8 @@ def pack(r: ObjectRow) -> dict:
            "range": np.stack([r.depth_near, r.depth_far]).astype(np.float32),
            "channel_names": np.array(sorted(r.channels), dtype=str), **_pngs("png", r.png),
            "source_to_unit": np.asarray(r.source_to_unit, np.float64).reshape(4, 4),
-           "missing_materials": np.array(list(r.missing_materials), dtype=str)}
+           "missing_materials": np.array(list(r.missing_materials), dtype=str),
+           "unread_material": np.array(list(r.unread_material), dtype=str)}
     for c in sorted(r.channels):
         out.update(_pngs(f"channel_{c}", r.channels[c]))
     if r.points is not None:
@@ -57,7 +58,8 @@ def unpack(z, **columns) -> ObjectRow:
                      depth_near=rng[0].copy(), depth_far=rng[1].copy(),
                      channels={str(c): _unpngs(z, f"channel_{c}") for c in z["channel_names"]},
                      points=z["points"].copy() if "points" in z.files else None,
-                     source_to_unit=z["source_to_unit"].copy(), missing_materials=z["missing_materials"].tolist())
+                     source_to_unit=z["source_to_unit"].copy(), missing_materials=z["missing_materials"].tolist(),
+                     unread_material=z["unread_material"].tolist() if "unread_material" in z.files else [])
 
 
 def save_partial(path: Path, r: ObjectRow | Reject, entry: dict) -> None:

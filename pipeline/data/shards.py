@@ -70,6 +70,7 @@ class ObjectRow:
     points: np.ndarray | None = None   # (n_points, 6) float32 x, y, z, nx, ny, nz (render.points > 0)
     source_to_unit: np.ndarray = field(default_factory=lambda: np.eye(4))   # (4, 4) float64: unit = M @ (file point, 1)
     missing_materials: list = field(default_factory=list)   # material files not used: "texture a.png: not found …"
+    unread_material: list = field(default_factory=list)     # what of the materials nothing reads: "MTL Ks", …
 
 
 @dataclass
@@ -82,7 +83,7 @@ class Reject:
 
 
 OBJECT_COLUMNS = ("object_id", "class_name", "label", "split", "source", "source_sha256", "voxels", "entropy",
-                  "norm_scale", "norm_offset", "source_to_unit", "missing_materials")
+                  "norm_scale", "norm_offset", "source_to_unit", "missing_materials", "unread_material")
 # the camera of a view (the same for every object: the rig's) and its depth range
 CAMERA_COLUMNS = ("projection", "fx", "fy", "cx", "cy", "pose", "depth_near", "depth_far")
 VIEW_COLUMNS = ("object_id", "label", "view", "ring", "azimuth", "depth", "entropy", *CAMERA_COLUMNS)
@@ -226,7 +227,8 @@ class ShardWriter:
                                  else np.zeros((0, 3), np.float64))
         arrays["source_to_unit"] = (np.stack(obj_cols["source_to_unit"]).reshape(-1, 4, 4).astype(np.float64) if rows
                                     else np.zeros((0, 4, 4), np.float64))
-        arrays["missing_materials"] = np.array(["\n".join(m) for m in obj_cols["missing_materials"]], dtype=str)
+        for key in ("missing_materials", "unread_material"):
+            arrays[key] = np.array(["\n".join(m) for m in obj_cols[key]], dtype=str)
         arrays["label"] = np.asarray(obj_cols["label"], np.int32)
         arrays["voxels"] = (np.stack([np.frombuffer(b, np.uint8) for b in obj_cols["voxels"]]) if rows
                             else np.zeros((0, meta["voxel_bytes"]), np.uint8))
@@ -272,7 +274,7 @@ def _objects_schema(n_views: int, points: int = 0):
         ("source", pa.string()), ("source_sha256", pa.string()), ("voxels", pa.binary()),
         ("entropy", pa.list_(pa.float32(), n_views)), ("norm_scale", pa.float64()),
         ("norm_offset", pa.list_(pa.float64(), 3)), ("source_to_unit", pa.list_(pa.float64(), 16)),
-        ("missing_materials", pa.list_(pa.string())), *extra,
+        ("missing_materials", pa.list_(pa.string())), ("unread_material", pa.list_(pa.string())), *extra,
     ])
 
 
@@ -443,7 +445,7 @@ class SplitReader:
     def objects(self, columns: list[str] | None = None) -> Iterator[dict]:
         """One dict per object: the object columns, ``voxels`` unpacked to (56,56,56) bool,
         ``entropy`` a (60,) float32 array, ``points`` (when the build has them) an
-        (n_points, 6) float32 array, ``source_to_unit`` (4, 4), ``missing_materials`` a list of str."""
+        (n_points, 6) float32 array, ``source_to_unit`` (4, 4), ``missing_materials`` and ``unread_material`` lists of str."""
         for batch in self.batches("objects", columns):
             for i in range(len(batch["object_id"])):
                 row = {k: batch[k][i] for k in batch}
@@ -455,8 +457,9 @@ class SplitReader:
                     row[POINTS_COLUMN] = np.asarray(row[POINTS_COLUMN], np.float32).reshape(-1, 6)
                 if "source_to_unit" in row:
                     row["source_to_unit"] = np.asarray(row["source_to_unit"], np.float64).reshape(4, 4)
-                if isinstance(row.get("missing_materials"), str):     # NPZ: one string, a line per file
-                    row["missing_materials"] = row["missing_materials"].split("\n") if row["missing_materials"] else []
+                for key in ("missing_materials", "unread_material"):
+                    if isinstance(row.get(key), str):     # NPZ: one string, a line per file
+                        row[key] = row[key].split("\n") if row[key] else []
                 yield row
 
     def views(self, decode: bool = True, columns: list[str] | None = None) -> Iterator[dict]:

@@ -100,7 +100,8 @@ def process_entry(root: str, entry: dict, spec: DataSpec, threads: int = 1,
                      png=png_stack(obj.depth), depth_near=obj.near, depth_far=obj.far,
                      channels={c: png_stack(images, fast=True) for c, images in obj.channels.items()},
                      points=obj.points, source_to_unit=obj.transform @ turn4(source_turn(path, entry.get("up") or "z")),
-                     missing_materials=list(look[0].fallbacks) if look else [])
+                     missing_materials=list(look[0].fallbacks) if look else [],
+                     unread_material=list(look[0].unread) if look else [])
 
 
 def shard_meta(chunk_meta: dict, rejects: list[Reject], rows: int, fallbacks: list[dict] | None = None) -> dict:

@@ -75,7 +75,9 @@ class Appearance:
     ``metallicRoughnessTexture``, ``normalTexture`` and ``emissiveTexture`` (indices of
     ``textures``, -1 none; empty: none at all), sampled at the same UVs, and ``normal_scale``
     (F,) float32 the normal texture's ``scale`` (empty: 1); ``linear``: the indices of the
-    textures that hold linear data (metallic-roughness, normals), not sRGB colour.
+    textures that hold linear data (metallic-roughness, normals), not sRGB colour; ``unread``:
+    what of the material files nothing reads (``"MTL Ks"``, ``"extension KHR_texture_transform"``),
+    named in the object's record.
     """
 
     colors: np.ndarray
@@ -98,6 +100,7 @@ class Appearance:
     maps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
     normal_scale: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     linear: tuple = ()
+    unread: tuple = ()
 
     def __post_init__(self):
         self.textures = tuple(rgba(t) for t in self.textures)

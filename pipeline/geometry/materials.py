@@ -29,6 +29,7 @@ import json
 import os
 import re
 import struct
+from collections import namedtuple
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import unquote
@@ -431,20 +432,30 @@ def glb_with_header(data: bytes, header: dict) -> bytes:
     return data[:8] + struct.pack("<I", 12 + len(body)) + body
 
 
-def check_mtl_textures(data: bytes, path: Path, resolver) -> tuple[frozenset, list[Unusable], frozenset | None]:
-    """``(materials with a map_Kd and no Kd, unusable files, the usable materials)`` of an OBJ:
-    every material library it names (``mtllib``) and every ``map_Kd`` texture in them,
-    checked to be beside the mesh and to decode. The usable materials (None when every file
-    is): those defined by a library that was read, with a texture that was (any other, such
-    as the one trimesh makes up for a ``usemtl`` of a missing library, gets the default)."""
+MtlCheck = namedtuple("MtlCheck", "no_kd unusable usable unread")
+MtlCheck.__doc__ = """What :func:`check_mtl_textures` found: the materials with a ``map_Kd`` and
+no ``Kd``, the :class:`Unusable` files, the usable materials (None: every one) and the MTL
+statements that nothing reads (``("MTL Ks", "MTL illum")``)."""
+MTL_READ = ("newmtl", "Kd", "map_Kd")
+GLTF_READ = ("KHR_draco_mesh_compression", "KHR_materials_emissive_strength")   # extensions read
+
+
+def check_mtl_textures(data: bytes, path: Path, resolver) -> MtlCheck:
+    """The :class:`MtlCheck` of an OBJ: every material library it names (``mtllib``) and every
+    ``map_Kd`` texture in them, checked to be beside the mesh and to decode. The usable
+    materials (None when every file is): those defined by a library that was read, with a
+    texture that was (any other, such as the one trimesh makes up for a ``usemtl`` of a
+    missing library, gets the default)."""
     text = data.decode("utf-8", "replace")
-    no_kd, fallback, bad, defined = set(), set(), [], set()
+    no_kd, fallback, bad, defined, unread = set(), set(), [], set(), set()
     for lib in re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
         blob, why = read_beside(lib, resolver)
         if blob is None:
             bad.append(Unusable("material library", lib, why))
             continue
-        for block in re.split(r"^\s*newmtl\s+", blob.decode("utf-8", "replace"), flags=re.M)[1:]:
+        mtl = blob.decode("utf-8", "replace")
+        unread |= {k for k in re.findall(r"^\s*([A-Za-z_]\w*)", mtl, re.M) if k not in MTL_READ}
+        for block in re.split(r"^\s*newmtl\s+", mtl, flags=re.M)[1:]:
             name = block.split("\n", 1)[0].strip()
             defined.add(name)
             if re.search(r"^\s*map_Kd\s", block, re.M) and not re.search(r"^\s*Kd\s", block, re.M):
@@ -458,7 +469,27 @@ def check_mtl_textures(data: bytes, path: Path, resolver) -> tuple[frozenset, li
                     problem = Unusable("texture", tname, why)
                     bad += [] if problem in bad else [problem]
                     fallback.add(name)
-    return frozenset(no_kd), bad, (frozenset(defined - fallback) if bad else None)
+    return MtlCheck(frozenset(no_kd), bad, (frozenset(defined - fallback) if bad else None),
+                    tuple(f"MTL {k}" for k in sorted(unread)))
+
+
+def gltf_unread(header: dict) -> tuple[str, ...]:
+    """What of a glTF's materials nothing reads: its extensions but :data:`GLTF_READ`
+    (``"extension KHR_texture_transform"``), an ``occlusionTexture`` (it darkens ambient light
+    only, and no rig has any), texture coordinate sets other than 0, the file's ``TANGENT``."""
+    out = [f"extension {e}" for e in sorted(set(header.get("extensionsUsed") or [])) if e not in GLTF_READ]
+    mats = [m for m in header.get("materials") or [] if isinstance(m, dict)]
+    if any("occlusionTexture" in m for m in mats):
+        out.append("occlusionTexture (no ambient light)")
+    infos = [m.get(k) for m in mats for k in ("normalTexture", "emissiveTexture")]
+    infos += [(m.get("pbrMetallicRoughness") or {}).get(k) for m in mats
+              for k in ("baseColorTexture", "metallicRoughnessTexture")]
+    if any(isinstance(i, dict) and i.get("texCoord", 0) != 0 for i in infos):
+        out.append("texCoord other than 0 (TEXCOORD_0 used)")
+    prims = [p for m in header.get("meshes") or [] if isinstance(m, dict) for p in m.get("primitives") or []]
+    if any(isinstance(p, dict) and "TANGENT" in (p.get("attributes") or {}) for p in prims):
+        out.append("TANGENT (tangents from the UVs)")
+    return tuple(out)
 
 
 def read_beside(name: str, resolver) -> tuple[bytes | None, str]:

@@ -470,13 +470,14 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False, strict: boo
         raise MeshError(path, f"the file requires the glTF extension{'s' * (len(unhonoured) > 1)} "
                               f"{', '.join(unhonoured)}, which this reader does not support "
                               f"(supported: {', '.join(GLTF_EXTENSIONS)})")
-    no_kd, usable, unusable = frozenset(), None, []
+    no_kd, usable, unusable, unread = frozenset(), None, [], ()
     if appearance and fmt in ("glb", "gltf"):
         unusable, defaulted = materials.check_gltf_images(header, data, path, resolver)
+        unread = materials.gltf_unread(header)
         if defaulted and not strict:
             data = materials.without_materials(data, header, defaulted)
     elif appearance and fmt == "obj":
-        no_kd, unusable, usable = materials.check_mtl_textures(data, path, resolver)
+        no_kd, unusable, usable, unread = materials.check_mtl_textures(data, path, resolver)
     if strict and unusable:
         raise MeshError(path, f"{unusable[0]} (strict: a material file that cannot be used rejects the object)")
     try:
@@ -488,6 +489,7 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False, strict: boo
                                       usable=usable, extras=materials.gltf_material_extras(header))
     if look is not None:
         look.fallbacks = tuple(str(u) for u in unusable)
+        look.unread = unread
     return v, f, look
 
 

@@ -378,6 +378,7 @@ def mapped(faces, uvs, base, maps: dict, **material) -> Appearance:
 def lit_assets(off_path) -> dict:
     """{name: (vertices, faces, Appearance)}: the suite's lit assets (a ModelNet OFF ``off_path`` the faceted one)."""
     return {"smooth metallic sphere": smooth_sphere({"metallic": 1.0, "roughness": 0.3}),
+            "sharp metallic sphere": smooth_sphere({"metallic": 1.0, "roughness": 0.05}),
             "textured dielectric sphere": smooth_sphere({"metallic": 0.0, "roughness": 0.5}, texture=squares(256, 16)),
             "emissive rough sphere": smooth_sphere({"metallic": 0.2, "roughness": 0.9, "emissive": (0.1, 0.0, 0.05)}),
             "faceted ModelNet mesh": faceted(off_path),

@@ -31,7 +31,7 @@ VIEWS = [0, 14, 26, 40]
 DUCK = ROOT.parent / "shared" / "corpus" / "trimesh-models" / "Duck.glb"
 
 
-@pytest.mark.parametrize("name", ["smooth metallic sphere", "textured dielectric sphere", "emissive rough sphere",
+@pytest.mark.parametrize("name", ["smooth metallic sphere", "sharp metallic sphere", "textured dielectric sphere", "emissive rough sphere",
                                   "faceted ModelNet mesh", "normal-mapped card",
                                   "metal-roughness textured sphere"])
 def test_four_suns_is_the_area_average_of_the_reference(name):
@@ -44,6 +44,23 @@ def test_four_suns_is_the_area_average_of_the_reference(name):
     unlit = agreement(render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS), ref, cover)
     assert unlit["mae"] > 10, unlit                 # the check can fail: the albedo does not pass it
     assert np.array_equal(ours[..., 3], render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS)[..., 3])
+
+
+def test_a_highlight_narrower_than_a_pixel_is_averaged_not_point_sampled():
+    """Roughness 0.05 (alpha 0.0025 rad) on a sphere whose normal turns by 0.02 rad a pixel: one
+    sample at each centre missed the reference's highlight pixels by up to 151/255; averaged
+    over the pixel, the worst interior pixel is within 48."""
+    from scipy import ndimage
+
+    v, f, look = lit_assets()["sharp metallic sphere"]
+    ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lights=FOUR_SUNS)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    ours = render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS)
+    inner = np.stack([ndimage.binary_erosion(m, structure=np.ones((3, 3)), border_value=0) for m in cover >= 1])
+    worst = np.abs(ours[..., :3].astype(int) - ref[..., :3]).max(-1)[inner]
+    assert worst.max() <= 48 and (worst > 24).sum() <= 4, np.sort(worst)[-8:]
+    g = agreement(ours, ref, cover)
+    assert g["mae"] <= 0.5 and g["within8"] >= 0.99, g
 
 
 @pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")

@@ -66,7 +66,7 @@ import numpy as np
 from ..core.jit import lazy_njit
 from . import texture
 from .attributes import point_alpha, point_colour, point_uv
-from .brdf import DEFAULT_METALLIC, DEFAULT_ROUGHNESS, lit_radiance
+from .brdf import DEFAULT_METALLIC, DEFAULT_ROUGHNESS, MIN_ROUGHNESS, lit_radiance
 from .coverage import (COLOUR_EDGE, DEPTH_STEP, GEOMETRY_EDGE, MAX_PARTS, SAMPLES, TILES, Edges, Fragments,  # noqa: F401
                        Grid, Parts, _add_part, _alpha_test, _clip_span, _edges_by_y, _merge, _rasterize_edges,
                        _relative, _square_clip, _strip_span, sample_grid)
@@ -77,6 +77,8 @@ from .srgb import ENCODE_FROM, ENCODE_START, encode8
 from .texture import HELPERS, filtered
 
 STEPS = ("classify", "interior", "rasterize", "exact", "resolve")   # the kernel's steps, in order (``upto``)
+LIGHT_SAMPLES, MAX_LIGHT_SAMPLES = 4, 16   # a highlight narrower than a pixel: its light over 4² to 16² points
+SPECULAR_STEP = 0.004                       # ... where its GGX term changes by more than this across the pixel
 
 Mesh = namedtuple("Mesh", "v f patch distinct normals")
 Mesh.__doc__ = """The normalized mesh: ``v`` (V, 3), ``f`` (F, 3) int64, each face's surface
@@ -337,9 +339,88 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         if light == 2:
             cr, cg, cb = cr * s, cg * s, cb * s
         elif light == 3:
-            cr, cg, cb = _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look,
-                              (u, vv, dux, dvx, duy, dvy) if mapped else (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            uvd = (u, vv, dux, dvx, duy, dvy) if mapped else (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            ns = _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, look)
+            if ns > 0:
+                # a highlight narrower than the square: the light averaged over ns × ns points of it
+                ar = ag = ab = 0.0
+                for i in range(ns):
+                    for j in range(ns):
+                        sx = x + reach * ((j + 0.5) / ns - 0.5)
+                        sy = y + reach * ((i + 0.5) / ns - 0.5)
+                        w0, w1, w2 = _weights(coef, sx, sy, perspective)
+                        lr, lg, lb = _lit(t, w0, w1, w2, cr, cg, cb, ray[0] + sx * ray[3] + sy * ray[6],
+                                          ray[1] + sx * ray[4] + sy * ray[7], ray[2] + sx * ray[5] + sy * ray[8],
+                                          normals, look, uvd)
+                        ar, ag, ab = ar + lr, ag + lg, ab + lb
+                k2 = 1.0 / (ns * ns)
+                cr, cg, cb = ar * k2, ag * k2, ab * k2
+            else:
+                cr, cg, cb = _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look, uvd)
     return cr, cg, cb, s
+
+
+def _corner_normal(t, w0, w1, w2, look):  # pragma: no cover - runs compiled
+    """The corner normals of triangle ``t`` mixed at weights ``w`` (not normalized)."""
+    sn, si = look.snormals, look.snormal_index
+    i0, i1, i2 = si[t, 0], si[t, 1], si[t, 2]
+    return (w0 * sn[i0, 0] + w1 * sn[i1, 0] + w2 * sn[i2, 0], w0 * sn[i0, 1] + w1 * sn[i1, 1] + w2 * sn[i2, 1],
+            w0 * sn[i0, 2] + w1 * sn[i1, 2] + w2 * sn[i2, 2])
+
+
+def _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, look):  # pragma: no cover - compiled
+    """How many points a side (0: one, the centre) the light of the square ``reach`` wide about
+    (x, y) on triangle ``t`` is averaged over: where the shading normal turns across the
+    square (smooth normals only; ``theta``: the most its corners' normals differ from the
+    centre's) by more than a quarter of the lobe's width ``alpha`` and some light's GGX term
+    ``D E / 4`` differs by more than ``SPECULAR_STEP`` between the centre and the corners (a
+    highlight, or the heavy tail of a narrow one, changes across the pixel): ``LIGHT_SAMPLES``
+    to ``MAX_LIGHT_SAMPLES`` points a side, two per lobe width."""
+    if look.snormal_index.shape[0] == 0 or look.lights.shape[0] == 0:
+        return 0
+    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
+    a = max(rough, MIN_ROUGHNESS) ** 2
+    a2 = a * a
+    norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+    vx, vy, vz = -rx / norm, -ry / norm, -rz / norm
+    side = 1.0 if normals[t, 0] * vx + normals[t, 1] * vy + normals[t, 2] * vz >= 0.0 else -1.0
+    pts = np.empty((5, 3))
+    for k in range(5):
+        if k == 4:
+            w0, w1, w2 = b0, b1, b2
+        else:
+            w0, w1, w2 = _weights(coef, x + (0.5 if k & 1 else -0.5) * reach, y + (0.5 if k & 2 else -0.5) * reach,
+                                  perspective)
+        mx, my, mz = _corner_normal(t, w0, w1, w2, look)
+        ml = math.sqrt(mx * mx + my * my + mz * mz)
+        if not ml > 0.0:
+            return 0
+        pts[k, 0], pts[k, 1], pts[k, 2] = side * mx / ml, side * my / ml, side * mz / ml
+    worst = 1.0
+    for k in range(4):
+        worst = min(worst, pts[k, 0] * pts[4, 0] + pts[k, 1] * pts[4, 1] + pts[k, 2] * pts[4, 2])
+    theta = math.acos(max(min(worst, 1.0), -1.0))
+    if not theta > 0.25 * a:
+        return 0
+    for i in range(look.lights.shape[0]):
+        lx, ly, lz = look.lights[i, 0], look.lights[i, 1], look.lights[i, 2]
+        hx, hy, hz = lx + vx, ly + vy, lz + vz
+        hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if not hn > 0.0:
+            continue
+        e = max(look.lights[i, 3], look.lights[i, 4], look.lights[i, 5]) * 0.25
+        lo, hi = np.inf, 0.0
+        for k in range(5):
+            if pts[k, 0] * lx + pts[k, 1] * ly + pts[k, 2] * lz <= 0.0:
+                d = 0.0
+            else:
+                nh = max(pts[k, 0] * hx + pts[k, 1] * hy + pts[k, 2] * hz, 0.0) / hn
+                q = nh * nh * (a2 - 1.0) + 1.0
+                d = a2 / (math.pi * q * q)
+            lo, hi = min(lo, d), max(hi, d)
+        if (hi - lo) * e > SPECULAR_STEP:
+            return min(MAX_LIGHT_SAMPLES, max(LIGHT_SAMPLES, int(math.ceil(2.0 * theta / a))))
+    return 0
 
 
 def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look, uvd):  # pragma: no cover - runs compiled
@@ -351,11 +432,7 @@ def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look, uvd):  # pragma: 
     frame (Gram-Schmidt against the shading normal), the emissive texture times the factor."""
     fx, fy, fz = normals[t, 0], normals[t, 1], normals[t, 2]
     if look.snormal_index.shape[0] > 0:
-        sn, si = look.snormals, look.snormal_index
-        i0, i1, i2 = si[t, 0], si[t, 1], si[t, 2]
-        nx = b0 * sn[i0, 0] + b1 * sn[i1, 0] + b2 * sn[i2, 0]
-        ny = b0 * sn[i0, 1] + b1 * sn[i1, 1] + b2 * sn[i2, 1]
-        nz = b0 * sn[i0, 2] + b1 * sn[i1, 2] + b2 * sn[i2, 2]
+        nx, ny, nz = _corner_normal(t, b0, b1, b2, look)
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
         if length > 0.0:
             nx, ny, nz = nx / length, ny / length, nz / length
@@ -699,7 +776,7 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
             at[elist[k, 0], elist[k, 1]] = -1
 
 
-_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _lit, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
+_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _corner_normal, _sharp, _lit, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
             _depth_at, _q_plane, _ray_steps, _joined, _plane_depth, _continuous, _weights, _shade_point,
             _pixel_ray, _square_clip, _clip_span, _mark_edges, _shade_interior, _neighbourhood, _edges_by_y,
             _strip_span, _relative, _add_part, _alpha_test, _merge, _rasterize_edges, _resolve_edges)

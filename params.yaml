@@ -54,8 +54,10 @@ render:             # stage: render
                     # normals, shaded, mask, rgb (the surface's colour), from the same raster pass (docs/shards.md "Cameras and channels")
   points: 2048      # surface points with outward normals per object, the objects column points
                     # (area-weighted, seeded by the mesh's sha256; 0: none) - docs/shards.md "Points"
-  rgb_shading: none # the rgb channel's light: none (the albedo) or headlight (the shaded channel's
-                    # Lambertian term, in linear light) - docs/conventions.md "Colour"
+  rgb_shading: none # the rgb channel's light: none (the albedo), headlight (the shaded channel's
+                    # Lambertian term, in linear light), four-suns (the Objaverse-XL script's suns)
+                    # or a list of {direction: [x, y, z], irradiance: E, colour: [r, g, b]}
+                    # through the glTF BRDF - docs/conventions.md "Light"
   antialias: true   # rgb and shaded as area averages (mip-mapped textures, 8x8 samples where an edge
                     # crosses, alpha = coverage); false: one point sample per pixel - docs/conventions.md "Colour"
   strict: false     # a material file that cannot be used (missing MTL, texture) rejects the object; false: its

@@ -85,10 +85,12 @@ Mesh.__doc__ = """The normalized mesh: ``v`` (V, 3), ``f`` (F, 3) int64, each fa
 ``patch`` (F,) int64 (:func:`surface_patches`), ``distinct`` (F,) bool (False: a coincident
 copy of an earlier face), unit face ``normals`` (F, 3)."""
 Look = namedtuple("Look", "colors color_index alphas uvs uv_index face_texture face_mode cutoff texels levels meta "
-                         "sums snormals snormal_index metallic roughness emissive maps normal_scale tangents lights")
+                         "sums snormals snormal_index metallic roughness emissive maps normal_scale tangents spread lights")
 Look.__doc__ = """An :class:`~pipeline.geometry.color.Appearance` as arrays (empty where it has
 none) with its textures packed (:func:`pipeline.geometry.texture.pack_pyramids`), each face's
-``tangents`` (F, 6) ``dP/du, dP/dv`` (:func:`face_tangents`; (0, 6) without a normal map) and
+``tangents`` (F, 6) ``dP/du, dP/dv`` (:func:`face_tangents`; (0, 6) without a normal map), the
+angle ``spread`` (F,) its corner normals make at most with their mean (:func:`normal_spread`;
+(0,) without corner normals or a rig) and
 the ``lights`` (L, 6) of a light rig (:func:`pipeline.geometry.lights.lights_array`; (0, 6): none)."""
 Frame = namedtuple("Frame", "ids depth behind")
 Frame.__doc__ = """The rasterizer's output: ``ids`` (N, H, W) int32 the triangle behind each
@@ -121,14 +123,15 @@ def edge_neighbours(faces: np.ndarray) -> np.ndarray:
 
 
 def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, look,
-                    face_normals: np.ndarray | None = None) -> np.ndarray:
+                    rig: bool = False) -> np.ndarray:
     """(F,) int64: the patch of each triangle, the connected parts of the mesh whose colour is
     continuous: triangles joined across an edge (``adjacent``, by vertex position ``weld``)
     with the same texture and alpha mode and the same colour and texture coordinates at both
     corners of the edge (a UV seam, a material border or a crease of face colours splits them).
-    With ``face_normals`` (F, 3) (under a light rig) the shading normal must continue too: the
-    same corner normals (``look.normal_index``), or, for a mesh without them, face normals
-    within 1e-6 (a crease of flat facets splits them), and the same material."""
+    Under a light rig (``rig``) the material must be the same too, and the
+    shading normal continue where the mesh has corner normals (``look.normal_index``: the same
+    at both corners); a mesh of flat facets is split at its creases pixel by pixel instead
+    (:func:`_joined`)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -140,18 +143,15 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
     ok = q >= 0
     t, e, q = t[ok], e[ok], q[ok]
     per_faces = [look.face_texture, look.face_mode]
-    if face_normals is not None:
+    if rig:
         per_faces += [look.metallic, look.roughness, *(np.asarray(look.emissive).T if len(look.emissive) else ())]
-        if not len(look.normal_index):
-            keep = np.abs(face_normals[t] - face_normals[q]).max(axis=1) <= 1e-6
-            t, e, q = t[keep], e[keep], q[keep]
     for per_face in per_faces:
         if len(per_face):
             keep = np.asarray(per_face)[t] == np.asarray(per_face)[q]
             t, e, q = t[keep], e[keep], q[keep]
     wq = weld[f[q]]                                   # (E, 3) the neighbour's corners by position
     sampled = np.asarray(look.face_texture) >= 0 if len(look.face_texture) else np.zeros(n, bool)
-    if face_normals is not None and len(look.maps):
+    if rig and len(look.maps):
         sampled = sampled | (np.asarray(look.maps) >= 0).any(axis=1)
         per_faces += list(np.asarray(look.maps).T) + ([look.normal_scale] if len(look.normal_scale) else [])
     for step in (0, 1):
@@ -160,7 +160,7 @@ def surface_patches(faces: np.ndarray, weld: np.ndarray, adjacent: np.ndarray, l
         j = np.argmax(wq == weld[at][:, None], axis=1)
         same = np.ones(len(t), bool)
         pairs = [(look.color_index, look.colors), (look.uv_index, look.uvs)]
-        if face_normals is not None:
+        if rig:
             pairs.append((look.normal_index, look.normals))
         for index, values in pairs:
             if len(index):
@@ -196,7 +196,7 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     distinct = np.zeros(len(f), np.bool_)      # the first of coincident triangles (the same three corners)
     distinct[np.unique(np.sort(weld[f], axis=1), axis=0, return_index=True)[1]] = True
     normals = np.ascontiguousarray(normals, np.float64)
-    mesh = Mesh(v, f, surface_patches(f, weld, adjacent, look, normals if lights is not None else None), distinct,
+    mesh = Mesh(v, f, surface_patches(f, weld, adjacent, look, lights is not None), distinct,
                 normals)
     fx, fy, cx, cy = rig.intrinsics()
     cam = Camera(np.ascontiguousarray(poses[:, :3, :3], np.float64), np.ascontiguousarray(poses[:, :3, 3], np.float64),
@@ -235,6 +235,17 @@ def face_tangents(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, uv_i
     return np.ascontiguousarray(np.hstack([dpdu, dpdv]))
 
 
+def normal_spread(normals: np.ndarray, normal_index: np.ndarray) -> np.ndarray:
+    """(F,) float64 the largest angle (radians) between a triangle's corner normals and their
+    mean: 0 for a flat facet, and an upper bound on how far its interpolated normal turns."""
+    n = np.asarray(normals, np.float64)[np.asarray(normal_index, np.int64)]          # (F, 3, 3)
+    mean = n.sum(axis=1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+    unit = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+    cos = np.clip(np.einsum("fkc,fc->fk", unit, mean), -1.0, 1.0)
+    return np.ascontiguousarray(np.arccos(cos.min(axis=1)))
+
+
 def kernel_look(look, packed=None, lights=None, vertices=None, faces=None) -> Look:
     """The :class:`Look` of an :class:`~pipeline.geometry.color.Appearance` (``packed``: its
     :func:`~pipeline.geometry.texture.pack_pyramids`, computed here when None) under ``lights``
@@ -242,6 +253,8 @@ def kernel_look(look, packed=None, lights=None, vertices=None, faces=None) -> Lo
     a normal map (:func:`face_tangents`)."""
     maps = getattr(look, "maps", None)
     tangents = np.zeros((0, 6))
+    spread = (normal_spread(look.normals, look.normal_index) if lights is not None and len(look.normal_index)
+              else np.zeros(0))
     if lights is not None and maps is not None and len(maps) and (np.asarray(maps)[:, 1] >= 0).any():
         tangents = face_tangents(vertices, faces, look.uvs, look.uv_index)
     texels, levels, meta, sums = (texture.pack_pyramids(look.textures, look.wraps, getattr(look, "linear", ()))
@@ -257,18 +270,27 @@ def kernel_look(look, packed=None, lights=None, vertices=None, faces=None) -> Lo
                 arr(look.normal_index, np.int32, (0, 3)), arr(look.metallic, np.float32),
                 arr(look.roughness, np.float32), arr(look.emissive, np.float32, (0, 3)),
                 arr(getattr(look, "maps", None), np.int32, (0, 3)), arr(getattr(look, "normal_scale", None), np.float32),
-                tangents, arr(lights, np.float64, (0, 6)))
+                tangents, spread, arr(lights, np.float64, (0, 6)))
 
 
-def _joined(t, q, patch, normals, light, rx, ry, rz):  # pragma: no cover - runs compiled
+def _joined(t, q, patch, normals, light, rx, ry, rz, look):  # pragma: no cover - runs compiled
     """Whether triangles ``t`` and ``q`` (-1: none) seen by neighbour pixels have one continuous
     colour: the same patch, and, under the headlight (``light`` 1 or 2), shades within 1/510
-    along the ray ``(rx, ry, rz)`` (the depths: :func:`_continuous`); under a rig (3) the patch
-    says it (its shading normal continues: :func:`surface_patches`)."""
+    along the ray ``(rx, ry, rz)`` (the depths: :func:`_continuous`); under a rig (3), where
+    the mesh has corner normals, the patch says it (its shading normal continues:
+    :func:`surface_patches`), else (flat facets) the light on a white surface of each face's
+    material along the ray within 1/510 in every channel."""
     if t < 0 or q < 0 or patch[t] != patch[q]:
         return False
-    if light == 0 or light == 3:
+    if light == 0:
         return True
+    if light == 3:
+        if look.snormal_index.shape[0] > 0:
+            return True
+        none = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        t1, t2, t3 = _lit(t, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, rx, ry, rz, normals, look, none)
+        q1, q2, q3 = _lit(q, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, rx, ry, rz, normals, look, none)
+        return max(abs(t1 - q1), abs(t2 - q2), abs(t3 - q3)) <= 1.0 / 510.0
     norm = math.sqrt(rx * rx + ry * ry + rz * rz)
     s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
     s2 = headlight((normals[q, 0] * rx + normals[q, 1] * ry + normals[q, 2] * rz) / norm)
@@ -368,6 +390,25 @@ def _corner_normal(t, w0, w1, w2, look):  # pragma: no cover - runs compiled
             w0 * sn[i0, 2] + w1 * sn[i1, 2] + w2 * sn[i2, 2])
 
 
+def _unit_normal(t, w0, w1, w2, side, look):  # pragma: no cover - runs compiled
+    """The unit corner-normal mix of triangle ``t`` at weights ``w``, times ``side`` (zeros when
+    it vanishes)."""
+    mx, my, mz = _corner_normal(t, w0, w1, w2, look)
+    ml = math.sqrt(mx * mx + my * my + mz * mz)
+    if not ml > 0.0:
+        return 0.0, 0.0, 0.0
+    return side * mx / ml, side * my / ml, side * mz / ml
+
+
+def _ggx(nx, ny, nz, lx, ly, lz, hx, hy, hz, a2):  # pragma: no cover - runs compiled
+    """GGX's ``D`` at unit normal ``n`` and unit half vector ``h`` (0 where ``n . l <= 0``)."""
+    if nx * lx + ny * ly + nz * lz <= 0.0:
+        return 0.0
+    nh = max(nx * hx + ny * hy + nz * hz, 0.0)
+    q = nh * nh * (a2 - 1.0) + 1.0
+    return a2 / (math.pi * q * q)
+
+
 def _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, look):  # pragma: no cover - compiled
     """How many points a side (0: one, the centre) the light of the square ``reach`` wide about
     (x, y) on triangle ``t`` is averaged over: where the shading normal turns across the
@@ -380,45 +421,41 @@ def _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, l
         return 0
     rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
     a = max(rough, MIN_ROUGHNESS) ** 2
-    a2 = a * a
+    if not 2.0 * look.spread[t] > 0.25 * a:      # the triangle's normal turns too little anywhere in it
+        return 0
     norm = math.sqrt(rx * rx + ry * ry + rz * rz)
     vx, vy, vz = -rx / norm, -ry / norm, -rz / norm
     side = 1.0 if normals[t, 0] * vx + normals[t, 1] * vy + normals[t, 2] * vz >= 0.0 else -1.0
-    pts = np.empty((5, 3))
-    for k in range(5):
-        if k == 4:
-            w0, w1, w2 = b0, b1, b2
-        else:
-            w0, w1, w2 = _weights(coef, x + (0.5 if k & 1 else -0.5) * reach, y + (0.5 if k & 2 else -0.5) * reach,
-                                  perspective)
-        mx, my, mz = _corner_normal(t, w0, w1, w2, look)
-        ml = math.sqrt(mx * mx + my * my + mz * mz)
-        if not ml > 0.0:
-            return 0
-        pts[k, 0], pts[k, 1], pts[k, 2] = side * mx / ml, side * my / ml, side * mz / ml
-    worst = 1.0
-    for k in range(4):
-        worst = min(worst, pts[k, 0] * pts[4, 0] + pts[k, 1] * pts[4, 1] + pts[k, 2] * pts[4, 2])
+    cx, cy, cz = _unit_normal(t, b0, b1, b2, side, look)
+    half = 0.5 * reach
+    w0, w1, w2 = _weights(coef, x - half, y - half, perspective)
+    ax, ay, az = _unit_normal(t, w0, w1, w2, side, look)
+    w0, w1, w2 = _weights(coef, x + half, y + half, perspective)
+    dx, dy, dz = _unit_normal(t, w0, w1, w2, side, look)
+    w0, w1, w2 = _weights(coef, x + half, y - half, perspective)
+    bx, by, bz = _unit_normal(t, w0, w1, w2, side, look)
+    w0, w1, w2 = _weights(coef, x - half, y + half, perspective)
+    ex, ey, ez = _unit_normal(t, w0, w1, w2, side, look)
+    worst = min(ax * cx + ay * cy + az * cz, dx * cx + dy * cy + dz * cz, bx * cx + by * cy + bz * cz,
+                ex * cx + ey * cy + ez * cz)
     theta = math.acos(max(min(worst, 1.0), -1.0))
     if not theta > 0.25 * a:
         return 0
+    a2 = a * a
     for i in range(look.lights.shape[0]):
         lx, ly, lz = look.lights[i, 0], look.lights[i, 1], look.lights[i, 2]
         hx, hy, hz = lx + vx, ly + vy, lz + vz
         hn = math.sqrt(hx * hx + hy * hy + hz * hz)
         if not hn > 0.0:
             continue
+        hx, hy, hz = hx / hn, hy / hn, hz / hn
+        d0 = _ggx(cx, cy, cz, lx, ly, lz, hx, hy, hz, a2)
+        d1 = _ggx(ax, ay, az, lx, ly, lz, hx, hy, hz, a2)
+        d2 = _ggx(bx, by, bz, lx, ly, lz, hx, hy, hz, a2)
+        d3 = _ggx(dx, dy, dz, lx, ly, lz, hx, hy, hz, a2)
+        d4 = _ggx(ex, ey, ez, lx, ly, lz, hx, hy, hz, a2)
         e = max(look.lights[i, 3], look.lights[i, 4], look.lights[i, 5]) * 0.25
-        lo, hi = np.inf, 0.0
-        for k in range(5):
-            if pts[k, 0] * lx + pts[k, 1] * ly + pts[k, 2] * lz <= 0.0:
-                d = 0.0
-            else:
-                nh = max(pts[k, 0] * hx + pts[k, 1] * hy + pts[k, 2] * hz, 0.0) / hn
-                q = nh * nh * (a2 - 1.0) + 1.0
-                d = a2 / (math.pi * q * q)
-            lo, hi = min(lo, d), max(hi, d)
-        if (hi - lo) * e > SPECULAR_STEP:
+        if (max(d0, d1, d2, d3, d4) - min(d0, d1, d2, d3, d4)) * e > SPECULAR_STEP:
             return min(MAX_LIGHT_SAMPLES, max(LIGHT_SAMPLES, int(math.ceil(2.0 * theta / a))))
     return 0
 
@@ -488,7 +525,7 @@ def _mapped_normal(nx, ny, nz, tangents, t, x, y, z):  # pragma: no cover - runs
     return ox / length, oy / length, oz / length
 
 
-def _mark_edges(view, frame, f, pts, patch, normals, light, face_mode, steps, perspective, box, edge,
+def _mark_edges(view, frame, f, pts, patch, normals, light, look, steps, perspective, box, edge,
                 coef):  # pragma: no cover - runs compiled
     """``edge`` (H, W) int8 over the rows and columns ``box`` (r_lo, r_hi, c_lo, c_hi) of view
     ``view``: the kind of edge at both ends of each link (to the right, down-left, down,
@@ -500,6 +537,7 @@ def _mark_edges(view, frame, f, pts, patch, normals, light, face_mode, steps, pe
     ids, depth = frame.ids, frame.depth
     h, w = ids.shape[1], ids.shape[2]
     r_lo, r_hi, c_lo, c_hi = box
+    face_mode = look.face_mode
     has_mode = face_mode.shape[0] > 0
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
@@ -521,7 +559,7 @@ def _mark_edges(view, frame, f, pts, patch, normals, light, face_mode, steps, pe
                 if t < 0 or q < 0 or not _continuous(t, q, depth[view, r, c], depth[view, rr, cc], r, c, rr, cc, f,
                                                      pts, perspective, coef):
                     kind = GEOMETRY_EDGE
-                elif not _joined(t, q, patch, normals, light, rx, ry, rz):
+                elif not _joined(t, q, patch, normals, light, rx, ry, rz, look):
                     kind = COLOUR_EDGE
                 else:
                     continue
@@ -713,7 +751,7 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
         box = (max(r_lo - 1, 0), min(r_hi + 1, h - 1), max(c_lo - 1, 0), min(c_hi + 1, w - 1))
         if upto < 1:
             continue
-        _mark_edges(view, frame, mesh.f, pts, mesh.patch, mesh.normals, light, look.face_mode, steps, perspective, box,
+        _mark_edges(view, frame, mesh.f, pts, mesh.patch, mesh.normals, light, look, steps, perspective, box,
                     edge, coef)
         if upto < 2:
             continue
@@ -776,7 +814,7 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
             at[elist[k, 0], elist[k, 1]] = -1
 
 
-_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _corner_normal, _sharp, _lit, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
+_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _corner_normal, _unit_normal, _ggx, _sharp, _lit, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
             _depth_at, _q_plane, _ray_steps, _joined, _plane_depth, _continuous, _weights, _shade_point,
             _pixel_ray, _square_clip, _clip_span, _mark_edges, _shade_interior, _neighbourhood, _edges_by_y,
             _strip_span, _relative, _add_part, _alpha_test, _merge, _rasterize_edges, _resolve_edges)

@@ -95,8 +95,15 @@ def rig_lights(shading) -> tuple | None:
 
 
 def lights_array(lights) -> np.ndarray:
-    """(L, 6) float64 rows ``lx, ly, lz, E r, E g, E b`` (the kernels' layout) of ``lights``."""
-    return np.array([[*l.direction, *(l.irradiance * c for c in l.colour)] for l in lights], np.float64).reshape(-1, 6)
+    """(L, 6) float64 rows ``lx, ly, lz, E r, E g, E b`` (the kernels' layout) of ``lights``,
+    lights of one direction summed into one row (the BRDF is linear in the light: ``four-suns``'
+    key and rim are one row)."""
+    rows: dict[tuple, list] = {}
+    for l in lights:
+        row = rows.setdefault(tuple(l.direction), [0.0, 0.0, 0.0])
+        for k, c in enumerate(l.colour):
+            row[k] += l.irradiance * c
+    return np.array([[*d, *e] for d, e in rows.items()], np.float64).reshape(-1, 6)
 
 
 def as_record(shading):

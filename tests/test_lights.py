@@ -190,3 +190,19 @@ def test_a_gltf_s_maps_factors_and_extensions_are_read_or_named(tmp_path):
     assert (render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS) != with_maps).any()
     assert np.array_equal(render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS),
                           render_rgb(depth, ids, v, f, plain, RIG, "none", views=VIEWS))
+
+
+def test_the_object_cache_the_record_and_the_card_key_on_the_light():
+    from pipeline.data.card import shading_text
+    from pipeline.data.fingerprint import object_config
+
+    own = [{"direction": [1, 0, 0], "irradiance": 2.0}]
+    specs = {s: DataSpec(channels=("depth", "rgb"), rgb_shading=s) for s in ("none", "headlight", "four-suns")}
+    specs["own"] = DataSpec(channels=("depth", "rgb"), rgb_shading=own)
+    assert len({object_config(s) for s in specs.values()}) == 4
+    assert object_config(DataSpec(channels=("depth", "rgb"), rgb_shading=tuple(check_shading(own)))) == \
+        object_config(specs["own"])
+    text = shading_text(specs["four-suns"].params()["rgb_shading"])
+    assert "four-suns" in text and "toward (-0.5, -0.5, 0.7071) at irradiance 1.257" in text
+    assert "toward (1, 0, 0) at irradiance 2" in shading_text(specs["own"].params()["rgb_shading"])
+    assert shading_text("none").startswith("unlit (the albedo)")

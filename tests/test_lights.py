@@ -4,6 +4,7 @@ own evaluation of the BRDF (tests/raycast_reference.py); the rig's checks; what 
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -206,3 +207,35 @@ def test_the_object_cache_the_record_and_the_card_key_on_the_light():
     assert "four-suns" in text and "toward (-0.5, -0.5, 0.7071) at irradiance 1.257" in text
     assert "toward (1, 0, 0) at irradiance 2" in shading_text(specs["own"].params()["rgb_shading"])
     assert shading_text("none").startswith("unlit (the albedo)")
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+def test_the_nerf_export_carries_the_lit_rgb_and_the_card_its_lights(tmp_path):
+    """A split of the Duck built under four-suns: its shards hold the lit rgb (not the albedo
+    build's), the NeRF frames are those bytes, and the dataset card names the lights."""
+    from PIL import Image
+
+    from pipeline.data.card import write_split_card
+    from pipeline.data.layouts import ExportRequest, export_layout
+    from pipeline.data.shards import SplitReader
+
+    from .test_collections import build, listing
+
+    listed = listing(tmp_path, ["Duck.glb"])
+    rig = Rig(image_size=32)
+    rgb, manifest = {}, {}
+    for s in ("none", "four-suns"):
+        manifest[s] = build(listed, tmp_path / s, DataSpec(rig=rig, channels=("depth", "rgb"), points=0,
+                                                           rgb_shading=s))[0]
+        rgb[s] = {int(v["view"]): v["rgb"] for v in SplitReader(tmp_path / s).views()}
+    assert all(np.array_equal(rgb["none"][k][..., 3], rgb["four-suns"][k][..., 3]) for k in rgb["none"])
+    assert any((rgb["none"][k][..., :3] != rgb["four-suns"][k][..., :3]).any() for k in rgb["none"])
+    export_layout(tmp_path / "four-suns", tmp_path / "nerf", ExportRequest("nerf", nerf_depth=False, nerf_mask=False), jobs=1, progress=False)
+    scene = next((tmp_path / "nerf").rglob("transforms.json")).parent
+    frames = json.loads((scene / "transforms.json").read_text())["frames"]
+    for frame in frames[::11]:
+        image = np.asarray(Image.open(scene / frame["file_path"]))
+        assert any(np.array_equal(image, x) for x in rgb["four-suns"].values())
+    card = write_split_card(tmp_path / "four-suns", manifest["four-suns"]).read_text()
+    assert "four-suns: toward (-0.5, -0.5, 0.7071) at irradiance 1.257" in card
+    assert "four-suns" not in write_split_card(tmp_path / "none", manifest["none"]).read_text()

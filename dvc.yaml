@@ -20,9 +20,11 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -56,9 +58,11 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -110,12 +114,14 @@ stages:
         - pipeline/geometry/__init__.py
         - pipeline/geometry/antialias.py
         - pipeline/geometry/attributes.py
+        - pipeline/geometry/brdf.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
         - pipeline/geometry/coverage.py
         - pipeline/geometry/depth.py
         - pipeline/geometry/entropy.py
+        - pipeline/geometry/lights.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/normalize.py
@@ -165,11 +171,13 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -206,12 +214,14 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -251,11 +261,13 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -332,11 +344,13 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -431,11 +445,13 @@ stages:
         - pipeline/geometry/__init__.py
         - pipeline/geometry/antialias.py
         - pipeline/geometry/attributes.py
+        - pipeline/geometry/brdf.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
         - pipeline/geometry/coverage.py
         - pipeline/geometry/depth.py
+        - pipeline/geometry/lights.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
@@ -528,11 +544,13 @@ stages:
         - pipeline/geometry/__init__.py
         - pipeline/geometry/antialias.py
         - pipeline/geometry/attributes.py
+        - pipeline/geometry/brdf.py
         - pipeline/geometry/cameras.py
         - pipeline/geometry/channels.py
         - pipeline/geometry/color.py
         - pipeline/geometry/coverage.py
         - pipeline/geometry/depth.py
+        - pipeline/geometry/lights.py
         - pipeline/geometry/materials.py
         - pipeline/geometry/meshio.py
         - pipeline/geometry/raster.py
@@ -622,11 +640,13 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -704,11 +724,13 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py
@@ -789,12 +811,14 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/normalize.py
@@ -883,12 +907,14 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/cameras.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
       - pipeline/geometry/depth.py
       - pipeline/geometry/entropy.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/normalize.py
@@ -990,9 +1016,11 @@ stages:
       - pipeline/geometry/__init__.py
       - pipeline/geometry/antialias.py
       - pipeline/geometry/attributes.py
+      - pipeline/geometry/brdf.py
       - pipeline/geometry/channels.py
       - pipeline/geometry/color.py
       - pipeline/geometry/coverage.py
+      - pipeline/geometry/lights.py
       - pipeline/geometry/materials.py
       - pipeline/geometry/meshio.py
       - pipeline/geometry/raster.py

@@ -8,7 +8,8 @@ in one process, then an end-to-end ``render_split`` of each.
     python benchmarks/channels.py TEXTURED --split train     # a <class>/<split>/ tree of .glb, .obj + .mtl ...
     python benchmarks/channels.py --textured --no-split       # the textured assets of benchmarks/rgb_peer.py
 
-The per-object figures load each mesh anew every time (its textures decoded once per load).
+The per-object figures load each mesh anew every time (its textures decoded once per load); the
+builds are taken in turn within each repeat, the best of the repeats kept.
 """
 
 import argparse
@@ -29,19 +30,20 @@ from pipeline.geometry.channels import CHANNELS  # noqa: E402
 from pipeline.geometry.rig import Rig  # noqa: E402
 
 
-def per_object(root: Path, entries, spec: DataSpec, repeats: int) -> np.ndarray:
-    """(objects,) the best of ``repeats`` runs of the worker's whole task per mesh, ms."""
-    process_entry(str(root), entries[0].to_dict(), spec)       # compile and warm the renderer
-    out = []
-    for e in entries:
-        d = e.to_dict()
-        best = np.inf
-        for _ in range(repeats):
-            t = time.perf_counter()
-            process_entry(str(root), d, spec)
-            best = min(best, time.perf_counter() - t)
-        out.append(best * 1e3)
-    return np.asarray(out)
+def per_object(root: Path, entries, specs: dict, repeats: int) -> dict:
+    """{spec name: (objects,) the best of ``repeats`` runs of the worker's whole task per mesh,
+    ms}: the specs taken in turn within each repeat, so that a machine that speeds up or slows
+    down over the run moves every build alike."""
+    for spec in specs.values():
+        process_entry(str(root), entries[0].to_dict(), spec)       # compile and warm the renderer
+    best = {name: np.full(len(entries), np.inf) for name in specs}
+    for _ in range(repeats):
+        for name, spec in specs.items():
+            for i, e in enumerate(entries):
+                t = time.perf_counter()
+                process_entry(str(root), e.to_dict(), spec)
+                best[name][i] = min(best[name][i], (time.perf_counter() - t) * 1e3)
+    return best
 
 
 def main():
@@ -73,7 +75,7 @@ def main():
              "all channels": DataSpec(rig=Rig(rig=a.rig), channels=CHANNELS)}
     print(f"{len(entries)} meshes of {a.root} ({a.split}), rig {a.rig}, {Rig(rig=a.rig).n_views} views of "
           f"{Rig().image_size} px; channels: {', '.join(CHANNELS)}")
-    times = {name: per_object(a.root, entries, spec, a.repeats) for name, spec in specs.items()}
+    times = per_object(a.root, entries, specs, a.repeats)
     print("\n| ms per object, one process | median | mean |")
     print("|---|---|---|")
     for name, t in times.items():

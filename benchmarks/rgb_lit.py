@@ -12,7 +12,9 @@ reference's own BRDF, radiance averaged in linear light then clamped): on interi
 mean absolute difference (8-bit) and the share within 8/255, on silhouette pixels the mean
 |alpha - coverage|; the targets: MAE <= 2, >= 95 %, <= 0.06. The unlit build's figure is beside
 it (it must fail: the check can). ``--figure``: each given mesh in one view under ``none``,
-``four-suns`` and the reference, with the brightest highlight's crop enlarged 4×.
+``four-suns`` and the reference, with the brightest highlight's crop enlarged 4×, then the
+suite's assets named by ``--figure-suite`` (the smooth and the sharp metallic sphere: their
+highlights).
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ def main():
     ap.add_argument("--views", default=",".join(str(k) for k in range(0, 60, 6)), help="view indices")
     ap.add_argument("--figure", type=Path, help="write the given meshes' picture here (PNG)")
     ap.add_argument("--figure-view", type=int, default=14, help="the picture's view index")
+    ap.add_argument("--figure-suite", default="smooth metallic sphere,sharp metallic sphere",
+                    help="the suite's assets (comma-separated names) shown in the picture after the given meshes")
     a = ap.parse_args()
     rig = Rig(image_size=a.size)
     views = [int(x) for x in a.views.split(",")]
@@ -77,7 +81,8 @@ def main():
     print(f"{len(views)} views of {a.size} px, reference {a.rays}×{a.rays} rays per pixel, four-suns\n")
     print("| asset | interior MAE | within 8 | silhouette mean abs(alpha − coverage) | meets | unlit MAE |")
     print("|---|---|---|---|---|---|")
-    rows = []
+    rows = {}
+    pictured = [x for x in a.figure_suite.split(",") if x]
     for name, (v, f, look) in todo.items():
         ref, cover = reference_rgba(v, f, look, rig, views, a.rays, lights=FOUR_SUNS)
         depth, ids = raster.render_ids(v, f, views=views, cutout=look.cutout())
@@ -86,7 +91,7 @@ def main():
         ok = g["mae"] <= 2 and g["within8"] >= 0.95 and g["alpha_err"] <= 0.06
         print(f"| {name} | {g['mae']:.2f} | {100 * g['within8']:.1f} % | {g['alpha_err']:.3f} | "
               f"{'yes' if ok else 'no'} | {unlit['mae']:.1f} |", flush=True)
-        if name in given and a.figure:
+        if (name in given or name in pictured) and a.figure:
             k = [a.figure_view]
             ref1, _ = reference_rgba(v, f, look, rig, k, a.rays, lights=FOUR_SUNS)
             d1, i1 = raster.render_ids(v, f, views=k, cutout=look.cutout())
@@ -95,13 +100,14 @@ def main():
             lum = trio[1].astype(float).sum(-1) * (ref1[0, ..., 3] == 255)
             r, c = np.unravel_index(np.argmax(lum), lum.shape)
             zoom = [crop(t, r, c) for t in trio[1:]]
-            rows.append(np.concatenate(trio + zoom, axis=1))
+            rows[name] = np.concatenate(trio + zoom, axis=1)
     if a.figure and rows:
         import io
 
         from PIL import Image
         buf = io.BytesIO()
-        Image.fromarray(np.concatenate(rows, axis=0)).save(buf, format="PNG", optimize=True)
+        order = [k for k in given + pictured if k in rows]      # the given meshes, then the suite's
+        Image.fromarray(np.concatenate([rows[k] for k in order], axis=0)).save(buf, format="PNG", optimize=True)
         atomic_write_bytes(a.figure, buf.getvalue())
         print(f"\nwrote {a.figure}: per row none | four-suns | reference | four-suns ×4 | reference ×4 "
               f"(view {a.figure_view}, the crop at the brightest pixel)")

@@ -114,10 +114,19 @@ def _radiance(vertices, faces, look, t, w, ray, c, lights):
             edges = np.stack([tv[has, 1] - tv[has, 0], tv[has, 2] - tv[has, 0]], 1)      # (M, 2 edges, 3)
             dp = np.linalg.solve(duv, edges)                                             # rows dP/du, dP/dv
             nn = n[has]
-            tan = dp[:, 0] - nn * np.sum(nn * dp[:, 0], 1, keepdims=True)
+            side = dp[:, 1]
+            along = dp[:, 0]
+            if len(look.tangent_index):
+                # the file's tangents, interpolated; the bitangent's side their w times N x T
+                filed = look.tangent_index[t[has], 0] >= 0
+                corner = np.asarray(look.tangents, np.float64)[look.tangent_index[t[has]]]       # (M, 3, 4)
+                given = (w[has][:, :, None] * corner[:, :, :3]).sum(1)
+                along = np.where(filed[:, None], given, along)
+                side = np.where(filed[:, None], corner[:, 0, 3:4] * np.cross(nn, given), side)
+            tan = along - nn * np.sum(nn * along, 1, keepdims=True)
             tan /= np.linalg.norm(tan, axis=1, keepdims=True)
             bit = np.cross(nn, tan)
-            bit *= np.sign(np.sum(bit * dp[:, 1], 1, keepdims=True))
+            bit *= np.sign(np.sum(bit * side, 1, keepdims=True))
             mapped = local[:, :1] * tan + local[:, 1:2] * bit + local[:, 2:3] * nn
             n[has] = mapped / np.linalg.norm(mapped, axis=1, keepdims=True)
     v = -ray / np.linalg.norm(ray, axis=1, keepdims=True)
@@ -383,14 +392,26 @@ def lit_assets(off_path) -> dict:
             "emissive rough sphere": smooth_sphere({"metallic": 0.2, "roughness": 0.9, "emissive": (0.1, 0.0, 0.05)}),
             "faceted ModelNet mesh": faceted(off_path),
             "normal-mapped card": normal_mapped_card(),
+            "normal-mapped card, the file's tangents": normal_mapped_card(file_tangents=True),
             "metal-roughness textured sphere": metal_roughness_sphere()}
 
 
-def normal_mapped_card():
-    """The suite's card, tilted to face the key light, its normals tilting along u by a normal map."""
+def normal_mapped_card(file_tangents: bool = False):
+    """The suite's card, tilted to face the key light, its normals tilting along u by a normal
+    map; ``file_tangents``: with vertex tangents given (as a glTF's ``TANGENT``) along the
+    card's ``-dP/dv`` with w = -1, a frame turned a quarter from the one its UVs give, so that
+    the normals tilt along v."""
     v, f, uv = card(tilt_deg=35.0)
     v = v @ np.array([[1, 0, 0], [0, np.cos(0.5), -np.sin(0.5)], [0, np.sin(0.5), np.cos(0.5)]]).T
-    return v, f, mapped(f, uv, (0.7, 0.7, 0.7), {"normal": tilt_normal_map()}, metallic=0.0, roughness=0.35)
+    look = mapped(f, uv, (0.7, 0.7, 0.7), {"normal": tilt_normal_map()}, metallic=0.0, roughness=0.35)
+    if file_tangents:
+        e1, e2 = v[f[0, 1]] - v[f[0, 0]], v[f[0, 2]] - v[f[0, 0]]
+        d1, d2 = uv[f[0, 1]] - uv[f[0, 0]], uv[f[0, 2]] - uv[f[0, 0]]
+        dp_dv = np.linalg.solve(np.array([d1, d2]), np.array([e1, e2]))[1]
+        along = -dp_dv / np.linalg.norm(dp_dv)
+        look.tangents = np.tile(np.append(along, -1.0), (len(v), 1)).astype(np.float32)
+        look.tangent_index = np.asarray(f, np.int32)
+    return v, f, look
 
 
 def metal_roughness_sphere():

@@ -34,7 +34,7 @@ DUCK = ROOT.parent / "shared" / "corpus" / "trimesh-models" / "Duck.glb"
 
 @pytest.mark.parametrize("name", ["smooth metallic sphere", "sharp metallic sphere", "textured dielectric sphere", "emissive rough sphere",
                                   "faceted ModelNet mesh", "normal-mapped card",
-                                  "metal-roughness textured sphere"])
+                                  "normal-mapped card, the file's tangents", "metal-roughness textured sphere"])
 def test_four_suns_is_the_area_average_of_the_reference(name):
     v, f, look = lit_assets()[name]
     ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=16, lights=FOUR_SUNS)
@@ -180,7 +180,7 @@ def test_a_gltf_s_maps_factors_and_extensions_are_read_or_named(tmp_path):
     assert not set(look.face_texture[look.face_texture >= 0]) & set(look.linear)   # base colour stays sRGB
     assert np.allclose(look.normal_scale[nm >= 0], 0.5)
     assert np.allclose(look.emissive, [1.0, 0.5, 0.0])
-    assert look.unread == ("extension KHR_texture_transform", "occlusionTexture (no ambient light)")
+    assert look.unread == ("occlusionTexture (no ambient light)",)      # KHR_texture_transform is read
     plain = load_mesh(src, appearance=True)[2]
     assert len(plain.emissive) == 0 and len(plain.normal_scale) == 0
     # what the maps do under the rig: the same faces lit with the maps differ from without them
@@ -191,6 +191,118 @@ def test_a_gltf_s_maps_factors_and_extensions_are_read_or_named(tmp_path):
     assert (render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS) != with_maps).any()
     assert np.array_equal(render_rgb(depth, ids, v, f, look, RIG, "none", views=VIEWS),
                           render_rgb(depth, ids, v, f, plain, RIG, "none", views=VIEWS))
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+def test_khr_texture_transform_moves_the_texture_coordinates_as_the_extension_s_example_says(tmp_path):
+    """The extension's own example (offset (0, 1), rotation pi/2, scale 0.5: "only the lower
+    left quadrant of the source image") on BoxTextured.glb's base colour lands every
+    coordinate in that quadrant; a general one is scale, then rotation, then offset in the
+    file's UV space (v down); a normal map whose transform differs is named, not applied."""
+    src = DUCK.parent / "BoxTextured.glb"
+    plain = load_mesh(src, appearance=True)[2]
+
+    def transformed(name, ext, normal=None):
+        def edit(h):
+            for m in h["materials"]:
+                m["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = {"KHR_texture_transform": ext}
+                if normal is not None:
+                    m["normalTexture"] = {"index": 0, "extensions": {"KHR_texture_transform": normal}}
+            h["extensionsUsed"] = ["KHR_texture_transform"]
+        return load_mesh(edited_glb(src, tmp_path / name, edit), appearance=True)[2]
+
+    def file_uv(uv):                      # trimesh's (u, 1 - v) back to the file's (u, v), v down
+        return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype(np.float64)
+
+    before = file_uv(plain.uvs)[np.unique(plain.uv_index)]
+    unit = (before >= -1e-6).all(axis=1) & (before <= 1 + 1e-6).all(axis=1)   # the corners within the image
+    assert np.ptp(before[unit], axis=0).min() > 0.9
+    example = transformed("example.glb", {"offset": [0, 1], "rotation": math.pi / 2, "scale": [0.5, 0.5]})
+    after = file_uv(example.uvs)[np.unique(example.uv_index)][unit]
+    assert after[:, 0].min() >= -1e-6 and after[:, 0].max() <= 0.5 + 1e-6       # the left half
+    assert after[:, 1].min() >= 0.5 - 1e-6 and after[:, 1].max() <= 1 + 1e-6     # the lower half (v down)
+    assert np.ptp(after, axis=0).min() > 0.45 and example.unread == ()
+    (ox, oy), r, (sx, sy) = (0.1, -0.2), 0.3, (2.0, 0.5)
+    look = transformed("general.glb", {"offset": [ox, oy], "rotation": r, "scale": [sx, sy]})
+    x, y = before[:, 0] * sx, before[:, 1] * sy
+    want = np.column_stack([math.cos(r) * x + math.sin(r) * y + ox, -math.sin(r) * x + math.cos(r) * y + oy])
+    assert np.allclose(file_uv(look.uvs)[np.unique(look.uv_index)], want, atol=1e-5)
+    named = transformed("differs.glb", {"scale": [2, 2]}, normal={"scale": [3, 3]})
+    assert named.unread == ("KHR_texture_transform differs between textures (normalTexture not as given)",)
+    assert np.allclose(file_uv(named.uvs)[np.unique(named.uv_index)], before * 2, atol=1e-5)
+
+
+def test_a_file_s_tangents_make_the_normal_map_s_frame():
+    """The normal-mapped card with vertex tangents a quarter turn from its UVs' frame: its
+    normals tilt along v, not u, so the image differs from the UVs' frame's by far more than
+    either differs from its reference (test_four_suns_is_the_area_average_of_the_reference)."""
+    assets = lit_assets()
+    (v, f, uv_frame), (_, _, filed) = assets["normal-mapped card"], assets["normal-mapped card, the file's tangents"]
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    a = render_rgb(depth, ids, v, f, uv_frame, RIG, "four-suns", views=VIEWS)
+    b = render_rgb(depth, ids, v, f, filed, RIG, "four-suns", views=VIEWS)
+    ref, cover = reference_rgba(v, f, filed, RIG, VIEWS, rays=4, lights=FOUR_SUNS)
+    assert agreement(a, ref, cover)["mae"] > 4 * max(agreement(b, ref, cover)["mae"], 1.0)
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+@pytest.mark.parametrize("name", ["BoxTextured.glb", "AlphaBlendModeTest.glb", "CesiumMilkTruck.glb", "Duck.glb"])
+def test_a_gltf_s_normals_are_turned_with_its_nodes(name):
+    """The file's vertex normals, placed by node transforms that rotate (BoxTextured's root turns
+    by 90 degrees about x), point where the triangles' winding says (an independent
+    computation from the placed vertices), on every face but a rare fold."""
+    from pipeline.geometry.shading import face_normals
+
+    v, f, look = load_mesh(DUCK.parent / name, appearance=True)
+    mean = look.normals[look.normal_index].astype(np.float64).sum(axis=1)
+    mean /= np.linalg.norm(mean, axis=1, keepdims=True)
+    assert np.mean(np.sum(face_normals(v, f) * mean, axis=1) > 0.5) > 0.99
+
+
+def glb_with_tangents(src, dst, tangents_of):
+    """Copy the GLB ``src`` to ``dst`` with a ``TANGENT`` accessor (float32 VEC4) on its first
+    primitive: ``tangents_of(normals)`` of that primitive's ``NORMAL`` rows."""
+    import struct
+
+    from pipeline.geometry.materials import gltf_header, glb_with_header
+
+    data = src.read_bytes()
+    h = gltf_header(data, src)
+    json_len = struct.unpack("<I", data[12:16])[0]
+    bin_start = 20 + json_len
+    bin_len = struct.unpack("<I", data[bin_start:bin_start + 4])[0]
+    blob = bytearray(data[bin_start + 8:bin_start + 8 + bin_len])
+    prim = h["meshes"][0]["primitives"][0]
+    acc = h["accessors"][prim["attributes"]["NORMAL"]]
+    view = h["bufferViews"][acc["bufferView"]]
+    stride = view.get("byteStride", 12)
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    normals = np.array([struct.unpack_from("<3f", blob, start + i * stride) for i in range(acc["count"])])
+    tan = np.ascontiguousarray(tangents_of(normals), np.float32)
+    blob += b"\0" * (-len(blob) % 4)
+    h["bufferViews"].append({"buffer": 0, "byteOffset": len(blob), "byteLength": tan.nbytes})
+    blob += tan.tobytes()
+    h["buffers"][0]["byteLength"] = len(blob)
+    h["accessors"].append({"bufferView": len(h["bufferViews"]) - 1, "componentType": 5126, "count": len(tan),
+                           "type": "VEC4"})
+    prim["attributes"]["TANGENT"] = len(h["accessors"]) - 1
+    glb = glb_with_header(data[:bin_start] + struct.pack("<I4s", len(blob), b"BIN\0") + bytes(blob), h)
+    dst.write_bytes(glb[:8] + struct.pack("<I", len(glb)) + glb[12:])
+    return dst
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+def test_a_gltf_s_tangent_is_read_turned_like_its_normals(tmp_path):
+    """BoxTextured.glb given TANGENT = its NORMAL rows with w = -1: the loaded tangents are the
+    loaded normals (the node's turn and the up-axis turn applied alike) with w = -1, and the
+    record no longer names TANGENT as unread."""
+    path = glb_with_tangents(DUCK.parent / "BoxTextured.glb", tmp_path / "tangents.glb",
+                             lambda n: np.column_stack([n, -np.ones(len(n))]))
+    look = load_mesh(path, appearance=True)[2]
+    assert look.tangents.shape[1] == 4 and (look.tangent_index >= 0).all()
+    assert np.allclose(look.tangents[look.tangent_index][..., :3], look.normals[look.normal_index], atol=1e-6)
+    assert (look.tangents[:, 3] == -1).all() and not any("TANGENT" in x for x in look.unread)
+    assert len(load_mesh(DUCK.parent / "BoxTextured.glb", appearance=True)[2].tangents) == 0
 
 
 def test_the_object_cache_the_record_and_the_card_key_on_the_light():
@@ -212,7 +324,8 @@ def test_the_object_cache_the_record_and_the_card_key_on_the_light():
 @pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
 def test_the_nerf_export_carries_the_lit_rgb_and_the_card_its_lights(tmp_path):
     """A split of the Duck built under four-suns: its shards hold the lit rgb (not the albedo
-    build's), the NeRF frames are those bytes, and the dataset card names the lights."""
+    build's), the NeRF frames, the MVCNN layout's rgb views and the WebDataset samples are those
+    bytes, and the dataset card names the lights."""
     from PIL import Image
 
     from pipeline.data.card import write_split_card
@@ -222,7 +335,7 @@ def test_the_nerf_export_carries_the_lit_rgb_and_the_card_its_lights(tmp_path):
     from .test_collections import build, listing
 
     listed = listing(tmp_path, ["Duck.glb"])
-    rig = Rig(image_size=32)
+    rig = Rig(rig="circle-12", image_size=32)      # the MVCNN layout reads this rig
     rgb, manifest = {}, {}
     for s in ("none", "four-suns"):
         manifest[s] = build(listed, tmp_path / s, DataSpec(rig=rig, channels=("depth", "rgb"), points=0,
@@ -233,9 +346,28 @@ def test_the_nerf_export_carries_the_lit_rgb_and_the_card_its_lights(tmp_path):
     export_layout(tmp_path / "four-suns", tmp_path / "nerf", ExportRequest("nerf", nerf_depth=False, nerf_mask=False), jobs=1, progress=False)
     scene = next((tmp_path / "nerf").rglob("transforms.json")).parent
     frames = json.loads((scene / "transforms.json").read_text())["frames"]
-    for frame in frames[::11]:
+    for frame in frames[::3]:
         image = np.asarray(Image.open(scene / frame["file_path"]))
         assert any(np.array_equal(image, x) for x in rgb["four-suns"].values())
+    # the MVCNN layout and the WebDataset shards carry the same lit bytes (the Hugging Face
+    # reader reads the Parquet shards above: tests/test_color.py)
+    import tarfile
+
+    from pipeline.data.export import export_wds
+
+    export_layout(tmp_path / "four-suns", tmp_path / "mvcnn", ExportRequest("mvcnn", channel="rgb"), jobs=1,
+                  progress=False)
+    views = sorted((tmp_path / "mvcnn").rglob("*_rgb_v*.png"))
+    assert len(views) == len(rgb["four-suns"])
+    for path in views[::7]:
+        k = int(path.stem.rsplit("_v", 1)[1]) - 1
+        assert np.array_equal(np.asarray(Image.open(path)), rgb["four-suns"][k])
+    m = export_wds(tmp_path / "four-suns", tmp_path / "wds", compress=False, progress=False)
+    with tarfile.open(tmp_path / "wds" / m["shards"][0]["name"]) as tar:
+        for t in tar.getmembers():
+            if t.name.endswith(".rgb.png"):
+                k = int(t.name[:-len(".rgb.png")].rsplit(".", 1)[1])
+                assert np.array_equal(np.asarray(Image.open(tar.extractfile(t))), rgb["four-suns"][k])
     card = write_split_card(tmp_path / "four-suns", manifest["four-suns"]).read_text()
     assert "four-suns: toward (-0.5, -0.5, 0.7071) at irradiance 1.257" in card
     assert "four-suns" not in write_split_card(tmp_path / "none", manifest["none"]).read_text()

@@ -78,17 +78,20 @@ from .texture import HELPERS, filtered
 
 STEPS = ("classify", "interior", "rasterize", "exact", "resolve")   # the kernel's steps, in order (``upto``)
 LIGHT_SAMPLES, MAX_LIGHT_SAMPLES = 4, 16   # a highlight narrower than a pixel: its light over 4² to 16² points
-SPECULAR_STEP = 0.004                       # ... where its GGX term changes by more than this across the pixel
+SPECULAR_STEP = 0.004                       # ... where its GGX term bends by more than this across the pixel
 
 Mesh = namedtuple("Mesh", "v f patch distinct normals")
 Mesh.__doc__ = """The normalized mesh: ``v`` (V, 3), ``f`` (F, 3) int64, each face's surface
 ``patch`` (F,) int64 (:func:`surface_patches`), ``distinct`` (F,) bool (False: a coincident
 copy of an earlier face), unit face ``normals`` (F, 3)."""
 Look = namedtuple("Look", "colors color_index alphas uvs uv_index face_texture face_mode cutoff texels levels meta "
-                         "sums snormals snormal_index metallic roughness emissive maps normal_scale tangents spread lights")
+                         "sums snormals snormal_index metallic roughness emissive maps normal_scale tangents vtangents "
+                         "vtangent_index spread lights")
 Look.__doc__ = """An :class:`~pipeline.geometry.color.Appearance` as arrays (empty where it has
 none) with its textures packed (:func:`pipeline.geometry.texture.pack_pyramids`), each face's
 ``tangents`` (F, 6) ``dP/du, dP/dv`` (:func:`face_tangents`; (0, 6) without a normal map), the
+file's vertex tangents ``vtangents`` (T, 4) and their corners' rows ``vtangent_index`` (F, 3)
+(:attr:`~pipeline.geometry.color.Appearance.tangents`; empty: none), the
 angle ``spread`` (F,) its corner normals make at most with their mean (:func:`normal_spread`;
 (0,) without corner normals or a rig) and
 the ``lights`` (L, 6) of a light rig (:func:`pipeline.geometry.lights.lights_array`; (0, 6): none)."""
@@ -187,8 +190,14 @@ def area_channels(ids: np.ndarray, depth: np.ndarray, vertices: np.ndarray, face
     ``upto``: run only the first ``upto`` of :data:`STEPS` (a profile's switch; the output is
     then partial); ``counts``: (4,) int64 that the pass adds its pixel counts to (:class:`Target`).
     ``lights`` (L, 6) (:func:`pipeline.geometry.lights.lights_array`): the colour lit by that rig
-    through the glTF BRDF (:func:`_shade_point`) instead, ``lit`` then unused."""
+    through the glTF BRDF (:func:`_shade_point`) instead, ``lit`` then unused (and ``shaded``
+    not made: it is the headlight's, a pass of its own)."""
     n, h, w = ids.shape
+    if lights is not None and want_shaded:
+        raise ValueError("area_channels: shaded is the headlight's, not a light rig's: its own pass without lights")
+    if len(poses) != n or depth.shape != ids.shape:
+        raise ValueError(f"area_channels: {len(poses)} poses and depth {depth.shape} for ids {ids.shape}: one pose and "
+                         f"one depth image per view")
     v = np.ascontiguousarray(vertices, np.float64)
     f = np.ascontiguousarray(faces, np.int64)
     weld = np.unique(v, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)   # split vertices joined
@@ -270,7 +279,8 @@ def kernel_look(look, packed=None, lights=None, vertices=None, faces=None) -> Lo
                 arr(look.normal_index, np.int32, (0, 3)), arr(look.metallic, np.float32),
                 arr(look.roughness, np.float32), arr(look.emissive, np.float32, (0, 3)),
                 arr(getattr(look, "maps", None), np.int32, (0, 3)), arr(getattr(look, "normal_scale", None), np.float32),
-                tangents, spread, arr(lights, np.float64, (0, 6)))
+                tangents, arr(getattr(look, "tangents", None), np.float32, (0, 4)),
+                arr(getattr(look, "tangent_index", None), np.int32, (0, 3)), spread, arr(lights, np.float64, (0, 6)))
 
 
 def _joined(t, q, patch, normals, light, rx, ry, rz, look):  # pragma: no cover - runs compiled
@@ -287,9 +297,11 @@ def _joined(t, q, patch, normals, light, rx, ry, rz, look):  # pragma: no cover 
     if light == 3:
         if look.snormal_index.shape[0] > 0:
             return True
-        none = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        t1, t2, t3 = _lit(t, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, rx, ry, rz, normals, look, none)
-        q1, q2, q3 = _lit(q, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, rx, ry, rz, normals, look, none)
+        flat, white, ray, tn = (1.0, 0.0, 0.0), (1.0, 1.0, 1.0), (rx, ry, rz), (0.0, 0.0, 0.0)
+        sn, si, tangents, lights = look.snormals, look.snormal_index, look.tangents, look.lights
+        vt, vti = look.vtangents, look.vtangent_index
+        t1, t2, t3 = _lit(t, flat, white, ray, _factors(t, look), tn, normals, sn, si, tangents, vt, vti, lights)
+        q1, q2, q3 = _lit(q, flat, white, ray, _factors(q, look), tn, normals, sn, si, tangents, vt, vti, lights)
         return max(abs(t1 - q1), abs(t2 - q2), abs(t3 - q3)) <= 1.0 / 510.0
     norm = math.sqrt(rx * rx + ry * ry + rz * rz)
     s1 = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) / norm)
@@ -325,9 +337,10 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
     column and row): corner colours × the texture filtered over a footprint ``reach`` pixels
     wide (the UV steps to ``reach`` columns and rows on; 1: the pixel's), × the headlight when
     ``light`` is 2, or lit by ``look.lights`` through the glTF BRDF when it is 3
-    (:func:`pipeline.geometry.brdf.lit_radiance`: the shading normal the corners' normals
-    interpolated, else the face's, turned to the side seen; plus the face's emissive)
-    (``shade``: the headlight term when ``light`` > 0, else 1)."""
+    (:func:`_lit`: the shading normal the corners' normals interpolated, else the face's,
+    turned to the side seen; plus the face's emissive) (``shade``: the headlight term when
+    ``light`` is 1 or 2, else 1). The lighting's helpers take only the arrays they read (a call
+    that is not inlined counts references to every array it is passed)."""
     b0, b1, b2 = _weights(coef, x, y, perspective)
     b0, b1 = min(max(b0, 0.0), 1.0), min(max(b1, 0.0), 1.0)
     b2 = 1.0 - b0 - b1
@@ -356,13 +369,22 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         rx = ray[0] + x * ray[3] + y * ray[6]
         ry = ray[1] + x * ray[4] + y * ray[7]
         rz = ray[2] + x * ray[5] + y * ray[8]
-        s = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) /
-                      math.sqrt(rx * rx + ry * ry + rz * rz))
+        if light != 3:
+            s = headlight((normals[t, 0] * rx + normals[t, 1] * ry + normals[t, 2] * rz) /
+                          math.sqrt(rx * rx + ry * ry + rz * rz))
         if light == 2:
             cr, cg, cb = cr * s, cg * s, cb * s
         elif light == 3:
-            uvd = (u, vv, dux, dvx, duy, dvy) if mapped else (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            ns = _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, look)
+            m, rough, er, eg, eb = _factors(t, look)
+            tn = (0.0, 0.0, 0.0)        # the normal map's tangent-space value (zeros: none)
+            if mapped and look.uv_index.shape[0] > 0:
+                m, rough, er, eg, eb, tn = _maps(t, u, vv, dux, dvx, duy, dvy, m, rough, er, eg, eb, look)
+            mat = (m, rough, er, eg, eb)
+            sn, si, lights = look.snormals, look.snormal_index, look.lights
+            a = max(rough, MIN_ROUGHNESS) ** 2
+            ns = 0
+            if si.shape[0] > 0 and lights.shape[0] > 0 and 2.0 * look.spread[t] > 0.25 * a:
+                ns = _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, sn, si, lights, a)
             if ns > 0:
                 # a highlight narrower than the square: the light averaged over ns × ns points of it
                 ar = ag = ab = 0.0
@@ -371,29 +393,62 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
                         sx = x + reach * ((j + 0.5) / ns - 0.5)
                         sy = y + reach * ((i + 0.5) / ns - 0.5)
                         w0, w1, w2 = _weights(coef, sx, sy, perspective)
-                        lr, lg, lb = _lit(t, w0, w1, w2, cr, cg, cb, ray[0] + sx * ray[3] + sy * ray[6],
-                                          ray[1] + sx * ray[4] + sy * ray[7], ray[2] + sx * ray[5] + sy * ray[8],
-                                          normals, look, uvd)
+                        lr, lg, lb = _lit(t, (w0, w1, w2), (cr, cg, cb), (ray[0] + sx * ray[3] + sy * ray[6],
+                                          ray[1] + sx * ray[4] + sy * ray[7], ray[2] + sx * ray[5] + sy * ray[8]),
+                                          mat, tn, normals, sn, si, look.tangents, look.vtangents,
+                                          look.vtangent_index, lights)
                         ar, ag, ab = ar + lr, ag + lg, ab + lb
                 k2 = 1.0 / (ns * ns)
                 cr, cg, cb = ar * k2, ag * k2, ab * k2
             else:
-                cr, cg, cb = _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look, uvd)
+                cr, cg, cb = _lit(t, (b0, b1, b2), (cr, cg, cb), (rx, ry, rz), mat, tn, normals, sn, si,
+                                  look.tangents, look.vtangents, look.vtangent_index, lights)
     return cr, cg, cb, s
 
 
-def _corner_normal(t, w0, w1, w2, look):  # pragma: no cover - runs compiled
-    """The corner normals of triangle ``t`` mixed at weights ``w`` (not normalized)."""
-    sn, si = look.snormals, look.snormal_index
+def _factors(t, look):  # pragma: no cover - runs compiled
+    """Face ``t``'s ``(metallic, roughness, emissive r, g, b)`` factors (the defaults of
+    :mod:`pipeline.geometry.brdf` where the look has none)."""
+    m = look.metallic[t] if look.metallic.shape[0] > 0 else DEFAULT_METALLIC
+    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
+    er = eg = eb = 0.0
+    if look.emissive.shape[0] > 0:
+        er, eg, eb = look.emissive[t, 0], look.emissive[t, 1], look.emissive[t, 2]
+    return m, rough, er, eg, eb
+
+
+def _maps(t, u, vv, dux, dvx, duy, dvy, m, rough, er, eg, eb, look):  # pragma: no cover - runs compiled
+    """Face ``t``'s material maps at ``(u, v)`` filtered over the footprint's UV steps along the
+    column and row (``du, dv``), like the colour: metallic (B) and roughness (G) times the
+    factors ``m``, ``rough``, the emissive texture times the factor ``e``, and the normal map's
+    tangent-space value scaled by ``normalTexture.scale`` (zeros where the face has none):
+    ``(m, rough, er, eg, eb, (x, y, z))``."""
+    mr, nm, em = look.maps[t, 0], look.maps[t, 1], look.maps[t, 2]
+    if mr >= 0:
+        _, g_, b_ = filtered(look.texels, look.levels, look.meta, look.sums, mr, u, vv, dux, dvx, duy, dvy)
+        rough, m = rough * g_, m * b_
+    if em >= 0:
+        e0, e1, e2 = filtered(look.texels, look.levels, look.meta, look.sums, em, u, vv, dux, dvx, duy, dvy)
+        er, eg, eb = er * e0, eg * e1, eb * e2
+    tn = (0.0, 0.0, 0.0)
+    if nm >= 0 and look.tangents.shape[0] > 0:
+        tx_, ty_, tz_ = filtered(look.texels, look.levels, look.meta, look.sums, nm, u, vv, dux, dvx, duy, dvy)
+        scale = look.normal_scale[t] if look.normal_scale.shape[0] > 0 else 1.0
+        tn = ((2.0 * tx_ - 1.0) * scale, (2.0 * ty_ - 1.0) * scale, 2.0 * tz_ - 1.0)
+    return m, rough, er, eg, eb, tn
+
+
+def _corner_normal(t, w0, w1, w2, sn, si):  # pragma: no cover - runs compiled
+    """The corner normals ``sn[si[t]]`` of triangle ``t`` mixed at weights ``w`` (not normalized)."""
     i0, i1, i2 = si[t, 0], si[t, 1], si[t, 2]
     return (w0 * sn[i0, 0] + w1 * sn[i1, 0] + w2 * sn[i2, 0], w0 * sn[i0, 1] + w1 * sn[i1, 1] + w2 * sn[i2, 1],
             w0 * sn[i0, 2] + w1 * sn[i1, 2] + w2 * sn[i2, 2])
 
 
-def _unit_normal(t, w0, w1, w2, side, look):  # pragma: no cover - runs compiled
+def _unit_normal(t, w0, w1, w2, side, sn, si):  # pragma: no cover - runs compiled
     """The unit corner-normal mix of triangle ``t`` at weights ``w``, times ``side`` (zeros when
     it vanishes)."""
-    mx, my, mz = _corner_normal(t, w0, w1, w2, look)
+    mx, my, mz = _corner_normal(t, w0, w1, w2, sn, si)
     ml = math.sqrt(mx * mx + my * my + mz * mz)
     if not ml > 0.0:
         return 0.0, 0.0, 0.0
@@ -409,41 +464,39 @@ def _ggx(nx, ny, nz, lx, ly, lz, hx, hy, hz, a2):  # pragma: no cover - runs com
     return a2 / (math.pi * q * q)
 
 
-def _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, look):  # pragma: no cover - compiled
+def _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, sn, si, lights,
+           a):  # pragma: no cover - runs compiled
     """How many points a side (0: one, the centre) the light of the square ``reach`` wide about
-    (x, y) on triangle ``t`` is averaged over: where the shading normal turns across the
-    square (smooth normals only; ``theta``: the most its corners' normals differ from the
-    centre's) by more than a quarter of the lobe's width ``alpha`` and some light's GGX term
-    ``D E / 4`` differs by more than ``SPECULAR_STEP`` between the centre and the corners (a
-    highlight, or the heavy tail of a narrow one, changes across the pixel): ``LIGHT_SAMPLES``
-    to ``MAX_LIGHT_SAMPLES`` points a side, two per lobe width."""
-    if look.snormal_index.shape[0] == 0 or look.lights.shape[0] == 0:
-        return 0
-    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
-    a = max(rough, MIN_ROUGHNESS) ** 2
-    if not 2.0 * look.spread[t] > 0.25 * a:      # the triangle's normal turns too little anywhere in it
-        return 0
+    (x, y) on triangle ``t`` (corner normals ``sn[si[t]]``, lobe width ``a`` = alpha) is
+    averaged over: where the shading normal turns across the square (``theta``: the most its
+    normals at the square's corners differ from the centre's) by more than a quarter of ``a``
+    and some light's GGX term ``D E / 4`` is not linear across the square: the mean of its
+    values at the four corners differs from the centre's by more than ``SPECULAR_STEP`` (a
+    highlight, or the heavy tail of a narrow one, within the pixel; where the term changes
+    linearly, as a broad lobe does across a pixel, the centre's value is the square's average): ``LIGHT_SAMPLES`` to ``MAX_LIGHT_SAMPLES`` points a side, two per lobe width. The
+    caller tests first that the triangle's normals turn by more than ``a / 8`` anywhere in it
+    (``Look.spread``)."""
     norm = math.sqrt(rx * rx + ry * ry + rz * rz)
     vx, vy, vz = -rx / norm, -ry / norm, -rz / norm
     side = 1.0 if normals[t, 0] * vx + normals[t, 1] * vy + normals[t, 2] * vz >= 0.0 else -1.0
-    cx, cy, cz = _unit_normal(t, b0, b1, b2, side, look)
+    cx, cy, cz = _unit_normal(t, b0, b1, b2, side, sn, si)
     half = 0.5 * reach
     w0, w1, w2 = _weights(coef, x - half, y - half, perspective)
-    ax, ay, az = _unit_normal(t, w0, w1, w2, side, look)
+    ax, ay, az = _unit_normal(t, w0, w1, w2, side, sn, si)
     w0, w1, w2 = _weights(coef, x + half, y + half, perspective)
-    dx, dy, dz = _unit_normal(t, w0, w1, w2, side, look)
+    dx, dy, dz = _unit_normal(t, w0, w1, w2, side, sn, si)
     w0, w1, w2 = _weights(coef, x + half, y - half, perspective)
-    bx, by, bz = _unit_normal(t, w0, w1, w2, side, look)
+    bx, by, bz = _unit_normal(t, w0, w1, w2, side, sn, si)
     w0, w1, w2 = _weights(coef, x - half, y + half, perspective)
-    ex, ey, ez = _unit_normal(t, w0, w1, w2, side, look)
+    ex, ey, ez = _unit_normal(t, w0, w1, w2, side, sn, si)
     worst = min(ax * cx + ay * cy + az * cz, dx * cx + dy * cy + dz * cz, bx * cx + by * cy + bz * cz,
                 ex * cx + ey * cy + ez * cz)
     theta = math.acos(max(min(worst, 1.0), -1.0))
     if not theta > 0.25 * a:
         return 0
     a2 = a * a
-    for i in range(look.lights.shape[0]):
-        lx, ly, lz = look.lights[i, 0], look.lights[i, 1], look.lights[i, 2]
+    for i in range(lights.shape[0]):
+        lx, ly, lz = lights[i, 0], lights[i, 1], lights[i, 2]
         hx, hy, hz = lx + vx, ly + vy, lz + vz
         hn = math.sqrt(hx * hx + hy * hy + hz * hz)
         if not hn > 0.0:
@@ -454,61 +507,54 @@ def _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, l
         d2 = _ggx(bx, by, bz, lx, ly, lz, hx, hy, hz, a2)
         d3 = _ggx(dx, dy, dz, lx, ly, lz, hx, hy, hz, a2)
         d4 = _ggx(ex, ey, ez, lx, ly, lz, hx, hy, hz, a2)
-        e = max(look.lights[i, 3], look.lights[i, 4], look.lights[i, 5]) * 0.25
-        if (max(d0, d1, d2, d3, d4) - min(d0, d1, d2, d3, d4)) * e > SPECULAR_STEP:
+        e = max(lights[i, 3], lights[i, 4], lights[i, 5]) * 0.25
+        if abs(0.25 * (d1 + d2 + d3 + d4) - d0) * e > SPECULAR_STEP:
             return min(MAX_LIGHT_SAMPLES, max(LIGHT_SAMPLES, int(math.ceil(2.0 * theta / a))))
     return 0
 
 
-def _lit(t, b0, b1, b2, cr, cg, cb, rx, ry, rz, normals, look, uvd):  # pragma: no cover - runs compiled
-    """Linear ``(r, g, b)`` radiance of triangle ``t`` at weights ``b`` with base colour ``c``
-    seen along the ray ``r`` (from the camera) under ``look.lights`` (:func:`_shade_point`);
-    ``uvd``: the point's ``(u, v)`` and its footprint's UV steps along the column and row,
-    where the face has material maps (``u`` -1.0: none), each filtered over it like the colour:
-    metallic (B) and roughness (G) times the factors, the normal map in the face's tangent
-    frame (Gram-Schmidt against the shading normal), the emissive texture times the factor."""
+def _lit(t, w, c, ray, mat, tn, normals, sn, si, tangents, vt, vti, lights):  # pragma: no cover - runs compiled
+    """Linear ``(r, g, b)`` radiance of triangle ``t`` at weights ``w`` (3,) with base colour
+    ``c`` (3,) seen along ``ray`` (3,) (from the camera) under ``lights``
+    (:func:`pipeline.geometry.brdf.lit_radiance`), of material ``mat`` ``(metallic,
+    roughness, emissive r, g, b)`` (:func:`_factors`, :func:`_maps`): the shading normal the
+    corner normals ``sn[si[t]]`` interpolated (the face's ``normals[t]`` where there are none),
+    tilted by the normal map's tangent-space value ``tn`` (zeros: none) in the tangent frame
+    (:func:`_mapped_normal`): the file's tangents ``vt[vti[t]]`` interpolated, the bitangent
+    their sign w times ``N × T``, else the face's ``dP/du`` and ``dP/dv`` (``tangents``);
+    turned to the side seen; plus the emissive."""
     fx, fy, fz = normals[t, 0], normals[t, 1], normals[t, 2]
-    if look.snormal_index.shape[0] > 0:
-        nx, ny, nz = _corner_normal(t, b0, b1, b2, look)
-        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = fx, fy, fz
+    if si.shape[0] > 0:
+        mx, my, mz = _corner_normal(t, w[0], w[1], w[2], sn, si)
+        length = math.sqrt(mx * mx + my * my + mz * mz)
         if length > 0.0:
-            nx, ny, nz = nx / length, ny / length, nz / length
-        else:
-            nx, ny, nz = fx, fy, fz
-    else:
-        nx, ny, nz = fx, fy, fz
-    m = look.metallic[t] if look.metallic.shape[0] > 0 else DEFAULT_METALLIC
-    rough = look.roughness[t] if look.roughness.shape[0] > 0 else DEFAULT_ROUGHNESS
-    er = eg = eb = 0.0
-    if look.emissive.shape[0] > 0:
-        er, eg, eb = look.emissive[t, 0], look.emissive[t, 1], look.emissive[t, 2]
-    if uvd[0] != -1.0:
-        u, vv, dux, dvx, duy, dvy = uvd
-        mr, nm, em = look.maps[t, 0], look.maps[t, 1], look.maps[t, 2]
-        if mr >= 0:
-            _, g_, b_ = filtered(look.texels, look.levels, look.meta, look.sums, mr, u, vv, dux, dvx, duy, dvy)
-            rough, m = rough * g_, m * b_
-        if em >= 0:
-            e0, e1, e2 = filtered(look.texels, look.levels, look.meta, look.sums, em, u, vv, dux, dvx, duy, dvy)
-            er, eg, eb = er * e0, eg * e1, eb * e2
-        if nm >= 0 and look.tangents.shape[0] > 0:
-            tx_, ty_, tz_ = filtered(look.texels, look.levels, look.meta, look.sums, nm, u, vv, dux, dvx, duy, dvy)
-            scale = look.normal_scale[t] if look.normal_scale.shape[0] > 0 else 1.0
-            nx, ny, nz = _mapped_normal(nx, ny, nz, look.tangents, t, (2.0 * tx_ - 1.0) * scale,
-                                        (2.0 * ty_ - 1.0) * scale, 2.0 * tz_ - 1.0)
-    norm = math.sqrt(rx * rx + ry * ry + rz * rz)
-    vx, vy, vz = -rx / norm, -ry / norm, -rz / norm
+            nx, ny, nz = mx / length, my / length, mz / length
+    if tn[2] != 0.0 or tn[0] != 0.0 or tn[1] != 0.0:
+        if vti.shape[0] > 0 and vti[t, 0] >= 0:
+            i0, i1, i2 = vti[t, 0], vti[t, 1], vti[t, 2]
+            ax = w[0] * vt[i0, 0] + w[1] * vt[i1, 0] + w[2] * vt[i2, 0]
+            ay = w[0] * vt[i0, 1] + w[1] * vt[i1, 1] + w[2] * vt[i2, 1]
+            az = w[0] * vt[i0, 2] + w[1] * vt[i1, 2] + w[2] * vt[i2, 2]
+            sign = vt[i0, 3]
+            nx, ny, nz = _mapped_normal(nx, ny, nz, ax, ay, az, sign * (ny * az - nz * ay), sign * (nz * ax - nx * az),
+                                        sign * (nx * ay - ny * ax), tn[0], tn[1], tn[2])
+        elif tangents.shape[0] > 0:
+            nx, ny, nz = _mapped_normal(nx, ny, nz, tangents[t, 0], tangents[t, 1], tangents[t, 2], tangents[t, 3],
+                                        tangents[t, 4], tangents[t, 5], tn[0], tn[1], tn[2])
+    inv = -1.0 / math.sqrt(ray[0] * ray[0] + ray[1] * ray[1] + ray[2] * ray[2])
+    vx, vy, vz = ray[0] * inv, ray[1] * inv, ray[2] * inv
     if fx * vx + fy * vy + fz * vz < 0.0:       # seen from behind: lit on the side seen
         nx, ny, nz = -nx, -ny, -nz
-    lr, lg, lb = lit_radiance(cr, cg, cb, m, rough, nx, ny, nz, vx, vy, vz, look.lights)
-    return lr + er, lg + eg, lb + eb
+    lr, lg, lb = lit_radiance(c[0], c[1], c[2], mat[0], mat[1], nx, ny, nz, vx, vy, vz, lights)
+    return lr + mat[2], lg + mat[3], lb + mat[4]
 
 
-def _mapped_normal(nx, ny, nz, tangents, t, x, y, z):  # pragma: no cover - runs compiled
+def _mapped_normal(nx, ny, nz, ax, ay, az, sx, sy, sz, x, y, z):  # pragma: no cover - runs compiled
     """The unit normal ``x T + y B + z N`` of a normal map's tangent-space value ``(x, y, z)``
-    at shading normal ``N``: ``T`` the face's ``dP/du`` made orthogonal to ``N``, ``B`` =
-    ``N × T`` turned to the side of ``dP/dv`` (v up the image: glTF's +Y)."""
-    ax, ay, az = tangents[t, 0], tangents[t, 1], tangents[t, 2]
+    at shading normal ``N``: ``T`` the tangent ``a`` made orthogonal to ``N``, ``B`` =
+    ``N × T`` turned to the side of ``s`` (the face's ``dP/dv``: v up the image, glTF's +Y;
+    or ``w N × a`` of a file's tangent)."""
     d = ax * nx + ay * ny + az * nz
     ax, ay, az = ax - d * nx, ay - d * ny, az - d * nz
     length = math.sqrt(ax * ax + ay * ay + az * az)
@@ -516,7 +562,7 @@ def _mapped_normal(nx, ny, nz, tangents, t, x, y, z):  # pragma: no cover - runs
         return nx, ny, nz
     ax, ay, az = ax / length, ay / length, az / length
     bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
-    if bx * tangents[t, 3] + by * tangents[t, 4] + bz * tangents[t, 5] < 0.0:
+    if bx * sx + by * sy + bz * sz < 0.0:
         bx, by, bz = -bx, -by, -bz
     ox, oy, oz = x * ax + y * bx + z * nx, x * ay + y * by + z * ny, x * az + y * bz + z * nz
     length = math.sqrt(ox * ox + oy * oy + oz * oz)
@@ -814,12 +860,14 @@ def _area_loop(frame, cam, mesh, look, light, target, grid, upto):  # pragma: no
             at[elist[k, 0], elist[k, 1]] = -1
 
 
-_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _corner_normal, _unit_normal, _ggx, _sharp, _lit, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
+_HELPERS = (headlight, lit_radiance, _mapped_normal, *HELPERS, _corner_normal, _unit_normal, _ggx, _sharp, _lit,
+            _factors, _maps, point_colour, point_uv, point_alpha, encode8, _screen_points, _coefficients, _project,
             _depth_at, _q_plane, _ray_steps, _joined, _plane_depth, _continuous, _weights, _shade_point,
             _pixel_ray, _square_clip, _clip_span, _mark_edges, _shade_interior, _neighbourhood, _edges_by_y,
             _strip_span, _relative, _add_part, _alpha_test, _merge, _rasterize_edges, _resolve_edges)
 _area_kernel = lazy_njit(_area_loop, helpers=_HELPERS,
-                         inline=(headlight, *HELPERS, point_colour, point_uv, encode8, _coefficients, _project,
+                         inline=(headlight, lit_radiance, _corner_normal, _unit_normal, _ggx, _factors, *HELPERS,
+                                 point_colour, point_uv, encode8, _coefficients, _project,
                                  _depth_at, _q_plane, _joined, _plane_depth, _continuous, _weights, _shade_point,
                                  _pixel_ray, _square_clip, _clip_span, _neighbourhood, _edges_by_y, _strip_span,
                                  _relative, _add_part, _merge),

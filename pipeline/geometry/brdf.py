@@ -36,6 +36,9 @@ def lit_radiance(cr, cg, cb, metallic, roughness, nx, ny, nz, vx, vy, vz, lights
     a2 = a * a
     nv = min(max(nx * vx + ny * vy + nz * vz, 0.0), 1.0)
     sv = math.sqrt(nv * nv * (1.0 - a2) + a2)
+    m = metallic
+    kd = (1.0 - m) / math.pi          # the diffuse lobe's weight before Fresnel
+    dn = 0.5 * a2 / math.pi           # GGX's numerator times the visibility's 1/2
     outr = outg = outb = 0.0
     for i in range(lights.shape[0]):
         lx, ly, lz = lights[i, 0], lights[i, 1], lights[i, 2]
@@ -45,21 +48,19 @@ def lit_radiance(cr, cg, cb, metallic, roughness, nx, ny, nz, vx, vy, vz, lights
         nl = min(nl, 1.0)
         hx, hy, hz = lx + vx, ly + vy, lz + vz
         hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-        if hn > 0.0:
-            hx, hy, hz = hx / hn, hy / hn, hz / hn
-        nh = min(max(nx * hx + ny * hy + nz * hz, 0.0), 1.0)
-        vh = min(abs(vx * hx + vy * hy + vz * hz), 1.0)
+        inv = 1.0 / hn if hn > 0.0 else 1.0
+        nh = min(max((nx * hx + ny * hy + nz * hz) * inv, 0.0), 1.0)
+        vh = min(abs(vx * hx + vy * hy + vz * hz) * inv, 1.0)
         k = nh * nh * (a2 - 1.0) + 1.0
-        d = a2 / (math.pi * k * k)
-        vis = 0.5 / (nl * sv + nv * math.sqrt(nl * nl * (1.0 - a2) + a2))
-        spec = d * vis
-        s5 = (1.0 - vh) ** 5
+        spec = dn / (k * k * (nl * sv + nv * math.sqrt(nl * nl * (1.0 - a2) + a2)))     # D V
+        x = 1.0 - vh
+        x2 = x * x
+        s5 = x2 * x2 * x
         fd = 0.04 + 0.96 * s5
-        m = metallic
-        fr = (1.0 - m) * ((1.0 - fd) * cr / math.pi + fd * spec) + m * (cr + (1.0 - cr) * s5) * spec
-        fg = (1.0 - m) * ((1.0 - fd) * cg / math.pi + fd * spec) + m * (cg + (1.0 - cg) * s5) * spec
-        fb = (1.0 - m) * ((1.0 - fd) * cb / math.pi + fd * spec) + m * (cb + (1.0 - cb) * s5) * spec
-        outr += fr * lights[i, 3] * nl
-        outg += fg * lights[i, 4] * nl
-        outb += fb * lights[i, 5] * nl
+        # f = (1 - m) ((1 - F(0.04)) c / pi + F(0.04) D V) + m F(c) D V, as  c * kc + k0
+        kc = kd * (1.0 - fd) + m * spec * (1.0 - s5)
+        k0 = ((1.0 - m) * fd + m * s5) * spec
+        outr += (cr * kc + k0) * lights[i, 3] * nl
+        outg += (cg * kc + k0) * lights[i, 4] * nl
+        outb += (cb * kc + k0) * lights[i, 5] * nl
     return outr, outg, outb

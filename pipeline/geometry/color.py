@@ -74,9 +74,12 @@ class Appearance:
     radiance added unlit (empty: none); ``maps`` (F, 3) int32 each face's
     ``metallicRoughnessTexture``, ``normalTexture`` and ``emissiveTexture`` (indices of
     ``textures``, -1 none; empty: none at all), sampled at the same UVs, and ``normal_scale``
-    (F,) float32 the normal texture's ``scale`` (empty: 1); ``linear``: the indices of the
+    (F,) float32 the normal texture's ``scale`` (empty: 1); ``tangents`` (T, 4) float32 the
+    file's unit tangents (glTF ``TANGENT``: xyz and the bitangent's sign w) and
+    ``tangent_index`` (F, 3) int32 each corner's row (-1: none; both empty: every normal map in
+    the tangent frame from the UVs); ``linear``: the indices of the
     textures that hold linear data (metallic-roughness, normals), not sRGB colour; ``unread``:
-    what of the material files nothing reads (``"MTL Ks"``, ``"extension KHR_texture_transform"``),
+    what of the material files nothing reads (``"MTL Ks"``, ``"extension KHR_materials_sheen"``),
     named in the object's record.
     """
 
@@ -99,6 +102,8 @@ class Appearance:
     emissive: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     maps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
     normal_scale: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    tangents: np.ndarray = field(default_factory=lambda: np.zeros((0, 4), np.float32))
+    tangent_index: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
     linear: tuple = ()
     unread: tuple = ()
 

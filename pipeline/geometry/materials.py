@@ -62,6 +62,7 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
     verts, faces, colors, color_index, uvs, uv_index, face_texture = [], [], [], [], [], [], []
     alphas, modes, cutoffs = [], [], []
     pbr, normals, normal_index, smooth, nn, scales = [], [], [], False, 0, []   # what a light rig reads
+    tangents, tangent_index, nt = [], [], 0
     textures: dict[tuple, int] = {}    # (id of a trimesh image, linear data?) -> its index
     images, colored, nv, nc, nu = [], False, 0, 0, 0
     face_maps, linear = [], []
@@ -92,6 +93,10 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         normals.append(part_normals if part_normals is not None else np.zeros((0, 3), np.float32))
         normal_index.append(f + nn if part_normals is not None else np.full_like(f, -1))
         nn += len(normals[-1])
+        part_tangents = _file_tangents(g, np.asarray(transform)[:3, :3])
+        tangents.append(part_tangents if part_tangents is not None else np.zeros((0, 4), np.float32))
+        tangent_index.append(f + nt if part_tangents is not None else np.full_like(f, -1))
+        nt += len(tangents[-1])
         mat = getattr(g.visual, "material", None)
         mat = mat if usable is None or getattr(mat, "name", None) in usable else None
         pbr.append(np.repeat(np.asarray([_pbr(mat, extras)], np.float32), len(f), axis=0))
@@ -106,6 +111,8 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
         color_index.append(rows + nc)
         name = getattr(mat, "name", None)
         if (image is not None or any(m is not None for m in maps)) and uv is not None:
+            turn = ((extras or {}).get(name) or {}).get("uv_transform") if mat is not None else None
+            uv = uv if turn is None else np.asarray(uv, np.float64) @ turn[:, :2].T + turn[:, 2]
             uvs.append(np.asarray(uv, np.float32))
             uv_index.append(f + nu)
             face_texture.append(np.full(len(f), -1 if image is None else texture_index(image, False, name), np.int32))
@@ -128,6 +135,9 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
                        color_index=np.concatenate(color_index).astype(np.int32), colored=True) if colored
             else Appearance.plain())
     _add_surface(look, np.concatenate(pbr), normals, normal_index, f, v, smooth)
+    if nt:
+        look.tangents = np.concatenate(tangents).astype(np.float32)
+        look.tangent_index = np.concatenate(tangent_index).astype(np.int32)
     if not colored:
         return v, f, look
     mode = np.concatenate(modes)
@@ -150,9 +160,10 @@ def scene_mesh(scene, path: Path, linear_vertex_colors: bool = False, wrap: tupl
 
 
 def gltf_material_extras(header: dict) -> dict:
-    """``{material name: {"normal_scale", "emissive_strength"}}`` of a glTF's materials whose
-    names are unique: the ``normalTexture.scale`` and ``KHR_materials_emissive_strength``
-    that trimesh does not keep."""
+    """``{material name: {"normal_scale", "emissive_strength", "uv_transform"}}`` of a glTF's
+    materials whose names are unique: the ``normalTexture.scale``,
+    ``KHR_materials_emissive_strength`` and ``KHR_texture_transform`` that trimesh does not
+    keep (:func:`material_uv_transform`)."""
     mats = [m for m in header.get("materials", []) if isinstance(m, dict)]
     names = [m.get("name") for m in mats]
     out = {}
@@ -163,8 +174,56 @@ def gltf_material_extras(header: dict) -> dict:
         strength = ((m.get("extensions") or {}).get("KHR_materials_emissive_strength") or {}).get("emissiveStrength",
                                                                                                  1.0)
         out[m["name"]] = {"normal_scale": float(scale) if isinstance(scale, (int, float)) else 1.0,
-                          "emissive_strength": float(strength) if isinstance(strength, (int, float)) else 1.0}
+                          "emissive_strength": float(strength) if isinstance(strength, (int, float)) else 1.0,
+                          "uv_transform": material_uv_transform(m)[0]}
     return out
+
+
+def _texture_infos(material: dict) -> dict:
+    """``{name: textureInfo}`` of a glTF material's textures (base colour first)."""
+    pbr = material.get("pbrMetallicRoughness") or {}
+    infos = {"baseColorTexture": pbr.get("baseColorTexture"),
+             "metallicRoughnessTexture": pbr.get("metallicRoughnessTexture"),
+             "normalTexture": material.get("normalTexture"), "emissiveTexture": material.get("emissiveTexture")}
+    return {k: i for k, i in infos.items() if isinstance(i, dict)}
+
+
+def uv_transform(info: dict) -> np.ndarray | None:
+    """The (2, 3) affine map of texture coordinates as trimesh holds them (v up: ``(u, 1 - v)``
+    of the file's) that a textureInfo's ``KHR_texture_transform`` gives, or None (none, or
+    not numbers). In the file's UV space (origin at the image's top left, v down) the
+    extension's ``offset``, ``rotation`` r and ``scale`` map ``uv`` to ``T R S uv`` with
+    ``R = [[cos r, sin r], [-sin r, cos r]]``: the matrix of the extension's own example (its
+    lower-left quadrant, turned 90 degrees clockwise) and of Blender's, Babylon's and three.js's
+    importers; the GLSL listing in the extension's text has its transpose
+    (KhronosGroup/glTF#1563)."""
+    ext = (info.get("extensions") or {}).get("KHR_texture_transform")
+    if not isinstance(ext, dict):
+        return None
+    try:
+        ox, oy = (float(x) for x in ext.get("offset", (0.0, 0.0)))
+        sx, sy = (float(x) for x in ext.get("scale", (1.0, 1.0)))
+        r = float(ext.get("rotation", 0.0))
+    except (TypeError, ValueError):
+        return None
+    c, s = np.cos(r), np.sin(r)
+    file_space = np.array([[c * sx, s * sy, ox], [-s * sx, c * sy, oy], [0.0, 0.0, 1.0]])
+    flip = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 1.0]])     # (u, v) <-> (u, 1 - v), its own inverse
+    return (flip @ file_space @ flip)[:2]
+
+
+def material_uv_transform(material: dict) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """``(the (2, 3) map, the textures whose own transform is not it)`` of a glTF material: its
+    textures share one set of texture coordinates here, so the base colour's
+    :func:`uv_transform` (else the first of its textures that has one) applies to all; a
+    texture whose transform differs (none where the others have one included) is named."""
+    infos = _texture_infos(material)
+    maps = {k: uv_transform(i) for k, i in infos.items()}
+    chosen = next((m for m in maps.values() if m is not None), None)
+    if chosen is None:
+        return None, ()
+    differ = tuple(k for k, m in maps.items() if m is None or not np.allclose(m, chosen))
+    return chosen, differ
 
 
 def _normal_scale(mat, extras: dict | None) -> float:
@@ -187,6 +246,43 @@ def _pbr(mat, extras: dict | None = None) -> tuple:
     return (min(max(metallic, 0.0), 1.0), min(max(rough, 0.0), 1.0), *np.clip(em, 0.0, None).tolist())
 
 
+TANGENT_ALIAS = "_TANGENT"     # a glTF's TANGENT under a name trimesh keeps (a custom vertex attribute)
+
+
+def with_tangent_alias(data: bytes, header: dict) -> bytes:
+    """The glTF/GLB ``data`` with each primitive's ``TANGENT`` accessor also named
+    :data:`TANGENT_ALIAS`, which trimesh keeps as a vertex attribute row for row with the
+    vertices (it drops ``TANGENT`` itself); unchanged where no primitive has one. A
+    Draco-compressed primitive's is left out (its accessors hold no data of their own)."""
+    import copy
+
+    h, changed = copy.deepcopy(header), False
+    for m in h.get("meshes") or []:
+        for p in (m.get("primitives") or []) if isinstance(m, dict) else []:
+            attrs = p.get("attributes") if isinstance(p, dict) else None
+            if isinstance(attrs, dict) and "TANGENT" in attrs and \
+                    "KHR_draco_mesh_compression" not in (p.get("extensions") or {}):
+                attrs[TANGENT_ALIAS] = attrs["TANGENT"]
+                changed = True
+    return glb_with_header(data, h) if changed else data
+
+
+def _file_tangents(g, transform: np.ndarray) -> np.ndarray | None:
+    """(V, 4) float32 the file's tangents of a geometry (:func:`with_tangent_alias`): xyz turned
+    by its node's linear ``transform`` (a tangent moves with the surface) and made unit, w the
+    bitangent's sign (-1 or 1, flipped by a mirroring transform); None where it gives none."""
+    t = (getattr(g, "vertex_attributes", None) or {}).get(TANGENT_ALIAS)
+    if t is None:
+        return None
+    t = np.asarray(t, np.float64)
+    if t.shape != (len(g.vertices), 4) or not np.isfinite(t).all():
+        return None
+    xyz = t[:, :3] @ np.asarray(transform, np.float64).T
+    xyz /= np.maximum(np.linalg.norm(xyz, axis=1, keepdims=True), 1e-300)
+    w = np.where(t[:, 3] < 0, -1.0, 1.0) * (-1.0 if np.linalg.det(transform) < 0 else 1.0)
+    return np.column_stack([xyz, w]).astype(np.float32)
+
+
 def _file_normals(g, rotation: np.ndarray) -> np.ndarray | None:
     """(V, 3) float32 unit vertex normals that the file gives a geometry (glTF ``NORMAL``, OBJ
     ``vn``, PLY normals), turned by its node's ``rotation`` (the inverse transpose), or None
@@ -196,7 +292,7 @@ def _file_normals(g, rotation: np.ndarray) -> np.ndarray | None:
     n = np.asarray(g.vertex_normals, np.float64)
     if n.shape != (len(g.vertices), 3) or not np.isfinite(n).all():
         return None
-    n = n @ np.linalg.inv(rotation).T if abs(np.linalg.det(rotation)) > 1e-300 else n
+    n = n @ np.linalg.inv(rotation) if abs(np.linalg.det(rotation)) > 1e-300 else n     # rows: (M^-T n)^T = n^T M^-1
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0).astype(np.float32)
 
@@ -437,7 +533,8 @@ MtlCheck.__doc__ = """What :func:`check_mtl_textures` found: the materials with 
 no ``Kd``, the :class:`Unusable` files, the usable materials (None: every one) and the MTL
 statements that nothing reads (``("MTL Ks", "MTL illum")``)."""
 MTL_READ = ("newmtl", "Kd", "map_Kd")
-GLTF_READ = ("KHR_draco_mesh_compression", "KHR_materials_emissive_strength")   # extensions read
+GLTF_READ = ("KHR_draco_mesh_compression", "KHR_materials_emissive_strength",
+             "KHR_texture_transform")   # extensions read
 
 
 def check_mtl_textures(data: bytes, path: Path, resolver) -> MtlCheck:
@@ -475,20 +572,31 @@ def check_mtl_textures(data: bytes, path: Path, resolver) -> MtlCheck:
 
 def gltf_unread(header: dict) -> tuple[str, ...]:
     """What of a glTF's materials nothing reads: its extensions but :data:`GLTF_READ`
-    (``"extension KHR_texture_transform"``), an ``occlusionTexture`` (it darkens ambient light
-    only, and no rig has any), texture coordinate sets other than 0, the file's ``TANGENT``."""
+    (``"extension KHR_xyz"``), an ``occlusionTexture`` (it darkens ambient light only, and no
+    rig has any), texture coordinate sets other than 0, a ``KHR_texture_transform`` that
+    differs between one material's textures (the base colour's applies to all:
+    :func:`material_uv_transform`) or is on a material whose name is not unique (not applied),
+    a Draco-compressed primitive's ``TANGENT``."""
     out = [f"extension {e}" for e in sorted(set(header.get("extensionsUsed") or [])) if e not in GLTF_READ]
     mats = [m for m in header.get("materials") or [] if isinstance(m, dict)]
     if any("occlusionTexture" in m for m in mats):
         out.append("occlusionTexture (no ambient light)")
-    infos = [m.get(k) for m in mats for k in ("normalTexture", "emissiveTexture")]
-    infos += [(m.get("pbrMetallicRoughness") or {}).get(k) for m in mats
-              for k in ("baseColorTexture", "metallicRoughnessTexture")]
-    if any(isinstance(i, dict) and i.get("texCoord", 0) != 0 for i in infos):
+    infos = [i for m in mats for i in _texture_infos(m).values()]
+    sets = [i.get("texCoord", 0) for i in infos] + \
+           [((i.get("extensions") or {}).get("KHR_texture_transform") or {}).get("texCoord", 0) for i in infos]
+    if any(x != 0 for x in sets):
         out.append("texCoord other than 0 (TEXCOORD_0 used)")
+    names = [m.get("name") for m in mats]
+    differ = sorted({k for m in mats for k in material_uv_transform(m)[1]})
+    if differ:
+        out.append(f"KHR_texture_transform differs between textures ({', '.join(differ)} not as given)")
+    if any(material_uv_transform(m)[0] is not None and
+           (not isinstance(m.get("name"), str) or names.count(m["name"]) != 1) for m in mats):
+        out.append("KHR_texture_transform on a material without a unique name (not applied)")
     prims = [p for m in header.get("meshes") or [] if isinstance(m, dict) for p in m.get("primitives") or []]
-    if any(isinstance(p, dict) and "TANGENT" in (p.get("attributes") or {}) for p in prims):
-        out.append("TANGENT (tangents from the UVs)")
+    if any(isinstance(p, dict) and "TANGENT" in (p.get("attributes") or {}) and
+           "KHR_draco_mesh_compression" in (p.get("extensions") or {}) for p in prims):
+        out.append("TANGENT of a Draco-compressed primitive (tangents from the UVs)")
     return tuple(out)
 
 

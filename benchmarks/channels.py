@@ -92,6 +92,8 @@ def main():
           f"{own_lit.sum() / own_unlit.sum():.2f}x (of the sums) |")
     print(f"| whole task, four-suns / none, per mesh | {np.median(times['depth + rgb, four-suns'] / times['depth + rgb']):.2f}x | "
           f"{times['depth + rgb, four-suns'].sum() / times['depth + rgb'].sum():.2f}x (of the sums) |")
+    print("\nrgb's own cost, four-suns / none: " + ", ".join(f"{Path(e.path).stem} {r:.2f}x"
+                                                          for e, r in zip(entries, ratio)))
     if a.no_split:
         return
     print(f"\nrender_split --jobs {a.jobs}, fresh workers, start-up included:")

@@ -78,6 +78,7 @@ from .texture import HELPERS, filtered
 
 STEPS = ("classify", "interior", "rasterize", "exact", "resolve")   # the kernel's steps, in order (``upto``)
 LIGHT_SAMPLES, MAX_LIGHT_SAMPLES = 4, 16   # a highlight narrower than a pixel: its light over 4² to 16² points
+                                            # (a normal-mapped face: over 4² at least)
 SPECULAR_STEP = 0.004                       # ... where its GGX term bends by more than this across the pixel
 
 Mesh = namedtuple("Mesh", "v f patch distinct normals")
@@ -375,27 +376,41 @@ def _shade_point(t, coef, x, y, reach, perspective, ray, normals, light, look): 
         if light == 2:
             cr, cg, cb = cr * s, cg * s, cb * s
         elif light == 3:
-            m, rough, er, eg, eb = _factors(t, look)
+            m0, rough0, er0, eg0, eb0 = _factors(t, look)
+            m, rough, er, eg, eb = m0, rough0, er0, eg0, eb0
             tn = (0.0, 0.0, 0.0)        # the normal map's tangent-space value (zeros: none)
+            bumped = False
             if mapped and look.uv_index.shape[0] > 0:
-                m, rough, er, eg, eb, tn = _maps(t, u, vv, dux, dvx, duy, dvy, m, rough, er, eg, eb, look)
+                m, rough, er, eg, eb, tn = _maps(t, u, vv, dux, dvx, duy, dvy, m0, rough0, er0, eg0, eb0, look)
+                bumped = tn[0] != 0.0 or tn[1] != 0.0 or tn[2] != 0.0
             mat = (m, rough, er, eg, eb)
             sn, si, lights = look.snormals, look.snormal_index, look.lights
             a = max(rough, MIN_ROUGHNESS) ** 2
             ns = 0
             if si.shape[0] > 0 and lights.shape[0] > 0 and 2.0 * look.spread[t] > 0.25 * a:
                 ns = _sharp(t, coef, x, y, reach, perspective, b0, b1, b2, rx, ry, rz, normals, sn, si, lights, a)
+            if bumped:
+                ns = max(ns, LIGHT_SAMPLES)
             if ns > 0:
-                # a highlight narrower than the square: the light averaged over ns × ns points of it
+                # a highlight narrower than the square, or a normal map's normals turning within it:
+                # the light averaged over ns × ns points of it (a normal map's maps each filtered
+                # over its own part of the footprint)
                 ar = ag = ab = 0.0
+                part = 1.0 / ns
+                smat, stn = mat, tn
                 for i in range(ns):
                     for j in range(ns):
                         sx = x + reach * ((j + 0.5) / ns - 0.5)
                         sy = y + reach * ((i + 0.5) / ns - 0.5)
                         w0, w1, w2 = _weights(coef, sx, sy, perspective)
+                        if bumped:
+                            su, sv = point_uv(t, w0, w1, w2, look.uvs, look.uv_index)
+                            sm, sr, se0, se1, se2, stn = _maps(t, su, sv, dux * part, dvx * part, duy * part,
+                                                               dvy * part, m0, rough0, er0, eg0, eb0, look)
+                            smat = (sm, sr, se0, se1, se2)
                         lr, lg, lb = _lit(t, (w0, w1, w2), (cr, cg, cb), (ray[0] + sx * ray[3] + sy * ray[6],
                                           ray[1] + sx * ray[4] + sy * ray[7], ray[2] + sx * ray[5] + sy * ray[8]),
-                                          mat, tn, normals, sn, si, look.tangents, look.vtangents,
+                                          smat, stn, normals, sn, si, look.tangents, look.vtangents,
                                           look.vtangent_index, lights)
                         ar, ag, ab = ar + lr, ag + lg, ab + lb
                 k2 = 1.0 / (ns * ns)

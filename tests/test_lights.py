@@ -371,3 +371,28 @@ def test_the_nerf_export_carries_the_lit_rgb_and_the_card_its_lights(tmp_path):
     card = write_split_card(tmp_path / "four-suns", manifest["four-suns"]).read_text()
     assert "four-suns: toward (-0.5, -0.5, 0.7071) at irradiance 1.257" in card
     assert "four-suns" not in write_split_card(tmp_path / "none", manifest["none"]).read_text()
+
+
+@pytest.mark.skipif(not DUCK.exists(), reason="needs the shared corpus")
+@pytest.mark.parametrize("fmt", ["viewgcn", "rotationnet"])
+def test_the_dodecahedron_layouts_carry_the_lit_rgb(tmp_path, fmt):
+    """The Duck on the dodecahedron-20 rig under four-suns, exported as View-GCN's and
+    RotationNet's folders with ``channel="rgb"``: 20 images, each a view of the shard's lit
+    rgb, every view once."""
+    from PIL import Image
+
+    from pipeline.data.layouts import ExportRequest, export_layout
+    from pipeline.data.shards import SplitReader
+
+    from .test_collections import build, listing
+
+    listed = listing(tmp_path, ["Duck.glb"])
+    spec = DataSpec(rig=Rig(rig="dodecahedron-20", image_size=32), channels=("depth", "rgb"), points=0,
+                    rgb_shading="four-suns")
+    build(listed, tmp_path / "lit", spec)
+    lit = [v["rgb"] for v in SplitReader(tmp_path / "lit").views()]
+    export_layout(tmp_path / "lit", tmp_path / fmt, ExportRequest(fmt, channel="rgb"), jobs=1, progress=False)
+    images = [np.asarray(Image.open(p)) for p in sorted((tmp_path / fmt).rglob("*.png"))]
+    assert len(images) == len(lit) == 20
+    found = sorted(next(k for k, x in enumerate(lit) if np.array_equal(img, x)) for img in images)
+    assert found == list(range(20))

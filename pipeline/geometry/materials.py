@@ -256,15 +256,17 @@ def with_tangent_alias(data: bytes, header: dict) -> bytes:
     Draco-compressed primitive's is left out (its accessors hold no data of their own)."""
     import copy
 
-    h, changed = copy.deepcopy(header), False
-    for m in h.get("meshes") or []:
-        for p in (m.get("primitives") or []) if isinstance(m, dict) else []:
-            attrs = p.get("attributes") if isinstance(p, dict) else None
-            if isinstance(attrs, dict) and "TANGENT" in attrs and \
-                    "KHR_draco_mesh_compression" not in (p.get("extensions") or {}):
-                attrs[TANGENT_ALIAS] = attrs["TANGENT"]
-                changed = True
-    return glb_with_header(data, h) if changed else data
+    def read(h):        # the attribute dicts of the primitives whose TANGENT trimesh can be given
+        prims = [p for m in h.get("meshes") or [] if isinstance(m, dict) for p in m.get("primitives") or []]
+        return [p["attributes"] for p in prims if isinstance(p, dict) and isinstance(p.get("attributes"), dict) and
+                "TANGENT" in p["attributes"] and "KHR_draco_mesh_compression" not in (p.get("extensions") or {})]
+
+    if not read(header):
+        return data
+    h = copy.deepcopy(header)
+    for attrs in read(h):
+        attrs[TANGENT_ALIAS] = attrs["TANGENT"]
+    return glb_with_header(data, h)
 
 
 def _file_tangents(g, transform: np.ndarray) -> np.ndarray | None:
@@ -277,9 +279,16 @@ def _file_tangents(g, transform: np.ndarray) -> np.ndarray | None:
     t = np.asarray(t, np.float64)
     if t.shape != (len(g.vertices), 4) or not np.isfinite(t).all():
         return None
+    return turn_tangents(np.column_stack([t[:, :3], np.where(t[:, 3] < 0, -1.0, 1.0)]), transform)
+
+
+def turn_tangents(tangents: np.ndarray, transform: np.ndarray) -> np.ndarray:
+    """(T, 4) float32 ``tangents`` (xyz, the bitangent's sign w) under the linear ``transform``
+    (3, 3): xyz turned with the surface and made unit, w flipped where it mirrors."""
+    t = np.asarray(tangents, np.float64)
     xyz = t[:, :3] @ np.asarray(transform, np.float64).T
     xyz /= np.maximum(np.linalg.norm(xyz, axis=1, keepdims=True), 1e-300)
-    w = np.where(t[:, 3] < 0, -1.0, 1.0) * (-1.0 if np.linalg.det(transform) < 0 else 1.0)
+    w = t[:, 3] * (-1.0 if np.linalg.det(transform) < 0 else 1.0)
     return np.column_stack([xyz, w]).astype(np.float32)
 
 
@@ -587,11 +596,12 @@ def gltf_unread(header: dict) -> tuple[str, ...]:
     if any(x != 0 for x in sets):
         out.append("texCoord other than 0 (TEXCOORD_0 used)")
     names = [m.get("name") for m in mats]
-    differ = sorted({k for m in mats for k in material_uv_transform(m)[1]})
+    transforms = [material_uv_transform(m) for m in mats]
+    differ = sorted({k for _, keys in transforms for k in keys})
     if differ:
         out.append(f"KHR_texture_transform differs between textures ({', '.join(differ)} not as given)")
-    if any(material_uv_transform(m)[0] is not None and
-           (not isinstance(m.get("name"), str) or names.count(m["name"]) != 1) for m in mats):
+    if any(turn is not None and (not isinstance(m.get("name"), str) or names.count(m["name"]) != 1)
+           for m, (turn, _) in zip(mats, transforms)):
         out.append("KHR_texture_transform on a material without a unique name (not applied)")
     prims = [p for m in header.get("meshes") or [] if isinstance(m, dict) for p in m.get("primitives") or []]
     if any(isinstance(p, dict) and "TANGENT" in (p.get("attributes") or {}) and

@@ -311,9 +311,9 @@ def load_mesh(path: str | Path, data: bytes | None = None, appearance: bool = Fa
     if look is not None and turn is not None and len(look.normals):
         look.normals = np.ascontiguousarray(look.normals @ turn.T.astype(np.float32))
     if look is not None and turn is not None and len(look.tangents):
-        w = look.tangents[:, 3] * np.float32(-1.0 if np.linalg.det(turn) < 0 else 1.0)
-        look.tangents = np.ascontiguousarray(np.column_stack([look.tangents[:, :3] @ turn.T.astype(np.float32), w]),
-                                             np.float32)
+        from .materials import turn_tangents
+
+        look.tangents = turn_tangents(look.tangents, turn)
     return (v, f, look or Appearance.plain()) if appearance else (v, f)
 
 
@@ -480,7 +480,8 @@ def _load_trimesh(data: bytes, path: Path, appearance: bool = False, strict: boo
         unread = materials.gltf_unread(header)
         if defaulted and not strict:
             data = materials.without_materials(data, header, defaulted)
-        data = materials.with_tangent_alias(data, materials.gltf_header(data, path))
+        data = materials.with_tangent_alias(data, materials.gltf_header(data, path) if defaulted and not strict
+                                            else header)
     elif appearance and fmt == "obj":
         no_kd, unusable, usable, unread = materials.check_mtl_textures(data, path, resolver)
     if strict and unusable:

@@ -259,6 +259,30 @@ def test_a_gltf_s_normals_are_turned_with_its_nodes(name):
     assert np.mean(np.sum(face_normals(v, f) * mean, axis=1) > 0.5) > 0.99
 
 
+def test_a_file_s_tangent_sign_turns_the_bitangent():
+    """The card with the file's tangents and a normal map that tilts along the bitangent (its
+    y): w = +1 and w = -1 tilt the normals opposite ways, each as the reference says, so the two
+    images differ by far more than either differs from its reference."""
+    from .raycast_reference import normal_mapped_card
+
+    v, f, look = normal_mapped_card(file_tangents=True)
+    textures = list(look.textures)
+    k = int(look.maps[0, 1])
+    textures[k] = np.ascontiguousarray(textures[k][..., [1, 0, 2, 3]])     # the tilt moved from x to y
+    look.textures = tuple(textures)
+    depth, ids = make_renderer("raster", RIG).render_ids(v, f, views=VIEWS)
+    images, errors = [], []
+    for w in (1.0, -1.0):
+        look.tangents = look.tangents.copy()
+        look.tangents[:, 3] = w
+        images.append(render_rgb(depth, ids, v, f, look, RIG, "four-suns", views=VIEWS))
+        ref, cover = reference_rgba(v, f, look, RIG, VIEWS, rays=4, lights=FOUR_SUNS)
+        errors.append(agreement(images[-1], ref, cover)["mae"])
+    cover = images[0][..., 3] == 255
+    apart = np.abs(images[0][..., :3].astype(int) - images[1][..., :3].astype(int))[cover].mean()
+    assert max(errors) <= 2.0 and apart > 4 * max(max(errors), 1.0), (errors, apart)
+
+
 def glb_with_tangents(src, dst, tangents_of):
     """Copy the GLB ``src`` to ``dst`` with a ``TANGENT`` accessor (float32 VEC4) on its first
     primitive: ``tangents_of(normals)`` of that primitive's ``NORMAL`` rows."""
